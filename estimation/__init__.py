@@ -1,0 +1,1 @@
+"""Occupancy mapping, relative-pose EKF, dataset readers, multi-view fusion, target tracking."""

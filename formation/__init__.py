@@ -1,0 +1,1 @@
+"""Leader-follower formation: virtual robot, error dynamics, follower controllers, chain deployment."""

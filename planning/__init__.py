@@ -1,0 +1,1 @@
+"""Global planning (A*, exploratory A*, frontier baseline) and local control (DWA, NMPC)."""

@@ -1,0 +1,1 @@
+"""The world, simulated LiDAR, the mission loop, scenarios, metrics, rendering and the CLI."""
