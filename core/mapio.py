@@ -52,8 +52,9 @@ def read_pgm(path) -> np.ndarray:
     toks = _pgm_tokens(buf, path)
     header = []
     end = 0
-    for tok, line, end in toks:
+    for tok, line, tok_end in toks:
         header.append((tok, line))
+        end = tok_end
         if len(header) == 4:
             break
     if len(header) < 4:
