@@ -1,0 +1,265 @@
+"""The local-controller protocol and the value types it exchanges.
+
+Every local controller (classic DWA, improved DWA, NMPC) implements :class:`LocalController`:
+``command(state, reference, obstacles) -> ControlResult`` once per control period, and
+``reset()`` between runs. They never raise into the control loop for numerical trouble; the
+outcome is reported in :attr:`ControlResult.status`. Bad *inputs* (NaN pose, malformed obstacle
+arrays) are programming errors and raise ``ValueError`` at construction of the value types.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from core.types import Command, State
+
+# Status strings a controller may report in ControlResult.status.
+STATUS_OK = "ok"
+STATUS_FALLBACK_DWA = "fallback-dwa"  # NMPC failed this step; the improved DWA answered
+STATUS_SAFE_STOP = "safe-stop"  # no admissible motion; braking at the acceleration limit
+STATUS_STUCK_RECOVERY = "stuck-recovery"  # no progress detected; rotating / backing off
+STATUS_REPLAN = "replan-requested"  # recovery exhausted; the global planner should replan
+STATUS_GOAL_REACHED = "goal-reached"  # within the goal tolerance; braking to rest
+STATUSES = (
+    STATUS_OK,
+    STATUS_FALLBACK_DWA,
+    STATUS_SAFE_STOP,
+    STATUS_STUCK_RECOVERY,
+    STATUS_REPLAN,
+    STATUS_GOAL_REACHED,
+)
+
+
+def _as_xy(name: str, a, allow_empty: bool = True) -> np.ndarray:
+    arr = np.asarray(a if a is not None else np.empty((0, 2)), dtype=float)
+    if arr.size == 0 and allow_empty:
+        return np.empty((0, 2))
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f"{name} must have shape (K, 2), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite (no NaN/inf)")
+    return np.ascontiguousarray(arr)
+
+
+@dataclass(frozen=True, eq=False)
+class Obstacles:
+    """What the robot knows about its surroundings, in the world frame.
+
+    Attributes
+    ----------
+    points : numpy.ndarray
+        ``(M, 2)`` static obstacle points (LiDAR returns), m. May be empty.
+    centers : numpy.ndarray
+        ``(K, 2)`` centres of tracked moving discs at the current time, m. May be empty.
+    velocities : numpy.ndarray
+        ``(K, 2)`` world-frame velocities of the discs, m/s; predicted at constant velocity.
+    radii : numpy.ndarray
+        ``(K,)`` disc radii, m (>= 0).
+    """
+
+    points: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
+    centers: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
+    velocities: np.ndarray | None = None
+    radii: np.ndarray | None = None
+
+    def __post_init__(self):
+        pts = _as_xy("Obstacles.points", self.points)
+        c = _as_xy("Obstacles.centers", self.centers)
+        k = c.shape[0]
+        vel = np.zeros((k, 2)) if self.velocities is None else self.velocities
+        vel = _as_xy("Obstacles.velocities", vel)
+        if vel.shape[0] != k:
+            raise ValueError(f"Obstacles.velocities must have {k} rows, got {vel.shape[0]}")
+        r = np.zeros(k) if self.radii is None else np.asarray(self.radii, dtype=float).ravel()
+        if r.shape != (k,):
+            raise ValueError(f"Obstacles.radii must have shape ({k},), got {r.shape}")
+        if not np.all(np.isfinite(r)) or np.any(r < 0):
+            raise ValueError("Obstacles.radii must be finite and >= 0")
+        object.__setattr__(self, "points", pts)
+        object.__setattr__(self, "centers", c)
+        object.__setattr__(self, "velocities", vel)
+        object.__setattr__(self, "radii", r)
+
+    @classmethod
+    def empty(cls) -> Obstacles:
+        """No obstacles at all."""
+        return cls()
+
+    @property
+    def n_points(self) -> int:
+        return int(self.points.shape[0])
+
+    @property
+    def n_discs(self) -> int:
+        return int(self.centers.shape[0])
+
+    @property
+    def is_empty(self) -> bool:
+        return self.n_points == 0 and self.n_discs == 0
+
+    def disc_centers_at(self, times) -> np.ndarray:
+        """Disc centres predicted at constant velocity.
+
+        Parameters
+        ----------
+        times : array_like
+            ``(T,)`` times from now, s.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(T, K, 2)`` centres, m.
+        """
+        t = np.asarray(times, dtype=float).reshape(-1, 1, 1)
+        return self.centers[None] + t * self.velocities[None]
+
+    def nearest(self, xy, k_points: int, k_discs: int) -> tuple[np.ndarray, np.ndarray]:
+        """The ``k_points`` static points and ``k_discs`` discs nearest to ``xy``.
+
+        Returns
+        -------
+        points : numpy.ndarray
+            ``(<=k_points, 2)`` nearest points, m, nearest first.
+        discs : numpy.ndarray
+            ``(<=k_discs,)`` indices into ``centers`` (distance to the disc surface), nearest first.
+        """
+        p = np.asarray(xy, dtype=float)[:2]
+        pts = self.points
+        if pts.shape[0] > k_points:
+            d2 = np.sum((pts - p) ** 2, axis=1)
+            idx = np.argpartition(d2, k_points - 1)[:k_points] if k_points > 0 else []
+            pts = pts[idx]
+        if pts.shape[0]:
+            pts = pts[np.argsort(np.sum((pts - p) ** 2, axis=1))]
+        dd = np.hypot(*(self.centers - p).T) - self.radii if self.n_discs else np.empty(0)
+        discs = np.argsort(dd)[:k_discs]
+        return pts, discs
+
+
+@dataclass(frozen=True, eq=False)
+class Reference:
+    """Where the controller should go.
+
+    Attributes
+    ----------
+    goal : numpy.ndarray
+        ``(2,)`` goal position in the world frame, m (the local goal of exploratory A*, or a
+        follower's virtual robot).
+    path : numpy.ndarray or None
+        ``(K, 2)`` waypoints from the global planner, m, start first; ``None`` = go straight.
+        Controllers follow a look-ahead point on it (see :meth:`carrot`) and penalise distance to
+        it, so the goal behind a wall is reached around the wall.
+    heading : float or None
+        Desired final heading, rad; ``None`` = any.
+    """
+
+    goal: np.ndarray
+    path: np.ndarray | None = None
+    heading: float | None = None
+
+    def __post_init__(self):
+        g = np.asarray(self.goal, dtype=float).ravel()
+        if g.shape != (2,) or not np.all(np.isfinite(g)):
+            raise ValueError(f"Reference.goal must be 2 finite numbers, got {self.goal!r}")
+        object.__setattr__(self, "goal", g)
+        if self.path is not None:
+            p = _as_xy("Reference.path", self.path, allow_empty=False)
+            object.__setattr__(self, "path", p)
+        if self.heading is not None:
+            if not np.isfinite(self.heading):
+                raise ValueError(f"Reference.heading must be finite, got {self.heading!r}")
+            object.__setattr__(self, "heading", float(self.heading))
+
+    def polyline(self) -> np.ndarray:
+        """``(K, 2)`` path points ending at the goal (the goal alone without a path)."""
+        if self.path is None:
+            return self.goal[None].copy()
+        if np.allclose(self.path[-1], self.goal):
+            return self.path
+        return np.vstack([self.path, self.goal[None]])
+
+    def carrot(self, xy, lookahead: float) -> np.ndarray:
+        """Look-ahead point on the path: project ``xy`` onto the polyline, then walk
+        ``lookahead`` metres forward along it (clamped at the goal).
+
+        Parameters
+        ----------
+        xy : array_like
+            Current position, m.
+        lookahead : float
+            Distance along the path, m (>= 0).
+        """
+        pts = self.polyline()
+        if pts.shape[0] == 1:
+            return pts[0].copy()
+        p = np.asarray(xy, dtype=float)[:2]
+        a, b = pts[:-1], pts[1:]
+        ab = b - a
+        seg_len = np.hypot(ab[:, 0], ab[:, 1])
+        t = np.clip(np.sum((p - a) * ab, axis=1) / np.maximum(seg_len**2, 1e-18), 0.0, 1.0)
+        proj = a + t[:, None] * ab
+        i = int(np.argmin(np.sum((proj - p) ** 2, axis=1)))
+        cum = np.concatenate([[0.0], np.cumsum(seg_len)])
+        s = cum[i] + t[i] * seg_len[i] + max(float(lookahead), 0.0)
+        if s >= cum[-1]:
+            return pts[-1].copy()
+        j = int(np.searchsorted(cum, s, side="right") - 1)
+        f = (s - cum[j]) / max(seg_len[j], 1e-18)
+        return a[j] + f * ab[j]
+
+
+@dataclass(frozen=True, eq=False)
+class ControlResult:
+    """One answer of a local controller.
+
+    Attributes
+    ----------
+    command : core.types.Command
+        Body-frame command to apply for the next period.
+    status : str
+        One of :data:`STATUSES` (``"ok"``, ``"fallback-dwa"``, ``"safe-stop"``,
+        ``"stuck-recovery"``, ``"replan-requested"``, ``"goal-reached"``).
+    cost_terms : dict[str, float]
+        Weighted value of each critic for the chosen motion (lower is better).
+    solve_time_s : float
+        Wall time spent in ``command``, s.
+    iterations : int
+        Solver iterations (NMPC) or number of evaluated samples (DWA).
+    trajectory : numpy.ndarray
+        ``(T, 3)`` predicted poses of the chosen motion (may be empty on a safe stop).
+    info : dict
+        Controller-specific diagnostics (e.g. ``"n_admissible"``, ``"solver"``, ``"carrot"``).
+    """
+
+    command: Command
+    status: str = STATUS_OK
+    cost_terms: dict = field(default_factory=dict)
+    solve_time_s: float = 0.0
+    iterations: int = 0
+    trajectory: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))
+    info: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status in (STATUS_OK, STATUS_GOAL_REACHED)
+
+
+@runtime_checkable
+class LocalController(Protocol):
+    """Protocol of every local controller.
+
+    ``limits`` is the :class:`core.kinematics.KinematicLimits` the controller respects,
+    ``dt`` its control period (s).
+    """
+
+    limits: object
+    dt: float
+
+    def command(self, state: State, reference: Reference, obstacles: Obstacles) -> ControlResult:
+        """Compute the command for the next control period."""
+
+    def reset(self) -> None:
+        """Forget the warm start, the previous command and the stuck monitor."""
