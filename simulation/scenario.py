@@ -1,0 +1,610 @@
+"""Mission scenarios: YAML files mapped onto frozen, validated parameter dataclasses.
+
+A scenario file has one top-level mapping whose sections match the dataclasses below
+(``map``, ``team``, ``lidar``, ``mapping``, ``dynamic``, ``exploration``, ``control``, ``chain``,
+``sim``, ``output``) plus ``name`` and ``description``. Every section is optional and falls back to
+its defaults. Unknown keys, wrong types and out-of-range values raise :class:`ConfigError` naming the
+field and the file, e.g. ``demo.yaml: team.n_robots: must be >= 2, got 1``.
+
+Rates. The simulation advances at ``sim.dt``; the expensive parts run on integer multiples of it
+(``lidar.every_steps``, ``mapping.every_steps``, ``control.every_steps``) so long missions stay well
+above real time. Commands are held between control ticks (zero-order hold).
+"""
+
+from __future__ import annotations
+
+import os
+import types
+import typing
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+
+import numpy as np
+
+from core.errors import ConfigError
+from formation.chain import ChainParams
+
+SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+REPO_DIR = Path(__file__).resolve().parents[1]
+
+LOCAL_CONTROLLERS = ("dwa", "dwa-classic", "mpc")
+FOLLOWERS = ("lyapunov", "lqr", "mpc")
+LOCALISATIONS = ("ekf", "truth")
+MAP_KINDS = ("paper-300", "paper-150", "random", "file")
+EXPLORATION_MODES = ("goal-known", "goal-unknown")
+PLANNERS = ("exploratory", "frontier")
+MODELS = ("unicycle", "mecanum")
+DYNAMIC_MODES = ("bounce", "waypoints")
+
+
+def data_dir() -> Path:
+    """The shared real-data folder: ``$CHAINSCOUT_DATA`` or ``../shared/data`` beside the repo."""
+    return Path(os.environ.get("CHAINSCOUT_DATA", REPO_DIR.parent / "shared" / "data"))
+
+
+def _need(cond: bool, name: str, msg: str) -> None:
+    if not cond:
+        raise ConfigError(f"{name}: {msg}")
+
+
+def _pos(name: str, v: float, zero_ok: bool = False) -> None:
+    ok = np.isfinite(v) and (v >= 0 if zero_ok else v > 0)
+    _need(ok, name, f"must be {'>= 0' if zero_ok else '> 0'}, got {v!r}")
+
+
+def _choice(name: str, v: str, choices) -> None:
+    _need(v in choices, name, f"must be one of {', '.join(choices)}; got {v!r}")
+
+
+def _xy(name: str, v) -> None:
+    if v is None:
+        return
+    _need(len(v) == 2 and all(np.isfinite(c) for c in v), name, f"must be [x, y] in m, got {v!r}")
+
+
+@dataclass(frozen=True)
+class MapConfig:
+    """Where the true map comes from.
+
+    Attributes
+    ----------
+    kind : str
+        ``paper-300`` (300x300 cells, 25% blocks), ``paper-150`` (150x150, 45%), ``random``
+        (``rows`` x ``cols`` at ``coverage``) or ``file`` (``file`` or ``data_file``).
+    rows, cols : int
+        Size of a ``random`` map, cells.
+    coverage : float
+        Obstacle fraction of a ``random`` map, in [0, 0.7].
+    resolution : float
+        Cell size of generated maps, m/cell.
+    seed : int
+        Map generator seed (independent of the run seed so one map can host many runs).
+    file : str or None
+        Map file (ROS ``.yaml`` or MovingAI ``.map``), relative to the scenario file.
+    data_file : str or None
+        Map file relative to the shared real-data folder (``$CHAINSCOUT_DATA``).
+    start, goal : list of float or None
+        Start / goal ``[x, y]``, m; required for ``file`` maps, optional overrides otherwise.
+    """
+
+    kind: str = "random"
+    rows: int = 60
+    cols: int = 60
+    coverage: float = 0.15
+    resolution: float = 0.1
+    seed: int = 0
+    file: str | None = None
+    data_file: str | None = None
+    start: tuple[float, float] | None = None
+    goal: tuple[float, float] | None = None
+
+    def __post_init__(self):
+        _choice("map.kind", self.kind, MAP_KINDS)
+        _need(10 <= self.rows <= 2000, "map.rows", f"must be in [10, 2000], got {self.rows}")
+        _need(10 <= self.cols <= 2000, "map.cols", f"must be in [10, 2000], got {self.cols}")
+        _need(
+            0 <= self.coverage <= 0.7, "map.coverage", f"must be in [0, 0.7], got {self.coverage}"
+        )
+        _pos("map.resolution", self.resolution)
+        _need(self.seed >= 0, "map.seed", f"must be >= 0, got {self.seed}")
+        _xy("map.start", self.start)
+        _xy("map.goal", self.goal)
+        if self.kind == "file":
+            _need(
+                (self.file is None) != (self.data_file is None),
+                "map.file",
+                "a 'file' map needs exactly one of map.file or map.data_file",
+            )
+            _need(self.start is not None, "map.start", "a 'file' map needs a start [x, y]")
+
+
+@dataclass(frozen=True)
+class TeamConfig:
+    """The robots.
+
+    Attributes
+    ----------
+    n_robots : int
+        Team size (index 0 is the tail, ``n_robots - 1`` the leader).
+    model : str
+        ``unicycle`` or ``mecanum``.
+    radius : float
+        Robot disc radius, m.
+    v_max : float
+        Max forward speed, m/s.
+    omega_max : float
+        Max yaw rate, rad/s.
+    vy_max : float
+        Max lateral speed, m/s (mecanum only).
+    a_max : float
+        Max linear acceleration, m/s^2.
+    alpha_max : float
+        Max yaw acceleration, rad/s^2.
+    spacing : float
+        Convoy distance d_LV from a robot to its virtual robot behind the one it follows, m.
+    """
+
+    n_robots: int = 5
+    model: str = "unicycle"
+    radius: float = 0.15
+    v_max: float = 0.6
+    omega_max: float = 1.5
+    vy_max: float = 0.4
+    a_max: float = 1.0
+    alpha_max: float = 3.0
+    spacing: float = 0.7
+
+    def __post_init__(self):
+        _need(2 <= self.n_robots <= 12, "team.n_robots", f"must be in [2, 12], got {self.n_robots}")
+        _choice("team.model", self.model, MODELS)
+        for n in ("radius", "v_max", "omega_max", "a_max", "alpha_max", "spacing"):
+            _pos(f"team.{n}", getattr(self, n))
+        _pos("team.vy_max", self.vy_max, zero_ok=True)
+        _need(
+            self.spacing > 2 * self.radius,
+            "team.spacing",
+            f"must exceed the robot diameter {2 * self.radius} m, got {self.spacing}",
+        )
+
+    def limits(self):
+        """The :class:`core.kinematics.KinematicLimits` of one robot."""
+        from core.kinematics import KinematicLimits
+
+        return KinematicLimits(
+            model=self.model,
+            v_max=self.v_max,
+            v_min=0.0,
+            vy_max=self.vy_max if self.model == "mecanum" else 0.0,
+            omega_max=self.omega_max,
+            a_max=self.a_max,
+            alpha_max=self.alpha_max,
+        )
+
+
+@dataclass(frozen=True)
+class LidarConfig:
+    """Each robot's planar LiDAR.
+
+    Attributes
+    ----------
+    max_range : float
+        Range, m.
+    fov : float
+        Field of view, rad (2 pi = all round).
+    beams : int
+        Beams per scan.
+    noise_std : float
+        Range noise standard deviation, m.
+    dropout : float
+        Probability that a beam returns nothing, in [0, 1).
+    every_steps : int
+        Scan period in simulation steps (a scan every ``every_steps * dt`` s).
+    """
+
+    max_range: float = 4.0
+    fov: float = 2 * np.pi
+    beams: int = 180
+    noise_std: float = 0.01
+    dropout: float = 0.0
+    every_steps: int = 2
+
+    def __post_init__(self):
+        _pos("lidar.max_range", self.max_range)
+        _need(
+            0 < self.fov <= 2 * np.pi + 1e-9, "lidar.fov", f"must be in (0, 2 pi], got {self.fov}"
+        )
+        _need(8 <= self.beams <= 4096, "lidar.beams", f"must be in [8, 4096], got {self.beams}")
+        _pos("lidar.noise_std", self.noise_std, zero_ok=True)
+        _need(0 <= self.dropout < 1, "lidar.dropout", f"must be in [0, 1), got {self.dropout}")
+        _need(self.every_steps >= 1, "lidar.every_steps", f"must be >= 1, got {self.every_steps}")
+
+
+@dataclass(frozen=True)
+class MappingConfig:
+    """The shared log-odds map.
+
+    Attributes
+    ----------
+    every_steps : int
+        Map update period in steps; scans taken in between are integrated together.
+    """
+
+    every_steps: int = 2
+
+    def __post_init__(self):
+        _need(self.every_steps >= 1, "mapping.every_steps", f"must be >= 1, got {self.every_steps}")
+
+
+@dataclass(frozen=True)
+class DynamicConfig:
+    """Moving obstacles (discs).
+
+    Attributes
+    ----------
+    count : int
+        Number of moving discs.
+    radius : float
+        Disc radius, m.
+    speed : float
+        Disc speed, m/s.
+    mode : str
+        ``bounce`` (straight lines, reflected at walls) or ``waypoints``.
+    """
+
+    count: int = 0
+    radius: float = 0.2
+    speed: float = 0.3
+    mode: str = "bounce"
+
+    def __post_init__(self):
+        _need(0 <= self.count <= 50, "dynamic.count", f"must be in [0, 50], got {self.count}")
+        _pos("dynamic.radius", self.radius)
+        _pos("dynamic.speed", self.speed, zero_ok=True)
+        _choice("dynamic.mode", self.mode, DYNAMIC_MODES)
+
+
+@dataclass(frozen=True)
+class ExplorationConfig:
+    """The leader's exploration.
+
+    Attributes
+    ----------
+    mode : str
+        ``goal-known`` (goal position given, map unknown) or ``goal-unknown`` (explore until the
+        goal is seen or nothing reachable is left).
+    planner : str
+        ``exploratory`` (exploratory A*) or ``frontier`` (frontier baseline).
+    lookahead : float
+        Distance along the planned path of the leader's local goal, m.
+    """
+
+    mode: str = "goal-known"
+    planner: str = "exploratory"
+    lookahead: float = 0.8
+
+    def __post_init__(self):
+        _choice("exploration.mode", self.mode, EXPLORATION_MODES)
+        _choice("exploration.planner", self.planner, PLANNERS)
+        _pos("exploration.lookahead", self.lookahead)
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """Controllers and localisation.
+
+    Attributes
+    ----------
+    local : str
+        Local controller: ``dwa`` (improved), ``dwa-classic`` or ``mpc``.
+    follower : str
+        Follower law: ``lyapunov``, ``lqr`` or ``mpc``.
+    localisation : str
+        ``ekf`` (relative poses estimated) or ``truth`` (ablation).
+    every_steps : int
+        Control period in steps (commands held in between).
+    clearance : float
+        Clearance a follower-law command must keep over its short rollout to be used as it is,
+        m; closer than that the local controller takes over.
+    """
+
+    local: str = "dwa"
+    follower: str = "lyapunov"
+    localisation: str = "ekf"
+    every_steps: int = 1
+    clearance: float = 0.25
+
+    def __post_init__(self):
+        _choice("control.local", self.local, LOCAL_CONTROLLERS)
+        _choice("control.follower", self.follower, FOLLOWERS)
+        _choice("control.localisation", self.localisation, LOCALISATIONS)
+        _need(self.every_steps >= 1, "control.every_steps", f"must be >= 1, got {self.every_steps}")
+        _pos("control.clearance", self.clearance, zero_ok=True)
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Time and seeding.
+
+    Attributes
+    ----------
+    dt : float
+        Fixed step, s.
+    max_time : float
+        Time limit, s (status ``timeout`` when hit).
+    seed : int
+        Run seed; one Generator is made from it and spawned per component.
+    settle_time : float
+        After the leader stops, time the remaining followers get to close up before they
+        stop, s.
+    """
+
+    dt: float = 0.1
+    max_time: float = 120.0
+    seed: int = 0
+    settle_time: float = 3.0
+
+    def __post_init__(self):
+        _need(0 < self.dt <= 1.0, "sim.dt", f"must be in (0, 1] s, got {self.dt}")
+        _pos("sim.max_time", self.max_time)
+        _need(self.seed >= 0, "sim.seed", f"must be >= 0, got {self.seed}")
+        _pos("sim.settle_time", self.settle_time, zero_ok=True)
+
+
+@dataclass(frozen=True)
+class OutputConfig:
+    """Rendering.
+
+    Attributes
+    ----------
+    animation : bool
+        Write ``animation.gif``.
+    frame_every_steps : int
+        Record a GIF frame every this many steps.
+    max_frames : int
+        Cap on GIF frames; recorded frames are sub-sampled evenly to fit.
+    frame_size : int
+        Longest side of a GIF frame, px.
+    fps : float
+        GIF frame rate, frames/s.
+    """
+
+    animation: bool = True
+    frame_every_steps: int = 5
+    max_frames: int = 120
+    frame_size: int = 240
+    fps: float = 10.0
+
+    def __post_init__(self):
+        _need(
+            self.frame_every_steps >= 1,
+            "output.frame_every_steps",
+            f"must be >= 1, got {self.frame_every_steps}",
+        )
+        _need(self.max_frames >= 2, "output.max_frames", f"must be >= 2, got {self.max_frames}")
+        _need(
+            32 <= self.frame_size <= 2000,
+            "output.frame_size",
+            f"must be in [32, 2000] px, got {self.frame_size}",
+        )
+        _pos("output.fps", self.fps)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole mission description (see the module docstring)."""
+
+    name: str = "custom"
+    description: str = ""
+    map: MapConfig = field(default_factory=MapConfig)
+    team: TeamConfig = field(default_factory=TeamConfig)
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+    mapping: MappingConfig = field(default_factory=MappingConfig)
+    dynamic: DynamicConfig = field(default_factory=DynamicConfig)
+    exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    chain: ChainParams = field(default_factory=ChainParams)
+    sim: SimConfig = field(default_factory=SimConfig)
+    output: OutputConfig = field(default_factory=OutputConfig)
+    source: str | None = field(default=None, compare=False)
+    """The file the scenario was read from (for relative paths and messages)."""
+
+    def with_overrides(self, **sections) -> Scenario:
+        """A copy with fields of sections replaced: ``s.with_overrides(sim={"seed": 3})``."""
+        new = {}
+        for sec, values in sections.items():
+            if not values:
+                continue
+            new[sec] = _build(
+                type(getattr(self, sec)), {**_asdict(getattr(self, sec)), **values}, sec
+            )
+        return replace(self, **new)
+
+    def to_dict(self) -> dict:
+        """Plain nested dict (YAML/JSON-friendly)."""
+        return {
+            "name": self.name,
+            "description": self.description,
+            **{f.name: _asdict(getattr(self, f.name)) for f in fields(self) if _is_section(f)},
+        }
+
+
+def _is_section(f) -> bool:
+    return f.name not in ("name", "description", "source")
+
+
+def _asdict(obj) -> dict:
+    out = {}
+    for f in fields(obj):
+        v = getattr(obj, f.name)
+        out[f.name] = list(v) if isinstance(v, tuple) else v
+    return out
+
+
+_SECTIONS = {f.name: f for f in fields(Scenario) if _is_section(f)}
+
+
+def _section_types() -> dict[str, type]:
+    hints = typing.get_type_hints(Scenario)
+    return {name: hints[name] for name in _SECTIONS}
+
+
+def _check_type(name: str, value, hint):
+    """Convert ``value`` to ``hint`` or raise a ConfigError naming ``name``."""
+    origin = typing.get_origin(hint)
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(hint)
+        if value is None and type(None) in args:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        return _check_type(name, value, inner[0])
+    if origin is tuple:
+        args = typing.get_args(hint)
+        if not isinstance(value, (list, tuple)) or len(value) != len(args):
+            raise ConfigError(f"{name}: must be a list of {len(args)} numbers, got {value!r}")
+        return tuple(
+            _check_type(f"{name}[{i}]", v, a)
+            for i, (v, a) in enumerate(zip(value, args, strict=True))
+        )
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{name}: must be true or false, got {value!r}")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{name}: must be an integer, got {value!r}")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{name}: must be a number, got {value!r}")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{name}: must be a string, got {value!r}")
+        return value
+    raise ConfigError(f"{name}: unsupported field type {hint!r}")
+
+
+def _build(cls, data, section: str):
+    if not isinstance(data, dict):
+        raise ConfigError(f"{section}: must be a mapping of fields, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    known = {f.name for f in fields(cls)}
+    for key in data:
+        if key not in known:
+            raise ConfigError(f"{section}.{key}: unknown key (known: {', '.join(sorted(known))})")
+    kwargs = {k: _check_type(f"{section}.{k}", v, hints[k]) for k, v in data.items()}
+    return cls(**kwargs)
+
+
+def scenario_from_dict(data, source: str | None = None) -> Scenario:
+    """Build a :class:`Scenario` from a nested dict; errors name the field (and ``source``)."""
+    try:
+        if not isinstance(data, dict):
+            raise ConfigError(
+                f"the file must hold a mapping of sections, got {type(data).__name__}"
+            )
+        kwargs = {}
+        types_ = _section_types()
+        for key, value in data.items():
+            if key in ("name", "description"):
+                kwargs[key] = _check_type(key, value, str)
+            elif key in _SECTIONS:
+                kwargs[key] = _build(types_[key], value if value is not None else {}, key)
+            else:
+                allowed = ", ".join(["name", "description", *_SECTIONS])
+                raise ConfigError(f"{key}: unknown key (known: {allowed})")
+        return Scenario(**kwargs, source=source)
+    except ConfigError as e:
+        if source is None:
+            raise
+        raise ConfigError(f"{source}: {e}") from None
+    except (TypeError, ValueError) as e:  # a parameter class below raised a plain ValueError
+        raise ConfigError(f"{source or 'scenario'}: {e}") from None
+
+
+def load_scenario(path) -> Scenario:
+    """Read and validate a scenario YAML file.
+
+    Raises
+    ------
+    FileNotFoundError
+        The file does not exist.
+    ConfigError
+        Malformed YAML, unknown key, wrong type or value out of range (message names field and file).
+    """
+    import yaml
+
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"scenario file not found: {p}")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{p}: not valid YAML: {' '.join(str(e).split())}") from None
+    if data is None:
+        data = {}
+    sc = scenario_from_dict(data, source=str(p))
+    if "name" not in data:
+        sc = replace(sc, name=p.stem)
+    return sc
+
+
+def builtin_scenarios() -> dict[str, Path]:
+    """Built-in scenario names -> files in the repository's ``scenarios/`` folder."""
+    if not SCENARIO_DIR.is_dir():
+        return {}
+    return {p.stem: p for p in sorted(SCENARIO_DIR.glob("*.yaml"))}
+
+
+def resolve_scenario(name_or_path) -> Scenario:
+    """Load a built-in scenario by name (``demo``) or a YAML file by path."""
+    s = str(name_or_path)
+    builtins = builtin_scenarios()
+    if s in builtins and not Path(s).is_file():
+        return load_scenario(builtins[s])
+    p = Path(s)
+    if p.is_file():
+        return load_scenario(p)
+    raise FileNotFoundError(
+        f"{s}: no such scenario file or built-in (built-ins: {', '.join(builtins) or 'none'})"
+    )
+
+
+def map_file_path(sc: Scenario) -> Path:
+    """Absolute path of a ``file`` map, checked to exist (ConfigError naming field and file)."""
+    m = sc.map
+    where = f"{sc.source}: " if sc.source else ""
+    if m.data_file is not None:
+        p = data_dir() / m.data_file
+        if not p.is_file():
+            raise ConfigError(
+                f"{where}map.data_file: real map not found at {p}; this scenario needs the shared "
+                "data folder (set CHAINSCOUT_DATA to its location)"
+            )
+        return p
+    base = Path(sc.source).parent if sc.source else Path.cwd()
+    p = (base / m.file).resolve()
+    if not p.is_file():
+        raise ConfigError(f"{where}map.file: map file not found: {p}")
+    return p
+
+
+__all__ = [
+    "ChainParams",
+    "ControlConfig",
+    "DynamicConfig",
+    "ExplorationConfig",
+    "LidarConfig",
+    "MapConfig",
+    "MappingConfig",
+    "OutputConfig",
+    "Scenario",
+    "SimConfig",
+    "TeamConfig",
+    "builtin_scenarios",
+    "data_dir",
+    "load_scenario",
+    "map_file_path",
+    "resolve_scenario",
+    "scenario_from_dict",
+]
