@@ -1,0 +1,84 @@
+"""Follower controllers: one protocol, three laws (Lyapunov, LQR, NMPC).
+
+Every controller maps the follower's and its reference robot's states, the reference robot's
+command and the formation offset to a follower :class:`~core.types.Command`, and reports the
+tracking errors, a status string and diagnostics in a :class:`FollowerResult`. Controllers keep
+a little memory between calls (leader acceleration estimate, warm start); ``reset()`` clears it.
+
+Status values: ``"ok"``; ``"leader_slow"`` (virtual speed below ``v_eps``: lateral convergence of a
+unicycle is not guaranteed while it lasts); ``"reversing"`` (reversed-frame law while the virtual
+robot moves backwards); ``"reverse_infeasible"`` (it moves backwards but the follower cannot
+reverse: the follower holds position and keeps its heading aligned); ``"fallback_lyapunov"`` (the
+NMPC did not return a usable solution; the Lyapunov law answered).
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+from core.kinematics import KinematicLimits
+from core.types import Command, State
+from formation.control.base import FollowerResult
+from formation.virtual import FormationOffset
+
+CONTROLLERS = ("lyapunov", "lqr", "mpc")
+
+
+@runtime_checkable
+class FollowerController(Protocol):
+    """What the mission loop calls for each follower at each tick."""
+
+    limits: KinematicLimits
+
+    def command(
+        self,
+        follower: State,
+        leader: State,
+        leader_cmd: Command,
+        offset: FormationOffset,
+        dt: float,
+        obstacles=None,
+    ) -> FollowerResult:
+        """Command for one tick of ``dt`` seconds; ``obstacles`` is ``(M, 2)`` world points (m)."""
+        ...
+
+    def reset(self) -> None:
+        """Forget the memory of previous calls."""
+        ...
+
+
+def make_follower(name: str, limits: KinematicLimits, **overrides) -> FollowerController:
+    """Build a follower controller by name.
+
+    Parameters
+    ----------
+    name : str
+        ``"lyapunov"``, ``"lqr"`` or ``"mpc"``.
+    limits : KinematicLimits
+        The follower's base (its ``model`` picks the unicycle or mecanum law).
+    **overrides
+        Fields of the controller's parameter dataclass (``LyapunovParams``, ``LQRParams``,
+        ``NMPCParams``); an unknown field raises :class:`core.errors.ConfigError`.
+    """
+    from formation.control.base import build_params
+
+    if not isinstance(limits, KinematicLimits):
+        raise TypeError(f"limits must be a KinematicLimits, got {type(limits).__name__}")
+    if name == "lyapunov":
+        from formation.control.lyapunov import LyapunovFollower, LyapunovParams
+
+        return LyapunovFollower(limits, build_params(LyapunovParams, overrides))
+    if name == "lqr":
+        from formation.control.lqr import LQRFollower, LQRParams
+
+        return LQRFollower(limits, build_params(LQRParams, overrides))
+    if name == "mpc":
+        from formation.control.nmpc import NMPCFollower, NMPCParams
+
+        return NMPCFollower(limits, build_params(NMPCParams, overrides))
+    from core.errors import ConfigError
+
+    raise ConfigError(f"follower controller must be one of {CONTROLLERS}, got {name!r}")
+
+
+__all__ = ["CONTROLLERS", "FollowerController", "FollowerResult", "make_follower"]

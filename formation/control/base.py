@@ -1,0 +1,161 @@
+"""Shared pieces of the follower controllers: result type, input checks, limits, memory."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from core.errors import ConfigError
+from core.kinematics import MECANUM, KinematicLimits
+from core.se2 import relative
+from core.types import Command, State
+from formation.dynamics import Reference, tracking_reference, virtual_velocity
+from formation.virtual import FormationOffset
+
+
+@dataclass(frozen=True, eq=False)
+class FollowerResult:
+    """What a follower controller returns for one tick.
+
+    Attributes
+    ----------
+    command : Command
+        Body-frame command within the follower's limits.
+    status : str
+        ``"ok"`` or a degraded mode (see :mod:`formation.control`).
+    errors : numpy.ndarray
+        ``(3,)`` ``[e_x, e_y, e_theta]`` (m, m, rad) of the follower relative to the reference it
+        tracks, in the follower frame (for mecanum followers and straight motion these are the
+        paper's Eqs. 4-6 errors).
+    info : dict
+        Diagnostics: ``V`` (Lyapunov function value), ``errors_virtual`` (errors with the paper's
+        ``theta_V = theta_L``), ``reference`` (``[x, y, theta, v, vy, omega]``), ``solve_time_s``, ...
+    """
+
+    command: Command
+    status: str
+    errors: np.ndarray
+    info: dict = field(default_factory=dict)
+
+
+def build_params(cls, overrides: dict):
+    """``cls(**overrides)``, turning unknown fields into a ConfigError that names them."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise ConfigError(f"{cls.__name__}: unknown field(s) {unknown}; known: {sorted(names)}")
+    return cls(**overrides)
+
+
+def positive(obj, *names: str) -> None:
+    """Raise ValueError naming the first field of ``obj`` that is not finite and > 0."""
+    for n in names:
+        v = getattr(obj, n)
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"{type(obj).__name__}.{n} must be > 0, got {v!r}")
+
+
+class FollowerBase:
+    """Input checks, reference computation, leader-acceleration memory and command limiting.
+
+    Parameters
+    ----------
+    limits : KinematicLimits
+        Follower base limits; ``limits.model`` selects the law.
+    accel_limits : bool
+        Clip the change of each command channel to ``a_max dt`` / ``alpha_max dt``.
+    """
+
+    name = "base"
+
+    def __init__(self, limits: KinematicLimits, accel_limits: bool = True):
+        self.limits = limits
+        self.model = limits.model
+        self.accel_limits = bool(accel_limits)
+        self.reset()
+
+    def reset(self) -> None:
+        self._prev_leader_cmd = None
+        self._direction = 1
+
+    # -- inputs -------------------------------------------------------------------------------
+    @staticmethod
+    def check_inputs(follower, leader, leader_cmd, offset, dt) -> float:
+        if not isinstance(follower, State):
+            raise TypeError(f"follower must be a core.types.State, got {type(follower).__name__}")
+        if not isinstance(leader, State):
+            raise TypeError(f"leader must be a core.types.State, got {type(leader).__name__}")
+        if not isinstance(leader_cmd, Command):
+            raise TypeError(f"leader_cmd must be a Command, got {type(leader_cmd).__name__}")
+        if not isinstance(offset, FormationOffset):
+            raise TypeError(f"offset must be a FormationOffset, got {type(offset).__name__}")
+        dt = float(dt)
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be > 0, got {dt!r}")
+        return dt
+
+    def leader_acc(self, leader_cmd: Command, dt: float) -> np.ndarray:
+        """Finite-difference estimate of the leader's body acceleration ``[v', vy', omega']``."""
+        u = leader_cmd.as_array()
+        acc = np.zeros(3) if self._prev_leader_cmd is None else (u - self._prev_leader_cmd) / dt
+        self._prev_leader_cmd = u
+        return acc
+
+    def direction(self, leader_cmd: Command, offset: FormationOffset, hysteresis: float) -> int:
+        """Travel direction of the virtual robot, with a hysteresis band (m/s) against chatter."""
+        uv = float(virtual_velocity(leader_cmd, offset)[0])
+        if self._direction == 1 and uv < -hysteresis:
+            self._direction = -1
+        elif self._direction == -1 and uv > hysteresis:
+            self._direction = 1
+        return self._direction
+
+    def reference(self, leader: State, leader_cmd: Command, offset, acc, direction) -> Reference:
+        return tracking_reference(
+            leader.pose.as_array(), leader_cmd, offset, self.model, acc, direction
+        )
+
+    @staticmethod
+    def errors_to(ref: Reference, follower: State) -> np.ndarray:
+        """Follower-frame errors ``[e_x, e_y, e_theta]`` of the reference pose."""
+        return relative(follower.pose.as_array(), ref.pose)
+
+    # -- outputs ------------------------------------------------------------------------------
+    def limit(self, v: float, vy: float, omega: float, follower: State, dt: float):
+        """Clip a command to the velocity (and optionally acceleration) limits.
+
+        Returns ``(Command, saturated: bool)``.
+        """
+        lim = self.limits
+        lo_v, hi_v = lim.v_min, lim.v_max
+        lo_w, hi_w = -lim.omega_max, lim.omega_max
+        lo_y, hi_y = -lim.vy_max, lim.vy_max
+        if self.accel_limits:
+            dv, dw = lim.a_max * dt, lim.alpha_max * dt
+            lo_v, hi_v = max(lo_v, follower.v - dv), min(hi_v, follower.v + dv)
+            lo_w, hi_w = max(lo_w, follower.omega - dw), min(hi_w, follower.omega + dw)
+            lo_y, hi_y = max(lo_y, follower.vy - dv), min(hi_y, follower.vy + dv)
+            # A state outside the limits (e.g. after a limit change) must still give a valid box.
+            lo_v, hi_v = min(lo_v, lim.v_max), max(hi_v, lim.v_min)
+            lo_w, hi_w = min(lo_w, lim.omega_max), max(hi_w, -lim.omega_max)
+            lo_y, hi_y = min(lo_y, lim.vy_max), max(hi_y, -lim.vy_max)
+        vc = float(np.clip(v, lo_v, hi_v))
+        wc = float(np.clip(omega, lo_w, hi_w))
+        yc = float(np.clip(vy, lo_y, hi_y)) if self.model == MECANUM else 0.0
+        sat = not (np.isclose(vc, v) and np.isclose(wc, omega))
+        if self.model == MECANUM:
+            sat = sat or not np.isclose(yc, vy)
+        return Command(vc, wc, yc), sat
+
+    @staticmethod
+    def base_info(ref: Reference, leader: State, follower: State, offset) -> dict:
+        from formation.virtual import follower_errors, virtual_pose_of
+
+        return {
+            "reference": np.array([*ref.pose, ref.v, ref.vy, ref.omega]),
+            "errors_virtual": follower_errors(
+                virtual_pose_of(leader.pose.as_array(), offset), follower.pose.as_array()
+            ),
+        }
