@@ -1,0 +1,654 @@
+"""Parameter sweeps: many seeded runs, one results table, resumable, local or on a Dask cluster.
+
+A *job* is ``(runner, scenario, seed, variant)``: ``runner`` names a function
+``fn(scenario, seed, params) -> dict`` as ``"module:function"`` (by default the mission, see
+:func:`run_mission`); ``variant`` is a mapping of dotted-key overrides (``controller.kind=dwa``).
+Every job has a stable id hashed from the scenario's *content*, the seed, the variant and the
+runner, so a re-run of the same sweep finds the rows it already has and skips them.
+
+Rows are appended to ``results.csv`` in the output folder; the file is rewritten atomically (temp
+file + :func:`os.replace`) after each completed run, so a crash or Ctrl-C loses at most the runs in
+flight. A failing run becomes a row with ``status = "error"`` and its error string.
+"""
+
+from __future__ import annotations
+
+import csv
+import functools
+import hashlib
+import importlib
+import io
+import itertools
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+import traceback
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from core.errors import ConfigError
+
+RESULTS_FILE = "results.csv"
+SPEC_FILE = "sweep.json"
+MISSION_RUNNER = "simulation.sweep:run_mission"
+REPO = Path(__file__).resolve().parents[1]
+# Lists of scalars longer than this are stored as one JSON cell instead of one column per item.
+MAX_LIST_COLUMNS = 16
+# Columns every row has, first in the table.
+META_COLUMNS = (
+    "run_id",
+    "scenario",
+    "seed",
+    "variant",
+    "runner",
+    "status",
+    "error",
+    "job_wall_time_s",
+    "scenario_sha",
+    "version_chainscout",
+    "version_numpy",
+    "version_casadi",
+)
+# Columns that depend on the machine or the moment, not on the job (left out of comparisons).
+NONDETERMINISTIC_COLUMNS = ("job_wall_time_s", "wall_time_s")
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run of a sweep.
+
+    Attributes
+    ----------
+    scenario : str
+        Scenario file path or built-in name (or, for non-mission runners, a label).
+    seed : int
+        Seed of the run.
+    variant : tuple of (str, value)
+        Sorted dotted-key overrides that distinguish this run's group.
+    runner : str
+        ``"module:function"`` called as ``fn(scenario, seed, params)``.
+    fixed : tuple of (str, value)
+        Sorted settings shared by every job of the sweep; passed to the runner with the variant.
+    scenario_sha : str
+        SHA-256 (hex, 16 chars) of the scenario's content.
+    """
+
+    scenario: str
+    seed: int
+    variant: tuple[tuple[str, Any], ...] = ()
+    runner: str = MISSION_RUNNER
+    fixed: tuple[tuple[str, Any], ...] = ()
+    scenario_sha: str = ""
+    run_id: str = field(default="", compare=False)
+
+    def __post_init__(self):
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+            raise ConfigError(f"Job.seed must be a non-negative int, got {self.seed!r}")
+        if ":" not in self.runner:
+            raise ConfigError(f"Job.runner must be 'module:function', got {self.runner!r}")
+        object.__setattr__(self, "variant", tuple(sorted(dict(self.variant).items())))
+        object.__setattr__(self, "fixed", tuple(sorted(dict(self.fixed).items())))
+        if not self.scenario_sha:
+            object.__setattr__(self, "scenario_sha", scenario_digest(self.scenario))
+        object.__setattr__(self, "run_id", self._hash())
+
+    def _hash(self) -> str:
+        key = {
+            "scenario_sha": self.scenario_sha,
+            "seed": self.seed,
+            "variant": dict(self.variant),
+            "fixed": dict(self.fixed),
+            "runner": self.runner,
+        }
+        blob = json.dumps(key, sort_keys=True, default=str).encode()
+        return hashlib.sha256(blob).hexdigest()[:16]
+
+    @property
+    def params(self) -> dict[str, Any]:
+        """Fixed settings overlaid with the variant: what the runner receives."""
+        return {**dict(self.fixed), **dict(self.variant)}
+
+    @property
+    def variant_label(self) -> str:
+        """The variant as compact JSON (``{}`` for the baseline); the report groups on it."""
+        return json.dumps(dict(self.variant), sort_keys=True, default=str)
+
+
+@dataclass(frozen=True)
+class SweepOutcome:
+    """What :func:`run_sweep` did.
+
+    Attributes
+    ----------
+    rows : list of dict
+        Every row of the results table after the sweep (old and new).
+    n_run, n_skipped, n_failed : int
+        Jobs executed now, jobs skipped as already done, executed jobs that failed.
+    path : Path
+        The results table.
+    """
+
+    rows: list[dict[str, Any]]
+    n_run: int
+    n_skipped: int
+    n_failed: int
+    path: Path
+
+
+# ----------------------------------------------------------------------------------- job set-up
+
+
+def resolve_scenario_path(scenario: str) -> Path | None:
+    """The YAML file behind a scenario path or built-in name, or None when there is none."""
+    p = Path(scenario)
+    if p.is_file():
+        return p
+    builtin = REPO / "scenarios" / f"{scenario}.yaml"
+    if builtin.is_file():
+        return builtin
+    return None
+
+
+def scenario_digest(scenario: str) -> str:
+    """16-hex SHA-256 of a scenario's file content (of the string itself when it is no file)."""
+    path = resolve_scenario_path(scenario)
+    blob = path.read_bytes() if path is not None else scenario.encode()
+    return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def parse_value(text: str) -> Any:
+    """One ``--vary`` value parsed as a YAML scalar: ``0.5`` -> float, ``true`` -> bool."""
+    value = yaml.safe_load(text)
+    if isinstance(value, (dict, list)):
+        raise ConfigError(f"--vary values must be scalars, got {text!r}")
+    return text if value is None else value
+
+
+def parse_vary(specs: Iterable[str]) -> dict[str, list[Any]]:
+    """Parse ``["key=v1,v2", ...]`` into ``{key: [v1, v2]}`` (order kept, duplicates refused)."""
+    out: dict[str, list[Any]] = {}
+    for spec in specs:
+        key, sep, values = spec.partition("=")
+        key = key.strip()
+        if not sep or not key or not values.strip():
+            raise ConfigError(f"--vary expects key=v1,v2,..., got {spec!r}")
+        if key in out:
+            raise ConfigError(f"--vary key {key!r} given twice")
+        out[key] = [parse_value(v.strip()) for v in values.split(",") if v.strip()]
+    return out
+
+
+def expand_jobs(
+    scenario: str,
+    seeds: int | Sequence[int],
+    vary: Mapping[str, Sequence[Any]] | None = None,
+    runner: str = MISSION_RUNNER,
+    fixed: Mapping[str, Any] | None = None,
+    first_seed: int = 0,
+) -> list[Job]:
+    """Cartesian product of the varied values, times the seeds.
+
+    Parameters
+    ----------
+    scenario : str
+        Scenario path or built-in name.
+    seeds : int or sequence of int
+        A count (seeds ``first_seed .. first_seed + seeds - 1``) or the seeds themselves.
+    vary : mapping of str to sequence
+        Dotted keys and the values each takes.
+    runner : str
+        ``"module:function"`` executing one job.
+    fixed : mapping
+        Settings shared by every job.
+    first_seed : int
+        First seed when ``seeds`` is a count.
+
+    Returns
+    -------
+    list of Job
+        Variants in the order given (last key fastest), seeds innermost.
+    """
+    seed_list = list(range(first_seed, first_seed + seeds)) if isinstance(seeds, int) else seeds
+    if not seed_list:
+        raise ConfigError("a sweep needs at least one seed")
+    vary = dict(vary or {})
+    for key, values in vary.items():
+        if not values:
+            raise ConfigError(f"--vary {key} has no values")
+    sha = scenario_digest(scenario)
+    keys = list(vary)
+    jobs = []
+    for combo in itertools.product(*(vary[k] for k in keys)):
+        variant = tuple(zip(keys, combo, strict=True))
+        for s in seed_list:
+            jobs.append(Job(scenario, int(s), variant, runner, tuple((fixed or {}).items()), sha))
+    ids = [j.run_id for j in jobs]
+    if len(set(ids)) != len(ids):
+        raise ConfigError("the sweep repeats a (seed, variant) combination")
+    return jobs
+
+
+# ------------------------------------------------------------------------------ one job's row
+
+
+def flatten(value: Any, prefix: str = "") -> dict[str, Any]:
+    """Flatten nested dicts/lists into dotted columns; long scalar lists become one JSON cell."""
+    out: dict[str, Any] = {}
+    if isinstance(value, Mapping):
+        for k, v in value.items():
+            out.update(flatten(v, f"{prefix}.{k}" if prefix else str(k)))
+        return out
+    if isinstance(value, (list, tuple)):
+        scalars = all(not isinstance(v, (Mapping, list, tuple)) for v in value)
+        if scalars and len(value) > MAX_LIST_COLUMNS:
+            out[prefix] = json.dumps([_scalar(v) for v in value])
+            return out
+        for i, v in enumerate(value):
+            out.update(flatten(v, f"{prefix}.{i}"))
+        return out
+    out[prefix] = _scalar(value)
+    return out
+
+
+def _scalar(v: Any) -> Any:
+    """Plain Python scalar from numpy scalars and friends."""
+    if v is None or isinstance(v, (bool, int, float, str)):
+        return v
+    if hasattr(v, "item"):
+        return v.item()
+    return str(v)
+
+
+@functools.lru_cache(maxsize=1)
+def versions() -> dict[str, str]:
+    """Versions of chainscout, numpy and casadi recorded in every row."""
+    from importlib import metadata
+
+    out = {}
+    for name in ("chainscout", "numpy", "casadi"):
+        try:
+            out[f"version_{name}"] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[f"version_{name}"] = ""
+    return out
+
+
+def resolve_runner(spec: str) -> Callable[[str, int, dict[str, Any]], Mapping[str, Any]]:
+    """Import ``"module:function"``."""
+    module, _, name = spec.partition(":")
+    try:
+        fn = getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError) as e:
+        raise ConfigError(f"runner {spec!r} cannot be imported: {e}") from e
+    return fn
+
+
+def execute(job: Job) -> dict[str, Any]:
+    """Run one job and return its row; never raises for a failing run (the row records it)."""
+    t0 = time.perf_counter()
+    row: dict[str, Any] = {
+        "run_id": job.run_id,
+        "scenario": job.scenario,
+        "seed": job.seed,
+        "variant": job.variant_label,
+        "runner": job.runner,
+        "status": "",
+        "error": "",
+        "job_wall_time_s": 0.0,
+        "scenario_sha": job.scenario_sha,
+        **versions(),
+    }
+    for k, v in job.variant:
+        row[f"variant.{k}"] = _scalar(v)
+    try:
+        summary = resolve_runner(job.runner)(job.scenario, job.seed, job.params)
+        flat = flatten(dict(summary))
+        for k in META_COLUMNS:
+            if k in flat and k != "status":
+                flat[f"summary.{k}"] = flat.pop(k)
+        row.update(flat)
+        row["status"] = str(flat.get("status", "ok"))
+    except Exception as e:  # a failing run is data, recorded with its error
+        row["status"] = "error"
+        row["error"] = _error_string(e)
+    row["job_wall_time_s"] = time.perf_counter() - t0
+    return row
+
+
+def _error_string(e: BaseException) -> str:
+    where = traceback.extract_tb(e.__traceback__)
+    tail = f" (at {Path(where[-1].filename).name}:{where[-1].lineno})" if where else ""
+    return " ".join(f"{type(e).__name__}: {e}".split()) + tail
+
+
+def error_row(job: Job, message: str) -> dict[str, Any]:
+    """The row of a job whose worker died before it could return one."""
+    row = {
+        "run_id": job.run_id,
+        "scenario": job.scenario,
+        "seed": job.seed,
+        "variant": job.variant_label,
+        "runner": job.runner,
+        "status": "error",
+        "error": " ".join(message.split()),
+        "job_wall_time_s": float("nan"),
+        "scenario_sha": job.scenario_sha,
+        **versions(),
+    }
+    for k, v in job.variant:
+        row[f"variant.{k}"] = _scalar(v)
+    return row
+
+
+# ------------------------------------------------------------------------------ results table
+
+
+def _encode(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def decode(text: str) -> Any:
+    """A CSV cell back to int / float / bool / str (empty -> None)."""
+    if text == "":
+        return None
+    if text in ("True", "False"):
+        return text == "True"
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+class ResultsTable:
+    """The rows of one sweep folder, keyed by run id, saved atomically as CSV.
+
+    Parameters
+    ----------
+    path : Path
+        The CSV file (created on the first save).
+    """
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.rows: dict[str, dict[str, Any]] = {}
+        self.columns: list[str] = list(META_COLUMNS)
+        if self.path.is_file():
+            self._load()
+
+    def _load(self) -> None:
+        with self.path.open(newline="") as f:
+            reader = csv.DictReader(f)
+            for name in reader.fieldnames or []:
+                if name not in self.columns:
+                    self.columns.append(name)
+            for raw in reader:
+                row = {k: decode(v) for k, v in raw.items() if k is not None and v is not None}
+                if row.get("run_id"):
+                    self.rows[str(row["run_id"])] = row
+
+    def done_ids(self, include_failed: bool = True) -> set[str]:
+        """Run ids with a row (optionally leaving out failed runs, so they are retried)."""
+        return {rid for rid, r in self.rows.items() if include_failed or r.get("status") != "error"}
+
+    def add(self, row: Mapping[str, Any]) -> None:
+        """Insert or replace the row of one run (not yet saved)."""
+        for k in row:
+            if k not in self.columns:
+                self.columns.append(k)
+        self.rows[str(row["run_id"])] = dict(row)
+
+    def reorder(self, run_ids: Sequence[str]) -> None:
+        """Put the given runs first, in that order (the sweep's job order); others follow."""
+        first = {rid: self.rows[rid] for rid in run_ids if rid in self.rows}
+        self.rows = {**first, **{k: v for k, v in self.rows.items() if k not in first}}
+
+    def save(self) -> None:
+        """Write every row to a temp file in the same folder, then rename it over the table."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=self.columns, lineterminator="\n")
+        writer.writeheader()
+        for r in self.rows.values():
+            writer.writerow({k: _encode(r.get(k)) for k in self.columns})
+        fd, tmp = tempfile.mkstemp(prefix=".results-", suffix=".csv.tmp", dir=self.path.parent)
+        try:
+            with os.fdopen(fd, "w", newline="") as f:
+                f.write(buf.getvalue())
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, self.path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+
+
+def load_rows(out_dir: str | Path) -> list[dict[str, Any]]:
+    """Rows of a sweep folder's results table, cells decoded."""
+    path = Path(out_dir) / RESULTS_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no results table (run `chainscout sweep` first)")
+    return list(ResultsTable(path).rows.values())
+
+
+def _write_json_atomic(path: Path, data: Any) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".sweep-", suffix=".json.tmp", dir=path.parent)
+    with os.fdopen(fd, "w") as f:
+        json.dump(data, f, indent=2, sort_keys=True, default=str)
+    os.replace(tmp, path)
+
+
+# ---------------------------------------------------------------------------------- execution
+
+
+def run_sweep(
+    jobs: Sequence[Job],
+    out_dir: str | Path,
+    workers: int = 1,
+    scheduler: str | None = None,
+    progress: bool = True,
+    retry_failed: bool = False,
+    spec: Mapping[str, Any] | None = None,
+    connect_timeout_s: float = 10.0,
+) -> SweepOutcome:
+    """Run the jobs not yet in ``out_dir/results.csv`` and append their rows.
+
+    Parameters
+    ----------
+    jobs : sequence of Job
+        The sweep (see :func:`expand_jobs`).
+    out_dir : path
+        Folder of the results table (created).
+    workers : int
+        Local worker processes; 1 runs in this process. Ignored with ``scheduler``.
+    scheduler : str, optional
+        Address of a running Dask distributed scheduler (``tcp://host:8786``); jobs are submitted
+        there instead of to the local pool.
+    progress : bool
+        Show a tqdm bar on stderr.
+    retry_failed : bool
+        Run again the jobs whose earlier row is an error (the new row replaces it).
+    spec : mapping, optional
+        Description of the sweep saved as ``sweep.json`` (command, scenario, vary, ...).
+    connect_timeout_s : float
+        How long to wait for the Dask scheduler, s.
+
+    Returns
+    -------
+    SweepOutcome
+    """
+    if workers < 1:
+        raise ConfigError(f"workers must be >= 1, got {workers}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    table = ResultsTable(out / RESULTS_FILE)
+    done = table.done_ids(include_failed=not retry_failed)
+    todo = [j for j in jobs if j.run_id not in done]
+    n_skipped = len(jobs) - len(todo)
+    if spec is not None:
+        _write_json_atomic(out / SPEC_FILE, {**spec, "n_jobs": len(jobs)})
+    n_failed = 0
+
+    def record(row: dict[str, Any]) -> None:
+        nonlocal n_failed
+        n_failed += row.get("status") == "error"
+        table.add(row)
+        table.save()
+
+    if todo:
+        if scheduler:
+            _run_dask(todo, scheduler, record, progress, connect_timeout_s)
+        elif workers == 1:
+            with _bar(len(todo), progress, n_skipped) as bar:
+                for job in todo:
+                    record(execute(job))
+                    bar.update(1)
+        else:
+            _run_pool(todo, workers, record, progress, n_skipped)
+        table.reorder([j.run_id for j in jobs])
+        table.save()
+    return SweepOutcome(list(table.rows.values()), len(todo), n_skipped, n_failed, table.path)
+
+
+def _bar(total: int, enabled: bool, skipped: int = 0):
+    from tqdm import tqdm
+
+    desc = f"sweep ({skipped} done before)" if skipped else "sweep"
+    return tqdm(total=total, desc=desc, unit="run", file=sys.stderr, disable=not enabled)
+
+
+def _run_pool(todo: Sequence[Job], workers: int, record, progress: bool, skipped: int) -> None:
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    # fork: workers inherit the imported modules (fast start); the pool starts before any thread.
+    ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx)
+    try:
+        pending = {pool.submit(execute, j): j for j in todo}
+        with _bar(len(todo), progress, skipped) as bar:
+            while pending:
+                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    job = pending.pop(fut)
+                    try:
+                        row = fut.result()
+                    except Exception as e:  # a dead worker, not the job's error
+                        row = error_row(job, f"worker failed: {type(e).__name__}: {e}")
+                    record(row)
+                    bar.update(1)
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _run_dask(todo: Sequence[Job], address: str, record, progress: bool, timeout_s: float) -> None:
+    from dask.distributed import Client, as_completed
+
+    try:
+        client = Client(address, timeout=f"{timeout_s}s")
+    except OSError as e:
+        raise ConfigError(f"cannot reach the Dask scheduler at {address}: {e}") from e
+    try:
+        by_key = {f"chainscout-run-{j.run_id}": j for j in todo}
+        futures = client.map(execute, list(todo), key=list(by_key), pure=False, retries=0)
+        with _bar(len(todo), progress) as bar:
+            for fut in as_completed(futures):
+                job = by_key[fut.key]
+                try:
+                    row = fut.result()
+                except Exception as e:  # a lost worker, recorded per job
+                    row = error_row(job, f"worker failed: {type(e).__name__}: {e}")
+                record(row)
+                bar.update(1)
+                fut.release()
+    except BaseException:
+        client.cancel(futures) if "futures" in locals() else None
+        raise
+    finally:
+        client.close()
+
+
+def comparable(rows: Iterable[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Rows keyed by run id without the machine-dependent columns (wall times, versions)."""
+    out = {}
+    for r in rows:
+        out[str(r["run_id"])] = {
+            k: (None if isinstance(v, float) and math.isnan(v) else v)
+            for k, v in r.items()
+            if k not in NONDETERMINISTIC_COLUMNS and not str(k).endswith("wall_time_s")
+        }
+    return out
+
+
+# --------------------------------------------------------------------------- the mission runner
+
+
+def apply_overrides(config: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """Copy of a nested mapping with dotted-key overrides set (``a.b.c=1`` -> ``cfg[a][b][c]``).
+
+    Intermediate mappings are created when missing; validation is left to the scenario loader,
+    which names an unknown key.
+    """
+    out = json.loads(json.dumps(dict(config), default=str))
+    for dotted, value in overrides.items():
+        parts = dotted.split(".")
+        node = out
+        for p in parts[:-1]:
+            nxt = node.get(p)
+            if nxt is None:
+                nxt = node[p] = {}
+            elif not isinstance(nxt, dict):
+                raise ConfigError(f"override {dotted!r}: {p!r} is not a section")
+            node = nxt
+        node[parts[-1]] = value
+    return out
+
+
+def run_mission(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any]:
+    """Runner of mission sweeps: load the scenario, set the overrides, run one seeded mission.
+
+    Parameters
+    ----------
+    scenario : str
+        Scenario YAML path or built-in name.
+    seed : int
+        Mission seed.
+    params : mapping
+        Dotted-key overrides of the scenario.
+
+    Returns
+    -------
+    dict
+        The mission's summary (``Mission.run()``).
+    """
+    from simulation.mission import Mission
+    from simulation.scenario import scenario_from_dict
+
+    path = resolve_scenario_path(scenario)
+    if path is None:
+        raise ConfigError(f"scenario {scenario!r}: no such file or built-in scenario")
+    raw = yaml.safe_load(path.read_text()) or {}
+    if "name" not in raw:
+        raw["name"] = path.stem
+    # source = the original file, so relative map paths and error messages still refer to it
+    config = scenario_from_dict(apply_overrides(raw, params), source=str(path))
+    mission = Mission(config)
+    mission.reset(seed)
+    return mission.run()

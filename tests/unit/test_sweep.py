@@ -1,0 +1,224 @@
+"""Sweep engine: job expansion, stable ids, the atomic results table, failures, pool execution,
+and resumption after the sweep process is killed mid-run."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from core.errors import ConfigError
+from simulation.sweep import (
+    RESULTS_FILE,
+    Job,
+    ResultsTable,
+    apply_overrides,
+    comparable,
+    expand_jobs,
+    flatten,
+    load_rows,
+    parse_vary,
+    run_sweep,
+    scenario_digest,
+)
+
+REPO = Path(__file__).resolve().parents[2]
+RUNNER = "tests.unit.test_sweep:toy_runner"
+
+
+def toy_runner(scenario: str, seed: int, params: dict) -> dict:
+    """A seeded stand-in for a mission: a noisy mean, optional sleep and optional failure."""
+    time.sleep(float(params.get("sleep", 0.0)))
+    if params.get("fail_odd") and seed % 2 == 1:
+        raise RuntimeError(f"seed {seed} is odd")
+    rng = np.random.default_rng(seed)
+    x = rng.normal(float(params.get("mu", 0.0)), 1.0, 40)
+    return {
+        "status": "success" if x.mean() > 0 else "timeout",
+        "value": float(x.mean()),
+        "count": int(np.sum(x > 0)),
+        "robots": [{"path_length_m": float(abs(x[0]))}, {"path_length_m": float(abs(x[1]))}],
+        "curve": list(np.round(x, 3)),
+        "wall_time_s": 0.01,
+    }
+
+
+def test_parse_vary_scalars_and_errors():
+    vary = parse_vary(["control.local=dwa,mpc", "team.n_robots=3,5", "x=0.5,true"])
+    assert vary == {"control.local": ["dwa", "mpc"], "team.n_robots": [3, 5], "x": [0.5, True]}
+    with pytest.raises(ConfigError, match="key=v1"):
+        parse_vary(["novalue"])
+    with pytest.raises(ConfigError, match="twice"):
+        parse_vary(["a=1", "a=2"])
+
+
+def test_expand_is_cartesian_with_stable_distinct_ids(tmp_path):
+    sc = tmp_path / "s.yaml"
+    sc.write_text("name: s\n")
+    jobs = expand_jobs(str(sc), 3, {"a": [1, 2], "b": ["x", "y"]}, runner=RUNNER)
+    assert len(jobs) == 12
+    assert len({j.run_id for j in jobs}) == 12
+    assert [j.seed for j in jobs[:3]] == [0, 1, 2]
+    assert dict(jobs[0].variant) == {"a": 1, "b": "x"} and dict(jobs[-1].variant) == {
+        "a": 2,
+        "b": "y",
+    }
+    again = expand_jobs(str(sc), 3, {"a": [1, 2], "b": ["x", "y"]}, runner=RUNNER)
+    assert [j.run_id for j in again] == [j.run_id for j in jobs]
+    # the id follows the scenario's content, not its name
+    sha = scenario_digest(str(sc))
+    sc.write_text("name: s\nsim: {dt: 0.05}\n")
+    assert scenario_digest(str(sc)) != sha
+    changed = expand_jobs(str(sc), 3, {"a": [1, 2], "b": ["x", "y"]}, runner=RUNNER)
+    assert not {j.run_id for j in changed} & {j.run_id for j in jobs}
+    # variant order in the dict does not matter
+    j1 = Job("s", 0, (("a", 1), ("b", 2)), RUNNER)
+    j2 = Job("s", 0, (("b", 2), ("a", 1)), RUNNER)
+    assert j1.run_id == j2.run_id
+    with pytest.raises(ConfigError, match="seed"):
+        Job("s", -1, (), RUNNER)
+
+
+def test_flatten_nested_and_long_lists():
+    flat = flatten(
+        {"a": 1, "robots": [{"l": 2.0}, {"l": 3.0}], "c": list(range(20)), "d": {"e": None}}
+    )
+    assert flat["a"] == 1 and flat["robots.0.l"] == 2.0 and flat["robots.1.l"] == 3.0
+    assert json.loads(flat["c"]) == list(range(20))
+    assert flat["d.e"] is None
+    assert flatten({"v": np.float64(1.5)})["v"] == 1.5
+
+
+def test_apply_overrides_dotted_keys():
+    cfg = {"control": {"local": "dwa"}, "sim": {"dt": 0.1}}
+    out = apply_overrides(cfg, {"control.local": "mpc", "team.n_robots": 3})
+    assert out == {"control": {"local": "mpc"}, "sim": {"dt": 0.1}, "team": {"n_robots": 3}}
+    assert cfg["control"]["local"] == "dwa"  # the input is not modified
+    with pytest.raises(ConfigError, match="not a section"):
+        apply_overrides(cfg, {"sim.dt.x": 1})
+
+
+def test_results_table_round_trip_is_atomic(tmp_path):
+    t = ResultsTable(tmp_path / RESULTS_FILE)
+    t.add({"run_id": "a", "seed": 0, "status": "success", "x": 1.25, "flag": True, "none": None})
+    t.add({"run_id": "b", "seed": 1, "status": "error", "error": "boom, with comma"})
+    t.save()
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+    back = ResultsTable(tmp_path / RESULTS_FILE)
+    assert back.rows["a"]["x"] == 1.25 and back.rows["a"]["flag"] is True
+    assert back.rows["a"]["none"] is None and back.rows["b"]["error"] == "boom, with comma"
+    assert back.done_ids() == {"a", "b"} and back.done_ids(include_failed=False) == {"a"}
+
+
+def test_sequential_sweep_records_failures_and_skips_done(tmp_path):
+    jobs = expand_jobs("toy", 4, {"fail_odd": [False, True]}, runner=RUNNER)
+    out = run_sweep(jobs, tmp_path, progress=False)
+    assert (out.n_run, out.n_skipped, out.n_failed) == (8, 0, 2)
+    rows = load_rows(tmp_path)
+    assert len(rows) == 8
+    errs = [r for r in rows if r["status"] == "error"]
+    assert sorted(r["seed"] for r in errs) == [1, 3]
+    assert all("RuntimeError: seed" in r["error"] for r in errs)
+    ok = [r for r in rows if r["status"] != "error"]
+    assert all(isinstance(r["value"], float) and r["robots.1.path_length_m"] >= 0 for r in ok)
+    assert all(r["version_numpy"] == np.__version__ for r in rows)
+    assert all(r["variant.fail_odd"] in (True, False) for r in rows)
+    again = run_sweep(jobs, tmp_path, progress=False)
+    assert (again.n_run, again.n_skipped) == (0, 8)
+    retry = run_sweep(jobs, tmp_path, progress=False, retry_failed=True)
+    assert (retry.n_run, retry.n_skipped, retry.n_failed) == (2, 6, 2)
+    assert len(load_rows(tmp_path)) == 8
+
+
+def test_pool_equals_sequential(tmp_path):
+    jobs = expand_jobs("toy", 5, {"mu": [0.0, 0.5]}, runner=RUNNER)
+    seq = run_sweep(jobs, tmp_path / "seq", workers=1, progress=False)
+    pool = run_sweep(jobs, tmp_path / "pool", workers=2, progress=False)
+    assert comparable(seq.rows) == comparable(pool.rows)
+    assert [r["run_id"] for r in load_rows(tmp_path / "pool")] == [j.run_id for j in jobs]
+
+
+def _sweep_cmd(out: Path, seeds: int, workers: int) -> list[str]:
+    return [
+        str(REPO / ".venv" / "bin" / "chainscout"),
+        "sweep",
+        "toy",
+        "--seeds",
+        str(seeds),
+        "--vary",
+        "sleep=0.15",
+        "--runner",
+        RUNNER,
+        "--workers",
+        str(workers),
+        "--no-progress",
+        "--out",
+        str(out),
+    ]
+
+
+def _count_rows(path: Path) -> int:
+    if not path.is_file():
+        return 0
+    with path.open(newline="") as f:
+        return sum(1 for _ in csv.DictReader(f))
+
+
+def _kill_after_rows(cmd, table: Path, n_rows: int, sig: int) -> int:
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen(
+        cmd,
+        cwd=REPO,
+        env=env,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    deadline = time.monotonic() + 40
+    try:
+        while _count_rows(table) < n_rows:
+            assert proc.poll() is None, proc.stderr.read().decode()
+            assert time.monotonic() < deadline, "sweep made no progress"
+            time.sleep(0.02)
+        os.killpg(proc.pid, sig)
+        return proc.wait(timeout=20)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+@pytest.mark.parametrize(("workers", "sig"), [(1, signal.SIGKILL), (2, signal.SIGINT)])
+def test_resume_after_killed_sweep_has_no_duplicates_and_no_gaps(tmp_path, workers, sig):
+    seeds = 16
+    table = tmp_path / RESULTS_FILE
+    rc = _kill_after_rows(_sweep_cmd(tmp_path, seeds, workers), table, 3, sig)
+    assert rc != 0  # killed (-9) or interrupted (130)
+    partial = ResultsTable(table).rows
+    assert 3 <= len(partial) < seeds
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    done = subprocess.run(
+        _sweep_cmd(tmp_path, seeds, workers),
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 0, done.stderr
+    assert f"{len(partial)} already done" in done.stdout
+    with table.open(newline="") as f:
+        ids = [r["run_id"] for r in csv.DictReader(f)]
+    expected = [j.run_id for j in expand_jobs("toy", seeds, {"sleep": [0.15]}, runner=RUNNER)]
+    assert len(ids) == len(set(ids)) == seeds
+    assert ids == expected
+    final = ResultsTable(table).rows
+    for rid, row in partial.items():  # rows written before the kill are kept, not re-run
+        assert final[rid]["job_wall_time_s"] == row["job_wall_time_s"]
