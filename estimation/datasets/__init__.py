@@ -1,0 +1,1 @@
+"""Readers of published robot datasets (MRCLAM, CARMEN)."""

@@ -1,0 +1,663 @@
+"""Relative-pose EKF: the pose of a neighbour ``j`` in robot ``i``'s body frame.
+
+State ``s = [x, y, theta]`` (m, m, rad) is the pose of ``j`` expressed in ``i``'s frame. Both robots
+move; over a step of ``dt`` seconds each robot ``r`` travels ``d_r = v_r dt`` along the chord at half
+its turn ``phi_r = omega_r dt`` (midpoint unicycle model), giving the body-frame increment
+``delta_r = [d cos(phi/2), d sin(phi/2), phi]``. The relative pose then evolves exactly as
+
+    s' = (-)delta_i (+) s (+) delta_j
+
+(``(+)``/``(-)`` are SE(2) composition/inversion). Odometry noise is placed on ``(d_r, phi_r)`` of
+each robot with variances that grow with the motion (see :class:`RelativeEKFParams`).
+
+Measurements
+------------
+- ``i`` detects ``j``: range and bearing of ``j``'s centre in ``i``'s frame,
+  ``h = [|p|, atan2(y, x)]``.
+- ``j`` detects ``i``: range and bearing of ``i`` in ``j``'s frame,
+  ``h = [|p|, wrap(atan2(y, x) + pi - theta)]``; together with the first it makes ``theta``
+  observable.
+- a relative heading ``h = theta`` (e.g. from the detected shape of ``j``).
+
+Policies
+--------
+- Gating: an update whose normalised innovation squared (NIS) exceeds the chi-square quantile
+  ``gate_probability`` (2 dof, 1 dof for heading) is rejected and counted.
+- Time: the filter keeps its time. A measurement older than the filter time is dropped and counted
+  (no buffering: detections are rare and a late one carries little). One newer than the filter time
+  first predicts forward, holding the last odometry (zero-order hold). Several measurements at the
+  same time are all applied; an exact repeat (same kind, time and values) is dropped as a duplicate.
+- Invalid measurements (NaN, non-positive range) are rejected and counted, never raised.
+
+Two implementations share the models and the policies: :class:`RelativeEKF` runs the predict and
+update of filterpy's ``ExtendedKalmanFilter`` (the reference) and :class:`LeanRelativeEKF` the same
+maths with fewer array allocations (the fast path). :class:`RelativeLocalizer` is a bank of one
+filter per neighbour (neighbours are independent given ``i``'s odometry; the bank neglects the
+cross-correlation through ``i``'s shared odometry noise, which only matters for neighbour-to-
+neighbour relative poses).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+from scipy.stats import chi2
+
+from core.angles import wrap_angle
+from core.errors import ConfigError
+
+#: Measurement kinds.
+OBSERVER = "observer"  # i detects j
+TARGET = "target"  # j detects i
+HEADING = "heading"  # relative heading of j in i's frame
+KINDS = (OBSERVER, TARGET, HEADING)
+
+
+@dataclass(frozen=True)
+class RelativeEKFParams:
+    """Noise and policy parameters of the relative EKF.
+
+    Odometry noise on each robot's step ``(d, phi)`` (travel, turn) follows the odometry model of
+    Thrun et al. written per unit of motion so that it does not depend on the step size:
+    ``var(d) = alpha1 |d| + alpha2 |phi| + q_trans dt`` and
+    ``var(phi) = alpha3 |d| + alpha4 |phi| + q_rot dt``.
+
+    Attributes
+    ----------
+    alpha1 : float
+        Travel variance per metre travelled, m^2/m.
+    alpha2 : float
+        Travel variance per radian turned, m^2/rad.
+    alpha3 : float
+        Turn variance per metre travelled, rad^2/m.
+    alpha4 : float
+        Turn variance per radian turned, rad^2/rad.
+    q_trans : float
+        Travel variance per second regardless of motion (slip while standing), m^2/s.
+    q_rot : float
+        Turn variance per second regardless of motion, rad^2/s.
+    range_sigma : float
+        Standard deviation of a detection's range, m.
+    bearing_sigma : float
+        Standard deviation of a detection's bearing, rad.
+    heading_sigma : float
+        Standard deviation of a relative heading measurement, rad.
+    gate_probability : float
+        Chi-square quantile of the NIS gate in (0, 1); 1.0 disables gating.
+    init_heading_sigma : float
+        Heading standard deviation when a filter starts from a single detection, rad.
+    reinit_after : int
+        After this many consecutive gated detections of ``j`` by ``i`` the track counts as lost
+        and restarts from the latest one (0 disables).
+    reinit_heading_sigma : float
+        On such a restart the heading keeps its mean, its standard deviation becomes at least
+        this, rad.
+    time_tolerance : float
+        Times closer than this count as equal, s.
+    """
+
+    alpha1: float = 0.01
+    alpha2: float = 0.0005
+    alpha3: float = 0.005
+    alpha4: float = 0.02
+    q_trans: float = 1e-6
+    q_rot: float = 1e-6
+    range_sigma: float = 0.05
+    bearing_sigma: float = 0.02
+    heading_sigma: float = 0.1
+    gate_probability: float = 0.997
+    init_heading_sigma: float = math.pi
+    reinit_after: int = 3
+    reinit_heading_sigma: float = 0.5
+    time_tolerance: float = 1e-9
+
+    def __post_init__(self):
+        for name in ("alpha1", "alpha2", "alpha3", "alpha4", "q_trans", "q_rot", "time_tolerance"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ConfigError(f"RelativeEKFParams.{name} must be finite and >= 0, got {v!r}")
+        if not (isinstance(self.reinit_after, int) and self.reinit_after >= 0):
+            raise ConfigError(
+                f"RelativeEKFParams.reinit_after must be an int >= 0, got {self.reinit_after!r}"
+            )
+        for name in (
+            "range_sigma",
+            "bearing_sigma",
+            "heading_sigma",
+            "init_heading_sigma",
+            "reinit_heading_sigma",
+        ):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ConfigError(f"RelativeEKFParams.{name} must be finite and > 0, got {v!r}")
+        g = self.gate_probability
+        if not (np.isfinite(g) and 0 < g <= 1):
+            raise ConfigError(f"RelativeEKFParams.gate_probability must be in (0, 1], got {g!r}")
+
+    def gate(self, dof: int) -> float:
+        """NIS threshold for a measurement of ``dof`` dimensions (``inf`` when disabled)."""
+        return (
+            math.inf if self.gate_probability >= 1 else float(chi2.ppf(self.gate_probability, dof))
+        )
+
+    def detection_cov(self) -> np.ndarray:
+        """Range/bearing covariance ``(2, 2)``, m^2 and rad^2."""
+        return np.diag([self.range_sigma**2, self.bearing_sigma**2])
+
+
+@dataclass(frozen=True, eq=False)
+class RelativeEstimate:
+    """Pose of a neighbour in the observer's frame with its covariance.
+
+    Attributes
+    ----------
+    pose : numpy.ndarray
+        ``(3,)`` ``[x, y, theta]``, m, m, rad.
+    cov : numpy.ndarray
+        ``(3, 3)`` covariance, SI units squared.
+    time : float
+        Time of the estimate, s.
+    """
+
+    pose: np.ndarray
+    cov: np.ndarray
+    time: float
+
+
+@dataclass(frozen=True)
+class UpdateResult:
+    """Outcome of one measurement.
+
+    Attributes
+    ----------
+    status : str
+        ``accepted``, ``gated``, ``reinitialised`` (gated, and the track restarted from it),
+        ``stale``, ``duplicate`` or ``invalid``.
+    nis : float
+        Normalised innovation squared (NaN when not computed).
+    """
+
+    status: str
+    nis: float = math.nan
+
+    @property
+    def accepted(self) -> bool:
+        return self.status == "accepted"
+
+
+@dataclass
+class FilterStats:
+    """Counters of what happened to the inputs of one filter."""
+
+    predictions: int = 0
+    accepted: int = 0
+    gated: int = 0
+    stale: int = 0
+    duplicate: int = 0
+    invalid: int = 0
+    stale_odometry: int = 0
+    reinitialised: int = 0
+    nis: list = field(default_factory=list)  # NIS of accepted updates, in order
+    nis_kind: list = field(default_factory=list)
+
+
+# --- models (pure functions) ------------------------------------------------------------------
+
+
+def increment(v: float, omega: float, dt: float) -> tuple[float, float, float]:
+    """Body-frame increment ``(dx, dy, dtheta)`` of a unicycle over ``dt`` (midpoint model)."""
+    d = v * dt
+    phi = omega * dt
+    h = 0.5 * phi
+    return d * math.cos(h), d * math.sin(h), phi
+
+
+def motion_model(s, u):
+    """Propagate the relative pose by one step of both robots' odometry.
+
+    Parameters
+    ----------
+    s : array_like
+        ``(3,)`` relative pose of ``j`` in ``i``'s frame.
+    u : array_like
+        ``(5,)`` ``[v_i, omega_i, v_j, omega_j, dt]``, m/s, rad/s, s.
+
+    Returns
+    -------
+    s_new : numpy.ndarray
+        ``(3,)`` propagated pose, heading wrapped.
+    F : numpy.ndarray
+        ``(3, 3)`` Jacobian with respect to ``s``.
+    G : numpy.ndarray
+        ``(3, 4)`` Jacobian with respect to ``[d_i, phi_i, d_j, phi_j]`` (travel m, turn rad).
+    """
+    x, y, th = float(s[0]), float(s[1]), float(s[2])
+    vi, wi, vj, wj, dt = (float(a) for a in u)
+    di, pi_ = vi * dt, wi * dt
+    dj, pj = vj * dt, wj * dt
+    ci, si = math.cos(0.5 * pi_), math.sin(0.5 * pi_)
+    cj, sj = math.cos(0.5 * pj), math.sin(0.5 * pj)
+    ax, ay = di * ci, di * si
+    bx, by = dj * cj, dj * sj
+    ct, st = math.cos(th), math.sin(th)
+    # w = p + R(theta) b - a, then rotate by -phi_i
+    wx = x + ct * bx - st * by - ax
+    wy = y + st * bx + ct * by - ay
+    ca, sa = math.cos(pi_), math.sin(pi_)
+    nx = ca * wx + sa * wy
+    ny = -sa * wx + ca * wy
+    nth = wrap_angle(th + pj - pi_)
+    # d w / d theta = R'(theta) b
+    dwx = -st * bx - ct * by
+    dwy = ct * bx - st * by
+    F = np.array(
+        [
+            [ca, sa, ca * dwx + sa * dwy],
+            [-sa, ca, -sa * dwx + ca * dwy],
+            [0.0, 0.0, 1.0],
+        ]
+    )
+    # robot i: s'_xy = R(-phi_i)(... - a(d_i, phi_i)); d/d a_theta = [s'_y, -s'_x]
+    dax_dd, dax_dp = ci, -0.5 * di * si
+    day_dd, day_dp = si, 0.5 * di * ci
+    gi = [
+        [-(ca * dax_dd + sa * day_dd), -(ca * dax_dp + sa * day_dp) + ny],
+        [-(-sa * dax_dd + ca * day_dd), -(-sa * dax_dp + ca * day_dp) - nx],
+        [0.0, -1.0],
+    ]
+    # robot j: d s'_xy / d b_xy = R(theta - phi_i)
+    cr, sr = math.cos(th - pi_), math.sin(th - pi_)
+    dbx_dd, dbx_dp = cj, -0.5 * dj * sj
+    dby_dd, dby_dp = sj, 0.5 * dj * cj
+    gj = [
+        [cr * dbx_dd - sr * dby_dd, cr * dbx_dp - sr * dby_dp],
+        [sr * dbx_dd + cr * dby_dd, sr * dbx_dp + cr * dby_dp],
+        [0.0, 1.0],
+    ]
+    G = np.array([gi[0] + gj[0], gi[1] + gj[1], gi[2] + gj[2]])
+    return np.array([nx, ny, nth]), F, G
+
+
+def motion_noise(u, params: RelativeEKFParams) -> np.ndarray:
+    """Covariance ``(4, 4)`` of ``[d_i, phi_i, d_j, phi_j]`` for one step ``u`` (see params)."""
+    vi, wi, vj, wj, dt = (float(a) for a in u)
+    out = np.zeros((4, 4))
+    for k, (v, w) in enumerate(((vi, wi), (vj, wj))):
+        d, p = abs(v * dt), abs(w * dt)
+        out[2 * k, 2 * k] = params.alpha1 * d + params.alpha2 * p + params.q_trans * dt
+        out[2 * k + 1, 2 * k + 1] = params.alpha3 * d + params.alpha4 * p + params.q_rot * dt
+    return out
+
+
+def measurement_model(kind: str, s):
+    """Predicted measurement and its Jacobian.
+
+    Parameters
+    ----------
+    kind : str
+        ``observer`` (i sees j: range, bearing), ``target`` (j sees i: range, bearing) or
+        ``heading``.
+    s : array_like
+        ``(3,)`` relative pose.
+
+    Returns
+    -------
+    z : numpy.ndarray
+        ``(2,)`` or ``(1,)`` predicted measurement.
+    H : numpy.ndarray
+        ``(2, 3)`` or ``(1, 3)`` Jacobian.
+    """
+    x, y, th = float(s[0]), float(s[1]), float(s[2])
+    if kind == HEADING:
+        return np.array([th]), np.array([[0.0, 0.0, 1.0]])
+    r2 = x * x + y * y
+    r = math.sqrt(r2)
+    if r < 1e-9:
+        raise ValueError("measurement_model: robots coincide, range/bearing undefined")
+    b = math.atan2(y, x)
+    if kind == OBSERVER:
+        return np.array([r, b]), np.array([[x / r, y / r, 0.0], [-y / r2, x / r2, 0.0]])
+    if kind == TARGET:
+        return (
+            np.array([r, wrap_angle(b + math.pi - th)]),
+            np.array([[x / r, y / r, 0.0], [-y / r2, x / r2, -1.0]]),
+        )
+    raise ValueError(f"measurement_model: unknown kind {kind!r}; expected one of {KINDS}")
+
+
+def residual(a, b) -> np.ndarray:
+    """Measurement difference ``a - b`` with the angle component wrapped (last entry)."""
+    d = np.subtract(a, b)
+    d[-1] = wrap_angle(d[-1])
+    return d
+
+
+def pose_from_detections(z_ij, z_ji=None, params: RelativeEKFParams | None = None):
+    """Initial relative pose and an honest covariance from detections.
+
+    Parameters
+    ----------
+    z_ij : array_like
+        ``(2,)`` range, bearing of ``j`` seen by ``i``.
+    z_ji : array_like, optional
+        ``(2,)`` range, bearing of ``i`` seen by ``j`` at about the same time; without it the
+        heading is unknown (``init_heading_sigma``).
+    params : RelativeEKFParams, optional
+        Detection noise.
+
+    Returns
+    -------
+    pose : numpy.ndarray
+        ``(3,)``.
+    cov : numpy.ndarray
+        ``(3, 3)``.
+    """
+    p = params or RelativeEKFParams()
+    r, b = float(z_ij[0]), float(z_ij[1])
+    c, s = math.cos(b), math.sin(b)
+    # d[x, y, theta] / d[r, b_ij, b_ji]
+    J = np.array([[c, -r * s, 0.0], [s, r * c, 0.0], [0.0, 1.0, -1.0]])
+    Rm = np.diag([p.range_sigma**2, p.bearing_sigma**2, p.bearing_sigma**2])
+    cov = J @ Rm @ J.T
+    if z_ji is None:
+        theta = 0.0
+        cov[2, :] = 0.0
+        cov[:, 2] = 0.0
+        cov[2, 2] = p.init_heading_sigma**2
+    else:
+        theta = wrap_angle(b + math.pi - float(z_ji[1]))
+    return np.array([r * c, r * s, theta]), cov
+
+
+# --- shared policy ----------------------------------------------------------------------------
+
+
+class _RelativeFilterBase:
+    """Time keeping, validation, gating and counting shared by both implementations.
+
+    Subclasses provide ``x`` (3,), ``P`` (3, 3) and ``_predict_core(u)``, ``_update_core(z, H,
+    zhat, R)``.
+    """
+
+    def _setup(self, params, pose, cov, time):
+        self.params = params if params is not None else RelativeEKFParams()
+        self.time = float(time)
+        self.stats = FilterStats()
+        self._u_hold = (0.0, 0.0, 0.0, 0.0)
+        self._last = {}
+        self._gates = {1: self.params.gate(1), 2: self.params.gate(2)}
+        self._R = {
+            OBSERVER: self.params.detection_cov(),
+            TARGET: self.params.detection_cov(),
+            HEADING: np.array([[self.params.heading_sigma**2]]),
+        }
+        self.initialised = False
+        self._gated_run = 0
+        if pose is not None:
+            self.set_prior(pose, cov, time)
+
+    # -- state ---------------------------------------------------------------------------------
+    def set_prior(self, pose, cov, time: float | None = None) -> None:
+        """Start (or restart) from a given pose and covariance."""
+        pose = np.asarray(pose, dtype=float).reshape(3)
+        cov = np.asarray(cov, dtype=float).reshape(3, 3)
+        if not (np.all(np.isfinite(pose)) and np.all(np.isfinite(cov))):
+            raise ValueError("set_prior: pose and cov must be finite")
+        if np.any(np.linalg.eigvalsh(0.5 * (cov + cov.T)) <= 0):
+            raise ValueError("set_prior: cov must be symmetric positive definite")
+        self.x = np.array([pose[0], pose[1], wrap_angle(pose[2])])
+        self.P = 0.5 * (cov + cov.T)
+        if time is not None:
+            self.time = float(time)
+        self.initialised = True
+
+    def initialise_from_detections(self, z_ij, z_ji=None, time: float | None = None) -> None:
+        """Start from a detection of ``j`` (and optionally one of ``i`` by ``j``)."""
+        pose, cov = pose_from_detections(z_ij, z_ji, self.params)
+        self.set_prior(pose, cov, time)
+
+    def estimate(self) -> RelativeEstimate:
+        """Current pose of ``j`` in ``i``'s frame with its covariance."""
+        if not self.initialised:
+            raise ValueError("estimate: filter has no prior yet (set_prior or a first detection)")
+        return RelativeEstimate(self.x.copy(), self.P.copy(), self.time)
+
+    # -- prediction ----------------------------------------------------------------------------
+    def propagate(self, v_i: float, w_i: float, v_j: float, w_j: float, dt: float) -> None:
+        """Predict over ``dt`` seconds with both robots' odometry (m/s, rad/s)."""
+        if not (math.isfinite(dt) and dt >= 0):
+            raise ValueError(f"propagate: dt must be finite and >= 0, got {dt!r}")
+        u = (float(v_i), float(w_i), float(v_j), float(w_j))
+        if not all(math.isfinite(a) for a in u):
+            raise ValueError(f"propagate: odometry must be finite, got {u!r}")
+        self._u_hold = u
+        if dt == 0:
+            return
+        if self.initialised:
+            self._predict_core((*u, dt))
+        self.time += dt
+        self.stats.predictions += 1
+
+    def predict_to(self, time: float, v_i: float, w_i: float, v_j: float, w_j: float) -> bool:
+        """Predict up to ``time`` with odometry held since the filter time.
+
+        Returns False (and counts it) when ``time`` is older than the filter time.
+        """
+        dt = float(time) - self.time
+        if dt < -self.params.time_tolerance:
+            self.stats.stale_odometry += 1
+            return False
+        self.propagate(v_i, w_i, v_j, w_j, max(dt, 0.0))
+        self.time = max(self.time, float(time))  # no drift from summing steps
+        return True
+
+    def _restart(self, z, Rm) -> None:
+        """Lost track: position from the detection ``z``, heading mean kept, variance widened."""
+        r, b = float(z[0]), float(z[1])
+        c, s = math.cos(b), math.sin(b)
+        J = np.array([[c, -r * s], [s, r * c]])
+        P = np.zeros((3, 3))
+        P[:2, :2] = J @ Rm @ J.T
+        P[2, 2] = max(float(self.P[2, 2]), self.params.reinit_heading_sigma**2)
+        self.x = np.array([r * c, r * s, self.x[2]])
+        self.P = P
+        self._gated_run = 0
+        self.stats.reinitialised += 1
+
+    # -- updates -------------------------------------------------------------------------------
+    def predicted_measurement(self, kind: str = OBSERVER, R=None):
+        """Predicted measurement, its innovation covariance ``S`` and Jacobian ``H``."""
+        zhat, H = measurement_model(kind, self.x)
+        Rm = self._R[kind] if R is None else np.asarray(R, dtype=float)
+        return zhat, H @ self.P @ H.T + Rm, H
+
+    def update_observer_detection(self, z, time: float | None = None, R=None) -> UpdateResult:
+        """``i``'s detection of ``j``: ``z = [range m, bearing rad]``."""
+        return self._update(OBSERVER, z, time, R)
+
+    def update_target_detection(self, z, time: float | None = None, R=None) -> UpdateResult:
+        """``j``'s detection of ``i``: ``z = [range m, bearing rad]`` in ``j``'s frame."""
+        return self._update(TARGET, z, time, R)
+
+    def update_heading(self, z, time: float | None = None, R=None) -> UpdateResult:
+        """Relative heading of ``j`` in ``i``'s frame, rad."""
+        return self._update(HEADING, np.atleast_1d(np.asarray(z, dtype=float)), time, R)
+
+    def _update(self, kind, z, time, R) -> UpdateResult:
+        st = self.stats
+        z = np.asarray(z, dtype=float).ravel()
+        dim = 1 if kind == HEADING else 2
+        if z.shape != (dim,) or not np.all(np.isfinite(z)) or (dim == 2 and z[0] <= 0):
+            st.invalid += 1
+            return UpdateResult("invalid")
+        if R is not None:
+            R = np.asarray(R, dtype=float).reshape(dim, dim)
+            if not np.all(np.isfinite(R)):
+                st.invalid += 1
+                return UpdateResult("invalid")
+        if time is not None:
+            t = float(time)
+            if not math.isfinite(t):
+                st.invalid += 1
+                return UpdateResult("invalid")
+            if t < self.time - self.params.time_tolerance:
+                st.stale += 1
+                return UpdateResult("stale")
+            last = self._last.get(kind)
+            if last is not None and abs(last[0] - t) <= self.params.time_tolerance:
+                if np.array_equal(last[1], z):
+                    st.duplicate += 1
+                    return UpdateResult("duplicate")
+            if t > self.time:
+                self.propagate(*self._u_hold, t - self.time)
+        if not self.initialised:
+            if kind != OBSERVER:
+                st.invalid += 1
+                return UpdateResult("invalid")
+            self.initialise_from_detections(z, None, self.time)
+            self._last[kind] = (self.time, z)
+            st.accepted += 1
+            return UpdateResult("accepted", 0.0)
+        zhat, H = measurement_model(kind, self.x)
+        Rm = self._R[kind] if R is None else R
+        S = H @ self.P @ H.T + Rm
+        y = residual(z, zhat)
+        nis = float(y @ np.linalg.solve(S, y))
+        if nis > self._gates[dim]:
+            st.gated += 1
+            if kind == OBSERVER:
+                self._gated_run += 1
+                if self.params.reinit_after and self._gated_run >= self.params.reinit_after:
+                    self._restart(z, Rm)
+                    return UpdateResult("reinitialised", nis)
+            return UpdateResult("gated", nis)
+        if kind == OBSERVER:
+            self._gated_run = 0
+        self._update_core(z, H, zhat, Rm)
+        self._last[kind] = (self.time, z)
+        st.accepted += 1
+        st.nis.append(nis)
+        st.nis_kind.append(kind)
+        return UpdateResult("accepted", nis)
+
+
+class RelativeEKF(_RelativeFilterBase, ExtendedKalmanFilter):
+    """Relative-pose EKF on filterpy's ``ExtendedKalmanFilter`` (the reference implementation).
+
+    Parameters
+    ----------
+    params : RelativeEKFParams, optional
+    pose, cov : array_like, optional
+        Given prior ``(3,)`` and ``(3, 3)``; without them the first detection of ``j`` starts the
+        filter with an unknown heading.
+    time : float
+        Time of the prior, s.
+
+    Notes
+    -----
+    ``predict(u)`` takes ``u = [v_i, omega_i, v_j, omega_j, dt]``; prefer :meth:`propagate`,
+    which also keeps the filter time.
+    """
+
+    def __init__(self, params: RelativeEKFParams | None = None, pose=None, cov=None, time=0.0):
+        ExtendedKalmanFilter.__init__(self, dim_x=3, dim_z=2)
+        self.x = np.zeros(3)
+        self.P = np.eye(3)
+        self._setup(params, pose, cov, time)
+
+    def predict_x(self, u=0):
+        """Nonlinear state prediction; also sets ``F`` and ``Q`` for filterpy's ``predict``."""
+        x_new, F, G = motion_model(self.x, u)
+        self.F = F
+        self.Q = G @ motion_noise(u, self.params) @ G.T
+        self.x = x_new
+
+    def _predict_core(self, u):
+        ExtendedKalmanFilter.predict(self, u)
+
+    def _update_core(self, z, H, zhat, R):
+        ExtendedKalmanFilter.update(self, z, lambda _x: H, lambda _x: zhat, R=R, residual=residual)
+        self.x[2] = wrap_angle(self.x[2])
+
+
+class LeanRelativeEKF(_RelativeFilterBase):
+    """The same filter as :class:`RelativeEKF` without filterpy's bookkeeping (the fast path)."""
+
+    def __init__(self, params: RelativeEKFParams | None = None, pose=None, cov=None, time=0.0):
+        self.x = np.zeros(3)
+        self.P = np.eye(3)
+        self._setup(params, pose, cov, time)
+
+    def _predict_core(self, u):
+        x_new, F, G = motion_model(self.x, u)
+        M = motion_noise(u, self.params)
+        self.x = x_new
+        self.P = F @ self.P @ F.T + G @ M @ G.T
+
+    def _update_core(self, z, H, zhat, R):
+        P = self.P
+        PHT = P @ H.T
+        S = H @ PHT + R
+        K = PHT @ np.linalg.inv(S)
+        self.x = self.x + K @ residual(z, zhat)
+        self.x[2] = wrap_angle(self.x[2])
+        IKH = np.eye(3) - K @ H
+        self.P = IKH @ P @ IKH.T + K @ R @ K.T
+
+
+class RelativeLocalizer:
+    """A bank of relative filters, one per neighbour of robot ``i``.
+
+    Parameters
+    ----------
+    params : RelativeEKFParams, optional
+    lean : bool
+        Use :class:`LeanRelativeEKF` (fast) instead of :class:`RelativeEKF` (filterpy).
+    """
+
+    def __init__(self, params: RelativeEKFParams | None = None, lean: bool = False):
+        self.params = params if params is not None else RelativeEKFParams()
+        self._cls = LeanRelativeEKF if lean else RelativeEKF
+        self.filters: dict = {}
+
+    def add_neighbour(self, nid, pose=None, cov=None, time: float = 0.0):
+        """Register neighbour ``nid`` (with an optional given prior); returns its filter."""
+        f = self._cls(self.params, pose, cov, time)
+        self.filters[nid] = f
+        return f
+
+    def predict(self, dt: float, own: tuple[float, float], neighbours: dict) -> None:
+        """Predict every filter over ``dt`` s with ``own = (v, omega)`` and each neighbour's."""
+        for nid, f in self.filters.items():
+            v_j, w_j = neighbours.get(nid, f._u_hold[2:])
+            f.propagate(own[0], own[1], v_j, w_j, dt)
+
+    def update(self, nid, z, kind: str = OBSERVER, time: float | None = None, R=None):
+        """Apply a measurement of ``kind`` about neighbour ``nid``; returns :class:`UpdateResult`."""
+        f = self.filters[nid]
+        return f._update(kind, np.asarray(z, dtype=float).ravel(), time, R)
+
+    def update_detections(self, detections, time: float | None = None) -> dict:
+        """Associate unlabelled detections (see :func:`estimation.detection.associate`) and update.
+
+        Returns ``{nid: UpdateResult}`` for the neighbours that received a detection.
+        """
+        from estimation.detection import associate
+
+        preds = {}
+        for nid, f in self.filters.items():
+            if f.initialised:
+                zhat, S, _ = f.predicted_measurement(OBSERVER)
+                preds[nid] = (zhat, S)
+        pairs = associate(detections, preds, self.params.gate_probability)
+        return {
+            nid: self.update(nid, detections[k].z, OBSERVER, time, detections[k].cov)
+            for k, nid in pairs
+        }
+
+    def estimates(self) -> dict:
+        """``{nid: RelativeEstimate}`` of the initialised neighbours."""
+        return {nid: f.estimate() for nid, f in self.filters.items() if f.initialised}

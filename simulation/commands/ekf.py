@@ -1,0 +1,78 @@
+"""``chainscout ekf --mrclam DIR``: relative EKF versus dead reckoning on the MRCLAM dataset."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "ekf",
+        help="relative-pose EKF on real MRCLAM data: RMSE vs ground truth and vs dead reckoning",
+        description=(
+            "Runs the relative EKF (pose of the target robot in the observer's frame) for every "
+            "ordered robot pair with robot-robot detections, from the Vicon pose at the first "
+            "common time, and scores it and odometry-only dead reckoning against the Vicon "
+            "relative pose."
+        ),
+    )
+    p.add_argument("--mrclam", required=True, metavar="DIR", help="MRCLAM dataset folder")
+    p.add_argument(
+        "--pair", nargs=2, type=int, metavar=("I", "J"), help="only observer I, target J"
+    )
+    p.add_argument("--duration", type=float, metavar="S", help="limit each run to S seconds")
+    p.add_argument("--step", type=float, default=0.1, help="longest prediction step, s (0.1)")
+    p.add_argument("--lean", action="store_true", help="use the lean filter (same maths, faster)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from estimation.datasets.mrclam import MRCLAM_PARAMS, load_mrclam, robot_pairs, run_pair
+    from simulation.cli import CliError
+
+    if args.duration is not None and not args.duration > 0:
+        raise CliError(f"--duration must be > 0, got {args.duration}")
+    if not args.step > 0:
+        raise CliError(f"--step must be > 0, got {args.step}")
+    tic = time.perf_counter()
+    ds = load_mrclam(args.mrclam)
+    load_s = time.perf_counter() - tic
+    pairs = robot_pairs(ds)
+    if args.pair:
+        i, j = args.pair
+        if (i, j) not in pairs:
+            raise CliError(f"--pair {i} {j}: robot {i} never detects robot {j} in {ds.name}")
+        pairs = [(i, j)]
+    results = [
+        run_pair(ds, i, j, MRCLAM_PARAMS, step=args.step, duration=args.duration, lean=args.lean)
+        for i, j in pairs
+    ]
+    total_s = time.perf_counter() - tic
+    if args.json:
+        out = {
+            "dataset": ds.name,
+            "filter": "lean" if args.lean else "filterpy",
+            "params": {k: getattr(MRCLAM_PARAMS, k) for k in MRCLAM_PARAMS.__dataclass_fields__},
+            "skipped_rows": ds.skipped,
+            "load_time_s": load_s,
+            "total_time_s": total_s,
+            "ekf_beats_odometry_on_all_pairs": all(
+                r.ekf_position_rmse_m < r.odometry_position_rmse_m for r in results
+            ),
+            "pairs": [r.as_dict() for r in results],
+        }
+        print(json.dumps(out))
+        return 0
+    print(f"{ds.name}: {len(results)} pairs, skipped rows {ds.skipped}, {total_s:.1f} s")
+    print(" i  j  dets  rev   EKF pos m  DR pos m  EKF head rad  DR head rad  NEES  gated  time s")
+    for r in results:
+        print(
+            f"{r.observer:2d} {r.target:2d} {r.detections:5d} {r.reverse_detections:4d}"
+            f"  {r.ekf_position_rmse_m:9.3f} {r.odometry_position_rmse_m:9.3f}"
+            f"  {r.ekf_heading_rmse_rad:12.3f} {r.odometry_heading_rmse_rad:12.3f}"
+            f"  {r.nees_mean:5.2f}  {r.gated_fraction:5.3f}  {r.run_time_s:6.2f}"
+        )
+    return 0
