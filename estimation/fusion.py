@@ -1,0 +1,884 @@
+"""Multi-view LiDAR fusion: planar scans from several poses merged into one world-frame point cloud.
+
+Each view is a 2-D scan (points in its sensor frame), the pose its robot believes it scanned from,
+and the sensor height. The views are lifted to 3-D Open3D clouds, the poses are refined by
+registration and the clouds are merged, voxel-downsampled and cleaned of outliers.
+
+Registration
+------------
+1. Pairwise point-to-point ICP (Open3D) between overlapping views, initialised from the relative
+   pose of the estimates and run coarse-to-fine over ``FusionParams.icp_distances``. Planar scans
+   have no usable surface normals, hence point-to-point. Every ICP result is projected to SE(2).
+   A pair is accepted when its fitness reaches ``min_fitness`` and its correction of the initial
+   relative pose stays within ``max_correction_m`` / ``max_correction_rad``.
+2. A pose graph over all views (Open3D ``PoseGraph`` + ``global_optimization``,
+   Levenberg-Marquardt): consecutive views give odometry edges, other overlapping pairs give loop
+   edges (``uncertain``, pruned by the line process when inconsistent). Edge information matrices
+   come from ``get_information_matrix_from_point_clouds``, normalised per correspondence and
+   scaled to the pair uncertainty ``pair_sigma_xy`` (SI units). Edges the solution contradicts
+   (planar chi-square above ``max_edge_chi2``) are dropped and the graph is solved again.
+3. The gauge: an extra anchor node fixed at the world origin is linked to every view by a prior
+   edge carrying the view's estimated pose with information ``diag(1/prior_sigma**2)``. The scans
+   fix the views' relative geometry; the priors fix where the whole set sits in the world (their
+   least-squares average) and hold views whose registrations all failed at their estimates.
+
+All registration happens in the scan plane (z = 0); sensor heights only lift the output cloud.
+Results are projected back to ``(x, y, yaw)``. Algorithms here do no I/O; :func:`write_cloud`,
+:func:`write_top_down_png` and :func:`write_outputs` are the explicit writers.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from core.angles import wrap_angle
+from core.errors import ChainscoutError, ConfigError
+from core.se2 import compose, inverse, relative, transform_points
+
+OUTLIER_METHODS = ("statistical", "radius", "none")
+ICP_METHODS = ("point_to_point", "point_to_line")
+
+
+class FusionInputError(ChainscoutError, ValueError):
+    """The views given to the fusion cannot be fused (no usable points, bad shapes, bad poses)."""
+
+
+@dataclass(frozen=True)
+class FusionParams:
+    """Parameters of :func:`fuse_views`.
+
+    Attributes
+    ----------
+    voxel_size : float  # m
+        Voxel edge of the downsampling of each view (registration) and of the merged cloud.
+    icp_distances : tuple of float  # m
+        Maximum correspondence distances of the coarse-to-fine ICP, decreasing. The first must
+        exceed the expected relative-pose error of two views at typical range (translation plus
+        range times heading error); the last is a few voxels.
+    icp_max_iterations : int
+        ICP iterations per level.
+    icp_method : str
+        ``"point_to_point"`` or ``"point_to_line"``: Open3D's point-to-plane ICP with in-plane
+        normals (each point's normal is the perpendicular of the line fitted to its scan
+        neighbours within ``normal_radius``; the walls a planar LiDAR sees are vertical planes).
+    normal_radius : float  # m
+        Neighbourhood of the in-plane normal fit (``point_to_line`` only).
+    min_fitness : float
+        Smallest fraction of a view's points with a correspondence (at the finest distance) for
+        a pairwise registration to be accepted, in [0, 1].
+    max_correction_m : float  # m
+        Largest accepted change of a pair's relative translation by ICP (guards false minima).
+    max_correction_rad : float  # rad
+        Largest accepted change of a pair's relative heading by ICP.
+    pair_max_distance : float  # m
+        Views whose estimated positions are closer than this are registered as a pair.
+    max_pairs_per_view : int
+        Loop pairs per view (nearest first), on top of the consecutive pair.
+    pair_sigma_xy : float  # m
+        Translation standard deviation of one accepted pairwise registration (its heading
+        uncertainty is this over the RMS range of the matched points).
+    max_edge_chi2 : float
+        After the pose-graph solve, registration edges whose planar residual has a squared
+        Mahalanobis norm above this are dropped and the graph is solved again (11.34 is the 99 %
+        point of chi-square with 3 degrees of freedom).
+    prior_sigma_xy : float  # m
+        Standard deviation of the estimated positions (anchor prior edges).
+    prior_sigma_theta : float  # rad
+        Standard deviation of the estimated headings (anchor prior edges).
+    min_points : int
+        Views with fewer finite points are skipped (reported, not fused).
+    outlier_method : str
+        ``"statistical"``, ``"radius"`` or ``"none"``: outlier removal of the merged cloud.
+    outlier_neighbors : int
+        Neighbours of the statistical filter.
+    outlier_std_ratio : float
+        Standard-deviation ratio of the statistical filter.
+    radius_m : float  # m
+        Radius of the radius filter.
+    radius_min_points : int
+        Neighbours within ``radius_m`` a point needs to survive the radius filter.
+    edge_prune_threshold : float
+        Line-process weight below which a loop edge is pruned, in [0, 1).
+    register : bool
+        False merges at the estimated poses without registration.
+    use_pose_graph : bool
+        False keeps only the pairwise ICP of consecutive views chained from the first view (the
+        plain ICP chain, for comparison).
+    """
+
+    voxel_size: float = 0.05
+    icp_distances: tuple = (1.0, 0.5, 0.25, 0.12, 0.06)
+    icp_max_iterations: int = 30
+    icp_method: str = "point_to_point"
+    normal_radius: float = 0.3
+    min_fitness: float = 0.3
+    max_correction_m: float = 1.0
+    max_correction_rad: float = 0.35
+    pair_max_distance: float = 6.0
+    max_pairs_per_view: int = 4
+    pair_sigma_xy: float = 0.03
+    max_edge_chi2: float = 11.34
+    prior_sigma_xy: float = 0.3
+    prior_sigma_theta: float = 0.07
+    min_points: int = 10
+    outlier_method: str = "statistical"
+    outlier_neighbors: int = 10
+    outlier_std_ratio: float = 3.0
+    radius_m: float = 0.2
+    radius_min_points: int = 3
+    edge_prune_threshold: float = 0.25
+    register: bool = True
+    use_pose_graph: bool = True
+
+    def __post_init__(self):
+        pos = {
+            "voxel_size": self.voxel_size,
+            "max_correction_m": self.max_correction_m,
+            "max_correction_rad": self.max_correction_rad,
+            "pair_max_distance": self.pair_max_distance,
+            "prior_sigma_xy": self.prior_sigma_xy,
+            "pair_sigma_xy": self.pair_sigma_xy,
+            "max_edge_chi2": self.max_edge_chi2,
+            "prior_sigma_theta": self.prior_sigma_theta,
+            "outlier_std_ratio": self.outlier_std_ratio,
+            "radius_m": self.radius_m,
+            "normal_radius": self.normal_radius,
+        }
+        for name, v in pos.items():
+            if not (np.isfinite(v) and v > 0):
+                raise ConfigError(f"FusionParams.{name} must be > 0, got {v!r}")
+        d = tuple(float(x) for x in self.icp_distances)
+        if not d or not all(np.isfinite(x) and x > 0 for x in d):
+            raise ConfigError(f"FusionParams.icp_distances must be positive, got {d!r}")
+        if any(b > a for a, b in zip(d, d[1:], strict=False)):
+            raise ConfigError(f"FusionParams.icp_distances must not increase, got {d!r}")
+        object.__setattr__(self, "icp_distances", d)
+        for name in ("icp_max_iterations", "min_points", "outlier_neighbors", "radius_min_points"):
+            v = getattr(self, name)
+            if int(v) != v or v < 1:
+                raise ConfigError(f"FusionParams.{name} must be an integer >= 1, got {v!r}")
+        if int(self.max_pairs_per_view) != self.max_pairs_per_view or self.max_pairs_per_view < 0:
+            raise ConfigError(
+                f"FusionParams.max_pairs_per_view must be an integer >= 0, "
+                f"got {self.max_pairs_per_view!r}"
+            )
+        if not 0.0 <= self.min_fitness <= 1.0:
+            raise ConfigError(f"FusionParams.min_fitness must be in [0, 1], got {self.min_fitness}")
+        if not 0.0 <= self.edge_prune_threshold < 1.0:
+            raise ConfigError(
+                f"FusionParams.edge_prune_threshold must be in [0, 1), "
+                f"got {self.edge_prune_threshold}"
+            )
+        if self.icp_method not in ICP_METHODS:
+            raise ConfigError(
+                f"FusionParams.icp_method must be one of {ICP_METHODS}, got {self.icp_method!r}"
+            )
+        if self.outlier_method not in OUTLIER_METHODS:
+            raise ConfigError(
+                f"FusionParams.outlier_method must be one of {OUTLIER_METHODS}, "
+                f"got {self.outlier_method!r}"
+            )
+
+
+@dataclass(frozen=True, eq=False)
+class View:
+    """One monitor's scan.
+
+    Attributes
+    ----------
+    points : numpy.ndarray
+        ``(M, 2)`` scan end points in the sensor frame, m (rows with NaN/inf are dropped).
+    pose : numpy.ndarray
+        ``(3,)`` estimated sensor pose ``[x, y, theta]`` in the world frame, m and rad.
+    sensor_height : float
+        Height of the scan plane above the floor, m (lifts the output cloud).
+    name : str
+        Label used in reports.
+    """
+
+    points: np.ndarray
+    pose: np.ndarray
+    sensor_height: float = 0.0
+    name: str = ""
+
+    def __post_init__(self):
+        p = np.asarray(self.points, dtype=float)
+        if p.size == 0:
+            p = p.reshape(0, 2)
+        if p.ndim != 2 or p.shape[1] != 2:
+            raise FusionInputError(f"View {self.name!r}: points must be (M, 2), got {p.shape}")
+        q = np.asarray(self.pose, dtype=float).ravel()
+        if q.shape != (3,) or not np.all(np.isfinite(q)):
+            raise FusionInputError(f"View {self.name!r}: pose must be 3 finite numbers, got {q}")
+        if not np.isfinite(self.sensor_height):
+            raise FusionInputError(f"View {self.name!r}: sensor_height must be finite")
+        object.__setattr__(self, "points", p)
+        object.__setattr__(self, "pose", q)
+        object.__setattr__(self, "sensor_height", float(self.sensor_height))
+
+    @classmethod
+    def from_scan(cls, scan, sensor_height: float = 0.0, name: str = "") -> View:
+        """View from a :class:`core.types.LidarScan` (its returns, at its pose)."""
+        return cls(scan.points_sensor(), scan.pose.as_array(), sensor_height, name)
+
+    def finite_points(self) -> np.ndarray:
+        """The rows of ``points`` that are finite, ``(M', 2)``."""
+        return self.points[np.all(np.isfinite(self.points), axis=1)]
+
+
+@dataclass(frozen=True)
+class PairResult:
+    """Outcome of one pairwise registration (``source`` registered onto ``target``).
+
+    Attributes
+    ----------
+    source, target : int
+        View indices.
+    kind : str
+        ``"odometry"`` (consecutive views) or ``"loop"``.
+    fitness : float
+        Fraction of source points with a correspondence at the finest distance.
+    inlier_rmse : float
+        RMS distance of those correspondences, m.
+    accepted : bool
+        Whether the pair entered the pose graph.
+    relative : numpy.ndarray
+        ``(3,)`` registered pose of ``source`` in ``target``'s frame, m and rad.
+    reason : str
+        Why a pair was rejected (empty when accepted).
+    """
+
+    source: int
+    target: int
+    kind: str
+    fitness: float
+    inlier_rmse: float
+    accepted: bool
+    relative: np.ndarray = field(repr=False)
+    reason: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class FusionResult:
+    """Output of :func:`fuse_views`.
+
+    Attributes
+    ----------
+    poses_initial : numpy.ndarray
+        ``(K, 3)`` the views' estimated poses as given.
+    poses : numpy.ndarray
+        ``(K, 3)`` poses after registration (equal to the initial ones for skipped views or when
+        registration did not run).
+    used : numpy.ndarray
+        ``(K,)`` bool, views that had usable points.
+    skipped : dict
+        ``{view index: reason}`` of views left out.
+    pairs : list of PairResult
+        Every attempted pairwise registration.
+    cloud : numpy.ndarray
+        ``(N, 3)`` merged, downsampled, cleaned world-frame cloud at the registered poses, m.
+    cloud_initial : numpy.ndarray
+        ``(N0, 3)`` the same at the estimated poses (before registration), m.
+    view_points : list of numpy.ndarray
+        Per used view, its ``(M, 2)`` finite sensor-frame points (for diagnostics).
+    status : str
+        ``"registered"``, ``"single view: no registration"``, ``"registration disabled"`` or
+        ``"no pair registered"``.
+    timings : dict
+        Wall times of the stages, s.
+    """
+
+    poses_initial: np.ndarray
+    poses: np.ndarray
+    used: np.ndarray
+    skipped: dict
+    pairs: list
+    cloud: np.ndarray
+    cloud_initial: np.ndarray
+    view_points: list = field(repr=False)
+    status: str = "registered"
+    timings: dict = field(default_factory=dict)
+
+    @property
+    def corrections(self) -> np.ndarray:
+        """``(K, 3)`` pose corrections ``poses - poses_initial`` (heading wrapped), m and rad."""
+        d = self.poses - self.poses_initial
+        d[:, 2] = wrap_angle(d[:, 2])
+        return d
+
+    def world_points(self, registered: bool = True) -> list[np.ndarray]:
+        """Per used view, its points ``(M, 2)`` in the world frame at the chosen poses, m."""
+        poses = self.poses if registered else self.poses_initial
+        idx = np.flatnonzero(self.used)
+        return [transform_points(poses[i], p) for i, p in zip(idx, self.view_points, strict=True)]
+
+    def summary(self) -> dict:
+        """JSON-ready digest: per-view corrections, pair fitness / RMSE, counts."""
+        acc = [p for p in self.pairs if p.accepted]
+        corr = self.corrections
+        return {
+            "status": self.status,
+            "views": int(len(self.poses)),
+            "views_used": int(self.used.sum()),
+            "skipped": {str(k): v for k, v in self.skipped.items()},
+            "points": int(len(self.cloud)),
+            "pairs_attempted": len(self.pairs),
+            "pairs_accepted": len(acc),
+            "pair_fitness_median": float(np.median([p.fitness for p in acc])) if acc else None,
+            "pair_inlier_rmse_median_m": (
+                float(np.median([p.inlier_rmse for p in acc])) if acc else None
+            ),
+            "corrections": [
+                {"view": i, "dx_m": float(c[0]), "dy_m": float(c[1]), "dtheta_rad": float(c[2])}
+                for i, c in enumerate(corr)
+            ],
+            "pairs": [
+                {
+                    "source": p.source,
+                    "target": p.target,
+                    "kind": p.kind,
+                    "fitness": float(p.fitness),
+                    "inlier_rmse_m": float(p.inlier_rmse),
+                    "accepted": bool(p.accepted),
+                    "reason": p.reason,
+                }
+                for p in self.pairs
+            ],
+            "timings_s": {k: float(v) for k, v in self.timings.items()},
+        }
+
+
+# -- SE(2) <-> 4x4 -----------------------------------------------------------------------------
+def se2_to_matrix(pose) -> np.ndarray:
+    """4x4 homogeneous matrix of a planar pose ``[x, y, theta]`` (z = 0)."""
+    x, y, th = np.asarray(pose, dtype=float).ravel()
+    c, s = np.cos(th), np.sin(th)
+    T = np.eye(4)
+    T[0, 0], T[0, 1], T[1, 0], T[1, 1] = c, -s, s, c
+    T[0, 3], T[1, 3] = x, y
+    return T
+
+
+def matrix_to_se2(T) -> np.ndarray:
+    """Project a 4x4 rigid transform to ``[x, y, yaw]`` (drops z, roll and pitch)."""
+    T = np.asarray(T, dtype=float)
+    return np.array([T[0, 3], T[1, 3], np.arctan2(T[1, 0] - T[0, 1], T[0, 0] + T[1, 1])])
+
+
+def _planar_info(sigma_xy: float, sigma_theta: float) -> np.ndarray:
+    # Open3D orders the 6-vector (rx, ry, rz, tx, ty, tz); the out-of-plane entries get a stiff
+    # weight so the graph stays planar, the in-plane ones the stated uncertainty.
+    stiff = 1e6
+    return np.diag(
+        [stiff, stiff, 1.0 / sigma_theta**2, 1.0 / sigma_xy**2, 1.0 / sigma_xy**2, stiff]
+    )
+
+
+# -- the algorithm -----------------------------------------------------------------------------
+def fuse_views(views: Sequence[View], params: FusionParams | None = None) -> FusionResult:
+    """Register and merge monitors' views into one world-frame point cloud.
+
+    Parameters
+    ----------
+    views : sequence of View
+        The views, in acquisition order (consecutive views are registered as odometry pairs).
+    params : FusionParams, optional
+
+    Returns
+    -------
+    FusionResult
+
+    Raises
+    ------
+    FusionInputError
+        No view given, or no view with at least ``params.min_points`` finite points.
+    """
+    import open3d as o3d
+
+    params = params or FusionParams()
+    views = list(views)
+    if not views:
+        raise FusionInputError("fusion needs at least one view, got none")
+    for k, v in enumerate(views):
+        if not isinstance(v, View):
+            raise FusionInputError(f"view {k} is a {type(v).__name__}, expected View")
+    t0 = time.perf_counter()
+    K = len(views)
+    init = np.array([v.pose for v in views])
+    used = np.zeros(K, dtype=bool)
+    skipped: dict[int, str] = {}
+    pts: list[np.ndarray] = []
+    for k, v in enumerate(views):
+        p = v.finite_points()
+        if len(v.points) == 0:
+            skipped[k] = "empty scan"
+        elif len(p) == 0:
+            skipped[k] = "no finite points (all NaN/inf)"
+        elif len(p) < params.min_points:
+            skipped[k] = f"only {len(p)} finite points (< min_points {params.min_points})"
+        else:
+            used[k] = True
+            pts.append(p)
+    if not used.any():
+        raise FusionInputError(
+            "no view has usable points: "
+            + "; ".join(f"view {k}: {r}" for k, r in sorted(skipped.items()))
+        )
+    idx = np.flatnonzero(used)
+    heights = np.array([views[k].sensor_height for k in idx])
+
+    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+        down = [_cloud(p, 0.0, params.voxel_size) for p in pts]
+        if params.icp_method == "point_to_line":
+            for pc in down:
+                _set_planar_normals(pc, params.normal_radius)
+        timings = {"prepare": time.perf_counter() - t0}
+        poses = init.copy()
+        pairs: list[PairResult] = []
+        if not params.register:
+            status = "registration disabled"
+        elif len(idx) == 1:
+            status = "single view: no registration"
+        else:
+            t1 = time.perf_counter()
+            pairs, edges = _register_pairs(down, init[idx], params)
+            timings["pairwise_icp"] = time.perf_counter() - t1
+            t1 = time.perf_counter()
+            if not edges:
+                status = "no pair registered"
+            elif params.use_pose_graph:
+                poses[idx], keep = _optimise_graph(init[idx], edges, params)
+                dropped = {edges[i][5] for i in range(len(edges)) if i not in set(keep)}
+                pairs = [
+                    replace(p, accepted=False, reason="contradicted by the pose graph solution")
+                    if k in dropped
+                    else p
+                    for k, p in enumerate(pairs)
+                ]
+                status = "registered"
+            else:
+                poses[idx] = _chain(init[idx], edges)
+                status = "registered"
+            timings["pose_graph"] = time.perf_counter() - t1
+            pairs = [
+                PairResult(
+                    int(idx[p.source]),
+                    int(idx[p.target]),
+                    p.kind,
+                    p.fitness,
+                    p.inlier_rmse,
+                    p.accepted,
+                    p.relative,
+                    p.reason,
+                )
+                for p in pairs
+            ]
+        t1 = time.perf_counter()
+        cloud = _merge(pts, poses[idx], heights, params)
+        cloud_initial = _merge(pts, init[idx], heights, params)
+        timings["merge"] = time.perf_counter() - t1
+    timings["total"] = time.perf_counter() - t0
+    return FusionResult(
+        poses_initial=init,
+        poses=poses,
+        used=used,
+        skipped=skipped,
+        pairs=pairs,
+        cloud=cloud,
+        cloud_initial=cloud_initial,
+        view_points=pts,
+        status=status,
+        timings=timings,
+    )
+
+
+def _cloud(points2: np.ndarray, z: float, voxel: float | None):
+    import open3d as o3d
+
+    xyz = np.column_stack([points2, np.full(len(points2), z)])
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz))
+    return pc.voxel_down_sample(voxel) if voxel else pc
+
+
+def _set_planar_normals(pc, radius: float) -> None:
+    """Give each point of a planar cloud the in-plane normal of its local line fit (PCA)."""
+    import open3d as o3d
+
+    xy = np.asarray(pc.points)[:, :2]
+    n = np.zeros((len(xy), 3))
+    if len(xy) >= 2:
+        tree = cKDTree(xy)
+        nb = tree.query_ball_point(xy, radius)
+        for i, js in enumerate(nb):
+            if len(js) < 3:
+                continue
+            q = xy[js] - xy[js].mean(axis=0)
+            w, v = np.linalg.eigh(q.T @ q)
+            n[i, :2] = v[:, 0]
+    pc.normals = o3d.utility.Vector3dVector(n)
+
+
+def _candidate_pairs(poses: np.ndarray, params: FusionParams) -> list[tuple[int, int, str]]:
+    n = len(poses)
+    out = [(i + 1, i, "odometry") for i in range(n - 1)]
+    if params.max_pairs_per_view == 0 or n < 3:
+        return out
+    d = np.linalg.norm(poses[:, None, :2] - poses[None, :, :2], axis=2)
+    seen = set()
+    for i in range(n):
+        near = [
+            j for j in np.argsort(d[i]) if abs(j - i) > 1 and d[i, j] < params.pair_max_distance
+        ]
+        for j in near[: params.max_pairs_per_view]:
+            a, b = (int(max(i, j)), int(min(i, j)))
+            if (a, b) not in seen:
+                seen.add((a, b))
+                out.append((a, b, "loop"))
+    return out
+
+
+def _register_pairs(down, poses: np.ndarray, params: FusionParams):
+    """Pairwise ICP; returns all pair results and the accepted edges (source, target, T, info)."""
+    import open3d as o3d
+
+    reg = o3d.pipelines.registration
+    p2p = (
+        reg.TransformationEstimationPointToPlane()
+        if params.icp_method == "point_to_line"
+        else reg.TransformationEstimationPointToPoint()
+    )
+    crit = reg.ICPConvergenceCriteria(
+        relative_fitness=1e-6, relative_rmse=1e-6, max_iteration=params.icp_max_iterations
+    )
+    results, edges = [], []
+    for s, t, kind in _candidate_pairs(poses, params):
+        rel0 = relative(poses[t], poses[s])
+        if kind == "loop" and np.hypot(*rel0[:2]) >= params.pair_max_distance:
+            continue
+        T = se2_to_matrix(rel0)
+        for dist in params.icp_distances:
+            r = reg.registration_icp(down[s], down[t], dist, T, p2p, crit)
+            T = se2_to_matrix(matrix_to_se2(r.transformation))
+        fine = params.icp_distances[-1]
+        ev = reg.evaluate_registration(down[s], down[t], fine, T)
+        rel = matrix_to_se2(T)
+        dxy = float(np.hypot(*(rel[:2] - rel0[:2])))
+        dth = abs(wrap_angle(rel[2] - rel0[2]))
+        reason = ""
+        if ev.fitness < params.min_fitness:
+            reason = f"fitness {ev.fitness:.2f} < {params.min_fitness}"
+        elif dxy > params.max_correction_m:
+            reason = f"translation correction {dxy:.2f} m > {params.max_correction_m}"
+        elif dth > params.max_correction_rad:
+            reason = f"heading correction {dth:.2f} rad > {params.max_correction_rad}"
+        ok = not reason
+        results.append(
+            PairResult(s, t, kind, float(ev.fitness), float(ev.inlier_rmse), ok, rel, reason)
+        )
+        if ok:
+            info = reg.get_information_matrix_from_point_clouds(down[s], down[t], fine, T)
+            # Open3D sums one unit-weight term per correspondence: its translation block is
+            # n_corr * I. Correspondences of two scans share systematic errors, so n_corr-fold
+            # confidence is far too much; normalise to one correspondence and give the pair the
+            # translation uncertainty pair_sigma_xy (rotation follows from the points' spread).
+            n_corr = max(float(info[3, 3]), 1.0)
+            info = info / (n_corr * params.pair_sigma_xy**2)
+            edges.append((s, t, T, info, kind == "loop", len(results) - 1))
+    return results, edges
+
+
+def _optimise_graph(poses: np.ndarray, edges, params: FusionParams, rounds: int = 3):
+    """Solve the pose graph, drop edges the solution contradicts, solve again.
+
+    Returns the optimised poses and the indices (into ``edges``) of the edges kept.
+    """
+    keep = list(range(len(edges)))
+    out = poses
+    for _ in range(rounds):
+        out = _solve_graph(poses, [edges[i] for i in keep], params)
+        bad = []
+        for i in keep:
+            s, t, T, info = edges[i][:4]
+            r = relative(out[t], out[s]) - matrix_to_se2(T)
+            r[2] = wrap_angle(r[2])
+            # planar block of Open3D's (rx, ry, rz, tx, ty, tz) information: (tx, ty, rz)
+            sub = info[np.ix_([3, 4, 2], [3, 4, 2])]
+            if float(r @ sub @ r) > params.max_edge_chi2:
+                bad.append(i)
+        if not bad:
+            break
+        keep = [i for i in keep if i not in bad]
+    return out, keep
+
+
+def _solve_graph(poses: np.ndarray, edges, params: FusionParams) -> np.ndarray:
+    import open3d as o3d
+
+    reg = o3d.pipelines.registration
+    n = len(poses)
+    graph = reg.PoseGraph()
+    for p in poses:
+        graph.nodes.append(reg.PoseGraphNode(se2_to_matrix(p)))
+    anchor = n
+    graph.nodes.append(reg.PoseGraphNode(np.eye(4)))
+    prior = _planar_info(params.prior_sigma_xy, params.prior_sigma_theta)
+    for k, p in enumerate(poses):
+        # edge convention: node_target^-1 * node_source == transformation
+        graph.edges.append(reg.PoseGraphEdge(k, anchor, se2_to_matrix(p), prior, uncertain=False))
+    for s, t, T, info, uncertain, _ in edges:
+        graph.edges.append(reg.PoseGraphEdge(s, t, T, info, uncertain=uncertain))
+    option = reg.GlobalOptimizationOption(
+        max_correspondence_distance=params.icp_distances[-1],
+        edge_prune_threshold=params.edge_prune_threshold,
+        preference_loop_closure=1.0,
+        reference_node=anchor,
+    )
+    reg.global_optimization(
+        graph,
+        reg.GlobalOptimizationLevenbergMarquardt(),
+        reg.GlobalOptimizationConvergenceCriteria(),
+        option,
+    )
+    ref = np.asarray(graph.nodes[anchor].pose)
+    inv_ref = np.linalg.inv(ref)
+    return np.array([matrix_to_se2(inv_ref @ np.asarray(graph.nodes[k].pose)) for k in range(n)])
+
+
+def _chain(poses: np.ndarray, edges) -> np.ndarray:
+    """Plain ICP chain: each view placed from its predecessor's registered pose (loop edges
+    ignored); views after a failed link restart from their own estimate."""
+    out = poses.copy()
+    odo = {e[0]: e[2] for e in edges if not e[4] and e[0] == e[1] + 1}
+    for k in range(1, len(poses)):
+        if k in odo:
+            out[k] = matrix_to_se2(se2_to_matrix(out[k - 1]) @ odo[k])
+    return out
+
+
+def _merge(pts, poses: np.ndarray, heights: np.ndarray, params: FusionParams) -> np.ndarray:
+    import open3d as o3d
+
+    world = [
+        np.column_stack([transform_points(q, p), np.full(len(p), h)])
+        for p, q, h in zip(pts, poses, heights, strict=True)
+    ]
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.concatenate(world)))
+    pc = pc.voxel_down_sample(params.voxel_size)
+    if params.outlier_method == "statistical" and len(pc.points) > params.outlier_neighbors:
+        pc, _ = pc.remove_statistical_outlier(params.outlier_neighbors, params.outlier_std_ratio)
+    elif params.outlier_method == "radius" and len(pc.points) > 0:
+        pc, _ = pc.remove_radius_outlier(params.radius_min_points, params.radius_m)
+    return np.asarray(pc.points).copy()
+
+
+# -- evaluation helpers ------------------------------------------------------------------------
+def crispness(world_points: Sequence[np.ndarray], cap: float = 0.5) -> float:
+    """Mean distance from each point to the nearest point of ANY OTHER view, m.
+
+    Only distances below ``cap`` count (points outside the views' overlap have no partner). A
+    well-registered set of views of the same walls scores near the scan noise; misregistration
+    doubles walls and raises it.
+
+    Parameters
+    ----------
+    world_points : sequence of numpy.ndarray
+        Per view, its ``(M, 2)`` points in the world frame, m.
+    cap : float
+        Overlap cut-off, m.
+    """
+    pts = [np.asarray(p, dtype=float).reshape(-1, 2) for p in world_points]
+    if len(pts) < 2:
+        return float("nan")
+    dists = []
+    for i, p in enumerate(pts):
+        others = [q for j, q in enumerate(pts) if j != i and len(q)]
+        if not len(p) or not others:
+            continue
+        d, _ = cKDTree(np.concatenate(others)).query(p, distance_upper_bound=cap)
+        dists.append(d[np.isfinite(d)])
+    d = np.concatenate(dists) if dists else np.zeros(0)
+    return float(d.mean()) if len(d) else float("nan")
+
+
+def best_fit_se2(src_xy: np.ndarray, dst_xy: np.ndarray) -> np.ndarray:
+    """Rigid planar transform ``[x, y, theta]`` minimising ``sum |T(src) - dst|^2`` (Kabsch)."""
+    a = np.asarray(src_xy, dtype=float).reshape(-1, 2)
+    b = np.asarray(dst_xy, dtype=float).reshape(-1, 2)
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    if len(a) < 2:
+        return np.array([*(cb - ca), 0.0])
+    H = (a - ca).T @ (b - cb)
+    th = np.arctan2(H[0, 1] - H[1, 0], H[0, 0] + H[1, 1])
+    c, s = np.cos(th), np.sin(th)
+    t = cb - np.array([[c, -s], [s, c]]) @ ca
+    return np.array([t[0], t[1], th])
+
+
+def pose_errors(estimated, reference, align: str = "rigid") -> tuple[np.ndarray, np.ndarray]:
+    """Per-view translation (m) and absolute heading (rad) errors of estimated poses.
+
+    Parameters
+    ----------
+    estimated, reference : array_like
+        ``(K, 3)`` poses.
+    align : str
+        How the gauge freedom is removed before comparing: ``"rigid"`` (best-fit planar rigid
+        transform of the estimated positions onto the reference ones), ``"first"`` (the first
+        view's estimate mapped onto its reference pose) or ``"none"``.
+    """
+    e = np.asarray(estimated, dtype=float).reshape(-1, 3)
+    r = np.asarray(reference, dtype=float).reshape(-1, 3)
+    if e.shape != r.shape:
+        raise ValueError(f"pose_errors: shapes differ {e.shape} vs {r.shape}")
+    if align == "rigid":
+        T = best_fit_se2(e[:, :2], r[:, :2])
+    elif align == "first":
+        T = compose(r[0], inverse(e[0])) if len(e) else np.zeros(3)
+    elif align == "none":
+        T = np.zeros(3)
+    else:
+        raise ValueError(f"pose_errors: align must be 'rigid', 'first' or 'none', got {align!r}")
+    a = compose(T, e)
+    return np.linalg.norm(a[:, :2] - r[:, :2], axis=1), np.abs(wrap_angle(a[:, 2] - r[:, 2]))
+
+
+# -- explicit I/O ------------------------------------------------------------------------------
+def write_cloud(points: np.ndarray, path) -> Path:
+    """Write ``(N, 3)`` points as PLY or PCD (chosen by the suffix) with Open3D."""
+    import open3d as o3d
+
+    path = Path(path)
+    if path.suffix.lower() not in (".ply", ".pcd"):
+        raise ValueError(f"write_cloud: suffix must be .ply or .pcd, got {path.name!r}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=float)))
+    if not o3d.io.write_point_cloud(str(path), pc):
+        raise OSError(f"Open3D could not write {path}")
+    return path
+
+
+def write_top_down_png(result: FusionResult, path, title: str = "", reference=None) -> Path:
+    """Top-down plot of the cloud before and after registration, with the view poses."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 6), sharex=True, sharey=True)
+    for ax, cloud, poses, label in (
+        (axes[0], result.cloud_initial, result.poses_initial, "estimated poses"),
+        (axes[1], result.cloud, result.poses, f"registered ({result.status})"),
+    ):
+        ax.scatter(cloud[:, 0], cloud[:, 1], s=0.3, c="k", linewidths=0)
+        ax.plot(poses[:, 0], poses[:, 1], "o-", ms=3, c="tab:red", lw=0.8, label="views")
+        if reference is not None:
+            ref = np.asarray(reference)
+            ax.plot(ref[:, 0], ref[:, 1], "x", ms=4, c="tab:blue", label="reference")
+        ax.set_title(label)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [m]")
+        ax.legend(loc="upper right", fontsize=8)
+    axes[0].set_ylabel("y [m]")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def write_outputs(result: FusionResult, out_dir, stem: str = "fused", reference=None) -> dict:
+    """Write ``STEM.ply``, ``STEM.pcd`` and ``STEM.png`` into ``out_dir``; returns their paths."""
+    out = Path(out_dir)
+    return {
+        "ply": str(write_cloud(result.cloud, out / f"{stem}.ply")),
+        "pcd": str(write_cloud(result.cloud, out / f"{stem}.pcd")),
+        "png": str(write_top_down_png(result, out / f"{stem}.png", stem, reference)),
+    }
+
+
+def perturb_poses(poses, sigma_xy: float, sigma_theta: float, rng: np.random.Generator):
+    """Poses ``(K, 3)`` plus independent Gaussian noise: ``sigma_xy`` m per axis, ``sigma_theta``
+    rad on the heading."""
+    p = np.asarray(poses, dtype=float).reshape(-1, 3)
+    if sigma_xy < 0 or sigma_theta < 0:
+        raise ValueError(f"pose noise must be >= 0, got {sigma_xy}, {sigma_theta}")
+    noise = rng.normal(size=p.shape) * np.array([sigma_xy, sigma_xy, sigma_theta])
+    out = p + noise
+    out[:, 2] = wrap_angle(out[:, 2])
+    return out
+
+
+def registration_experiment(
+    points: Sequence[np.ndarray],
+    reference_poses,
+    sigma_xy: float,
+    sigma_theta: float,
+    rng: np.random.Generator,
+    params: FusionParams | None = None,
+    sensor_height: float = 0.0,
+) -> tuple[FusionResult, dict]:
+    """Perturb reference poses, fuse, and measure what registration recovers.
+
+    Pose errors are medians over the used views after removing the gauge freedom with the
+    best-fit rigid transform of each estimated set onto the reference (``align="rigid"``); the
+    ``*_unaligned_*`` keys compare in the world frame as they are. Crispness is
+    :func:`crispness` of the views at the estimated, registered and reference poses.
+
+    Returns
+    -------
+    FusionResult, dict
+        The fusion and its metrics (JSON-ready).
+    """
+    ref = np.asarray(reference_poses, dtype=float).reshape(-1, 3)
+    if len(points) != len(ref):
+        raise ValueError(f"{len(points)} scans but {len(ref)} reference poses")
+    noisy = perturb_poses(ref, sigma_xy, sigma_theta, rng)
+    params = params or FusionParams(
+        prior_sigma_xy=max(sigma_xy, 1e-3), prior_sigma_theta=max(sigma_theta, 1e-4)
+    )
+    views = [
+        View(p, q, sensor_height, name=str(k))
+        for k, (p, q) in enumerate(zip(points, noisy, strict=True))
+    ]
+    res = fuse_views(views, params)
+    u = res.used
+    tb, rb = pose_errors(res.poses_initial[u], ref[u], "rigid")
+    ta, ra = pose_errors(res.poses[u], ref[u], "rigid")
+    tbu, _ = pose_errors(res.poses_initial[u], ref[u], "none")
+    tau, _ = pose_errors(res.poses[u], ref[u], "none")
+    ref_world = [
+        transform_points(ref[i], p) for i, p in zip(np.flatnonzero(u), res.view_points, strict=True)
+    ]
+    s = res.summary()
+    metrics = {
+        "views": int(u.sum()),
+        "translation_error_before_m": float(np.median(tb)),
+        "translation_error_after_m": float(np.median(ta)),
+        "rotation_error_before_rad": float(np.median(rb)),
+        "rotation_error_after_rad": float(np.median(ra)),
+        "translation_error_unaligned_before_m": float(np.median(tbu)),
+        "translation_error_unaligned_after_m": float(np.median(tau)),
+        "translation_reduction": float(1.0 - np.median(ta) / np.median(tb))
+        if np.median(tb) > 0
+        else None,
+        "crispness_before_m": crispness(res.world_points(registered=False)),
+        "crispness_after_m": crispness(res.world_points(registered=True)),
+        "crispness_reference_m": crispness(ref_world),
+        "points": int(len(res.cloud)),
+        "status": res.status,
+        "pairs_attempted": s["pairs_attempted"],
+        "pairs_accepted": s["pairs_accepted"],
+        "pair_fitness_median": s["pair_fitness_median"],
+        "pair_inlier_rmse_median_m": s["pair_inlier_rmse_median_m"],
+        "fuse_time_s": float(res.timings["total"]),
+    }
+    return res, metrics
