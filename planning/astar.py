@@ -38,201 +38,221 @@ __all__ = ["UNKNOWN_POLICIES", "astar", "astar_world", "cost_to_go", "octile_dis
 
 
 @njit(cache=True, inline="always")
-def _passable(v, policy):
-    # v: int8 cell value. Occupied >= 50; unknown < 0 is blocked only under policy 0.
-    if v >= 50:
-        return False
-    if v < 0 and policy == 0:
-        return False
-    return True
-
-
-@njit(cache=True, inline="always")
-def _less(hf, hg, i, j):
-    # Order by f, then prefer the deeper node (larger g) on ties: fewer expansions, same optimum.
-    if hf[i] < hf[j]:
-        return True
-    if hf[i] == hf[j] and hg[i] > hg[j]:
-        return True
-    return False
-
-
-@njit(cache=True, inline="always")
-def _swap(hn, hf, hg, pos, i, j):
-    ni = hn[i]
-    nj = hn[j]
-    hn[i] = nj
-    hn[j] = ni
-    tf = hf[i]
-    hf[i] = hf[j]
-    hf[j] = tf
-    tg = hg[i]
-    hg[i] = hg[j]
-    hg[j] = tg
-    pos[nj] = i
-    pos[ni] = j
-
-
-@njit(cache=True)
-def _sift_up(hn, hf, hg, pos, i):
+def _heap_push(hf, hg, hn, size, f, g, n):
+    """Sift ``(f, g, n)`` up from slot ``size``; ties on f go to the larger g (deeper node)."""
+    i = size
     while i > 0:
         p = (i - 1) >> 1
-        if _less(hf, hg, i, p):
-            _swap(hn, hf, hg, pos, i, p)
+        if f < hf[p] or (f == hf[p] and g > hg[p]):
+            hf[i] = hf[p]
+            hg[i] = hg[p]
+            hn[i] = hn[p]
             i = p
         else:
             break
+    hf[i] = f
+    hg[i] = g
+    hn[i] = n
 
 
-@njit(cache=True)
-def _sift_down(hn, hf, hg, pos, i, size):
+@njit(cache=True, inline="always")
+def _heap_pop(hf, hg, hn, size):
+    """Remove the root of a heap of ``size`` entries (``size`` > 0); return the new size."""
+    size -= 1
+    if size == 0:
+        return 0
+    lf = hf[size]
+    lg = hg[size]
+    ln = hn[size]
+    i = 0
     while True:
         left = 2 * i + 1
         if left >= size:
             break
-        best = left
+        b = left
         right = left + 1
-        if right < size and _less(hf, hg, right, left):
-            best = right
-        if _less(hf, hg, best, i):
-            _swap(hn, hf, hg, pos, i, best)
-            i = best
+        if right < size and (
+            hf[right] < hf[left] or (hf[right] == hf[left] and hg[right] > hg[left])
+        ):
+            b = right
+        if hf[b] < lf or (hf[b] == lf and hg[b] > lg):
+            hf[i] = hf[b]
+            hg[i] = hg[b]
+            hn[i] = hn[b]
+            i = b
         else:
             break
+    hf[i] = lf
+    hg[i] = lg
+    hn[i] = ln
+    return size
+
+
+@njit(cache=True)
+def _heap_compact(hf, hg, hn, size, g, closed, gen):
+    """Drop stale entries (closed nodes, superseded costs) and rebuild the heap; return its size."""
+    k = 0
+    for i in range(size):
+        n = hn[i]
+        if closed[n] != gen and hg[i] == g[n]:
+            hf[k] = hf[i]
+            hg[k] = hg[i]
+            hn[k] = n
+            k += 1
+    size = 0
+    for i in range(k):
+        f = hf[i]
+        gg = hg[i]
+        n = hn[i]
+        _heap_push(hf, hg, hn, size, f, gg, n)
+        size += 1
+    return size
 
 
 @njit(cache=True)
 def _search(
-    occ,
-    rows,
-    cols,
-    start,
-    goal,
-    policy,
-    unk_cost,
-    cm,
-    has_cm,
-    max_cost,
-    g,
-    parent,
-    seen,
-    closed,
-    pos,
-    hn,
-    hf,
-    hg,
-    gen,
-):
-    """Best-first search from ``start``; A* towards ``goal`` or plain Dijkstra when ``goal < 0``.
+    occ, rows, cols, start, goal, lo, unk_cost, cm, has_cm, max_cost,
+    g, parent, seen, closed, hf, hg, hn, gen,
+):  # fmt: skip
+    """Best-first search from ``start``: A* to ``goal``, or plain Dijkstra when ``goal < 0``.
 
-    Returns ``(found, expanded)``. ``g``/``parent`` are valid where ``seen == gen``; a node is final
-    where ``closed == gen``.
+    ``occ`` holds int8 cell values; a cell is traversable when ``lo <= v < 50`` (``lo`` is 0 when
+    unknown cells are blocked, -128 otherwise). ``unk_cost`` is added to the multiplier of unknown
+    cells (0 unless penalised). The heap is lazy (a node may sit in it more than once; stale
+    entries are skipped) and is compacted when full. Returns ``(found, expanded)``; ``g`` and
+    ``parent`` are valid where ``seen == gen``, final where ``closed == gen``.
     """
     sqrt2 = 1.4142135623730951
-    dsqrt = sqrt2 - 1.0
+    dsq = sqrt2 - 1.0
     use_h = goal >= 0
+    weighted = has_cm or unk_cost > 0.0
+    cap = hn.shape[0]
     gr = 0
     gc = 0
     if use_h:
         gr = goal // cols
-        gc = goal % cols
-    # neighbour offsets: 4 orthogonal first (their passability gates the diagonals)
-    dr = np.array([-1, 1, 0, 0, -1, -1, 1, 1], dtype=np.int32)
-    dc = np.array([0, 0, -1, 1, -1, 1, -1, 1], dtype=np.int32)
-
-    size = 0
+        gc = goal - gr * cols
     g[start] = 0.0
-    parent[start] = -1
     seen[start] = gen
+    parent[start] = -1
     h0 = 0.0
     if use_h:
         sr = start // cols
-        sc = start % cols
         ar = abs(sr - gr)
-        ac = abs(sc - gc)
-        h0 = max(ar, ac) + dsqrt * min(ar, ac)
-    hn[0] = start
+        ac = abs(start - sr * cols - gc)
+        h0 = max(ar, ac) + dsq * min(ar, ac)
     hf[0] = h0
     hg[0] = 0.0
-    pos[start] = 0
+    hn[0] = start
     size = 1
     expanded = 0
-    ok = np.zeros(4, dtype=np.bool_)
     while size > 0:
         n = hn[0]
         gn = hg[0]
-        size -= 1
-        if size > 0:
-            hn[0] = hn[size]
-            hf[0] = hf[size]
-            hg[0] = hg[size]
-            pos[hn[0]] = 0
-            _sift_down(hn, hf, hg, pos, 0, size)
+        size = _heap_pop(hf, hg, hn, size)
+        if closed[n] == gen:
+            continue
         if gn > max_cost:
             break
         closed[n] = gen
         expanded += 1
         if n == goal:
             return True, expanded
+        if size + 8 > cap:
+            size = _heap_compact(hf, hg, hn, size, g, closed, gen)
         r = n // cols
         c = n - r * cols
+        # orthogonal neighbours first: their passability also gates the diagonals (no corner cut)
+        up = r > 0 and lo <= occ[n - cols] < 50
+        dn = r < rows - 1 and lo <= occ[n + cols] < 50
+        lf = c > 0 and lo <= occ[n - 1] < 50
+        rt = c < cols - 1 and lo <= occ[n + 1] < 50
         for k in range(8):
-            rr = r + dr[k]
-            cc = c + dc[k]
-            if k < 4:
-                ok[k] = False
-                if rr < 0 or rr >= rows or cc < 0 or cc >= cols:
+            if k == 0:
+                if not up:
                     continue
-                m = rr * cols + cc
-                if not _passable(occ[m], policy):
-                    continue
-                ok[k] = True
+                m = n - cols
                 step = 1.0
-            else:
-                # diagonal (dr, dc) needs (r+dr, c) and (r, c+dc): indices 0/1 and 2/3 in ok
-                vert = 0 if dr[k] < 0 else 1
-                horz = 2 if dc[k] < 0 else 3
-                if not (ok[vert] and ok[horz]):
+                rr = r - 1
+                cc = c
+            elif k == 1:
+                if not dn:
                     continue
-                m = rr * cols + cc
-                if not _passable(occ[m], policy):
+                m = n + cols
+                step = 1.0
+                rr = r + 1
+                cc = c
+            elif k == 2:
+                if not lf:
                     continue
+                m = n - 1
+                step = 1.0
+                rr = r
+                cc = c - 1
+            elif k == 3:
+                if not rt:
+                    continue
+                m = n + 1
+                step = 1.0
+                rr = r
+                cc = c + 1
+            elif k == 4:
+                if not (up and lf):
+                    continue
+                m = n - cols - 1
                 step = sqrt2
+                rr = r - 1
+                cc = c - 1
+            elif k == 5:
+                if not (up and rt):
+                    continue
+                m = n - cols + 1
+                step = sqrt2
+                rr = r - 1
+                cc = c + 1
+            elif k == 6:
+                if not (dn and lf):
+                    continue
+                m = n + cols - 1
+                step = sqrt2
+                rr = r + 1
+                cc = c - 1
+            else:
+                if not (dn and rt):
+                    continue
+                m = n + cols + 1
+                step = sqrt2
+                rr = r + 1
+                cc = c + 1
+            v = occ[m]
+            if k >= 4 and not (lo <= v < 50):
+                continue
             if closed[m] == gen:
                 continue
-            mult = 1.0
-            if has_cm:
-                mult += cm[m]
-            if policy == 2 and occ[m] < 0:
-                mult += unk_cost
-            gm = gn + step * mult
-            if seen[m] == gen:
-                if gm >= g[m]:
-                    continue
-                g[m] = gm
-                parent[m] = n
-                i = pos[m]
-                hf[i] = hf[i] - hg[i] + gm
-                hg[i] = gm
-                _sift_up(hn, hf, hg, pos, i)
+            if weighted:
+                mult = 1.0
+                if has_cm:
+                    mult += cm[m]
+                if v < 0:
+                    mult += unk_cost
+                gm = gn + step * mult
             else:
-                seen[m] = gen
-                g[m] = gm
-                parent[m] = n
-                h = 0.0
-                if use_h:
-                    ar = abs(rr - gr)
-                    ac = abs(cc - gc)
-                    if ar > ac:
-                        h = ar + dsqrt * ac
-                    else:
-                        h = ac + dsqrt * ar
-                hn[size] = m
-                hf[size] = gm + h
-                hg[size] = gm
-                pos[m] = size
-                size += 1
-                _sift_up(hn, hf, hg, pos, size - 1)
+                gm = gn + step
+            if seen[m] == gen and gm >= g[m]:
+                continue
+            seen[m] = gen
+            g[m] = gm
+            parent[m] = n
+            fm = gm
+            if use_h:
+                ar = abs(rr - gr)
+                ac = abs(cc - gc)
+                if ar > ac:
+                    fm = gm + ar + dsq * ac
+                else:
+                    fm = gm + ac + dsq * ar
+            _heap_push(hf, hg, hn, size, fm, gm, m)
+            size += 1
     return False, expanded
 
 
@@ -280,7 +300,7 @@ def _final_costs(g, seen, closed, gen, out):
 class _Workspace:
     """Per-size work arrays, valid across calls thanks to generation stamps."""
 
-    __slots__ = ("n", "g", "parent", "seen", "closed", "pos", "hn", "hf", "hg", "path", "gen")
+    __slots__ = ("n", "g", "parent", "seen", "closed", "hn", "hf", "hg", "path", "gen")
 
     def __init__(self, n: int):
         self.n = n
@@ -288,10 +308,11 @@ class _Workspace:
         self.parent = np.empty(n, np.int32)
         self.seen = np.zeros(n, np.int32)
         self.closed = np.zeros(n, np.int32)
-        self.pos = np.empty(n, np.int32)
-        self.hn = np.empty(n, np.int32)
-        self.hf = np.empty(n, np.float64)
-        self.hg = np.empty(n, np.float64)
+        # lazy heap: at most one live entry per node, so 2n + 8 slots leave room to compact
+        cap = 2 * n + 8
+        self.hn = np.empty(cap, np.int32)
+        self.hf = np.empty(cap, np.float64)
+        self.hg = np.empty(cap, np.float64)
         self.path = np.empty((n, 2), np.int64)
         self.gen = 0
 
@@ -368,6 +389,17 @@ def _check_endpoint(grid: OccupancyGrid, rc, what: str, policy: int, err) -> int
     return r * grid.cols + c
 
 
+def _run(grid, s, goal, policy, unknown_cost, cm, has_cm, max_cost):
+    ws = _workspace(grid.data.size)
+    gen = ws.next_gen()
+    found, expanded = _search(
+        grid.data.reshape(-1), grid.rows, grid.cols, s, goal,
+        0 if policy == 0 else -128, float(unknown_cost) if policy == 2 else 0.0,
+        cm, has_cm, max_cost, ws.g, ws.parent, ws.seen, ws.closed, ws.hf, ws.hg, ws.hn, gen,
+    )  # fmt: skip
+    return found, expanded, ws
+
+
 def octile_distance(a, b) -> float:
     """Octile distance between cells ``a`` and ``b`` (row, col), in cells."""
     dr = abs(int(a[0]) - int(b[0]))
@@ -425,29 +457,7 @@ def astar(
     if s == gl:
         cells = np.array([[s // cols, s % cols]], dtype=np.int64)
         return Path(cells, grid.cell_to_world(cells), 0.0, 0.0, 1, time.perf_counter() - t0)
-    ws = _workspace(grid.data.size)
-    gen = ws.next_gen()
-    found, expanded = _search(
-        grid.data.reshape(-1),
-        grid.rows,
-        cols,
-        s,
-        gl,
-        policy,
-        float(unknown_cost),
-        cm,
-        has_cm,
-        np.inf,
-        ws.g,
-        ws.parent,
-        ws.seen,
-        ws.closed,
-        ws.pos,
-        ws.hn,
-        ws.hf,
-        ws.hg,
-        gen,
-    )
+    found, expanded, ws = _run(grid, s, gl, policy, unknown_cost, cm, has_cm, math.inf)
     if not found:
         raise NoPathFound(
             f"no path from (row={s // cols}, col={s % cols}) to "
@@ -496,29 +506,7 @@ def cost_to_go(
         raise ValueError(f"max_cost must be >= 0, got {max_cost!r}")
     cm, has_cm = _cost_array(grid, cost_map)
     s = _check_endpoint(grid, source, "source", policy, StartOccupied)
-    ws = _workspace(grid.data.size)
-    gen = ws.next_gen()
-    _search(
-        grid.data.reshape(-1),
-        grid.rows,
-        grid.cols,
-        s,
-        -1,
-        policy,
-        float(unknown_cost),
-        cm,
-        has_cm,
-        float(max_cost),
-        ws.g,
-        ws.parent,
-        ws.seen,
-        ws.closed,
-        ws.pos,
-        ws.hn,
-        ws.hf,
-        ws.hg,
-        gen,
-    )
+    _, _, ws = _run(grid, s, -1, policy, unknown_cost, cm, has_cm, float(max_cost))
     out = np.empty(grid.data.size, np.float64)
-    _final_costs(ws.g, ws.seen, ws.closed, gen, out)
+    _final_costs(ws.g, ws.seen, ws.closed, ws.gen, out)
     return out.reshape(grid.shape)
