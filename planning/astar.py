@@ -29,7 +29,7 @@ SQRT2 = math.sqrt(2.0)
 UNKNOWN_POLICIES = ("blocked", "free", "penalised")
 _POLICY_CODE = {"blocked": 0, "free": 1, "penalised": 2}
 
-__all__ = ["UNKNOWN_POLICIES", "astar", "astar_world", "cost_to_go", "octile_distance"]
+__all__ = ["UNKNOWN_POLICIES", "astar", "astar_world", "cost_to_go", "octile_distance", "warm_up"]
 
 
 # ------------------------------------------------------------------------------------------------
@@ -398,6 +398,14 @@ def _run(grid, s, goal, policy, unknown_cost, cm, has_cm, max_cost):
         cm, has_cm, max_cost, ws.g, ws.parent, ws.seen, ws.closed, ws.hf, ws.hg, ws.hn, gen,
     )  # fmt: skip
     return found, expanded, ws
+
+
+def warm_up() -> None:
+    """Load (or compile, once per machine) the search kernel so later calls time only the search."""
+    tiny = OccupancyGrid(np.zeros((2, 2), np.int8))
+    astar(tiny, (0, 0), (1, 1))
+    astar(tiny, (0, 0), (1, 1), cost_map=np.zeros((2, 2)))
+    cost_to_go(tiny, (0, 0))
 
 
 def octile_distance(a, b) -> float:
