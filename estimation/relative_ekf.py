@@ -234,8 +234,17 @@ def motion_model(s, u):
     G : numpy.ndarray
         ``(3, 4)`` Jacobian with respect to ``[d_i, phi_i, d_j, phi_j]`` (travel m, turn rad).
     """
-    x, y, th = float(s[0]), float(s[1]), float(s[2])
-    vi, wi, vj, wj, dt = (float(a) for a in u)
+    x_new, f02, f12, ca, sa, g = _motion_scalars(
+        float(s[0]), float(s[1]), float(s[2]), *(float(a) for a in u)
+    )
+    F = np.array([[ca, sa, f02], [-sa, ca, f12], [0.0, 0.0, 1.0]])
+    G = np.array([g[0:4], g[4:8], [0.0, -1.0, 0.0, 1.0]])
+    return np.array(x_new), F, G
+
+
+def _motion_scalars(x, y, th, vi, wi, vj, wj, dt):
+    """Scalar core of :func:`motion_model`: new pose, ``F[0,2]``, ``F[1,2]``, ``cos/sin phi_i``
+    and the first two rows of ``G`` (8 floats, row-major)."""
     di, pi_ = vi * dt, wi * dt
     dj, pj = vj * dt, wj * dt
     ci, si = math.cos(0.5 * pi_), math.sin(0.5 * pi_)
@@ -249,36 +258,32 @@ def motion_model(s, u):
     ca, sa = math.cos(pi_), math.sin(pi_)
     nx = ca * wx + sa * wy
     ny = -sa * wx + ca * wy
-    nth = wrap_angle(th + pj - pi_)
+    nth = th + pj - pi_
+    if not -math.pi <= nth < math.pi:  # skip the array round trip when already wrapped
+        nth = wrap_angle(nth)
     # d w / d theta = R'(theta) b
     dwx = -st * bx - ct * by
     dwy = ct * bx - st * by
-    F = np.array(
-        [
-            [ca, sa, ca * dwx + sa * dwy],
-            [-sa, ca, -sa * dwx + ca * dwy],
-            [0.0, 0.0, 1.0],
-        ]
-    )
+    f02 = ca * dwx + sa * dwy
+    f12 = -sa * dwx + ca * dwy
     # robot i: s'_xy = R(-phi_i)(... - a(d_i, phi_i)); d/d a_theta = [s'_y, -s'_x]
-    dax_dd, dax_dp = ci, -0.5 * di * si
-    day_dd, day_dp = si, 0.5 * di * ci
-    gi = [
-        [-(ca * dax_dd + sa * day_dd), -(ca * dax_dp + sa * day_dp) + ny],
-        [-(-sa * dax_dd + ca * day_dd), -(-sa * dax_dp + ca * day_dp) - nx],
-        [0.0, -1.0],
-    ]
+    dax_dp = -0.5 * di * si
+    day_dp = 0.5 * di * ci
     # robot j: d s'_xy / d b_xy = R(theta - phi_i)
     cr, sr = math.cos(th - pi_), math.sin(th - pi_)
-    dbx_dd, dbx_dp = cj, -0.5 * dj * sj
-    dby_dd, dby_dp = sj, 0.5 * dj * cj
-    gj = [
-        [cr * dbx_dd - sr * dby_dd, cr * dbx_dp - sr * dby_dp],
-        [sr * dbx_dd + cr * dby_dd, sr * dbx_dp + cr * dby_dp],
-        [0.0, 1.0],
-    ]
-    G = np.array([gi[0] + gj[0], gi[1] + gj[1], gi[2] + gj[2]])
-    return np.array([nx, ny, nth]), F, G
+    dbx_dp = -0.5 * dj * sj
+    dby_dp = 0.5 * dj * cj
+    g = (
+        -(ca * ci + sa * si),
+        -(ca * dax_dp + sa * day_dp) + ny,
+        cr * cj - sr * sj,
+        cr * dbx_dp - sr * dby_dp,
+        -(-sa * ci + ca * si),
+        -(-sa * dax_dp + ca * day_dp) - nx,
+        sr * cj + cr * sj,
+        sr * dbx_dp + cr * dby_dp,
+    )
+    return (nx, ny, nth), f02, f12, ca, sa, g
 
 
 def motion_noise(u, params: RelativeEKFParams) -> np.ndarray:
@@ -372,14 +377,26 @@ def pose_from_detections(z_ij, z_ji=None, params: RelativeEKFParams | None = Non
     return np.array([r * c, r * s, theta]), cov
 
 
+_I3 = np.eye(3)
+
+
+def _inv_small(S: np.ndarray) -> np.ndarray:
+    """Inverse of a 1x1 or 2x2 innovation covariance (closed form, no LAPACK call)."""
+    if S.shape == (1, 1):
+        return np.array([[1.0 / S[0, 0]]])
+    a, b, c, d = S[0, 0], S[0, 1], S[1, 0], S[1, 1]
+    det = a * d - b * c
+    return np.array([[d / det, -b / det], [-c / det, a / det]])
+
+
 # --- shared policy ----------------------------------------------------------------------------
 
 
 class _RelativeFilterBase:
     """Time keeping, validation, gating and counting shared by both implementations.
 
-    Subclasses provide ``x`` (3,), ``P`` (3, 3) and ``_predict_core(u)``, ``_update_core(z, H,
-    zhat, R)``.
+    Subclasses provide ``x`` (3,), ``P`` (3, 3), ``_predict_core(u)``, ``_prepare(kind, z, R) ->
+    (nis, ctx)`` and ``_commit(ctx)`` (the update once the gate let it through).
     """
 
     def _setup(self, params, pose, cov, time):
@@ -521,11 +538,12 @@ class _RelativeFilterBase:
             self._last[kind] = (self.time, z)
             st.accepted += 1
             return UpdateResult("accepted", 0.0)
-        zhat, H = measurement_model(kind, self.x)
         Rm = self._R[kind] if R is None else R
-        S = H @ self.P @ H.T + Rm
-        y = residual(z, zhat)
-        nis = float(y @ np.linalg.solve(S, y))
+        try:
+            nis, ctx = self._prepare(kind, z, Rm)
+        except ValueError:  # estimate at zero range: bearing undefined
+            st.invalid += 1
+            return UpdateResult("invalid")
         if nis > self._gates[dim]:
             st.gated += 1
             if kind == OBSERVER:
@@ -536,7 +554,7 @@ class _RelativeFilterBase:
             return UpdateResult("gated", nis)
         if kind == OBSERVER:
             self._gated_run = 0
-        self._update_core(z, H, zhat, Rm)
+        self._commit(ctx)
         self._last[kind] = (self.time, z)
         st.accepted += 1
         st.nis.append(nis)
@@ -578,7 +596,15 @@ class RelativeEKF(_RelativeFilterBase, ExtendedKalmanFilter):
     def _predict_core(self, u):
         ExtendedKalmanFilter.predict(self, u)
 
-    def _update_core(self, z, H, zhat, R):
+    def _prepare(self, kind, z, R):
+        """NIS of ``z`` and what the update needs (numpy, from the shared models)."""
+        zhat, H = measurement_model(kind, self.x)
+        y = residual(z, zhat)
+        Si = _inv_small(H @ self.P @ H.T + R)
+        return float(y @ Si @ y), (z, H, zhat, R)
+
+    def _commit(self, ctx):
+        z, H, zhat, R = ctx
         ExtendedKalmanFilter.update(self, z, lambda _x: H, lambda _x: zhat, R=R, residual=residual)
         self.x[2] = wrap_angle(self.x[2])
 
@@ -592,20 +618,109 @@ class LeanRelativeEKF(_RelativeFilterBase):
         self._setup(params, pose, cov, time)
 
     def _predict_core(self, u):
-        x_new, F, G = motion_model(self.x, u)
-        M = motion_noise(u, self.params)
-        self.x = x_new
-        self.P = F @ self.P @ F.T + G @ M @ G.T
+        x, y, th = self.x.tolist()
+        (nx, ny, nth), f02, f12, ca, sa, g = _motion_scalars(x, y, th, *u)
+        vi, wi, vj, wj, dt = u
+        prm = self.params
+        di, pi_, dj, pj = abs(vi * dt), abs(wi * dt), abs(vj * dt), abs(wj * dt)
+        m0 = prm.alpha1 * di + prm.alpha2 * pi_ + prm.q_trans * dt
+        m1 = prm.alpha3 * di + prm.alpha4 * pi_ + prm.q_rot * dt
+        m2 = prm.alpha1 * dj + prm.alpha2 * pj + prm.q_trans * dt
+        m3 = prm.alpha3 * dj + prm.alpha4 * pj + prm.q_rot * dt
+        (p00, p01, p02), (_, p11, p12), (_, _, p22) = self.P.tolist()
+        # A = F P (rows 0 and 1; row 2 of F is [0, 0, 1])
+        a00 = ca * p00 + sa * p01 + f02 * p02
+        a01 = ca * p01 + sa * p11 + f02 * p12
+        a02 = ca * p02 + sa * p12 + f02 * p22
+        a10 = -sa * p00 + ca * p01 + f12 * p02
+        a11 = -sa * p01 + ca * p11 + f12 * p12
+        a12 = -sa * p02 + ca * p12 + f12 * p22
+        g00, g01, g02, g03, g10, g11, g12, g13 = g
+        q00 = g00 * g00 * m0 + g01 * g01 * m1 + g02 * g02 * m2 + g03 * g03 * m3
+        q01 = g00 * g10 * m0 + g01 * g11 * m1 + g02 * g12 * m2 + g03 * g13 * m3
+        q11 = g10 * g10 * m0 + g11 * g11 * m1 + g12 * g12 * m2 + g13 * g13 * m3
+        q02 = -g01 * m1 + g03 * m3
+        q12 = -g11 * m1 + g13 * m3
+        n00 = a00 * ca + a01 * sa + a02 * f02 + q00
+        n01 = -a00 * sa + a01 * ca + a02 * f12 + q01
+        n11 = -a10 * sa + a11 * ca + a12 * f12 + q11
+        n02 = a02 + q02
+        n12 = a12 + q12
+        n22 = p22 + m1 + m3
+        self.x = np.array([nx, ny, nth])
+        self.P = np.array([[n00, n01, n02], [n01, n11, n12], [n02, n12, n22]])
 
-    def _update_core(self, z, H, zhat, R):
-        P = self.P
-        PHT = P @ H.T
-        S = H @ PHT + R
-        K = PHT @ np.linalg.inv(S)
-        self.x = self.x + K @ residual(z, zhat)
-        self.x[2] = wrap_angle(self.x[2])
-        IKH = np.eye(3) - K @ H
-        self.P = IKH @ P @ IKH.T + K @ R @ K.T
+    def _prepare(self, kind, z, R):
+        """Scalar NIS and gain for range/bearing; the numpy path for a heading."""
+        if kind == HEADING:
+            zhat, H = measurement_model(kind, self.x)
+            y = residual(z, zhat)
+            Si = _inv_small(H @ self.P @ H.T + R)
+            return float(y @ Si @ y), (False, y, H, R, Si)
+        x, y, th = self.x.tolist()
+        r2 = x * x + y * y
+        if r2 < 1e-18:
+            raise ValueError("robots coincide")
+        r = math.sqrt(r2)
+        b = math.atan2(y, x)
+        h00, h01 = x / r, y / r
+        h10, h11 = -y / r2, x / r2
+        if kind == TARGET:
+            h12 = -1.0
+            bhat = b + math.pi - th
+        else:
+            h12 = 0.0
+            bhat = b
+        (p00, p01, p02), (_, p11, p12), (_, _, p22) = self.P.tolist()
+        # C = P H^T (3x2)
+        c00 = p00 * h00 + p01 * h01
+        c10 = p01 * h00 + p11 * h01
+        c20 = p02 * h00 + p12 * h01
+        c01 = p00 * h10 + p01 * h11 + p02 * h12
+        c11 = p01 * h10 + p11 * h11 + p12 * h12
+        c21 = p02 * h10 + p12 * h11 + p22 * h12
+        (r00, r01), (r10, r11) = R.tolist()
+        s00 = h00 * c00 + h01 * c10 + r00
+        s01 = h00 * c01 + h01 * c11 + r01
+        s10 = h10 * c00 + h11 * c10 + h12 * c20 + r10
+        s11 = h10 * c01 + h11 * c11 + h12 * c21 + r11
+        det = s00 * s11 - s01 * s10
+        i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
+        e0 = float(z[0]) - r
+        e1 = float(z[1]) - bhat
+        if not -math.pi <= e1 < math.pi:
+            e1 = wrap_angle(e1)
+        nis = e0 * (i00 * e0 + i01 * e1) + e1 * (i10 * e0 + i11 * e1)
+        return nis, (True, e0, e1, (c00, c10, c20, c01, c11, c21), (i00, i01, i10, i11))
+
+    def _commit(self, ctx):
+        if not ctx[0]:
+            _, y, H, R, Si = ctx
+            K = self.P @ H.T @ Si
+            x = self.x + K @ y
+            x[2] = wrap_angle(x[2])
+            self.x = x
+            IKH = _I3 - K @ H
+            self.P = IKH @ self.P @ IKH.T + K @ R @ K.T
+            return
+        _, e0, e1, (c00, c10, c20, c01, c11, c21), (i00, i01, i10, i11) = ctx
+        # K = C S^-1; P' = P - K C^T (optimal gain), symmetric by construction
+        k00, k01 = c00 * i00 + c01 * i10, c00 * i01 + c01 * i11
+        k10, k11 = c10 * i00 + c11 * i10, c10 * i01 + c11 * i11
+        k20, k21 = c20 * i00 + c21 * i10, c20 * i01 + c21 * i11
+        x, y, th = self.x.tolist()
+        th = th + k20 * e0 + k21 * e1
+        if not -math.pi <= th < math.pi:
+            th = wrap_angle(th)
+        self.x = np.array([x + k00 * e0 + k01 * e1, y + k10 * e0 + k11 * e1, th])
+        (p00, p01, p02), (_, p11, p12), (_, _, p22) = self.P.tolist()
+        n00 = p00 - (k00 * c00 + k01 * c01)
+        n01 = p01 - (k00 * c10 + k01 * c11)
+        n02 = p02 - (k00 * c20 + k01 * c21)
+        n11 = p11 - (k10 * c10 + k11 * c11)
+        n12 = p12 - (k10 * c20 + k11 * c21)
+        n22 = p22 - (k20 * c20 + k21 * c21)
+        self.P = np.array([[n00, n01, n02], [n01, n11, n12], [n02, n12, n22]])
 
 
 class RelativeLocalizer:
