@@ -85,7 +85,7 @@ class FusionParams:
         uncertainty is this over the RMS range of the matched points).
     max_edge_chi2 : float
         After the pose-graph solve, registration edges whose planar residual has a squared
-        Mahalanobis norm above this are dropped and the graph is solved again (11.34 is the 99 %
+        Mahalanobis norm above this are dropped and the graph is solved again (7.81 is the 95 %
         point of chi-square with 3 degrees of freedom).
     prior_sigma_xy : float  # m
         Standard deviation of the estimated positions (anchor prior edges).
@@ -123,7 +123,7 @@ class FusionParams:
     pair_max_distance: float = 6.0
     max_pairs_per_view: int = 4
     pair_sigma_xy: float = 0.03
-    max_edge_chi2: float = 11.34
+    max_edge_chi2: float = 7.81
     prior_sigma_xy: float = 0.3
     prior_sigma_theta: float = 0.07
     min_points: int = 10
@@ -435,9 +435,6 @@ def fuse_views(views: Sequence[View], params: FusionParams | None = None) -> Fus
 
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
         down = [_cloud(p, 0.0, params.voxel_size) for p in pts]
-        if params.icp_method == "point_to_line":
-            for pc in down:
-                _set_planar_normals(pc, params.normal_radius)
         timings = {"prepare": time.perf_counter() - t0}
         poses = init.copy()
         pairs: list[PairResult] = []
@@ -554,8 +551,21 @@ def _register_pairs(down, poses: np.ndarray, params: FusionParams):
         else reg.TransformationEstimationPointToPoint()
     )
     crit = reg.ICPConvergenceCriteria(
-        relative_fitness=1e-6, relative_rmse=1e-6, max_iteration=params.icp_max_iterations
+        relative_fitness=1e-4, relative_rmse=1e-4, max_iteration=params.icp_max_iterations
     )
+    # coarse levels match on coarser clouds (a voxel a quarter of the correspondence distance):
+    # as accurate at that level and several times cheaper
+    levels = {}
+    for dist in params.icp_distances:
+        vox = max(params.voxel_size, dist / 4.0)
+        if vox not in levels:
+            levels[vox] = [
+                pc.voxel_down_sample(vox) if vox > params.voxel_size else pc for pc in down
+            ]
+            if params.icp_method == "point_to_line":
+                for pc in levels[vox]:
+                    _set_planar_normals(pc, max(params.normal_radius, 2.5 * vox))
+    level_of = {dist: levels[max(params.voxel_size, dist / 4.0)] for dist in params.icp_distances}
     results, edges = [], []
     for s, t, kind in _candidate_pairs(poses, params):
         rel0 = relative(poses[t], poses[s])
@@ -563,7 +573,8 @@ def _register_pairs(down, poses: np.ndarray, params: FusionParams):
             continue
         T = se2_to_matrix(rel0)
         for dist in params.icp_distances:
-            r = reg.registration_icp(down[s], down[t], dist, T, p2p, crit)
+            lv = level_of[dist]
+            r = reg.registration_icp(lv[s], lv[t], dist, T, p2p, crit)
             T = se2_to_matrix(matrix_to_se2(r.transformation))
         fine = params.icp_distances[-1]
         ev = reg.evaluate_registration(down[s], down[t], fine, T)
@@ -593,27 +604,30 @@ def _register_pairs(down, poses: np.ndarray, params: FusionParams):
     return results, edges
 
 
-def _optimise_graph(poses: np.ndarray, edges, params: FusionParams, rounds: int = 3):
-    """Solve the pose graph, drop edges the solution contradicts, solve again.
+def _optimise_graph(poses: np.ndarray, edges, params: FusionParams, rounds: int = 10):
+    """Solve the pose graph; while the worst registration edge contradicts the solution (planar
+    chi-square above ``max_edge_chi2``), drop it and solve again (one edge per round, so a wrong
+    edge cannot take good ones down with it).
 
     Returns the optimised poses and the indices (into ``edges``) of the edges kept.
     """
     keep = list(range(len(edges)))
-    out = poses
+    out = _solve_graph(poses, edges, params)
     for _ in range(rounds):
-        out = _solve_graph(poses, [edges[i] for i in keep], params)
-        bad = []
+        worst, worst_chi2 = None, params.max_edge_chi2
         for i in keep:
             s, t, T, info = edges[i][:4]
             r = relative(out[t], out[s]) - matrix_to_se2(T)
             r[2] = wrap_angle(r[2])
             # planar block of Open3D's (rx, ry, rz, tx, ty, tz) information: (tx, ty, rz)
             sub = info[np.ix_([3, 4, 2], [3, 4, 2])]
-            if float(r @ sub @ r) > params.max_edge_chi2:
-                bad.append(i)
-        if not bad:
+            chi2 = float(r @ sub @ r)
+            if chi2 > worst_chi2:
+                worst, worst_chi2 = i, chi2
+        if worst is None:
             break
-        keep = [i for i in keep if i not in bad]
+        keep.remove(worst)
+        out = _solve_graph(poses, [edges[i] for i in keep], params)
     return out, keep
 
 
@@ -882,3 +896,73 @@ def registration_experiment(
         "fuse_time_s": float(res.timings["total"]),
     }
     return res, metrics
+
+
+def simulated_points(
+    occupied,
+    resolution: float,
+    origin,
+    poses,
+    n_beams: int,
+    max_range: float,
+    range_noise: float,
+    rng: np.random.Generator,
+    fov: float = 2 * np.pi,
+) -> list[np.ndarray]:
+    """Sensor-frame scan points ``(M, 2)`` of a known grid seen from each pose (ray casting).
+
+    Parameters
+    ----------
+    occupied : numpy.ndarray
+        ``(H, W)`` bool grid, True = occupied.
+    resolution : float
+        m/cell.
+    origin : tuple
+        Grid origin ``(x, y[, yaw])``.
+    poses : array_like
+        ``(K, 3)`` true sensor poses, m and rad.
+    n_beams : int
+        Beams per scan, evenly over ``fov`` centred on the heading.
+    max_range : float
+        Sensor range, m; beams without a hit give no point.
+    range_noise : float
+        Standard deviation of Gaussian range noise, m.
+    rng : numpy.random.Generator
+    """
+    from core.raycast import cast_rays
+
+    out = []
+    for q in np.asarray(poses, dtype=float).reshape(-1, 3):
+        if fov >= 2 * np.pi - 1e-12:
+            a = np.arange(n_beams) * (2 * np.pi / n_beams) - np.pi
+        else:
+            a = np.linspace(-fov / 2, fov / 2, n_beams)
+        r = cast_rays(occupied, resolution, origin, q[:2], a + q[2], max_range)
+        hit = r < max_range
+        r = r + rng.normal(0.0, range_noise, size=r.shape) if range_noise > 0 else r
+        out.append(np.column_stack([r[hit] * np.cos(a[hit]), r[hit] * np.sin(a[hit])]))
+    return out
+
+
+def demo_room(resolution: float = 0.05) -> tuple[np.ndarray, float, tuple]:
+    """A 12 m x 8 m room with a partition and a few pillars: ``(occupied, resolution, origin)``.
+
+    A small known world for examples, tests and benchmarks of the fusion.
+    """
+    h, w = int(round(8.0 / resolution)), int(round(12.0 / resolution))
+    occ = np.zeros((h, w), dtype=bool)
+    t = max(1, int(round(0.1 / resolution)))
+    occ[:t], occ[-t:], occ[:, :t], occ[:, -t:] = True, True, True, True
+
+    def box(x0, y0, x1, y1):
+        occ[
+            int(y0 / resolution) : int(y1 / resolution), int(x0 / resolution) : int(x1 / resolution)
+        ] = True
+
+    box(5.9, 0.0, 6.1, 5.0)  # partition with a door-sized gap at the top
+    box(2.0, 2.0, 2.5, 2.5)
+    box(3.5, 5.5, 4.2, 5.9)
+    box(8.0, 2.0, 8.3, 3.5)
+    box(9.5, 5.5, 10.5, 6.0)
+    box(1.0, 6.5, 1.3, 6.8)
+    return occ, resolution, (0.0, 0.0, 0.0)
