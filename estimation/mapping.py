@@ -1,0 +1,176 @@
+"""Log-odds occupancy mapping from planar scans; one map can take scans from many robots.
+
+Each scan is inserted at its own ``pose`` (true or estimated): every cell a beam crosses before its
+end point gets ``l_free`` once per scan, the cell of each return gets ``l_occ`` once per scan (a
+return wins over a crossing in the same scan), and the sum is clamped to ``[l_min, l_max]``.
+Beams without a return clear cells up to ``max_range``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from core.raycast import ray_cells, to_grid_units
+from core.types import LidarScan
+
+NAN_POLICIES = ("mask", "raise")
+
+
+@dataclass(frozen=True)
+class MappingParams:
+    """Log-odds sensor model and thresholds (all dimensionless log-odds).
+
+    Attributes
+    ----------
+    l_occ : float
+        Increment for a cell holding a return (> 0).
+    l_free : float
+        Increment for a cell crossed by a beam (< 0).
+    l_min, l_max : float
+        Clamp bounds, ``l_min < 0 < l_max``.
+    occ_threshold : float
+        Cells above it read occupied (> 0).
+    free_threshold : float
+        Cells below it read free (< 0).
+    nan_policy : {"mask", "raise"}
+        NaN ranges are dropped beams (``mask``) or a ``ValueError`` (``raise``).
+    clear_no_return : bool
+        Beams without a return clear cells up to their range (True) or are ignored (False, for
+        sensors whose dropouts would otherwise erase walls).
+    """
+
+    l_occ: float = 0.85
+    l_free: float = -0.4
+    l_min: float = -2.0
+    l_max: float = 3.5
+    occ_threshold: float = 0.6
+    free_threshold: float = -0.3
+    nan_policy: str = "mask"
+    clear_no_return: bool = True
+
+    def __post_init__(self):
+        for name in ("l_occ", "l_free", "l_min", "l_max", "occ_threshold", "free_threshold"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"MappingParams.{name} must be finite")
+        if self.l_occ <= 0:
+            raise ValueError(f"MappingParams.l_occ must be > 0, got {self.l_occ}")
+        if self.l_free >= 0:
+            raise ValueError(f"MappingParams.l_free must be < 0, got {self.l_free}")
+        if not (self.l_min < 0 < self.l_max):
+            raise ValueError("MappingParams.l_min < 0 < l_max is required")
+        if not (self.l_min < self.free_threshold < 0):
+            raise ValueError("MappingParams.free_threshold must lie in (l_min, 0)")
+        if not (0 < self.occ_threshold < self.l_max):
+            raise ValueError("MappingParams.occ_threshold must lie in (0, l_max)")
+        if self.nan_policy not in NAN_POLICIES:
+            raise ValueError(f"MappingParams.nan_policy must be one of {NAN_POLICIES}")
+
+
+@dataclass(frozen=True, eq=False)
+class MapUpdate:
+    """What one :meth:`OccupancyMapper.update` changed.
+
+    Attributes
+    ----------
+    newly_occupied : numpy.ndarray
+        ``(K, 2)`` cells ``(row, col)`` that read occupied now and did not before.
+    newly_free : numpy.ndarray
+        ``(K, 2)`` cells that read free now and did not before.
+    newly_unknown : numpy.ndarray
+        ``(K, 2)`` cells that drifted back to unknown.
+    beams_used : int
+        Beams inserted (NaN and zero-length beams are not).
+    """
+
+    newly_occupied: np.ndarray
+    newly_free: np.ndarray
+    newly_unknown: np.ndarray
+    beams_used: int
+
+
+class OccupancyMapper:
+    """A log-odds grid with the geometry of ``like`` (resolution, origin, shape).
+
+    Parameters
+    ----------
+    like : OccupancyGrid
+        Geometry template; its cell values are ignored (the map starts unknown).
+    params : MappingParams, optional
+    """
+
+    def __init__(self, like: OccupancyGrid, params: MappingParams | None = None):
+        self.params = params or MappingParams()
+        self.resolution = like.resolution
+        self.origin = like.origin
+        self.shape = like.shape
+        self.log_odds = np.zeros(self.shape, dtype=np.float64)
+        self._no_walls = np.zeros(self.shape, dtype=bool)
+
+    def _classes(self, lo: np.ndarray) -> np.ndarray:
+        p = self.params
+        out = np.full(lo.shape, UNKNOWN, dtype=np.int8)
+        out[lo > p.occ_threshold] = OCCUPIED
+        out[lo < p.free_threshold] = FREE
+        return out
+
+    def update(self, scan: LidarScan) -> MapUpdate:
+        """Insert one scan at ``scan.pose``. Returns the cells whose class changed."""
+        p = self.params
+        r = np.asarray(scan.ranges, dtype=float)
+        bad = ~np.isfinite(r)
+        if bad.any() and p.nan_policy == "raise":
+            raise ValueError(f"scan has {int(bad.sum())} non-finite ranges (nan_policy='raise')")
+        if (r[~bad] < 0).any():
+            raise ValueError("scan has negative ranges")
+        hits = np.asarray(scan.hits, dtype=bool) & ~bad & (r <= scan.max_range)
+        use = ~bad & (r > 0)
+        if not p.clear_no_return:
+            use &= hits
+        lens = np.where(use, np.minimum(r, scan.max_range), 0.0)
+        pose = scan.pose
+        ang = np.asarray(scan.angles, dtype=float) + pose.theta
+        h, w = self.shape
+        free_idx = ray_cells(self._no_walls, self.resolution, self.origin, pose.xy, ang, lens)
+        end = pose.xy + (r[hits] + 1e-6 * self.resolution)[:, None] * np.column_stack(
+            [np.cos(ang[hits]), np.sin(ang[hits])]
+        )
+        g = to_grid_units(end, self.origin, self.resolution)
+        col, row = np.floor(g[:, 0]).astype(np.int64), np.floor(g[:, 1]).astype(np.int64)
+        inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
+        hit_idx = row[inside] * w + col[inside]
+        flat = self.log_odds.reshape(-1)
+        free = np.zeros(flat.shape, dtype=bool)
+        free[free_idx] = True
+        occ = np.zeros(flat.shape, dtype=bool)
+        occ[hit_idx] = True
+        free &= ~occ
+        touched = np.flatnonzero(free | occ)
+        before = self._classes(flat[touched])
+        flat[free] += p.l_free
+        flat[occ] += p.l_occ
+        flat[touched] = np.clip(flat[touched], p.l_min, p.l_max)
+        after = self._classes(flat[touched])
+        changed = touched[after != before]
+        cls = after[after != before]
+        no = changed[cls == OCCUPIED]
+        nf = changed[cls == FREE]
+        nu = changed[cls == UNKNOWN]
+        return MapUpdate(
+            np.column_stack([no // w, no % w]),
+            np.column_stack([nf // w, nf % w]),
+            np.column_stack([nu // w, nu % w]),
+            int(use.sum()),
+        )
+
+    def grid(self) -> OccupancyGrid:
+        """The known map: free / occupied / unknown by the thresholds."""
+        return OccupancyGrid(self._classes(self.log_odds), self.resolution, self.origin)
+
+    def known_fraction(self) -> float:
+        """Share of cells that read free or occupied."""
+        c = self._classes(self.log_odds)
+        return float((c != UNKNOWN).mean())

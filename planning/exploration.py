@@ -1,0 +1,680 @@
+"""Exploratory A* (paper Eqs. 20-22): local goals inside the scan range, A* on the known map.
+
+A planner is stepped once per map update with the known grid, the robot pose and the goal (or
+``None`` when the goal is unknown) and answers with a :class:`Decision`: a status, the local goal,
+the path to follow (:class:`core.types.Path`) and whether it re-planned. Any driver can follow the
+path: the kinematic cell stepper :func:`follow_path` here, or a DWA/NMPC controller.
+
+Local goal selection
+--------------------
+* Goal known (mode a). An A* route to the goal is planned on the known map with unknown cells
+  optimistic (``unknown="free"`` or ``"penalised"``). The local goal is the farthest cell of that
+  route that is known free, reachable and inside the scan range ``R``: Eq. 21's farthest reachable
+  point in ``scan(P_current, R)``, weighted fully by progress to the goal. The robot is only ever
+  sent through known-free cells. If even the optimistic route does not exist, every way to the goal
+  crosses known obstacles, so the goal is ``unreachable``.
+* Goal unknown (mode b). Among the reachable known-free cells inside ``R`` that still see frontier
+  cells (free cells next to unknown ones) within ``gain_radius``, pick the maximiser of Eq. 21's
+  distance term plus an information-gain term, minus a penalty on visited places (and, with a
+  heading hint, plus progress along that heading). With no candidate in range the nearest reachable
+  such cell anywhere is taken; with none at all the status is ``explored``.
+
+Re-planning happens only when needed: no path yet, local goal reached, the rest of the path is cut
+by a map update (checked against every update), the robot left its path, or the goal changed.
+Failed local goals are remembered and excluded; frontier cells that stayed unknown after the robot
+stood next to them are retired, so exploration always terminates. All searches run on the known
+map inflated by the robot radius.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from core.errors import GoalOccupied, NoPathFound, OutsideMap, StartOccupied
+from core.grid import FREE, OCCUPIED, OccupancyGrid
+from core.types import Path, Pose2D
+
+MOVING = "moving"
+REACHED = "reached"
+EXPLORED = "explored"
+UNREACHABLE = "unreachable"
+TIMEOUT = "timeout"
+STATUSES = (MOVING, REACHED, EXPLORED, UNREACHABLE, TIMEOUT)
+TERMINAL = frozenset({REACHED, EXPLORED, UNREACHABLE, TIMEOUT})
+SQRT2 = math.sqrt(2.0)
+
+
+@dataclass(frozen=True)
+class ExplorationParams:
+    """Parameters shared by the exploratory A* and the frontier baseline.
+
+    Attributes
+    ----------
+    scan_range : float
+        Radius ``R`` of the set of local-goal candidates (Eq. 21), m (> 0); the LiDAR range.
+    robot_radius : float
+        Obstacles are inflated by it before planning, m (>= 0).
+    goal_tolerance : float
+        The goal counts as reached within this distance, m (>= 0).
+    local_tolerance : float
+        A local goal counts as reached within this distance, m (>= 0).
+    unknown : {"free", "penalised"}
+        How the route to a known goal treats unknown cells (mode a).
+    unknown_cost : float
+        Extra cost multiplier of an unknown cell when ``unknown="penalised"`` (>= 0).
+    gain_radius : float
+        Frontier cells within this distance of a candidate count as its information gain, m (> 0).
+    gain_weight : float
+        Weight of the normalised gain against the normalised distance of Eq. 21 (>= 0).
+    heading_weight : float
+        Weight of progress along a heading hint (mode b with an approximate goal direction, >= 0).
+    visited_radius : float
+        Cells within it of the robot's past positions count as visited, m (>= 0).
+    visited_penalty : float
+        Score penalty for a visited candidate (>= 0).
+    failed_radius : float
+        Candidates within it of a failed local goal are excluded, m (>= 0).
+    max_decisions : int
+        Steps before the status becomes ``timeout`` (>= 1).
+    """
+
+    scan_range: float = 8.0
+    robot_radius: float = 0.2
+    goal_tolerance: float = 0.15
+    local_tolerance: float = 0.15
+    unknown: str = "free"
+    unknown_cost: float = 1.0
+    gain_radius: float = 0.5
+    gain_weight: float = 0.5
+    heading_weight: float = 1.0
+    visited_radius: float = 1.0
+    visited_penalty: float = 0.5
+    failed_radius: float = 0.5
+    max_decisions: int = 200_000
+
+    def __post_init__(self):
+        for name in ("scan_range", "gain_radius"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"ExplorationParams.{name} must be > 0, got {v!r}")
+        for name in (
+            "robot_radius",
+            "goal_tolerance",
+            "local_tolerance",
+            "unknown_cost",
+            "gain_weight",
+            "heading_weight",
+            "visited_radius",
+            "visited_penalty",
+            "failed_radius",
+        ):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"ExplorationParams.{name} must be >= 0, got {v!r}")
+        if self.unknown not in ("free", "penalised"):
+            raise ValueError(
+                f"ExplorationParams.unknown must be 'free' or 'penalised', got {self.unknown!r}"
+            )
+        if int(self.max_decisions) != self.max_decisions or self.max_decisions < 1:
+            raise ValueError("ExplorationParams.max_decisions must be an integer >= 1")
+
+
+@dataclass(frozen=True, eq=False)
+class Decision:
+    """One planner step.
+
+    Attributes
+    ----------
+    status : str
+        ``moving`` or a terminal status: ``reached``, ``explored``, ``unreachable``, ``timeout``.
+    local_goal : tuple of int or None
+        Current local goal cell ``(row, col)``.
+    local_goal_xy : numpy.ndarray or None
+        Its centre, m.
+    path : Path or None
+        Path from the robot's cell to the local goal (the part still ahead is ``path.cells[index:]``).
+    index : int
+        Index of the robot's cell on ``path``.
+    replanned : bool
+        True when this step computed a new local goal and path.
+    planning_time : float
+        Wall time of this step, s.
+    reason : str
+        Why the planner re-planned or stopped.
+    """
+
+    status: str
+    local_goal: tuple[int, int] | None
+    local_goal_xy: np.ndarray | None
+    path: Path | None
+    index: int
+    replanned: bool
+    planning_time: float
+    reason: str = ""
+
+    @property
+    def done(self) -> bool:
+        return self.status in TERMINAL
+
+
+def make_path(grid: OccupancyGrid, cells: np.ndarray, expanded: int = 0, t: float = 0.0) -> Path:
+    """A :class:`Path` over consecutive 8-neighbour ``cells`` of ``grid`` (octile length)."""
+    cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    d = np.abs(np.diff(cells, axis=0))
+    diag = int(np.count_nonzero((d[:, 0] == 1) & (d[:, 1] == 1))) if len(d) else 0
+    straight = len(d) - diag
+    length = straight + SQRT2 * diag
+    return Path(
+        cells,
+        grid.cell_to_world(cells),
+        float(length),
+        float(length * grid.resolution),
+        expanded,
+        t,
+    )
+
+
+def footprint_offsets(radius_cells: float) -> np.ndarray:
+    """``(K, 2)`` cell offsets whose centres lie within ``radius_cells`` of the origin cell centre."""
+    r = int(math.floor(radius_cells + 1e-9))
+    dr, dc = np.mgrid[-r : r + 1, -r : r + 1]
+    keep = dr * dr + dc * dc <= radius_cells * radius_cells + 1e-9
+    return np.column_stack([dr[keep], dc[keep]])
+
+
+def follow_path(path: Path, index: int, n_cells: int) -> tuple[int, float]:
+    """Kinematic stepper: advance ``n_cells`` cells along ``path`` from ``index``.
+
+    Returns the new index and the distance covered, m (octile steps times resolution are given by
+    the path's own points).
+    """
+    k = min(index + max(int(n_cells), 0), len(path) - 1)
+    seg = path.points[index : k + 1]
+    dist = float(np.hypot(*np.diff(seg, axis=0).T).sum()) if k > index else 0.0
+    return k, dist
+
+
+class GridExplorer(abc.ABC):
+    """Shared machinery: inflation, path tracking and checks, visited/failed memory, statuses.
+
+    Subclasses implement :meth:`_plan_known_goal` and :meth:`_select`.
+    """
+
+    def __init__(self, params: ExplorationParams | None = None, heading_hint: float | None = None):
+        self.params = params or ExplorationParams()
+        if heading_hint is not None and not math.isfinite(heading_hint):
+            raise ValueError(f"heading_hint must be finite rad, got {heading_hint!r}")
+        self.heading_hint = heading_hint
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the path, the goal and the visited/failed memory."""
+        self._shape = None
+        self._path: Path | None = None
+        self._path_flat: np.ndarray | None = None
+        self._index = 0
+        self._local: tuple[int, int] | None = None
+        self._goal: tuple[int, int] | None = None
+        self._status = MOVING
+        self._decisions = 0
+        self.replans = 0
+        self._occ_raw: np.ndarray | None = None
+        self._infl: np.ndarray | None = None
+        self._trail: list[tuple[int, int]] = []
+
+    # -- map preparation --------------------------------------------------------------------------
+    def _setup(self, known: OccupancyGrid) -> None:
+        if self._shape == known.shape:
+            return
+        self._shape = known.shape
+        res = known.resolution
+        self._fp = footprint_offsets(self.params.robot_radius / res)
+        self._fp_r = int(np.abs(self._fp).max())
+        self._fp_visit = footprint_offsets(self.params.visited_radius / res)
+        self._fp_failed = footprint_offsets(self.params.failed_radius / res)
+        self._visited = np.zeros(known.shape, dtype=bool)
+        self._failed = np.zeros(known.shape, dtype=bool)
+        self._retired = np.zeros(known.shape, dtype=bool)
+        self._blocked_unknown = np.zeros(known.shape, dtype=bool)
+        self._occ_raw = None
+
+    def _stamp(self, mask: np.ndarray, cells: np.ndarray, offsets: np.ndarray) -> None:
+        if len(cells) == 0:
+            return
+        h, w = mask.shape
+        rc = (np.asarray(cells).reshape(-1, 1, 2) + offsets[None, :, :]).reshape(-1, 2)
+        ok = (rc[:, 0] >= 0) & (rc[:, 0] < h) & (rc[:, 1] >= 0) & (rc[:, 1] < w)
+        mask[rc[ok, 0], rc[ok, 1]] = True
+
+    def _dilate(self, occ: np.ndarray) -> np.ndarray:
+        if len(self._fp) == 1:
+            return occ.copy()
+        c = self._fp_r
+        st = np.zeros((2 * c + 1, 2 * c + 1), dtype=bool)
+        st[self._fp[:, 0] + c, self._fp[:, 1] + c] = True
+        return ndimage.binary_dilation(occ, structure=st)
+
+    def _full_inflation(self, known: OccupancyGrid) -> None:
+        self._occ_raw = known.occupied_mask | self._blocked_unknown
+        self._infl = self._dilate(self._occ_raw)
+
+    def _clear_cells(self, gone: np.ndarray) -> None:
+        """Obstacle cells that are no longer occupied: re-inflate only the box around them."""
+        self._occ_raw[gone[:, 0], gone[:, 1]] = False
+        self._occ_raw[self._blocked_unknown] = True
+        c = self._fp_r
+        h, w = self._occ_raw.shape
+        r0, c0 = np.maximum(gone.min(axis=0) - c, 0)
+        r1, c1 = np.minimum(gone.max(axis=0) + c + 1, (h, w))
+        # dilate a box padded by one more footprint radius, keep its inner part
+        pr0, pc0 = max(r0 - c, 0), max(c0 - c, 0)
+        pr1, pc1 = min(r1 + c, h), min(c1 + c, w)
+        sub = self._dilate(self._occ_raw[pr0:pr1, pc0:pc1])
+        self._infl[r0:r1, c0:c1] = sub[r0 - pr0 : r1 - pr0, c0 - pc0 : c1 - pc0]
+
+    def _update_inflation(self, known: OccupancyGrid, update=None) -> bool:
+        """Keep the inflated obstacle mask current, incrementally when ``update`` is given.
+
+        Returns False when nothing that could block a path changed.
+        """
+        if self._occ_raw is None:
+            self._full_inflation(known)
+            return True
+        changed = False
+        if update is not None:
+            new = update.newly_occupied
+            for gone in (update.newly_free, update.newly_unknown):
+                if len(gone):
+                    was = self._occ_raw[gone[:, 0], gone[:, 1]]
+                    if was.any():
+                        self._clear_cells(gone[was])
+        else:
+            occ = known.occupied_mask | self._blocked_unknown
+            gone = np.argwhere(self._occ_raw & ~occ)
+            if len(gone):
+                self._clear_cells(gone)
+            new = np.argwhere(occ & ~self._occ_raw)
+        if len(new):
+            self._occ_raw[new[:, 0], new[:, 1]] = True
+            self._stamp(self._infl, new, self._fp)
+            changed = True
+        return changed
+
+    def _blocked(self, known: OccupancyGrid, cells: np.ndarray, cur) -> np.ndarray:
+        """Which ``cells`` are blocked for planning (inflated obstacles), bool per cell.
+
+        Cells in the robot's own footprint that the known map holds free are not blocked, so a robot
+        that a newly seen wall has put inside the inflated band can drive out of it.
+        """
+        b = self._infl[cells[:, 0], cells[:, 1]]
+        if b.any():
+            near = np.abs(cells - np.asarray(cur)).max(axis=1) <= self._fp_r
+            raw = known.data[cells[:, 0], cells[:, 1]]
+            b &= ~(near & (raw >= 0) & (raw < 50))
+        return b
+
+    def planning_grid(self, known: OccupancyGrid, robot_cell=None) -> OccupancyGrid:
+        """The known map inflated by the robot radius (unknown cells stay unknown).
+
+        Inflation inside the robot's own footprint is lifted where the known map is free (see
+        :meth:`_blocked`).
+        """
+        if self._infl is None:
+            self._setup(known)
+            self._full_inflation(known)
+        data = known.data.copy()
+        data[self._infl] = OCCUPIED
+        if robot_cell is not None and self._infl[robot_cell]:
+            near = np.asarray(robot_cell)[None, :] + self._fp
+            h, w = known.shape
+            ok = (near[:, 0] >= 0) & (near[:, 0] < h) & (near[:, 1] >= 0) & (near[:, 1] < w)
+            near = near[ok]
+            raw = known.data[near[:, 0], near[:, 1]]
+            keep = (raw >= 0) & (raw < 50)
+            data[near[keep, 0], near[keep, 1]] = FREE
+        return known.with_data(data)
+
+    # -- the step ---------------------------------------------------------------------------------
+    def step(self, known: OccupancyGrid, pose: Pose2D, goal=None, update=None) -> Decision:
+        """Advance the planner with the latest known map.
+
+        Parameters
+        ----------
+        known : OccupancyGrid
+            The known map (free / occupied / unknown), e.g. ``OccupancyMapper.grid()``.
+        pose : Pose2D
+            Current robot pose, m, rad.
+        goal : array_like or None
+            Goal position ``(x, y)`` in m, or ``None`` when it is unknown.
+        update : estimation.mapping.MapUpdate, optional
+            What the last map update changed (all updates since the previous step); lets the
+            planner update its inflated map incrementally instead of diffing the whole grid.
+
+        Raises
+        ------
+        OutsideMap
+            The robot or the goal is outside the map.
+        StartOccupied
+            The robot stands in a cell the known map holds occupied.
+        """
+        t0 = time.perf_counter()
+        self._setup(known)
+        if self._status in TERMINAL:
+            return self._decision(self._status, False, t0, "already finished")
+        cur = _cell_of(known, pose.x, pose.y)
+        if cur is None:
+            raise OutsideMap(f"robot position ({pose.x:.3f}, {pose.y:.3f}) m is outside the map")
+        if known.data[cur] >= 50:
+            raise StartOccupied(f"robot cell {cur} is occupied in the known map")
+        goal_cell = None
+        if goal is not None:
+            gx, gy = float(goal[0]), float(goal[1])
+            goal_cell = _cell_of(known, gx, gy) if math.isfinite(gx + gy) else None
+            if goal_cell is None:
+                raise OutsideMap(f"goal ({gx:.3f}, {gy:.3f}) m is outside the map")
+            if math.hypot(pose.x - gx, pose.y - gy) <= self.params.goal_tolerance or (
+                cur == goal_cell
+            ):
+                return self._finish(REACHED, t0, "goal reached")
+        self._decisions += 1
+        if self._decisions > self.params.max_decisions:
+            return self._finish(TIMEOUT, t0, f"more than {self.params.max_decisions} steps")
+        changed = self._update_inflation(known, update)
+        self._trail.append(cur)
+        reason = self._needs_replan(known, cur, goal_cell, changed)
+        if not reason:
+            return self._decision(MOVING, False, t0)
+        if goal_cell is None:
+            self._stamp(self._visited, np.array(self._trail), self._fp_visit)
+            self._trail.clear()
+            if reason == "local goal reached":
+                self._retire_around(known, self._local)
+        self._goal = goal_cell
+        self.replans += 1
+        status, why = self._replan(known, cur, goal_cell)
+        if status in TERMINAL:
+            return self._finish(status, t0, why)
+        return self._decision(MOVING, True, t0, f"{reason}; {why}" if why else reason)
+
+    def _replan(self, known, cur, goal_cell) -> tuple[str, str]:
+        for _ in range(8):
+            try:
+                if goal_cell is not None:
+                    out = self._plan_known_goal(known, cur, goal_cell)
+                else:
+                    out = self._select(known, cur)
+            except (GoalOccupied, NoPathFound) as e:
+                if goal_cell is not None:
+                    return UNREACHABLE, f"goal unreachable on the known map: {e}"
+                raise
+            if isinstance(out, str):
+                return out, "nothing reachable left to explore" if out == EXPLORED else ""
+            local, path = out
+            if len(path) <= 1 and local != goal_cell:
+                # no progress possible towards this local goal: remember it and choose again
+                self._mark_failed(local)
+                if goal_cell is not None:
+                    self._block_next_unknown(known, cur)
+                    self._full_inflation(known)
+                continue
+            self._set_path(known, path, local)
+            return MOVING, ""
+        if goal_cell is not None:
+            return UNREACHABLE, "no progress towards the goal"
+        return EXPLORED, "no reachable local goal makes progress"
+
+    def _needs_replan(self, known, cur, goal_cell, changed: bool = True) -> str:
+        if self._path is None:
+            return "no path"
+        if goal_cell != self._goal:
+            return "goal changed"
+        idx = self._track(cur)
+        if idx < 0:
+            return "left the path"
+        self._index = idx
+        if idx >= len(self._path) - 1 or cur == self._local:
+            return "local goal reached"
+        if changed and self._blocked(known, self._path.cells[idx + 1 :], cur).any():
+            self._mark_failed(self._local)
+            return "path cut by the map"
+        return self._extra_replan_reason(known, cur)
+
+    def _extra_replan_reason(self, known, cur) -> str:
+        return ""
+
+    def _track(self, cur) -> int:
+        """Index of ``cur`` on the path at or after the last index, -1 if the robot left it."""
+        j = self._path_index.get(cur, -1)
+        if j >= self._index:
+            return j
+        cells = self._path.cells
+        d = np.abs(cells - np.asarray(cur)).max(axis=1)
+        j = int(np.argmin(d))
+        return j if d[j] <= 1 else -1
+
+    def _set_path(self, known, path: Path, local) -> None:
+        self._path = path
+        self._path_index = {(int(r), int(c)): i for i, (r, c) in enumerate(path.cells.tolist())}
+        self._index = 0
+        self._local = (int(local[0]), int(local[1]))
+
+    def _mark_failed(self, cell) -> None:
+        if cell is not None:
+            self._stamp(self._failed, np.array([cell]), self._fp_failed)
+
+    def _retire_around(self, known, cell) -> None:
+        """Frontier cells next to a reached local goal that stayed unknown-adjacent give no gain."""
+        if cell is None:
+            return
+        rad = max(int(math.ceil(self.params.gain_radius / known.resolution)), 1)
+        r0, c0 = max(cell[0] - rad, 0), max(cell[1] - rad, 0)
+        r1, c1 = min(cell[0] + rad + 1, known.rows), min(cell[1] + rad + 1, known.cols)
+        self._retired[r0:r1, c0:c1] |= frontier_mask(known)[r0:r1, c0:c1]
+
+    def _block_next_unknown(self, known, cur) -> None:
+        """After a stall, treat the unknown cells around the robot as blocked (they stay unseen)."""
+        r, c = cur
+        r0, r1 = max(r - 1, 0), min(r + 2, known.rows)
+        c0, c1 = max(c - 1, 0), min(c + 2, known.cols)
+        self._blocked_unknown[r0:r1, c0:c1] |= known.unknown_mask[r0:r1, c0:c1]
+
+    def _finish(self, status, t0, reason) -> Decision:
+        self._status = status
+        return self._decision(status, False, t0, reason)
+
+    def _decision(self, status, replanned, t0, reason="") -> Decision:
+        xy = None if self._path is None else self._path.points[-1].copy()
+        return Decision(
+            status,
+            self._local,
+            xy,
+            self._path,
+            self._index,
+            replanned,
+            time.perf_counter() - t0,
+            reason,
+        )
+
+    # -- selection ------------------------------------------------------------------------------
+    @abc.abstractmethod
+    def _plan_known_goal(self, known, cur, goal_cell):
+        """Local goal cell and path towards a known goal; raises GoalOccupied/NoPathFound."""
+
+    @abc.abstractmethod
+    def _select(self, known, cur):
+        """Local goal cell and path when the goal is unknown, or the status ``EXPLORED``."""
+
+
+def _cell_of(grid: OccupancyGrid, x: float, y: float):
+    """Cell ``(row, col)`` of a world point, or None outside the grid."""
+    ox, oy, yaw = grid.origin
+    dx, dy = x - ox, y - oy
+    if yaw != 0.0:
+        c, s = math.cos(yaw), math.sin(yaw)
+        dx, dy = c * dx + s * dy, -s * dx + c * dy
+    col, row = math.floor(dx / grid.resolution), math.floor(dy / grid.resolution)
+    if 0 <= row < grid.rows and 0 <= col < grid.cols:
+        return (int(row), int(col))
+    return None
+
+
+def frontier_mask(known: OccupancyGrid) -> np.ndarray:
+    """Known-free cells with at least one 4-neighbour unknown (Yamauchi's frontier cells)."""
+    unk = known.unknown_mask
+    near = np.zeros_like(unk)
+    near[1:, :] |= unk[:-1, :]
+    near[:-1, :] |= unk[1:, :]
+    near[:, 1:] |= unk[:, :-1]
+    near[:, :-1] |= unk[:, 1:]
+    return known.free_mask & near
+
+
+def _box_count(mask: np.ndarray, rad: int) -> np.ndarray:
+    """Number of True cells in the ``(2 rad + 1)^2`` window around each cell."""
+    s = np.pad(mask.astype(np.int32), ((rad + 1, rad), (rad + 1, rad))).cumsum(0).cumsum(1)
+    k = 2 * rad + 1
+    return s[k:, k:] - s[:-k, k:] - s[k:, :-k] + s[:-k, :-k]
+
+
+class ExploratoryAStar(GridExplorer):
+    """The paper's exploratory A*: local goals within the scan range, A* on the known map.
+
+    With a known goal the optimistic route is kept between local goals and re-searched only when a
+    map update blocks it; with ``unknown="free"`` an unblocked route stays optimal on the current
+    map (cells only ever get more expensive), so reusing it loses nothing.
+
+    Parameters
+    ----------
+    params : ExplorationParams, optional
+    heading_hint : float, optional
+        Approximate goal direction (rad, world frame) for goal-unknown exploration.
+    """
+
+    def reset(self) -> None:
+        super().reset()
+        self._route: Path | None = None
+        self._route_goal = None
+        self.searches = 0
+
+    def _route_from(self, known, cur, goal_cell):
+        """Index of ``cur`` on the kept route if the rest of it is still open, else -1."""
+        r = self._route
+        if r is None or self._route_goal != goal_cell:
+            return -1
+        hit = np.flatnonzero((r.cells[:, 0] == cur[0]) & (r.cells[:, 1] == cur[1]))
+        if not hit.size:
+            return -1
+        j = int(hit[-1])
+        if self._blocked(known, r.cells[j:], cur).any():
+            return -1
+        return j
+
+    def _plan_known_goal(self, known, cur, goal_cell):
+        from planning.astar import astar
+
+        p = self.params
+        j = self._route_from(known, cur, goal_cell)
+        if j < 0:
+            grid = self.planning_grid(known, cur)
+            self._route = astar(
+                grid, cur, goal_cell, unknown=p.unknown, unknown_cost=p.unknown_cost
+            )
+            self._route_goal = goal_cell
+            self.searches += 1
+            j = 0
+        route = self._route
+        cells = route.cells[j:]
+        raw = known.data[cells[:, 0], cells[:, 1]]
+        res = known.resolution
+        ok = (raw >= 0) & (raw < 50) & ~self._blocked(known, cells, cur)
+        ok &= np.hypot(*(cells - np.asarray(cur)).T) * res <= p.scan_range
+        # the usable prefix: known free all the way and inside the scan range
+        bad = np.flatnonzero(~ok)
+        k = max((int(bad[0]) - 1) if bad.size else len(cells) - 1, 0)
+        prefix = make_path(known, cells[: k + 1], route.expanded, route.time_s)
+        return (int(cells[k, 0]), int(cells[k, 1])), prefix
+
+    def _select(self, known, cur):
+        from planning.astar import astar, cost_to_go
+
+        p = self.params
+        grid = self.planning_grid(known, cur)
+        rad_cells = p.scan_range / known.resolution
+        # candidates live within R of the robot: score them on that window only
+        m = int(math.ceil(rad_cells))
+        r0, r1 = max(cur[0] - m, 0), min(cur[0] + m + 1, known.rows)
+        c0, c1 = max(cur[1] - m, 0), min(cur[1] + m + 1, known.cols)
+        # reachable = 4-connected to the robot through free cells of the window (the same
+        # relation as 8-connected moves without corner cutting)
+        win = grid.data[r0:r1, c0:c1]
+        lab, _ = ndimage.label((win >= 0) & (win < 50))
+        reach = lab == lab[cur[0] - r0, cur[1] - c0]
+        gain = self._gain(known, (r0, r1, c0, c1))
+        cand = reach & (gain > 0) & ~self._failed[r0:r1, c0:c1]
+        rr, cc = np.nonzero(cand)
+        g = gain[rr, cc].astype(float)
+        rr, cc = rr + r0, cc + c0
+        d = np.hypot(rr - cur[0], cc - cur[1])
+        inside = d <= rad_cells
+        rr, cc, d, g = rr[inside], cc[inside], d[inside], g[inside]
+        if rr.size:
+            score = d / rad_cells + p.gain_weight * g / g.max()
+            score -= p.visited_penalty * self._visited[rr, cc]
+            if self.heading_hint is not None:
+                u_r, u_c = math.sin(self.heading_hint), math.cos(self.heading_hint)
+                score += p.heading_weight * ((rr - cur[0]) * u_r + (cc - cur[1]) * u_c) / rad_cells
+            j = int(np.argmax(score))
+            target = (int(rr[j]), int(cc[j]))
+        else:
+            ctg = cost_to_go(grid, cur, unknown="blocked")
+            far = np.isfinite(ctg) & (self._gain(known) > 0) & ~self._failed
+            if not far.any():
+                return EXPLORED
+            j = int(np.argmin(np.where(far, ctg, np.inf)))
+            target = (j // known.cols, j % known.cols)
+        self.searches += 1
+        return target, astar(grid, cur, target, unknown="blocked")
+
+    def _gain(self, known, box=None) -> np.ndarray:
+        """Frontier cells (not retired) within ``gain_radius`` of each cell of ``box`` (or all)."""
+        rad = max(int(round(self.params.gain_radius / known.resolution)), 1)
+        h, w = known.shape
+        r0, r1, c0, c1 = box if box is not None else (0, h, 0, w)
+        # frontier cells need their neighbours, the window count its radius: pad both
+        pr0, pc0 = max(r0 - rad - 1, 0), max(c0 - rad - 1, 0)
+        pr1, pc1 = min(r1 + rad + 1, h), min(c1 + rad + 1, w)
+        sub = known.with_data(known.data[pr0:pr1, pc0:pc1])
+        f = frontier_mask(sub) & ~self._retired[pr0:pr1, pc0:pc1]
+        cnt = _box_count(f, rad)
+        return cnt[r0 - pr0 : r1 - pr0, c0 - pc0 : c1 - pc0]
+
+
+def is_terminal(status: str) -> bool:
+    """True for ``reached``, ``explored``, ``unreachable`` and ``timeout``."""
+    return status in TERMINAL
+
+
+__all__ = [
+    "EXPLORED",
+    "MOVING",
+    "REACHED",
+    "STATUSES",
+    "TERMINAL",
+    "TIMEOUT",
+    "UNREACHABLE",
+    "Decision",
+    "ExplorationParams",
+    "ExploratoryAStar",
+    "GridExplorer",
+    "follow_path",
+    "footprint_offsets",
+    "frontier_mask",
+    "is_terminal",
+    "make_path",
+]
