@@ -1,0 +1,299 @@
+"""Relative EKF: predict+update cost (lean path vs filterpy), Monte-Carlo NEES/NIS, RMSE vs noise.
+
+The simulated pairs follow the filter's own motion and measurement models with known noise, so the
+filter should be consistent: the run-averaged NEES (3 dof) and NIS (2 dof) at each time should lie
+inside their two-sided 95% chi-square bounds about 95% of the time. Helpers here
+(:func:`simulate_pair`, :func:`run_filter`, :func:`monte_carlo`) are also used by the scenario
+tests.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--quick", action="store_true", help="tiny run (a few seconds)")
+    parser.add_argument("--seed", type=int, default=0, help="Monte-Carlo seed")
+    parser.add_argument("--runs", type=int, default=None, help="Monte-Carlo runs (default 100)")
+
+
+def sim_params():
+    """Noise of the simulated pairs (filter and truth alike): odometry good to ~3 cm per metre and
+    ~0.07 rad per radian, detections 5 cm / 0.02 rad; no gating, so NIS is not truncated."""
+    from estimation.relative_ekf import RelativeEKFParams
+
+    return RelativeEKFParams(
+        alpha1=0.001,
+        alpha2=0.0005,
+        alpha3=0.0005,
+        alpha4=0.005,
+        q_trans=1e-5,
+        q_rot=1e-5,
+        range_sigma=0.05,
+        bearing_sigma=0.02,
+        gate_probability=1.0,
+    )
+
+
+def commands(t: np.ndarray, phase: float) -> np.ndarray:
+    """Smooth convoy-like commands ``(T, 2)`` ``v`` m/s, ``omega`` rad/s at times ``t``."""
+    v = 0.35 + 0.1 * np.sin(0.21 * t + phase)
+    w = 0.35 * np.sin(0.13 * t + 0.7 * phase) + 0.15 * np.sin(0.5 * t + phase)
+    return np.column_stack([v, w])
+
+
+def simulate_pair(
+    params,
+    rng: np.random.Generator,
+    steps: int = 300,
+    dt: float = 0.1,
+    meas_every: int = 5,
+    noise_scale: float = 1.0,
+    start=(1.5, 0.4, 0.0),
+    reverse: bool = True,
+):
+    """Truth, odometry and detections of a robot pair moving together.
+
+    Robots' true steps are the commanded ones plus Gaussian noise drawn from the filter's odometry
+    model scaled by ``noise_scale`` (standard deviations); detections carry the filter's range and
+    bearing noise times ``noise_scale``.
+
+    Returns
+    -------
+    dict
+        ``world_i``, ``world_j`` ``(T, 3)`` true world poses, ``truth`` ``(T, 3)`` relative pose,
+        ``odometry`` ``(T-1, 5)`` ``v_i, w_i, v_j, w_j, dt`` (commanded), ``meas`` list of
+        ``(step, kind, z)``.
+    """
+    from core.se2 import compose, relative
+    from estimation.relative_ekf import OBSERVER, TARGET, increment, measurement_model
+
+    t = dt * np.arange(steps)
+    ci = commands(t, 0.0)
+    # the follower roughly repeats the leader's commands, so the pair stays apart (a convoy)
+    cj = ci + np.column_stack([0.05 * np.sin(0.4 * t), 0.1 * np.cos(0.3 * t)])
+    odo = np.column_stack([ci, cj, np.full(steps, dt)])[:-1]
+    wi = np.zeros((steps, 3))
+    wj = np.zeros((steps, 3))
+    wj[0] = compose(wi[0], np.asarray(start, dtype=float))
+    s2 = noise_scale**2
+    for k in range(steps - 1):
+        for world, (v, w) in ((wi, ci[k]), (wj, cj[k])):
+            d, p = abs(v * dt), abs(w * dt)
+            var_d = params.alpha1 * d + params.alpha2 * p + params.q_trans * dt
+            var_p = params.alpha3 * d + params.alpha4 * p + params.q_rot * dt
+            dd = v * dt + rng.normal(0.0, math.sqrt(s2 * var_d))
+            pp = w * dt + rng.normal(0.0, math.sqrt(s2 * var_p))
+            world[k + 1] = compose(world[k], np.array(increment(dd / dt, pp / dt, dt)))
+    truth = relative(wi, wj)
+    sig = noise_scale * np.array([params.range_sigma, params.bearing_sigma])
+    meas = []
+    for k in range(meas_every, steps, meas_every):
+        kinds = (OBSERVER, TARGET) if reverse else (OBSERVER,)
+        for kind in kinds:
+            zhat, _ = measurement_model(kind, truth[k])
+            z = zhat + rng.normal(0.0, 1.0, 2) * sig
+            meas.append((k, kind, z))
+    return {"world_i": wi, "world_j": wj, "truth": truth, "odometry": odo, "meas": meas, "dt": dt}
+
+
+def run_filter(
+    sim: dict, params, lean: bool = True, prior_sigma=(0.05, 0.05), noise_scale: float = 1.0
+):
+    """Run a relative filter over a simulated pair from the true start with ``prior_sigma``.
+
+    Returns
+    -------
+    dict
+        ``x`` ``(T, 3)``, ``P`` ``(T, 3, 3)``, ``nis`` list of ``(step, value)``, ``filter``.
+    """
+    from estimation.relative_ekf import LeanRelativeEKF, RelativeEKF
+
+    truth, odo, dt = sim["truth"], sim["odometry"], sim["dt"]
+    cls = LeanRelativeEKF if lean else RelativeEKF
+    cov0 = np.diag([prior_sigma[0] ** 2, prior_sigma[0] ** 2, prior_sigma[1] ** 2])
+    f = cls(params, truth[0], cov0, 0.0)
+    R = noise_scale**2 * params.detection_cov()
+    T = len(truth)
+    xs, Ps = np.empty((T, 3)), np.empty((T, 3, 3))
+    xs[0], Ps[0] = f.x, f.P
+    by_step = {}
+    for k, kind, z in sim["meas"]:
+        by_step.setdefault(k, []).append((kind, z))
+    nis = []
+    for k in range(1, T):
+        f.predict_to(k * dt, *odo[k - 1, :4])
+        for kind, z in by_step.get(k, ()):
+            r = f._update(kind, z, k * dt, R)
+            if r.accepted:
+                nis.append((k, r.nis))
+        xs[k], Ps[k] = f.x, f.P
+    return {"x": xs, "P": Ps, "nis": nis, "filter": f}
+
+
+def nees(truth: np.ndarray, x: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """NEES per step ``(T,)`` with the heading error wrapped."""
+    from core.angles import wrap_angle
+
+    e = np.column_stack([truth[:, :2] - x[:, :2], wrap_angle(truth[:, 2] - x[:, 2])])
+    return np.einsum("ti,ti->t", e, np.linalg.solve(P, e[:, :, None])[:, :, 0])
+
+
+def monte_carlo(
+    params, runs: int, seed: int, steps: int = 300, noise_scale: float = 1.0, lean: bool = True
+) -> dict:
+    """NEES/NIS consistency and RMSE over ``runs`` simulated pairs (seeded).
+
+    Returns
+    -------
+    dict
+        ``nees_mean``, ``nees_in_bounds`` (fraction of steps whose run-averaged NEES lies in the
+        two-sided 95% bounds), ``nees_bounds``, the same for ``nis``, ``ekf_position_rmse_m``,
+        ``ekf_heading_rmse_rad``, ``odometry_position_rmse_m``.
+    """
+    from scipy.stats import chi2
+
+    from core.angles import wrap_angle
+    from core.se2 import relative
+    from estimation.datasets.mrclam import dead_reckon
+
+    rng = np.random.default_rng(seed)
+    all_nees, all_nis = [], []
+    pos2, head2, dr2 = [], [], []
+    for _ in range(runs):
+        sim = simulate_pair(params, rng, steps=steps, noise_scale=noise_scale)
+        out = run_filter(sim, params, lean=lean, noise_scale=noise_scale)
+        truth, x = sim["truth"], out["x"]
+        all_nees.append(nees(truth, x, out["P"]))
+        all_nis.append([v for _, v in out["nis"]])
+        pos2.append(np.sum((truth[:, :2] - x[:, :2]) ** 2, axis=1))
+        head2.append(wrap_angle(truth[:, 2] - x[:, 2]) ** 2)
+        odo = sim["odometry"]
+        step = odo[:, 4]
+        di = dead_reckon(np.zeros(3), odo[:, 0], odo[:, 1], step)
+        dj = dead_reckon(truth[0], odo[:, 2], odo[:, 3], step)
+        dr2.append(np.sum((truth[:, :2] - relative(di, dj)[:, :2]) ** 2, axis=1))
+    E = np.array(all_nees)[:, 1:]  # the prior step is exact by construction
+    n_nis = min(len(v) for v in all_nis)
+    N = np.array([v[:n_nis] for v in all_nis])
+    nees_b = chi2.ppf([0.025, 0.975], 3 * runs) / runs
+    nis_b = chi2.ppf([0.025, 0.975], 2 * runs) / runs
+    nees_t = E.mean(axis=0)
+    nis_t = N.mean(axis=0)
+    return {
+        "runs": runs,
+        "steps": steps,
+        "noise_scale": noise_scale,
+        "nees_mean": float(E.mean()),
+        "nees_in_bounds": float(np.mean((nees_t >= nees_b[0]) & (nees_t <= nees_b[1]))),
+        "nees_bounds": [float(nees_b[0]), float(nees_b[1])],
+        "nis_mean": float(N.mean()),
+        "nis_in_bounds": float(np.mean((nis_t >= nis_b[0]) & (nis_t <= nis_b[1]))),
+        "nis_bounds": [float(nis_b[0]), float(nis_b[1])],
+        "ekf_position_rmse_m": float(np.sqrt(np.mean(pos2))),
+        "ekf_heading_rmse_rad": float(np.sqrt(np.mean(head2))),
+        "odometry_position_rmse_m": float(np.sqrt(np.mean(dr2))),
+    }
+
+
+def run(args) -> list[dict]:
+    from estimation.relative_ekf import LeanRelativeEKF, RelativeEKF, RelativeEKFParams
+    from simulation.benchmarking import result, time_calls
+
+    quick = bool(getattr(args, "quick", False))
+    seed = int(getattr(args, "seed", 0))
+    runs = getattr(args, "runs", None) or (10 if quick else 100)
+    rows = []
+    # --- cost of one predict + one update, one neighbour -------------------------------------
+    p = RelativeEKFParams(gate_probability=1.0)
+    n = 300 if quick else 3000
+    reps = 3 if quick else 7
+    z = np.array([2.2, 0.45])
+    per = {}
+    for name, cls in (("lean", LeanRelativeEKF), ("filterpy", RelativeEKF)):
+        f = cls(p, [2.0, 1.0, 0.3], np.eye(3) * 0.01, 0.0)
+
+        def cycle(f=f):
+            for _ in range(n):
+                f.propagate(0.3, 0.1, 0.25, -0.1, 0.1)
+                f.update_observer_detection(z, f.time)
+
+        def predict_only(f=f):
+            for _ in range(n):
+                f.propagate(0.3, 0.1, 0.25, -0.1, 0.1)
+
+        per[name] = (
+            float(np.min(time_calls(cycle, reps, 1))) / n * 1e6,
+            float(np.min(time_calls(predict_only, reps, 1))) / n * 1e6,
+        )
+    rows.append(
+        result(
+            "predict+update, 1 neighbour",
+            "time_per_update",
+            per["lean"][0],
+            "us",
+            "filterpy ExtendedKalmanFilter",
+            per["filterpy"][0],
+            target_us=50.0,
+            meets_target=per["lean"][0] <= 50.0,
+        )
+    )
+    rows.append(
+        result(
+            "predict only, 1 neighbour",
+            "time_per_predict",
+            per["lean"][1],
+            "us",
+            "filterpy ExtendedKalmanFilter",
+            per["filterpy"][1],
+        )
+    )
+    # --- consistency and accuracy against the noise level ------------------------------------
+    pm = sim_params()
+    steps = 200 if quick else 300
+    for scale in (0.5, 1.0, 2.0):
+        mc = monte_carlo(pm, runs, seed, steps=steps, noise_scale=scale)
+        case = f"monte carlo, noise x{scale:g}"
+        if scale == 1.0:
+            rows.append(
+                result(
+                    case,
+                    "nees_mean",
+                    mc["nees_mean"],
+                    "-",
+                    expected=3.0,
+                    in_bounds_fraction=mc["nees_in_bounds"],
+                    bounds=mc["nees_bounds"],
+                    runs=runs,
+                    steps=steps,
+                )
+            )
+            rows.append(
+                result(
+                    case,
+                    "nis_mean",
+                    mc["nis_mean"],
+                    "-",
+                    expected=2.0,
+                    in_bounds_fraction=mc["nis_in_bounds"],
+                    bounds=mc["nis_bounds"],
+                    runs=runs,
+                )
+            )
+        rows.append(
+            result(
+                case,
+                "position_rmse",
+                mc["ekf_position_rmse_m"],
+                "m",
+                "odometry dead reckoning",
+                mc["odometry_position_rmse_m"],
+                heading_rmse_rad=mc["ekf_heading_rmse_rad"],
+                range_sigma_m=scale * pm.range_sigma,
+                bearing_sigma_rad=scale * pm.bearing_sigma,
+            )
+        )
+    return rows
