@@ -9,6 +9,13 @@ Since ``m >= 1`` the octile distance is an admissible, consistent heuristic, so 
 goal leaves the open list its cost is optimal. Occupied cells (value >= 50) are never traversable;
 unknown cells follow the ``unknown`` policy: ``"blocked"``, ``"free"`` or ``"penalised"``.
 
+When every step costs its plain length (no cost map, no unknown penalty) the search runs as jump
+point search (Harabor and Grastien 2011) in its no-corner-cutting form: straight scans stop where a
+side cell is open but the cell behind it is blocked (a forced neighbour), diagonal scans stop where a
+straight scan finds something, and diagonal moves have no forced neighbours. It returns the same
+optimal lengths as plain A* while pushing only jump points on the heap. Every other case runs
+plain A* over all eight neighbours.
+
 The search reuses preallocated work arrays between calls (stamped with a generation counter so
 nothing is cleared per query); the compiled kernel holds the GIL, so calls never overlap.
 """
@@ -257,13 +264,209 @@ def _search(
 
 
 @njit(cache=True)
-def _trace(parent, goal, cols, out):
-    """Walk parents from ``goal``; fill ``out`` (K, 2) start-first; return K, #straight, #diag."""
+def _build_passable(occ, rows, cols, lo, out):
+    """Passability (1/0) of every cell in a grid padded by one blocked cell on each side."""
+    w = cols + 2
+    out[:w] = 0
+    out[(rows + 1) * w :] = 0
+    for r in range(rows):
+        base = (r + 1) * w
+        out[base] = 0
+        out[base + w - 1] = 0
+        o = r * cols
+        for c in range(cols):
+            v = occ[o + c]
+            out[base + 1 + c] = 1 if (lo <= v and v < 50) else 0
+
+
+@njit(cache=True, inline="always")
+def _scan(pas, i, d, s, goal):
+    """Straight jump from padded index ``i`` by step ``d`` (sides at +-``s``); -1 if it dies."""
+    while True:
+        i += d
+        if pas[i] == 0:
+            return -1
+        if i == goal:
+            return i
+        if (pas[i - s] != 0 and pas[i - s - d] == 0) or (pas[i + s] != 0 and pas[i + s - d] == 0):
+            return i
+
+
+@njit(cache=True, inline="always")
+def _scan_diag(pas, i, dv, dh, goal, w):
+    """Diagonal jump by ``dv + dh`` (``dv`` = +-w rows, ``dh`` = +-1 cols); -1 if it dies."""
+    d = dv + dh
+    while True:
+        if pas[i + dv] == 0 or pas[i + dh] == 0 or pas[i + d] == 0:
+            return -1
+        i += d
+        if i == goal:
+            return i
+        if _scan(pas, i, dv, 1, goal) >= 0 or _scan(pas, i, dh, w, goal) >= 0:
+            return i
+
+
+@njit(cache=True, inline="always")
+def _relax_jump(m, n, r, c, gn, w, gr, gc, g, parent, seen, closed, hf, hg, hn, size, gen):
+    if m < 0 or closed[m] == gen:
+        return size
+    dsq = 0.41421356237309515
+    mr = m // w
+    mc = m - mr * w
+    ar = abs(mr - r)
+    ac = abs(mc - c)
+    gm = gn + (ar + dsq * ac if ar > ac else ac + dsq * ar)
+    if seen[m] == gen and gm >= g[m]:
+        return size
+    seen[m] = gen
+    g[m] = gm
+    parent[m] = n
+    ar = abs(mr - gr)
+    ac = abs(mc - gc)
+    fm = gm + (ar + dsq * ac if ar > ac else ac + dsq * ar)
+    _heap_push(hf, hg, hn, size, fm, gm, m)
+    return size + 1
+
+
+@njit(cache=True)
+def _jps(pas, w, start, goal, g, parent, seen, closed, hf, hg, hn, gen):
+    """Jump point search on padded passability ``pas`` (row stride ``w``); ``(found, expanded)``."""
+    dsq = 0.41421356237309515
+    gr = goal // w
+    gc = goal - gr * w
+    sr = start // w
+    sc = start - sr * w
+    g[start] = 0.0
+    seen[start] = gen
+    parent[start] = -1
+    ar = abs(sr - gr)
+    ac = abs(sc - gc)
+    hf[0] = max(ar, ac) + dsq * min(ar, ac)
+    hg[0] = 0.0
+    hn[0] = start
+    size = 1
+    cap = hn.shape[0]
+    expanded = 0
+    while size > 0:
+        n = hn[0]
+        gn = hg[0]
+        size = _heap_pop(hf, hg, hn, size)
+        if closed[n] == gen:
+            continue
+        closed[n] = gen
+        expanded += 1
+        if n == goal:
+            return True, expanded
+        if size + 16 > cap:
+            size = _heap_compact(hf, hg, hn, size, g, closed, gen)
+        r = n // w
+        c = n - r * w
+        p = parent[n]
+        if p < 0:  # the start: all eight directions
+            for dv in (-w, 0, w):
+                for dh in (-1, 0, 1):
+                    if dv != 0 and dh != 0:
+                        m = _scan_diag(pas, n, dv, dh, goal, w)
+                    elif dv != 0:
+                        m = _scan(pas, n, dv, 1, goal)
+                    elif dh != 0:
+                        m = _scan(pas, n, dh, w, goal)
+                    else:
+                        continue
+                    size = _relax_jump(
+                        m, n, r, c, gn, w, gr, gc, g, parent, seen, closed, hf, hg, hn, size, gen
+                    )
+            continue
+        pr = p // w
+        pc = p - pr * w
+        dv = ((r > pr) - (r < pr)) * w
+        dh = (c > pc) - (c < pc)
+        if dv != 0 and dh != 0:  # diagonal arrival: natural neighbours only
+            m = _scan(pas, n, dv, 1, goal)
+            size = _relax_jump(
+                m, n, r, c, gn, w, gr, gc, g, parent, seen, closed, hf, hg, hn, size, gen
+            )
+            m = _scan(pas, n, dh, w, goal)
+            size = _relax_jump(
+                m, n, r, c, gn, w, gr, gc, g, parent, seen, closed, hf, hg, hn, size, gen
+            )
+            m = _scan_diag(pas, n, dv, dh, goal, w)
+            size = _relax_jump(
+                m, n, r, c, gn, w, gr, gc, g, parent, seen, closed, hf, hg, hn, size, gen
+            )
+        else:  # straight arrival: keep going, plus each forced side and the diagonal past it
+            d = dv + dh
+            s = 1 if dv != 0 else w
+            m = _scan(pas, n, d, s, goal)
+            size = _relax_jump(
+                m, n, r, c, gn, w, gr, gc, g, parent, seen, closed, hf, hg, hn, size, gen
+            )
+            for side in (-s, s):
+                if pas[n + side] != 0 and pas[n + side - d] == 0:
+                    if dv != 0:
+                        m = _scan(pas, n, side, w, goal)
+                        m2 = _scan_diag(pas, n, dv, side, goal, w)
+                    else:
+                        m = _scan(pas, n, side, 1, goal)
+                        m2 = _scan_diag(pas, n, side, dh, goal, w)
+                    size = _relax_jump(
+                        m, n, r, c, gn, w, gr, gc, g, parent, seen, closed, hf, hg, hn, size, gen
+                    )
+                    size = _relax_jump(
+                        m2, n, r, c, gn, w, gr, gc, g, parent, seen, closed, hf, hg, hn, size, gen
+                    )
+    return False, expanded
+
+
+@njit(cache=True)
+def _trace_jumps(parent, goal, w):
+    """Cells ``(K, 2)`` (unpadded) from the start to ``goal`` through the jump points."""
+    k = 1
+    n = goal
+    n_straight = 0
+    n_diag = 0
+    while parent[n] >= 0:
+        p = parent[n]
+        ar = abs(n // w - p // w)
+        ac = abs(n % w - p % w)
+        k += max(ar, ac)
+        if ar == ac:
+            n_diag += ar
+        else:
+            n_straight += max(ar, ac)
+        n = p
+    out = np.empty((k, 2), np.int64)
+    i = k - 1
+    n = goal
+    r = n // w
+    c = n % w
+    out[i, 0] = r - 1
+    out[i, 1] = c - 1
+    while parent[n] >= 0:
+        p = parent[n]
+        pr = p // w
+        pc = p % w
+        sr = (pr > r) - (pr < r)
+        sc = (pc > c) - (pc < c)
+        while r != pr or c != pc:
+            r += sr
+            c += sc
+            i -= 1
+            out[i, 0] = r - 1
+            out[i, 1] = c - 1
+        n = p
+    return out, n_straight, n_diag
+
+
+@njit(cache=True)
+def _trace(parent, goal, cols):
+    """Cells ``(K, 2)`` start-first by walking parents from ``goal``; plus #straight, #diagonal."""
     k = 0
     n = goal
     while n >= 0:
         k += 1
         n = parent[n]
+    out = np.empty((k, 2), np.int64)
     n = goal
     i = k - 1
     n_straight = 0
@@ -280,7 +483,7 @@ def _trace(parent, goal, cols, out):
         prev = n
         n = parent[n]
         i -= 1
-    return k, n_straight, n_diag
+    return out, n_straight, n_diag
 
 
 @njit(cache=True)
@@ -300,7 +503,7 @@ def _final_costs(g, seen, closed, gen, out):
 class _Workspace:
     """Per-size work arrays, valid across calls thanks to generation stamps."""
 
-    __slots__ = ("n", "g", "parent", "seen", "closed", "hn", "hf", "hg", "path", "gen")
+    __slots__ = ("n", "g", "parent", "seen", "closed", "hn", "hf", "hg", "pas", "gen")
 
     def __init__(self, n: int):
         self.n = n
@@ -313,7 +516,7 @@ class _Workspace:
         self.hn = np.empty(cap, np.int32)
         self.hf = np.empty(cap, np.float64)
         self.hg = np.empty(cap, np.float64)
-        self.path = np.empty((n, 2), np.int64)
+        self.pas = np.empty(n, np.uint8)
         self.gen = 0
 
     def next_gen(self) -> int:
@@ -400,11 +603,25 @@ def _run(grid, s, goal, policy, unknown_cost, cm, has_cm, max_cost):
     return found, expanded, ws
 
 
+def _run_jps(grid, s, goal, policy):
+    rows, cols = grid.shape
+    w = cols + 2
+    ws = _workspace((rows + 2) * w)
+    gen = ws.next_gen()
+    _build_passable(grid.data.reshape(-1), rows, cols, 0 if policy == 0 else -128, ws.pas)
+    start_p = (s // cols + 1) * w + s % cols + 1
+    goal_p = (goal // cols + 1) * w + goal % cols + 1
+    found, expanded = _jps(
+        ws.pas, w, start_p, goal_p, ws.g, ws.parent, ws.seen, ws.closed, ws.hf, ws.hg, ws.hn, gen
+    )
+    return found, expanded, ws, w
+
+
 def warm_up() -> None:
     """Load (or compile, once per machine) the search kernel so later calls time only the search."""
     tiny = OccupancyGrid(np.zeros((2, 2), np.int8))
     astar(tiny, (0, 0), (1, 1))
-    astar(tiny, (0, 0), (1, 1), cost_map=np.zeros((2, 2)))
+    astar(tiny, (0, 0), (1, 1), method="astar")
     cost_to_go(tiny, (0, 0))
 
 
@@ -428,6 +645,7 @@ def astar(
     unknown: str = "blocked",
     unknown_cost: float = 4.0,
     cost_map: np.ndarray | None = None,
+    method: str = "auto",
 ) -> Path:
     """Least-cost 8-connected path between two cells.
 
@@ -444,12 +662,17 @@ def astar(
     cost_map : numpy.ndarray, optional
         ``(H, W)`` finite costs >= 0 (dimensionless); entering cell ``n`` costs
         ``step * (1 + cost_map[n])``.
+    method : {"auto", "jps", "astar"}
+        ``"auto"`` runs jump point search when all step costs are plain lengths (no cost map and
+        no unknown penalty) and A* otherwise; ``"astar"`` forces A* over all neighbours; ``"jps"``
+        demands jump point search and is refused for weighted costs. Both are exact.
 
     Returns
     -------
     Path
         Cells start-first, their centres (m), the octile length in cells and metres (geometric,
-        not the weighted cost), nodes expanded and the search wall time (s).
+        not the weighted cost), nodes expanded (jump points under jump point search) and the
+        search wall time (s).
 
     Raises
     ------
@@ -459,20 +682,32 @@ def astar(
     t0 = time.perf_counter()
     policy = _policy(unknown, unknown_cost)
     cm, has_cm = _cost_array(grid, cost_map)
+    uniform = not has_cm and (policy != 2 or unknown_cost == 0.0)
+    if method not in ("auto", "jps", "astar"):
+        raise ValueError(f"method must be 'auto', 'jps' or 'astar', got {method!r}")
+    if method == "jps" and not uniform:
+        raise ValueError("method='jps' needs uniform step costs (no cost_map, no unknown penalty)")
     s = _check_endpoint(grid, start, "start", policy, StartOccupied)
     gl = _check_endpoint(grid, goal, "goal", policy, GoalOccupied)
     cols = grid.cols
     if s == gl:
         cells = np.array([[s // cols, s % cols]], dtype=np.int64)
         return Path(cells, grid.cell_to_world(cells), 0.0, 0.0, 1, time.perf_counter() - t0)
-    found, expanded, ws = _run(grid, s, gl, policy, unknown_cost, cm, has_cm, math.inf)
+    if uniform and method != "astar":
+        found, expanded, ws, w = _run_jps(grid, s, gl, policy)
+        goal_index = (gl // cols + 1) * w + gl % cols + 1
+    else:
+        found, expanded, ws = _run(grid, s, gl, policy, unknown_cost, cm, has_cm, math.inf)
+        w = 0
     if not found:
         raise NoPathFound(
             f"no path from (row={s // cols}, col={s % cols}) to "
-            f"(row={gl // cols}, col={gl % cols}) ({expanded} cells reachable)"
+            f"(row={gl // cols}, col={gl % cols}): they are not connected"
         )
-    k, n_straight, n_diag = _trace(ws.parent, gl, cols, ws.path)
-    cells = ws.path[:k].copy()
+    if w:
+        cells, n_straight, n_diag = _trace_jumps(ws.parent, goal_index, w)
+    else:
+        cells, n_straight, n_diag = _trace(ws.parent, gl, cols)
     length = n_straight + SQRT2 * n_diag
     return Path(
         cells,

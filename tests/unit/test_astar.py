@@ -23,14 +23,25 @@ MOVINGAI = [
 ]
 
 
+def _assert_valid(grid: OccupancyGrid, cells: np.ndarray) -> None:
+    occ = grid.occupied_mask
+    assert not occ[cells[:, 0], cells[:, 1]].any()
+    d = np.abs(np.diff(cells, axis=0))
+    assert (d.max(axis=1) == 1).all()
+    diag = d.sum(axis=1) == 2
+    a, b = cells[:-1][diag], cells[1:][diag]
+    assert not (occ[a[:, 0], b[:, 1]] | occ[b[:, 0], a[:, 1]]).any()
+
+
 def _grid(rows: list[str], resolution: float = 1.0) -> OccupancyGrid:
     """Rows top-first in the text are grid row 0 first: '#' occupied, '?' unknown, '.' free."""
     lut = {".": FREE, "#": OCCUPIED, "?": UNKNOWN}
     return OccupancyGrid(np.array([[lut[ch] for ch in r] for r in rows]), resolution)
 
 
+@pytest.mark.parametrize("method", ["jps", "astar"])
 @pytest.mark.parametrize("name", MOVINGAI)
-def test_every_movingai_scenario_row_is_optimal(name):
+def test_every_movingai_scenario_row_is_optimal(name, method):
     folder = data_path("movingai", name)
     grid = load_movingai_map(folder / f"{name}.map")
     scens = sorted(folder.glob("*.scen"))
@@ -39,12 +50,14 @@ def test_every_movingai_scenario_row_is_optimal(name):
     worst = 0.0
     for scen in scens:
         for q in load_movingai_scen(scen):
-            p = astar(grid, q.start_cell, q.goal_cell)
+            p = astar(grid, q.start_cell, q.goal_cell, method=method)
             err = abs(p.length_cells - q.optimal_length)
             worst = max(worst, err)
             assert err <= 1e-6, f"{scen.name}:{q.line}: {p.length_cells} vs {q.optimal_length}"
             assert tuple(p.cells[0]) == q.start_cell and tuple(p.cells[-1]) == q.goal_cell
             rows += 1
+            if rows % 50 == 1:  # the full path is valid: unit steps, free cells, no corner cuts
+                _assert_valid(grid, p.cells)
     assert rows >= 100
     assert worst < 1e-6
 
@@ -59,7 +72,8 @@ def test_open_grid_length_is_octile_and_path_is_valid():
     assert steps.max() == 1 and (steps.sum(axis=1) >= 1).all()
     np.testing.assert_allclose(p.points[0], [1.0 + 3.5 * 0.1, 2.0 + 2.5 * 0.1])
     np.testing.assert_allclose(p.points, grid.cell_to_world(p.cells))
-    assert p.expanded >= 14 and p.time_s > 0
+    assert p.expanded >= 2 and p.time_s > 0  # jump points: start, the turn, the goal
+    assert astar(grid, (2, 3), (15, 25), method="astar").expanded >= 23  # one per path cell
 
 
 def test_no_corner_cutting():
@@ -123,6 +137,20 @@ def test_typed_errors():
         astar(grid, (0.5, 0), (2, 2))
     with pytest.raises(NoPathFound):
         astar(_grid([".#.", ".#.", ".#."]), (0, 0), (0, 2))
+
+
+def test_method_selection():
+    grid = OccupancyGrid(np.zeros((6, 6), np.int8))
+    jps = astar(grid, (0, 0), (5, 3))
+    full = astar(grid, (0, 0), (5, 3), method="astar")
+    assert jps.length_cells == pytest.approx(full.length_cells) == pytest.approx(2 + 3 * SQ2)
+    assert jps.expanded < full.expanded  # only jump points reach the heap
+    with pytest.raises(ValueError, match="uniform"):
+        astar(grid, (0, 0), (5, 3), method="jps", cost_map=np.zeros((6, 6)))
+    with pytest.raises(ValueError, match="uniform"):
+        astar(grid, (0, 0), (5, 3), method="jps", unknown="penalised")
+    with pytest.raises(ValueError, match="method"):
+        astar(grid, (0, 0), (5, 3), method="dijkstra")
 
 
 def test_cost_map_validation():

@@ -84,9 +84,11 @@ def problems(draw):
 
 
 @settings(max_examples=300, deadline=None)
-@given(problems())
-def test_astar_cost_equals_dijkstra(problem):
+@given(problems(), st.sampled_from(["auto", "astar", "jps"]))
+def test_astar_cost_equals_dijkstra(problem, method):
     data, policy, unknown_cost, cm, start, goal = problem
+    if method == "jps" and (cm is not None or (policy == "penalised" and unknown_cost > 0)):
+        method = "astar"  # jump point search is only defined for uniform step costs
     grid = OccupancyGrid(data)
     graph, passable = _reference_graph(data, policy, unknown_cost, cm)
     cols = data.shape[1]
@@ -96,7 +98,9 @@ def test_astar_cost_equals_dijkstra(problem):
         with pytest.raises(NoPathFound):
             astar(grid, start, goal, unknown=policy, unknown_cost=unknown_cost, cost_map=cm)
         return
-    p = astar(grid, start, goal, unknown=policy, unknown_cost=unknown_cost, cost_map=cm)
+    p = astar(
+        grid, start, goal, unknown=policy, unknown_cost=unknown_cost, cost_map=cm, method=method
+    )
     cells = p.cells
     assert tuple(cells[0]) == start and tuple(cells[-1]) == goal
     assert all(passable[r, c] for r, c in cells)
