@@ -1,5 +1,12 @@
 """Local control: one protocol (:class:`LocalController`), three controllers (classic DWA,
-improved DWA, CasADi NMPC) sharing composable cost terms (:mod:`planning.local.critics`)."""
+improved DWA, CasADi NMPC) sharing composable cost terms (:mod:`planning.local.critics`).
+
+Usage::
+
+    ctrl = make_controller("dwa")  # or "dwa-classic", "mpc"
+    res = ctrl.command(state, Reference(goal=[4, 2]), Obstacles(points=scan_xy))
+    res.command, res.status, res.cost_terms
+"""
 
 from planning.local.base import (
     STATUSES,
@@ -8,5 +15,53 @@ from planning.local.base import (
     Obstacles,
     Reference,
 )
+from planning.local.critics import (
+    Critic,
+    CriticContext,
+    GaussianClearanceCritic,
+    GoalDistanceCritic,
+    HeadingCritic,
+    ObstacleInverseCritic,
+    PathDistanceCritic,
+    SmoothnessCritic,
+    SpeedCritic,
+    SymContext,
+)
+from planning.local.dwa import (
+    ClassicDWA,
+    DWAParams,
+    ImprovedDWA,
+    ImprovedDWAParams,
+    dynamic_window,
+    make_controller,
+)
+from planning.local.nmpc import NMPCController, NMPCParams
+from planning.local.stuck import StuckMonitor, StuckParams
 
-__all__ = ["STATUSES", "ControlResult", "LocalController", "Obstacles", "Reference"]
+__all__ = [
+    "STATUSES",
+    "ClassicDWA",
+    "ControlResult",
+    "Critic",
+    "CriticContext",
+    "DWAParams",
+    "GaussianClearanceCritic",
+    "GoalDistanceCritic",
+    "HeadingCritic",
+    "ImprovedDWA",
+    "ImprovedDWAParams",
+    "LocalController",
+    "NMPCController",
+    "NMPCParams",
+    "ObstacleInverseCritic",
+    "Obstacles",
+    "PathDistanceCritic",
+    "Reference",
+    "SmoothnessCritic",
+    "SpeedCritic",
+    "StuckMonitor",
+    "StuckParams",
+    "SymContext",
+    "dynamic_window",
+    "make_controller",
+]

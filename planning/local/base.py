@@ -210,6 +210,23 @@ class Reference:
         f = (s - cum[j]) / max(seg_len[j], 1e-18)
         return a[j] + f * ab[j]
 
+    def remaining(self, xy) -> float:
+        """Distance left along the polyline from the projection of ``xy`` to the goal, plus the
+        distance of ``xy`` to the polyline, m (the progress measure of stuck detection)."""
+        pts = self.polyline()
+        p = np.asarray(xy, dtype=float)[:2]
+        if pts.shape[0] == 1:
+            return float(np.hypot(*(pts[0] - p)))
+        a, b = pts[:-1], pts[1:]
+        ab = b - a
+        seg_len = np.hypot(ab[:, 0], ab[:, 1])
+        t = np.clip(np.sum((p - a) * ab, axis=1) / np.maximum(seg_len**2, 1e-18), 0.0, 1.0)
+        proj = a + t[:, None] * ab
+        d = np.hypot(*(proj - p).T)
+        i = int(np.argmin(d))
+        tail = float(np.sum(seg_len[i + 1 :]))
+        return float(d[i] + (1.0 - t[i]) * seg_len[i] + tail)
+
 
 @dataclass(frozen=True, eq=False)
 class ControlResult:
@@ -263,3 +280,43 @@ class LocalController(Protocol):
 
     def reset(self) -> None:
         """Forget the warm start, the previous command and the stuck monitor."""
+
+
+# ------------------------------------------------------------------------------------------------
+# helpers shared by the controllers
+# ------------------------------------------------------------------------------------------------
+
+
+def controls_of(state: State, model: str) -> np.ndarray:
+    """The state's body velocities in the kinematic model's control order:
+    ``(v, omega)`` for a unicycle, ``(vx, vy, omega)`` for mecanum."""
+    if model == "unicycle":
+        return np.array([state.v, state.omega])
+    return np.array([state.v, state.vy, state.omega])
+
+
+def command_of(u, model: str) -> Command:
+    """Inverse of :func:`controls_of`."""
+    u = np.asarray(u, dtype=float)
+    if model == "unicycle":
+        return Command(v=float(u[0]), omega=float(u[1]))
+    return Command(v=float(u[0]), omega=float(u[2]), vy=float(u[1]))
+
+
+def brake(u, limits, dt: float) -> np.ndarray:
+    """Controls one step closer to rest, each channel changed by at most its acceleration
+    limit times ``dt`` (the hardest stop the window allows)."""
+    u = np.asarray(u, dtype=float)
+    step = np.full(u.shape, limits.a_max * dt)
+    step[-1] = limits.alpha_max * dt
+    return u - np.clip(u, -step, step)
+
+
+def check_state(state: State) -> np.ndarray:
+    """``[x, y, theta]`` of a state, or ``ValueError`` if it is not a finite :class:`State`."""
+    if not isinstance(state, State):
+        raise ValueError(f"state must be a core.types.State, got {type(state).__name__}")
+    p = state.pose.as_array()
+    if not np.all(np.isfinite(p)):
+        raise ValueError(f"state pose must be finite, got {p!r}")
+    return p

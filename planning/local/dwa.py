@@ -1,0 +1,547 @@
+"""Dynamic-window controllers: the classic DWA (Fox, Burgard, Thrun 1997, as PythonRobotics
+implements it) and the paper's improved DWA (Eqs. 8-19), for unicycle and mecanum bases.
+
+Both sample constant commands inside the dynamic window (Eqs. 16-17; a 3-D window
+``(vx, vy, omega)`` for mecanum), roll *all* samples forward at once with
+:func:`core.kinematics.rollout`, score them with critics (:mod:`planning.local.critics`, lower is
+better) and pick the cheapest admissible one (Eq. 19). A sample is inadmissible if its trajectory
+touches an obstacle within the horizon (hard cut-off) or, for the improved DWA, if it is faster
+than it could brake within the smallest gap along its trajectory (Eq. 18, read as
+``|v| <= sqrt(2 * gap * a_max)``; the yaw-rate half of Eq. 18 is dropped because turning in place
+sweeps nothing for a disc robot). No admissible sample -> brake at the acceleration limit,
+status ``"safe-stop"``.
+
+Differences from PythonRobotics' ``dynamic_window_approach.py``: the rollout is the project's
+Euler step (position from the heading *before* the step; PythonRobotics turns first), and
+obstacles may be moving discs; the scoring and sampling are otherwise the same, including its
+fix for a robot that stops facing an obstacle (``stuck_flag_cons``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from core.angles import angle_diff
+from core.kinematics import UNICYCLE, KinematicLimits, rollout
+from core.types import State
+from planning.local.base import (
+    STATUS_GOAL_REACHED,
+    STATUS_OK,
+    STATUS_REPLAN,
+    STATUS_SAFE_STOP,
+    STATUS_STUCK_RECOVERY,
+    ControlResult,
+    Obstacles,
+    Reference,
+    brake,
+    check_state,
+    command_of,
+    controls_of,
+)
+from planning.local.critics import (
+    CriticContext,
+    GaussianClearanceCritic,
+    GoalDistanceCritic,
+    HeadingCritic,
+    ObstacleInverseCritic,
+    PathDistanceCritic,
+    SmoothnessCritic,
+    SpeedCritic,
+    total_cost,
+)
+from planning.local.stuck import StuckMonitor, StuckParams
+
+_DEG = math.pi / 180.0
+
+
+def _positive(obj, *names):
+    for n in names:
+        v = getattr(obj, n)
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"{type(obj).__name__}.{n} must be > 0, got {v!r}")
+
+
+def _nonneg(obj, *names):
+    for n in names:
+        v = getattr(obj, n)
+        if not (np.isfinite(v) and v >= 0):
+            raise ValueError(f"{type(obj).__name__}.{n} must be >= 0, got {v!r}")
+
+
+@dataclass(frozen=True)
+class DWAParams:
+    """Classic DWA (heading + clearance + velocity).
+
+    Attributes
+    ----------
+    limits : KinematicLimits
+        Speeds and accelerations of the base.
+    dt : float
+        Control period and rollout step, s.
+    predict_time : float
+        Rollout horizon, s (``round(predict_time / dt) + 1`` steps, as PythonRobotics).
+    v_resolution : float
+        Forward (and lateral) speed sampling step, m/s.
+    omega_resolution : float
+        Yaw-rate sampling step, rad/s.
+    heading_gain : float
+        Weight of the heading term (PythonRobotics ``to_goal_cost_gain``), 1/rad.
+    speed_gain : float
+        Weight of the velocity term, s/m.
+    obstacle_gain : float
+        Weight of the inverse-distance term, m.
+    path_gain : float
+        Weight of the distance to the A* path, 1/m (0 = classic).
+    robot_radius : float
+        Robot disc radius, m.
+    goal_tolerance : float
+        Distance at which the goal counts as reached, m (the velocity term rewards speed, so a
+        classic DWA circles a goal it cannot hit exactly; PythonRobotics uses the robot radius).
+    lookahead : float
+        Look-ahead along a reference path, m.
+    stuck_flag_cons : float
+        PythonRobotics' freeze fix: if the chosen and current speeds are both below this (m/s),
+        turn at ``-alpha_max`` rad/s instead (0 disables).
+    stuck : StuckParams or None
+        Progress watchdog and recovery (None disables).
+    clearance_method : str
+        ``"auto" | "broadcast" | "kdtree"`` (see :func:`planning.local.critics.point_clearance_sq`).
+    """
+
+    limits: KinematicLimits = field(default_factory=KinematicLimits)
+    dt: float = 0.1
+    predict_time: float = 2.0
+    v_resolution: float = 0.05
+    omega_resolution: float = 0.05
+    heading_gain: float = 0.15
+    speed_gain: float = 1.0
+    obstacle_gain: float = 1.0
+    path_gain: float = 0.0
+    robot_radius: float = 0.3
+    goal_tolerance: float = 0.3
+    lookahead: float = 1.5
+    stuck_flag_cons: float = 0.001
+    stuck: StuckParams | None = field(default_factory=StuckParams)
+    clearance_method: str = "auto"
+
+    def __post_init__(self):
+        if not isinstance(self.limits, KinematicLimits):
+            raise ValueError("DWAParams.limits must be a KinematicLimits")
+        _positive(self, "dt", "predict_time", "v_resolution", "omega_resolution", "goal_tolerance")
+        _nonneg(self, "heading_gain", "speed_gain", "obstacle_gain", "path_gain")
+        _nonneg(self, "robot_radius", "lookahead", "stuck_flag_cons")
+        if self.predict_time < self.dt:
+            raise ValueError("DWAParams.predict_time must be >= dt")
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.predict_time / self.dt)) + 1
+
+    @classmethod
+    def pythonrobotics(cls, **overrides) -> DWAParams:
+        """PythonRobotics' ``dynamic_window_approach.py`` defaults (circle robot)."""
+        lim = KinematicLimits(
+            model=UNICYCLE,
+            v_max=1.0,
+            v_min=-0.5,
+            omega_max=40.0 * _DEG,
+            a_max=0.2,
+            alpha_max=40.0 * _DEG,
+        )
+        base = dict(
+            limits=lim,
+            dt=0.1,
+            predict_time=3.0,
+            v_resolution=0.01,
+            omega_resolution=0.1 * _DEG,
+            heading_gain=0.15,
+            speed_gain=1.0,
+            obstacle_gain=1.0,
+            robot_radius=1.0,
+            goal_tolerance=1.0,
+            stuck_flag_cons=0.001,
+            stuck=None,
+        )
+        base.update(overrides)
+        return cls(**base)
+
+    def critics(self) -> list:
+        out = [
+            HeadingCritic(self.heading_gain),
+            SpeedCritic(self.speed_gain),
+            ObstacleInverseCritic(self.obstacle_gain),
+        ]
+        if self.path_gain > 0:
+            out.append(PathDistanceCritic(self.path_gain))
+        return out
+
+
+@dataclass(frozen=True)
+class ImprovedDWAParams:
+    """The paper's DWA: G = alpha*goal + beta*smoothness + gamma*clearance + delta*heading
+    (Eq. 8, as costs) plus a path-following term.
+
+    Attributes
+    ----------
+    limits : KinematicLimits
+        Speeds and accelerations of the base.
+    dt : float
+        Control period and rollout step, s.
+    predict_time : float
+        Horizon, s (``round(predict_time / dt)`` steps).
+    n_v, n_vy, n_omega : int
+        Samples per window axis (``n_vy`` only for mecanum).
+    alpha : float
+        Weight of the end-point goal distance (Eqs. 9-11), 1/m.
+    beta : float
+        Weight of the normalised smoothness term (Eq. 12).
+    gamma : float
+        Weight of the Gaussian clearance term (Eq. 14).
+    delta : float
+        Weight of the heading term (Eq. 15), 1/rad.
+    path_weight : float
+        Weight of the mean distance to the A* path, 1/m.
+    mu : float
+        Preferred gap to obstacles, m (Eq. 14).
+    lam : float
+        Width of the clearance Gaussian, m (Eq. 14).
+    one_sided : bool
+        Clearance only penalises gaps below ``mu`` (the paper's form is two-sided).
+    braking : bool
+        Apply the braking-distance admissibility of Eq. 18.
+    robot_radius : float
+        Robot disc radius, m.
+    goal_tolerance : float
+        Distance at which the goal counts as reached, m.
+    lookahead : float
+        Look-ahead along a reference path, m.
+    stuck : StuckParams or None
+        Progress watchdog and recovery (None disables).
+    clearance_method : str
+        ``"auto" | "broadcast" | "kdtree"``.
+    """
+
+    limits: KinematicLimits = field(default_factory=KinematicLimits)
+    dt: float = 0.1
+    predict_time: float = 2.0
+    n_v: int = 9
+    n_vy: int = 5
+    n_omega: int = 21
+    alpha: float = 1.0
+    beta: float = 0.05
+    gamma: float = 0.5
+    delta: float = 0.3
+    path_weight: float = 0.5
+    mu: float = 0.4
+    lam: float = 0.25
+    one_sided: bool = True
+    braking: bool = True
+    robot_radius: float = 0.3
+    goal_tolerance: float = 0.15
+    lookahead: float = 1.5
+    stuck: StuckParams | None = field(default_factory=StuckParams)
+    clearance_method: str = "auto"
+
+    def __post_init__(self):
+        if not isinstance(self.limits, KinematicLimits):
+            raise ValueError("ImprovedDWAParams.limits must be a KinematicLimits")
+        _positive(self, "dt", "predict_time", "lam", "goal_tolerance")
+        _nonneg(self, "alpha", "beta", "gamma", "delta", "path_weight", "mu", "robot_radius")
+        _nonneg(self, "lookahead")
+        for n in ("n_v", "n_vy", "n_omega"):
+            v = getattr(self, n)
+            if int(v) != v or v < 1:
+                raise ValueError(f"ImprovedDWAParams.{n} must be an int >= 1, got {v!r}")
+        if self.predict_time < self.dt:
+            raise ValueError("ImprovedDWAParams.predict_time must be >= dt")
+
+    @property
+    def n_steps(self) -> int:
+        return max(1, int(round(self.predict_time / self.dt)))
+
+    def critics(self, smooth: bool = False) -> list:
+        """The critic set; ``smooth=True`` gives the differentiable variants the NMPC uses
+        (stage-wise mean clearance with a soft minimum, cosine heading fading out within 0.3 m of
+        the goal, goal cone rounded over 0.05 m)."""
+        return [
+            GoalDistanceCritic(self.alpha, smoothing=0.05 if smooth else 0.0),
+            SmoothnessCritic(self.beta),
+            GaussianClearanceCritic(
+                self.gamma,
+                mu=self.mu,
+                lam=self.lam,
+                one_sided=self.one_sided,
+                aggregate="mean" if smooth else "min",
+                softmin=20.0 if smooth else None,
+            ),
+            HeadingCritic(self.delta, smooth=smooth, fade=0.3 if smooth else 0.0),
+            PathDistanceCritic(self.path_weight, softmin=20.0 if smooth else None),
+        ]
+
+
+def dynamic_window(u: np.ndarray, limits: KinematicLimits, dt: float) -> np.ndarray:
+    """Eqs. 16-17: ``(m, 2)`` ``[low, high]`` per control channel (model order), the speeds
+    reachable within ``dt`` that the base allows."""
+    u = np.asarray(u, dtype=float)
+    if limits.model == UNICYCLE:
+        lo_lim = np.array([limits.v_min, -limits.omega_max])
+        hi_lim = np.array([limits.v_max, limits.omega_max])
+        acc = np.array([limits.a_max, limits.alpha_max]) * dt
+    else:
+        lo_lim = np.array([limits.v_min, -limits.vy_max, -limits.omega_max])
+        hi_lim = np.array([limits.v_max, limits.vy_max, limits.omega_max])
+        acc = np.array([limits.a_max, limits.a_max, limits.alpha_max]) * dt
+    lo = np.maximum(lo_lim, u - acc)
+    hi = np.minimum(hi_lim, u + acc)
+    # a state outside the limits (e.g. after a limit change): window collapses onto the nearer bound
+    bad = lo > hi
+    lo[bad] = hi[bad] = np.clip(u[bad], lo_lim[bad], hi_lim[bad])
+    return np.stack([lo, hi], axis=1)
+
+
+class _DynamicWindowController(ABC):
+    """Sampling machinery shared by :class:`ClassicDWA` and :class:`ImprovedDWA`."""
+
+    name = "dwa"
+
+    def __init__(self, params, critics):
+        self.params = params
+        self.limits: KinematicLimits = params.limits
+        self.dt = float(params.dt)
+        self.critics = list(critics)
+        self.stuck = StuckMonitor(params.stuck, self.dt) if params.stuck is not None else None
+
+    @abstractmethod
+    def _samples(self, u: np.ndarray) -> np.ndarray:
+        """``(N, m)`` constant-command samples of the dynamic window around ``u``."""
+
+    def _admissible(self, ctx: CriticContext) -> np.ndarray:
+        return np.all(ctx.gaps > 0.0, axis=1)
+
+    def _postprocess(self, u_best, u_now, status):
+        return u_best, status
+
+    # -- protocol --------------------------------------------------------------------------------
+    def reset(self) -> None:
+        if self.stuck is not None:
+            self.stuck.reset()
+
+    def command(self, state: State, reference: Reference, obstacles: Obstacles) -> ControlResult:
+        t0 = time.perf_counter()
+        pose = check_state(state)
+        if not isinstance(reference, Reference) or not isinstance(obstacles, Obstacles):
+            raise ValueError("command() needs a Reference and an Obstacles")
+        u_now = controls_of(state, self.limits.model)
+        p = self.params
+        dist_goal = float(np.hypot(*(reference.goal - pose[:2])))
+        if dist_goal <= p.goal_tolerance:
+            if self.stuck is not None:
+                self.stuck.progress_made()
+            return self._goal_reached(pose, u_now, reference, t0)
+
+        if self.stuck is not None:
+            if not self.stuck.recovering and self.stuck.observe(reference.remaining(pose)):
+                status = self.stuck.start(pose, obstacles, p.robot_radius)
+                if status == STATUS_REPLAN:
+                    u = brake(u_now, self.limits, self.dt)
+                    return self._result(u, STATUS_REPLAN, {}, t0, 0, np.empty((0, 3)), {})
+            if self.stuck.recovering:
+                u = self.stuck.recovery_controls(
+                    pose, u_now, obstacles, self.limits, p.robot_radius
+                )
+                if u is not None:
+                    traj = rollout(pose, u[None, None, :], self.dt, self.limits.model)[0]
+                    info = {"attempt": self.stuck.attempts}
+                    return self._result(u, STATUS_STUCK_RECOVERY, {}, t0, 0, traj, info)
+        return self.evaluate(state, reference, obstacles, t0=t0)
+
+    def evaluate(
+        self, state: State, reference: Reference, obstacles: Obstacles, t0: float | None = None
+    ) -> ControlResult:
+        """One sampling step without goal and stuck handling (used by the NMPC's fallback)."""
+        t0 = time.perf_counter() if t0 is None else t0
+        pose = check_state(state)
+        u_now = controls_of(state, self.limits.model)
+        p = self.params
+        samples = self._samples(u_now)
+        T = p.n_steps
+        controls = np.broadcast_to(samples[:, None, :], (samples.shape[0], T, samples.shape[1]))
+        poses = rollout(pose, controls, self.dt, self.limits.model)
+        carrot = reference.carrot(pose, p.lookahead)
+        ctx = CriticContext(
+            poses=poses,
+            controls=controls,
+            u_current=u_now,
+            start=pose,
+            goal=carrot,
+            obstacles=obstacles,
+            dt=self.dt,
+            limits=self.limits,
+            robot_radius=p.robot_radius,
+            path=reference.polyline() if reference.path is not None else None,
+            clearance_method=p.clearance_method,
+        )
+        total, terms = total_cost(self.critics, ctx)
+        ok = self._admissible(ctx) & np.isfinite(total)
+        info = {"n_samples": int(samples.shape[0]), "n_admissible": int(ok.sum()), "carrot": carrot}
+        if not ok.any():
+            u = brake(u_now, self.limits, self.dt)
+            traj = rollout(pose, u[None, None, :], self.dt, self.limits.model)[0]
+            return self._result(u, STATUS_SAFE_STOP, {}, t0, samples.shape[0], traj, info)
+        total = np.where(ok, total, np.inf)
+        i = int(np.argmin(total))
+        u_best, status = self._postprocess(samples[i].copy(), u_now, STATUS_OK)
+        cost_terms = {k: float(v[i]) for k, v in terms.items()}
+        info["min_gap"] = float(np.min(ctx.gaps[i]))
+        return self._result(u_best, status, cost_terms, t0, samples.shape[0], poses[i], info)
+
+    # -- helpers ---------------------------------------------------------------------------------
+    def _goal_reached(self, pose, u_now, reference, t0) -> ControlResult:
+        u = brake(u_now, self.limits, self.dt)
+        if reference.heading is not None:
+            err = float(angle_diff(reference.heading, pose[2]))
+            w_target = np.clip(2.0 * err, -self.limits.omega_max, self.limits.omega_max)
+            dw = self.limits.alpha_max * self.dt
+            u[-1] = u_now[-1] + np.clip(w_target - u_now[-1], -dw, dw)
+        traj = rollout(pose, u[None, None, :], self.dt, self.limits.model)[0]
+        return self._result(u, STATUS_GOAL_REACHED, {}, t0, 0, traj, {})
+
+    def _result(self, u, status, cost_terms, t0, iterations, traj, info) -> ControlResult:
+        return ControlResult(
+            command=command_of(u, self.limits.model),
+            status=status,
+            cost_terms=cost_terms,
+            solve_time_s=time.perf_counter() - t0,
+            iterations=int(iterations),
+            trajectory=np.asarray(traj),
+            info=info,
+        )
+
+
+class ClassicDWA(_DynamicWindowController):
+    """Classic DWA: heading + clearance (inverse distance) + velocity, sampled on a regular grid
+    with the resolutions of :class:`DWAParams` (``numpy.arange`` from the low edge, as
+    PythonRobotics, plus the high edge of the window).
+
+    Parameters
+    ----------
+    params : DWAParams, optional
+        Settings; :meth:`DWAParams.pythonrobotics` reproduces PythonRobotics' demo.
+    """
+
+    name = "dwa-classic"
+
+    def __init__(self, params: DWAParams | None = None):
+        params = DWAParams() if params is None else params
+        if not isinstance(params, DWAParams):
+            raise ValueError("ClassicDWA needs DWAParams")
+        super().__init__(params, params.critics())
+
+    def _samples(self, u):
+        dw = dynamic_window(u, self.limits, self.dt)
+        res = np.full(dw.shape[0], self.params.v_resolution)
+        res[-1] = self.params.omega_resolution
+        axes = []
+        for (lo, hi), r in zip(dw, res, strict=True):
+            # PythonRobotics' arange(lo, hi, res) plus the upper edge: with a coarse resolution
+            # the open interval could exclude every forward speed
+            a = np.arange(lo, hi, r)
+            a = np.append(a, hi) if a.size == 0 or hi - a[-1] > 1e-9 else a
+            axes.append(a)
+        grids = np.meshgrid(*axes, indexing="ij")
+        return np.stack([g.ravel() for g in grids], axis=1)
+
+    def _postprocess(self, u_best, u_now, status):
+        c = self.params.stuck_flag_cons
+        if c > 0 and np.linalg.norm(u_best[:-1]) < c and np.linalg.norm(u_now[:-1]) < c:
+            # PythonRobotics: a robot that stops facing an obstacle is made to turn (at its yaw
+            # acceleration value in rad/s, capped here at the yaw-rate limit)
+            u_best[-1] = -min(self.limits.alpha_max, self.limits.omega_max)
+        return u_best, status
+
+
+class ImprovedDWA(_DynamicWindowController):
+    """The paper's improved DWA (Eqs. 8-19) with the path-following term.
+
+    Parameters
+    ----------
+    params : ImprovedDWAParams, optional
+        Settings.
+    critics : list of Critic, optional
+        Replace the critic set (default ``params.critics()``); e.g. add a formation critic.
+    """
+
+    name = "dwa"
+
+    def __init__(self, params: ImprovedDWAParams | None = None, critics=None):
+        params = ImprovedDWAParams() if params is None else params
+        if not isinstance(params, ImprovedDWAParams):
+            raise ValueError("ImprovedDWA needs ImprovedDWAParams")
+        super().__init__(params, params.critics() if critics is None else critics)
+
+    def _samples(self, u):
+        dw = dynamic_window(u, self.limits, self.dt)
+        p = self.params
+        counts = [p.n_v, p.n_omega] if self.limits.model == UNICYCLE else [p.n_v, p.n_vy, p.n_omega]
+        axes = []
+        for (lo, hi), n in zip(dw, counts, strict=True):
+            a = np.linspace(lo, hi, n) if hi > lo else np.array([lo])
+            if lo < 0.0 < hi:
+                a = np.union1d(a, [0.0])  # rest must always be a candidate
+            axes.append(a)
+        grids = np.meshgrid(*axes, indexing="ij")
+        return np.stack([g.ravel() for g in grids], axis=1)
+
+    def _admissible(self, ctx):
+        ok = np.all(ctx.gaps > 0.0, axis=1)
+        if self.params.braking:
+            u = ctx.controls[:, 0, :-1]  # linear channels
+            speed = np.sqrt(np.sum(u * u, axis=1))
+            gap = np.maximum(np.min(ctx.gaps, axis=1), 0.0)
+            # Eq. 18; slowing down is always allowed (otherwise a fast robot near a wall
+            # would have no admissible sample at all)
+            slowest = speed <= np.min(speed) + 1e-12
+            ok &= (speed <= np.sqrt(2.0 * gap * self.limits.a_max)) | slowest
+        return ok
+
+
+def make_controller(name: str, limits: KinematicLimits | None = None, **overrides):
+    """Build a local controller by name.
+
+    Parameters
+    ----------
+    name : str
+        ``"dwa-classic"`` (:class:`ClassicDWA`), ``"dwa"`` (:class:`ImprovedDWA`) or ``"mpc"``
+        (:class:`planning.local.nmpc.NMPCController`).
+    limits : KinematicLimits, optional
+        Base limits (default: the parameter set's).
+    **overrides
+        Fields of the controller's parameter dataclass.
+    """
+    kw = dict(overrides)
+    if limits is not None:
+        kw["limits"] = limits
+    if name == "dwa-classic":
+        return ClassicDWA(DWAParams(**kw))
+    if name == "dwa":
+        return ImprovedDWA(ImprovedDWAParams(**kw))
+    if name == "mpc":
+        from planning.local.nmpc import NMPCController, NMPCParams
+
+        return NMPCController(NMPCParams(**kw))
+    raise ValueError(f"unknown controller {name!r}; choose dwa-classic, dwa or mpc")
+
+
+__all__ = [
+    "ClassicDWA",
+    "DWAParams",
+    "ImprovedDWA",
+    "ImprovedDWAParams",
+    "dynamic_window",
+    "make_controller",
+]

@@ -1,0 +1,517 @@
+"""Nonlinear MPC in CasADi on the improved DWA's cost.
+
+The optimal control problem over ``N`` steps of ``dt``:
+
+* state per stage ``z_k = [x, y, theta, u_(k-1)]`` (pose plus the control in force, so the
+  acceleration bounds and the smoothness term stay inside one stage), control per stage
+  ``w_k = [u_k, s_k]`` with a clearance slack ``s_k >= 0``;
+* dynamics ``z_(k+1) = [casadi_step(pose_k, u_k), u_k]`` (:func:`core.kinematics.casadi_step`);
+* velocity bounds as variable bounds, acceleration bounds ``|u_k - u_(k-1)| <= a dt`` (the
+  dynamic window as constraints);
+* soft clearance ``gap_j(pose_(k+1)) + s_k >= margin`` to the ``k_points`` nearest LiDAR
+  points and ``k_discs`` nearest moving discs (constant-velocity prediction), slack penalised
+  linearly and quadratically, so the problem is never infeasible;
+* cost: the improved DWA's critics in their smooth, stage-wise form
+  (:meth:`ImprovedDWAParams.critics` with ``smooth=True``) plus the slack penalty.
+
+The NLP is built once; state, goal, obstacles and path are parameters. Constraints are emitted
+stage by stage (dynamics, initial condition at stage 0, path constraints) as fatrop's structure
+detection needs. Each solve warm-starts from the previous solution shifted by one step. A failed
+or unsafe solve falls back to the improved DWA for that step (status ``"fallback-dwa"``), and if
+that finds nothing admissible, to a braking stop (``"safe-stop"``); nothing is raised.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from core.kinematics import UNICYCLE, KinematicLimits, casadi_step, rollout
+from core.types import State
+from planning.local.base import (
+    STATUS_FALLBACK_DWA,
+    STATUS_OK,
+    STATUS_REPLAN,
+    STATUS_SAFE_STOP,
+    STATUS_STUCK_RECOVERY,
+    ControlResult,
+    Obstacles,
+    Reference,
+    brake,
+    check_state,
+    command_of,
+    controls_of,
+)
+from planning.local.critics import (
+    CriticContext,
+    PathDistanceCritic,
+    SymContext,
+    clearance,
+    obstacle_matrix,
+    sym_gaps,
+    total_cost,
+)
+from planning.local.dwa import ImprovedDWA, ImprovedDWAParams
+from planning.local.stuck import StuckMonitor, StuckParams
+
+SOLVERS = ("fatrop", "ipopt")
+
+
+@dataclass(frozen=True)
+class NMPCParams:
+    """NMPC settings. Cost weights have the meaning of :class:`ImprovedDWAParams`.
+
+    Attributes
+    ----------
+    limits : KinematicLimits
+        Speeds and accelerations of the base.
+    dt : float
+        Step, s.
+    horizon : int
+        Number of steps ``N``.
+    solver : str
+        ``"fatrop"`` (default) or ``"ipopt"``.
+    max_iter : int
+        Iteration cap per solve.
+    tol : float
+        Solver tolerance.
+    mu_init : float
+        Initial barrier parameter (small: the warm start is already close), fatrop and ipopt.
+    k_points, k_discs : int
+        Nearest LiDAR points / moving discs given to the clearance constraints.
+    path_points : int
+        Path polyline points passed to the path term (resampled from the reference), >= 2.
+    alpha, beta, gamma, delta, path_weight : float
+        Critic weights (goal 1/m, smoothness, clearance, heading, path 1/m).
+    mu, lam : float
+        Preferred gap and Gaussian width of the clearance term, m.
+    one_sided : bool
+        Clearance penalises only gaps below ``mu``.
+    margin : float
+        Gap the soft clearance constraints ask for, m.
+    slack_weight, slack_weight_sq : float
+        Linear (1/m) and quadratic (1/m^2) slack penalties.
+    robot_radius : float
+        Robot disc radius, m.
+    goal_tolerance : float
+        Distance at which the goal counts as reached, m.
+    lookahead : float
+        Look-ahead along a reference path, m.
+    stuck : StuckParams or None
+        Progress watchdog and recovery.
+    """
+
+    limits: KinematicLimits = field(default_factory=KinematicLimits)
+    dt: float = 0.1
+    horizon: int = 20
+    solver: str = "fatrop"
+    max_iter: int = 50
+    tol: float = 1e-4
+    mu_init: float = 1e-2
+    k_points: int = 8
+    k_discs: int = 3
+    path_points: int = 8
+    alpha: float = 1.0
+    beta: float = 0.05
+    gamma: float = 0.5
+    delta: float = 0.3
+    path_weight: float = 0.5
+    mu: float = 0.4
+    lam: float = 0.25
+    one_sided: bool = True
+    margin: float = 0.02
+    slack_weight: float = 100.0
+    slack_weight_sq: float = 1000.0
+    robot_radius: float = 0.3
+    goal_tolerance: float = 0.15
+    lookahead: float = 1.5
+    stuck: StuckParams | None = field(default_factory=StuckParams)
+
+    def __post_init__(self):
+        if not isinstance(self.limits, KinematicLimits):
+            raise ValueError("NMPCParams.limits must be a KinematicLimits")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"NMPCParams.solver must be one of {SOLVERS}, got {self.solver!r}")
+        for n in ("dt", "tol", "mu_init", "lam", "goal_tolerance"):
+            v = getattr(self, n)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"NMPCParams.{n} must be > 0, got {v!r}")
+        for n in ("alpha", "beta", "gamma", "delta", "path_weight", "mu", "margin"):
+            v = getattr(self, n)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"NMPCParams.{n} must be >= 0, got {v!r}")
+        for n in ("slack_weight", "slack_weight_sq", "robot_radius", "lookahead"):
+            v = getattr(self, n)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"NMPCParams.{n} must be >= 0, got {v!r}")
+        for n, lo in (("horizon", 1), ("max_iter", 1), ("k_points", 0), ("k_discs", 0)):
+            v = getattr(self, n)
+            if int(v) != v or v < lo:
+                raise ValueError(f"NMPCParams.{n} must be an int >= {lo}, got {v!r}")
+        if int(self.path_points) != self.path_points or self.path_points < 2:
+            raise ValueError(f"NMPCParams.path_points must be an int >= 2: {self.path_points!r}")
+        if self.k_points + self.k_discs < 1:
+            raise ValueError("NMPCParams: k_points + k_discs must be >= 1")
+
+    def dwa_params(self) -> ImprovedDWAParams:
+        """The improved DWA with the same weights and limits (the fallback; its critics in their
+        exact form are what this NMPC optimises in smooth form)."""
+        return ImprovedDWAParams(
+            limits=self.limits,
+            dt=self.dt,
+            predict_time=self.horizon * self.dt,
+            alpha=self.alpha,
+            beta=self.beta,
+            gamma=self.gamma,
+            delta=self.delta,
+            path_weight=self.path_weight,
+            mu=self.mu,
+            lam=self.lam,
+            one_sided=self.one_sided,
+            robot_radius=self.robot_radius,
+            goal_tolerance=self.goal_tolerance,
+            lookahead=self.lookahead,
+            stuck=None,
+        )
+
+
+def local_path(reference: Reference, xy, length: float, n: int) -> np.ndarray:
+    """The part of the reference polyline from the projection of ``xy`` to ``length`` metres
+    ahead, resampled to ``n`` points."""
+    pts = reference.polyline()
+    if pts.shape[0] == 1:
+        return np.repeat(pts, n, axis=0)
+    s_vals = np.linspace(0.0, length, n)
+    return np.array([reference.carrot(xy, s) for s in s_vals])
+
+
+class NMPCController:
+    """CasADi NMPC local controller (see the module docstring).
+
+    Parameters
+    ----------
+    params : NMPCParams, optional
+        Settings.
+    """
+
+    name = "mpc"
+
+    def __init__(self, params: NMPCParams | None = None):
+        import casadi as ca
+
+        self.params = NMPCParams() if params is None else params
+        if not isinstance(self.params, NMPCParams):
+            raise ValueError("NMPCController needs NMPCParams")
+        if not ca.has_nlpsol(self.params.solver):
+            raise ValueError(f"CasADi has no {self.params.solver!r} plugin here")
+        self.limits = self.params.limits
+        self.dt = float(self.params.dt)
+        self.fallback = ImprovedDWA(self.params.dwa_params())
+        self.stuck = (
+            StuckMonitor(self.params.stuck, self.dt) if self.params.stuck is not None else None
+        )
+        self.critics = self.params.dwa_params().critics(smooth=True)
+        self._build()
+        self.reset()
+
+    # -- problem -----------------------------------------------------------------------------------
+    def _build(self) -> None:
+        import casadi as ca
+
+        p = self.params
+        lim = self.limits
+        m = lim.n_controls
+        nz, nw, N = 3 + m, m + 1, int(p.horizon)
+        K = p.k_points + p.k_discs
+        P = p.path_points
+
+        z_init = ca.SX.sym("z_init", nz)
+        goal = ca.SX.sym("goal", 2)
+        obs = ca.SX.sym("obs", K, 5)
+        path = ca.SX.sym("path", P, 2)
+        path_on = ca.SX.sym("path_on")
+        params = ca.vertcat(z_init, goal, ca.vec(obs), ca.vec(path), path_on)
+
+        Z = [ca.SX.sym(f"z{k}", nz) for k in range(N + 1)]
+        W = [ca.SX.sym(f"w{k}", nw) for k in range(N)]
+        xs, lbx, ubx = [], [], []
+        if lim.model == UNICYCLE:
+            u_lo, u_hi = [lim.v_min, -lim.omega_max], [lim.v_max, lim.omega_max]
+            du = np.array([lim.a_max, lim.alpha_max]) * self.dt
+        else:
+            u_lo = [lim.v_min, -lim.vy_max, -lim.omega_max]
+            u_hi = [lim.v_max, lim.vy_max, lim.omega_max]
+            du = np.array([lim.a_max, lim.a_max, lim.alpha_max]) * self.dt
+        for k in range(N):
+            xs += [Z[k], W[k]]
+            lbx += [-np.inf] * nz + u_lo + [0.0]
+            ubx += [np.inf] * nz + u_hi + [np.inf]
+        xs.append(Z[N])
+        lbx += [-np.inf] * nz
+        ubx += [np.inf] * nz
+
+        g, lbg, ubg, eq = [], [], [], []
+
+        def add(expr, lo, hi, is_eq):
+            n = expr.shape[0]
+            g.append(expr)
+            lbg.extend(np.broadcast_to(lo, (n,)).tolist())
+            ubg.extend(np.broadcast_to(hi, (n,)).tolist())
+            eq.extend([is_eq] * n)
+
+        for k in range(N):
+            zk, uk, sk = Z[k], W[k][:m], W[k][m]
+            nxt = casadi_step(zk[:3], uk, self.dt, lim.model)
+            add(Z[k + 1] - ca.vertcat(nxt, uk), 0.0, 0.0, True)
+            if k == 0:
+                add(Z[0] - z_init, 0.0, 0.0, True)
+            add(uk - zk[3:], -du, du, False)
+            gaps = sym_gaps(nxt[0], nxt[1], obs, (k + 1) * self.dt, p.robot_radius)
+            add(gaps + sk, p.margin, np.inf, False)
+
+        poses = ca.horzcat(*[Z[k][:3] for k in range(1, N + 1)]).T
+        controls = ca.horzcat(*[W[k][:m] for k in range(N)]).T
+        prev = ca.horzcat(*[Z[k][3:] for k in range(N)]).T
+        sym = SymContext(
+            poses=poses,
+            controls=controls,
+            prev_controls=prev,
+            goal=goal,
+            obstacles=obs,
+            dt=self.dt,
+            limits=lim,
+            robot_radius=p.robot_radius,
+            path=path,
+        )
+        f = 0
+        for c in self.critics:
+            term = c.casadi(sym)
+            f += path_on * term if isinstance(c, PathDistanceCritic) else term
+        slack = ca.vertcat(*[W[k][m] for k in range(N)])
+        f += p.slack_weight * ca.sum1(slack) + p.slack_weight_sq * ca.sumsqr(slack)
+
+        nlp = {"x": ca.vertcat(*xs), "f": f, "g": ca.vertcat(*g), "p": params}
+        if p.solver == "fatrop":
+            opts = {
+                "structure_detection": "auto",
+                "equality": eq,
+                "expand": True,
+                "print_time": False,
+                "fatrop": {
+                    "print_level": 0,
+                    "max_iter": int(p.max_iter),
+                    "tol": p.tol,
+                    "mu_init": p.mu_init,
+                    "warm_start_init_point": True,
+                },
+            }
+        else:
+            opts = {
+                "expand": True,
+                "print_time": False,
+                "ipopt": {
+                    "print_level": 0,
+                    "sb": "yes",
+                    "max_iter": int(p.max_iter),
+                    "tol": p.tol,
+                    "acceptable_tol": 10 * p.tol,
+                    "mu_init": p.mu_init,
+                },
+            }
+        self._solver = ca.nlpsol("nmpc", p.solver, nlp, opts)
+        self._lbx, self._ubx = np.array(lbx), np.array(ubx)
+        self._lbg, self._ubg = np.array(lbg), np.array(ubg)
+        self._nz, self._nw, self._N, self._m = nz, nw, N, m
+
+    # -- protocol ----------------------------------------------------------------------------------
+    def reset(self) -> None:
+        self._warm: np.ndarray | None = None
+        self.fallback.reset()
+        if self.stuck is not None:
+            self.stuck.reset()
+
+    def command(self, state: State, reference: Reference, obstacles: Obstacles) -> ControlResult:
+        t0 = time.perf_counter()
+        pose = check_state(state)
+        if not isinstance(reference, Reference) or not isinstance(obstacles, Obstacles):
+            raise ValueError("command() needs a Reference and an Obstacles")
+        p = self.params
+        u_now = controls_of(state, self.limits.model)
+        if float(np.hypot(*(reference.goal - pose[:2]))) <= p.goal_tolerance:
+            if self.stuck is not None:
+                self.stuck.progress_made()
+            self._warm = None
+            return self.fallback._goal_reached(pose, u_now, reference, t0)
+        if self.stuck is not None:
+            if not self.stuck.recovering and self.stuck.observe(reference.remaining(pose)):
+                status = self.stuck.start(pose, obstacles, p.robot_radius)
+                self._warm = None
+                if status == STATUS_REPLAN:
+                    u = brake(u_now, self.limits, self.dt)
+                    return self._result(u, STATUS_REPLAN, {}, t0, 0, np.empty((0, 3)), {})
+            if self.stuck.recovering:
+                u = self.stuck.recovery_controls(
+                    pose, u_now, obstacles, self.limits, p.robot_radius
+                )
+                if u is not None:
+                    self._warm = None
+                    traj = rollout(pose, u[None, None, :], self.dt, self.limits.model)[0]
+                    info = {"attempt": self.stuck.attempts}
+                    return self._result(u, STATUS_STUCK_RECOVERY, {}, t0, 0, traj, info)
+        return self.solve(state, reference, obstacles, t0=t0)
+
+    def solve(self, state: State, reference: Reference, obstacles: Obstacles, t0=None):
+        """One NMPC step without goal and stuck handling."""
+        t0 = time.perf_counter() if t0 is None else t0
+        p = self.params
+        pose = check_state(state)
+        u_now = controls_of(state, self.limits.model)
+        N, m, nz, nw = self._N, self._m, self._nz, self._nw
+        carrot = reference.carrot(pose, p.lookahead)
+
+        x0 = self._initial_guess(pose, u_now, state, reference, obstacles)
+        rows = self._obstacle_rows(pose, x0, obstacles)
+        has_path = reference.path is not None
+        reach = max(p.lookahead, self.limits.v_max * N * self.dt)
+        path = local_path(reference, pose, reach, p.path_points)
+        pv = np.concatenate(
+            [
+                pose,
+                u_now,
+                carrot,
+                rows.ravel(order="F"),
+                path.ravel(order="F"),
+                [1.0 if has_path else 0.0],
+            ]
+        )
+        t_s = time.perf_counter()
+        try:
+            sol = self._solver(
+                x0=x0, p=pv, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg, ubg=self._ubg
+            )
+            stats = self._solver.stats()
+            x = np.asarray(sol["x"]).ravel()
+            success = bool(stats.get("success", False)) and bool(np.all(np.isfinite(x)))
+            iters = int(stats.get("iter_count", 0))
+            ret = str(stats.get("return_status", ""))
+        except RuntimeError as e:  # CasADi raises on evaluation errors (NaN in callbacks)
+            x, success, iters, ret = None, False, 0, f"exception: {e}"
+        solve_s = time.perf_counter() - t_s
+
+        info = {"solver": p.solver, "return_status": ret, "solve_s": solve_s, "carrot": carrot}
+        if success:
+            stride = nz + nw
+            U = np.array([x[k * stride + nz : k * stride + nz + m] for k in range(N)])
+            U = np.clip(U, self._lbx[nz : nz + m], self._ubx[nz : nz + m])
+            # the first control must respect the window from the *measured* state
+            du = self._lbg_du()
+            U[0] = np.clip(U[0], u_now - du, u_now + du)
+            poses = rollout(pose, U[None], self.dt, self.limits.model)
+            gaps = clearance(poses, obstacles, self.dt, p.robot_radius)
+            slack = np.array([x[k * stride + nz + m] for k in range(N)])
+            info["max_slack"] = float(np.max(slack))
+            info["min_gap"] = float(np.min(gaps))
+            if np.all(gaps > 0.0):
+                self._warm = x
+                ctx = CriticContext(
+                    poses=poses,
+                    controls=U[None],
+                    u_current=u_now,
+                    start=pose,
+                    goal=carrot,
+                    obstacles=obstacles,
+                    dt=self.dt,
+                    limits=self.limits,
+                    robot_radius=p.robot_radius,
+                    path=reference.polyline() if has_path else None,
+                )
+                _, terms = total_cost(self.fallback.critics, ctx)
+                cost_terms = {k: float(v[0]) for k, v in terms.items()}
+                return self._result(U[0], STATUS_OK, cost_terms, t0, iters, poses[0], info)
+            info["reject"] = "predicted collision"
+        # failure: improved DWA for this step, else a braking stop. An unconverged but finite
+        # iterate still seeds the next solve (it is closer than a cold start).
+        self._warm = x if x is not None and np.all(np.isfinite(x)) else None
+        fb = self.fallback.evaluate(state, reference, obstacles, t0=t0)
+        info.update({"fallback": fb.info, "fallback_status": fb.status})
+        status = STATUS_FALLBACK_DWA if fb.status == STATUS_OK else STATUS_SAFE_STOP
+        u = controls_of(
+            State(state.pose, fb.command.v, fb.command.omega, fb.command.vy), self.limits.model
+        )
+        return self._result(u, status, fb.cost_terms, t0, iters, fb.trajectory, info)
+
+    # -- helpers -----------------------------------------------------------------------------------
+    def _lbg_du(self) -> np.ndarray:
+        lim = self.limits
+        if self._m == 2:
+            return np.array([lim.a_max, lim.alpha_max]) * self.dt
+        return np.array([lim.a_max, lim.a_max, lim.alpha_max]) * self.dt
+
+    def _initial_guess(self, pose, u_now, state, reference, obstacles) -> np.ndarray:
+        N, m, nz, nw = self._N, self._m, self._nz, self._nw
+        stride = nz + nw
+        if self._warm is not None:
+            w = self._warm
+            Zs = [w[k * stride : k * stride + nz] for k in range(N)] + [w[N * stride :]]
+            Ws = [w[k * stride + nz : (k + 1) * stride] for k in range(N)]
+            Zs = Zs[1:] + [Zs[-1]]
+            Ws = Ws[1:] + [Ws[-1]]
+            Zs[0] = np.concatenate([pose, u_now])
+            U = np.array([wk[:m] for wk in Ws])
+        else:
+            fb = self.fallback.evaluate(state, reference, obstacles)
+            u0 = controls_of(
+                State(state.pose, fb.command.v, fb.command.omega, fb.command.vy), self.limits.model
+            )
+            U = np.repeat(u0[None], N, axis=0)
+        # states consistent with the guessed controls (a feasible dynamics start)
+        poses = rollout(pose, U[None], self.dt, self.limits.model)[0]
+        out = np.empty(N * stride + nz)
+        prev = u_now
+        for k in range(N):
+            pk = pose if k == 0 else poses[k - 1]
+            out[k * stride : k * stride + nz] = np.concatenate([pk, prev])
+            out[k * stride + nz : k * stride + nz + m] = U[k]
+            out[k * stride + nz + m] = 0.0
+            prev = U[k]
+        out[N * stride :] = np.concatenate([poses[-1], U[-1]])
+        return out
+
+    def _obstacle_rows(self, pose, x0, obstacles: Obstacles) -> np.ndarray:
+        """Nearest points to the guessed trajectory and nearest discs, packed for the NLP."""
+        p = self.params
+        stride = self._nz + self._nw
+        traj = np.array([x0[k * stride : k * stride + 2] for k in range(self._N + 1)])
+        pts = obstacles.points
+        if pts.shape[0] > p.k_points:
+            d2 = np.min(np.sum((pts[:, None, :] - traj[None]) ** 2, axis=-1), axis=1)
+            pts = pts[np.argsort(d2)[: p.k_points]]
+        sel = Obstacles(points=pts)
+        if obstacles.n_discs:
+            t = (np.arange(self._N + 1)) * self.dt
+            c = obstacles.disc_centers_at(t)  # (T, K, 2)
+            dd = np.min(np.hypot(*(c - traj[:, None, :]).transpose(2, 0, 1)), axis=0)
+            idx = np.argsort(dd - obstacles.radii)[: p.k_discs]
+            sel = Obstacles(
+                points=pts,
+                centers=obstacles.centers[idx],
+                velocities=obstacles.velocities[idx],
+                radii=obstacles.radii[idx],
+            )
+        return obstacle_matrix(sel, p.k_points, p.k_discs, pose)
+
+    def _result(self, u, status, cost_terms, t0, iterations, traj, info) -> ControlResult:
+        return ControlResult(
+            command=command_of(u, self.limits.model),
+            status=status,
+            cost_terms=cost_terms,
+            solve_time_s=time.perf_counter() - t0,
+            iterations=int(iterations),
+            trajectory=np.asarray(traj),
+            info=info,
+        )
+
+
+__all__ = ["SOLVERS", "NMPCController", "NMPCParams", "local_path"]
