@@ -54,41 +54,51 @@ def simulate_pair(
     noise_scale: float = 1.0,
     start=(1.5, 0.4, 0.0),
     reverse: bool = True,
+    extra_starts=(),
 ):
     """Truth, odometry and detections of a robot pair moving together.
 
     Robots' true steps are the commanded ones plus Gaussian noise drawn from the filter's odometry
     model scaled by ``noise_scale`` (standard deviations); detections carry the filter's range and
-    bearing noise times ``noise_scale``.
+    bearing noise times ``noise_scale``. ``extra_starts`` adds more followers (no detections
+    generated for them) for multi-neighbour scenarios.
 
     Returns
     -------
     dict
         ``world_i``, ``world_j`` ``(T, 3)`` true world poses, ``truth`` ``(T, 3)`` relative pose,
         ``odometry`` ``(T-1, 5)`` ``v_i, w_i, v_j, w_j, dt`` (commanded), ``meas`` list of
-        ``(step, kind, z)``.
+        ``(step, kind, z)``, ``world_extra``, ``truth_extra``, ``odometry_extra`` lists for the
+        extra followers.
     """
     from core.se2 import compose, relative
     from estimation.relative_ekf import OBSERVER, TARGET, increment, measurement_model
 
     t = dt * np.arange(steps)
     ci = commands(t, 0.0)
-    # the follower roughly repeats the leader's commands, so the pair stays apart (a convoy)
-    cj = ci + np.column_stack([0.05 * np.sin(0.4 * t), 0.1 * np.cos(0.3 * t)])
-    odo = np.column_stack([ci, cj, np.full(steps, dt)])[:-1]
-    wi = np.zeros((steps, 3))
-    wj = np.zeros((steps, 3))
-    wj[0] = compose(wi[0], np.asarray(start, dtype=float))
+    starts = [start, *extra_starts]
+    # followers roughly repeat the leader's commands, so the team stays apart (a convoy)
+    cmds = [ci] + [
+        ci + np.column_stack([0.05 * np.sin(0.4 * t + m), 0.1 * np.cos(0.3 * t + m)])
+        for m in range(len(starts))
+    ]
+    worlds = [np.zeros((steps, 3)) for _ in cmds]
+    for w, st in zip(worlds[1:], starts, strict=True):
+        w[0] = compose(worlds[0][0], np.asarray(st, dtype=float))
     s2 = noise_scale**2
     for k in range(steps - 1):
-        for world, (v, w) in ((wi, ci[k]), (wj, cj[k])):
+        for world, c in zip(worlds, cmds, strict=True):
+            v, w = c[k]
             d, p = abs(v * dt), abs(w * dt)
             var_d = params.alpha1 * d + params.alpha2 * p + params.q_trans * dt
             var_p = params.alpha3 * d + params.alpha4 * p + params.q_rot * dt
             dd = v * dt + rng.normal(0.0, math.sqrt(s2 * var_d))
             pp = w * dt + rng.normal(0.0, math.sqrt(s2 * var_p))
             world[k + 1] = compose(world[k], np.array(increment(dd / dt, pp / dt, dt)))
-    truth = relative(wi, wj)
+    wi = worlds[0]
+    truths = [relative(wi, w) for w in worlds[1:]]
+    odos = [np.column_stack([ci, c, np.full(steps, dt)])[:-1] for c in cmds[1:]]
+    truth = truths[0]
     sig = noise_scale * np.array([params.range_sigma, params.bearing_sigma])
     meas = []
     for k in range(meas_every, steps, meas_every):
@@ -97,7 +107,17 @@ def simulate_pair(
             zhat, _ = measurement_model(kind, truth[k])
             z = zhat + rng.normal(0.0, 1.0, 2) * sig
             meas.append((k, kind, z))
-    return {"world_i": wi, "world_j": wj, "truth": truth, "odometry": odo, "meas": meas, "dt": dt}
+    return {
+        "world_i": wi,
+        "world_j": worlds[1],
+        "truth": truth,
+        "odometry": odos[0],
+        "meas": meas,
+        "dt": dt,
+        "world_extra": worlds[2:],
+        "truth_extra": truths[1:],
+        "odometry_extra": odos[1:],
+    }
 
 
 def run_filter(

@@ -550,6 +550,7 @@ class _RelativeFilterBase:
                 self._gated_run += 1
                 if self.params.reinit_after and self._gated_run >= self.params.reinit_after:
                     self._restart(z, Rm)
+                    self._last[kind] = (self.time, z)
                     return UpdateResult("reinitialised", nis)
             return UpdateResult("gated", nis)
         if kind == OBSERVER:

@@ -1,0 +1,300 @@
+"""Relative EKF: models and Jacobians, filterpy reference vs lean path, policies, bad inputs."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from filterpy.kalman import ExtendedKalmanFilter
+
+from core.errors import ConfigError
+from core.se2 import compose, inverse
+from estimation.detection import Detection
+from estimation.relative_ekf import (
+    HEADING,
+    OBSERVER,
+    TARGET,
+    LeanRelativeEKF,
+    RelativeEKF,
+    RelativeEKFParams,
+    RelativeEstimate,
+    RelativeLocalizer,
+    increment,
+    measurement_model,
+    motion_model,
+    motion_noise,
+    pose_from_detections,
+    residual,
+)
+
+BOTH = [RelativeEKF, LeanRelativeEKF]
+
+
+def numeric_jacobian(f, x, eps=1e-6, angle_last=False):
+    x = np.asarray(x, dtype=float)
+    cols = []
+    for k in range(len(x)):
+        e = np.zeros_like(x)
+        e[k] = eps
+        d = np.asarray(f(x + e)) - np.asarray(f(x - e))
+        if angle_last:
+            d[-1] = math.remainder(d[-1], 2 * math.pi)
+        cols.append(d / (2 * eps))
+    return np.column_stack(cols)
+
+
+def random_states(n, seed=0):
+    rng = np.random.default_rng(seed)
+    s = rng.uniform([-4, -4, -math.pi], [4, 4, math.pi], size=(n, 3))
+    s = s[np.hypot(s[:, 0], s[:, 1]) > 0.3]
+    # headings right at the wrap point are the interesting ones
+    s[0, 2] = math.pi - 1e-7
+    s[1, 2] = -math.pi + 1e-7
+    return s
+
+
+@pytest.mark.parametrize("s", random_states(12))
+def test_motion_jacobians_match_finite_differences(s):
+    rng = np.random.default_rng(int(abs(s[0]) * 1000))
+    u = np.r_[rng.normal(0, [0.5, 1.0, 0.5, 1.0]), 0.2]
+    _, F, G = motion_model(s, u)
+    Fn = numeric_jacobian(lambda q: motion_model(q, u)[0], s, angle_last=True)
+    dt = u[4]
+
+    def of_steps(w):
+        return motion_model(s, [w[0] / dt, w[1] / dt, w[2] / dt, w[3] / dt, dt])[0]
+
+    Gn = numeric_jacobian(of_steps, u[:4] * dt, angle_last=True)
+    assert np.allclose(F, Fn, atol=1e-7)
+    assert np.allclose(G, Gn, atol=1e-7)
+
+
+@pytest.mark.parametrize("kind", [OBSERVER, TARGET, HEADING])
+def test_measurement_jacobians_match_finite_differences(kind):
+    for s in random_states(10, seed=1):
+        _, H = measurement_model(kind, s)
+        Hn = numeric_jacobian(lambda q: measurement_model(kind, q)[0], s, angle_last=True)
+        assert np.allclose(H, Hn, atol=1e-6), (kind, s)
+
+
+def test_motion_model_is_se2_composition_of_both_increments():
+    s = np.array([1.0, 2.0, 0.5])
+    u = [0.3, 0.2, 0.4, -0.1, 0.5]
+    di = np.array(increment(0.3, 0.2, 0.5))
+    dj = np.array(increment(0.4, -0.1, 0.5))
+    expect = compose(compose(inverse(di), s), dj)
+    assert np.allclose(motion_model(s, u)[0], expect, atol=1e-12)
+
+
+def test_target_measurement_is_observer_seen_from_target():
+    s = np.array([1.0, 2.0, 0.5])
+    inv = inverse(s)
+    z, _ = measurement_model(TARGET, s)
+    assert z[0] == pytest.approx(math.hypot(inv[0], inv[1]))
+    assert z[1] == pytest.approx(math.atan2(inv[1], inv[0]))
+
+
+def test_residual_wraps_the_angle():
+    d = residual(np.array([1.0, math.pi - 0.01]), np.array([0.5, -math.pi + 0.01]))
+    assert d[0] == pytest.approx(0.5)
+    assert d[1] == pytest.approx(-0.02)
+
+
+def test_motion_noise_grows_with_motion_and_time():
+    p = RelativeEKFParams()
+    still = motion_noise([0, 0, 0, 0, 0.1], p)
+    moving = motion_noise([0.5, 0.5, 0.5, 0.5, 0.1], p)
+    assert np.all(np.diag(moving) > np.diag(still))
+    assert still[0, 0] == pytest.approx(p.q_trans * 0.1)
+    assert moving[0, 0] == pytest.approx(p.alpha1 * 0.05 + p.alpha2 * 0.05 + p.q_trans * 0.1)
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("alpha1", -0.1),
+        ("range_sigma", 0.0),
+        ("gate_probability", 1.5),
+        ("reinit_after", -1),
+        ("bearing_sigma", float("nan")),
+    ],
+)
+def test_params_validation_names_the_field(field, value):
+    with pytest.raises(ConfigError, match=field):
+        RelativeEKFParams(**{field: value})
+
+
+def test_reference_is_a_filterpy_ekf():
+    f = RelativeEKF(pose=[1, 0, 0], cov=np.eye(3))
+    assert isinstance(f, ExtendedKalmanFilter)
+    f.predict(np.array([0.2, 0.1, 0.2, 0.1, 0.1]))  # filterpy's own entry point
+    assert f.F.shape == (3, 3) and f.Q.shape == (3, 3)
+
+
+def test_lean_and_filterpy_give_identical_estimates():
+    rng = np.random.default_rng(3)
+    p = RelativeEKFParams()
+    prior = ([2.0, 1.0, 3.1], np.diag([0.01, 0.01, 0.05]))
+    a, b = RelativeEKF(p, *prior), LeanRelativeEKF(p, *prior)
+    kinds = [OBSERVER, TARGET, HEADING]
+    statuses = []
+    for k in range(1500):
+        u = rng.normal(size=4) * [0.3, 0.5, 0.3, 0.5]
+        a.propagate(*u, 0.1)
+        b.propagate(*u, 0.1)
+        if k % 3 == 0:
+            kind = kinds[(k // 3) % 3]
+            if kind == HEADING:
+                z = np.array([3.1 + rng.normal(0, 0.05)])
+            else:
+                z = np.array([2.2, 0.4]) + rng.normal(0, 0.05, 2)
+            ra, rb = a._update(kind, z, a.time, None), b._update(kind, z, b.time, None)
+            assert ra.status == rb.status
+            statuses.append(ra.status)
+            assert np.allclose(a.x, b.x, atol=1e-9) and np.allclose(a.P, b.P, atol=1e-9)
+    assert {"accepted", "gated"} <= set(statuses)
+    assert a.stats.accepted == b.stats.accepted > 100
+
+
+@pytest.mark.parametrize("cls", BOTH)
+def test_prediction_only_grows_the_covariance(cls):
+    f = cls(pose=[2, 0, 0], cov=np.eye(3) * 1e-4)
+    traces = []
+    for _ in range(50):
+        f.propagate(0.3, 0.2, 0.3, -0.1, 0.1)
+        traces.append(np.trace(f.P))
+    assert np.all(np.diff(traces) > 0)
+    assert f.time == pytest.approx(5.0)
+    est = f.estimate()
+    assert isinstance(est, RelativeEstimate) and est.cov.shape == (3, 3) and est.time == f.time
+
+
+@pytest.mark.parametrize("cls", BOTH)
+def test_gating_rejects_an_outlier_and_keeps_the_state(cls):
+    f = cls(pose=[2, 0, 0], cov=np.eye(3) * 1e-3)
+    x0 = f.x.copy()
+    r = f.update_observer_detection([4.0, 1.0], time=0.0)
+    assert r.status == "gated" and r.nis > 100
+    assert np.array_equal(f.x, x0)
+    good = f.update_observer_detection([2.05, 0.01], time=0.0)
+    assert good.accepted and f.stats.gated == 1 and f.stats.accepted == 1
+
+
+@pytest.mark.parametrize("cls", BOTH)
+def test_time_policy_stale_duplicate_and_future(cls):
+    f = cls(pose=[2, 0, 0], cov=np.eye(3) * 1e-2, time=10.0)
+    f.propagate(0.2, 0.0, 0.2, 0.0, 1.0)
+    assert f.update_observer_detection([2.0, 0.0], time=10.5).status == "stale"
+    assert f.update_observer_detection([2.0, 0.0], time=11.0).accepted
+    assert f.update_observer_detection([2.0, 0.0], time=11.0).status == "duplicate"
+    # same time, different value (a second sensor): applied
+    assert f.update_observer_detection([2.01, 0.0], time=11.0).accepted
+    # newer than the filter: predicted forward with the held odometry first
+    assert f.update_observer_detection([2.0, 0.0], time=12.0).accepted
+    assert f.time == pytest.approx(12.0)
+    assert not f.predict_to(11.5, 0, 0, 0, 0)
+    assert (f.stats.stale, f.stats.duplicate, f.stats.stale_odometry) == (1, 1, 1)
+
+
+@pytest.mark.parametrize("cls", BOTH)
+@pytest.mark.parametrize(
+    "z", [[float("nan"), 0.1], [2.0, float("inf")], [-1.0, 0.2], [0.0, 0.1], [1.0, 2.0, 3.0]]
+)
+def test_bad_measurements_are_counted_not_raised(cls, z):
+    f = cls(pose=[2, 0, 0], cov=np.eye(3) * 1e-2)
+    x0 = f.x.copy()
+    assert f.update_observer_detection(z, time=0.0).status == "invalid"
+    assert f.update_target_detection(z, time=0.0).status == "invalid"
+    assert f.stats.invalid == 2 and np.array_equal(f.x, x0)
+    assert f.update_observer_detection([2.0, 0.0], R=np.full((2, 2), np.nan)).status == "invalid"
+
+
+def test_bad_odometry_raises_value_error():
+    f = LeanRelativeEKF(pose=[2, 0, 0], cov=np.eye(3))
+    with pytest.raises(ValueError, match="dt"):
+        f.propagate(0, 0, 0, 0, -0.1)
+    with pytest.raises(ValueError, match="finite"):
+        f.propagate(float("nan"), 0, 0, 0, 0.1)
+    with pytest.raises(ValueError, match="positive definite"):
+        f.set_prior([0, 0, 0], -np.eye(3))
+
+
+@pytest.mark.parametrize("cls", BOTH)
+def test_initialisation_from_first_detection_has_unknown_heading(cls):
+    p = RelativeEKFParams()
+    f = cls(p)
+    assert not f.initialised
+    with pytest.raises(ValueError, match="prior"):
+        f.estimate()
+    # j's detection of i alone cannot place j: refused until i sees j
+    assert f.update_target_detection([2.0, 0.5], time=0.0).status == "invalid"
+    assert f.update_observer_detection([2.0, math.pi / 2], time=0.0).accepted
+    est = f.estimate()
+    assert est.pose[:2] == pytest.approx([0.0, 2.0], abs=1e-12)
+    assert est.cov[2, 2] == pytest.approx(p.init_heading_sigma**2)
+    # position covariance from the polar noise: range along y, bearing along -x
+    assert est.cov[1, 1] == pytest.approx(p.range_sigma**2)
+    assert est.cov[0, 0] == pytest.approx((2.0 * p.bearing_sigma) ** 2)
+
+
+def test_both_detections_give_the_heading():
+    true = np.array([1.5, 1.0, 2.5])
+    zij, _ = measurement_model(OBSERVER, true)
+    zji, _ = measurement_model(TARGET, true)
+    pose, cov = pose_from_detections(zij, zji)
+    assert pose == pytest.approx(true, abs=1e-12)
+    p = RelativeEKFParams()
+    assert cov[2, 2] == pytest.approx(2 * p.bearing_sigma**2)
+
+
+@pytest.mark.parametrize("cls", BOTH)
+def test_reverse_detections_make_the_heading_observable(cls):
+    """Standing still, i's detections alone leave the heading unknown; j's pin it down."""
+    true = np.array([2.0, 1.0, -2.0])
+    rng = np.random.default_rng(5)
+    p = RelativeEKFParams()
+    one, two = cls(p), cls(p)
+    for k in range(20):
+        t = 0.1 * k
+        for f in (one, two):
+            f.predict_to(t, 0, 0, 0, 0)
+        zij = measurement_model(OBSERVER, true)[0] + rng.normal(0, 0.01, 2)
+        zji = measurement_model(TARGET, true)[0] + rng.normal(0, 0.01, 2)
+        one.update_observer_detection(zij, t)
+        two.update_observer_detection(zij, t)
+        two.update_target_detection(zji, t)
+    assert math.sqrt(one.P[2, 2]) > 2.0
+    assert math.sqrt(two.P[2, 2]) < 0.02
+    assert abs(math.remainder(two.x[2] - true[2], 2 * math.pi)) < 0.03
+
+
+@pytest.mark.parametrize("cls", BOTH)
+def test_lost_track_restarts_after_repeated_gating(cls):
+    p = RelativeEKFParams(reinit_after=3)
+    f = cls(p, pose=[5.0, 5.0, 0.3], cov=np.eye(3) * 1e-3)
+    out = [f.update_observer_detection([2.0, 0.0], time=0.0).status for _ in range(3)]
+    assert out == ["gated", "gated", "reinitialised"]
+    assert f.x[:2] == pytest.approx([2.0, 0.0])
+    assert f.x[2] == pytest.approx(0.3)
+    assert f.P[2, 2] >= p.reinit_heading_sigma**2 and f.stats.reinitialised == 1
+    assert f.update_observer_detection([2.0, 0.0], time=0.0).status == "duplicate"
+    assert f.update_observer_detection([2.02, 0.0], time=0.0).accepted
+
+
+def test_localizer_bank_associates_unlabelled_detections():
+    bank = RelativeLocalizer(RelativeEKFParams(), lean=True)
+    bank.add_neighbour("left", pose=[1.0, 1.0, 0.0], cov=np.eye(3) * 0.01)
+    bank.add_neighbour("right", pose=[1.0, -1.0, 0.0], cov=np.eye(3) * 0.01)
+    bank.predict(0.1, (0.2, 0.0), {"left": (0.2, 0.0), "right": (0.2, 0.0)})
+    cov = np.diag([0.05**2, 0.02**2])
+
+    def det(x, y):
+        return Detection(math.hypot(x, y), math.atan2(y, x), cov, np.array([x, y]), 10, 0.0)
+
+    # order swapped and one clutter detection far from both
+    res = bank.update_detections([det(1.02, -0.98), det(5.0, 0.0), det(0.98, 1.01)], time=0.1)
+    assert set(res) == {"left", "right"} and all(r.accepted for r in res.values())
+    est = bank.estimates()
+    assert est["left"].pose[1] > 0.9 and est["right"].pose[1] < -0.9
+    assert est["left"].time == pytest.approx(0.1)
