@@ -459,6 +459,30 @@ def _trace_jumps(parent, goal, w):
 
 
 @njit(cache=True)
+def _jps_query(
+    occ, rows, cols, lo, start, goal, res, ox, oy, pas, g, parent, seen, closed, hf, hg, hn, gen
+):  # fmt: skip
+    """Passability, search, path and cell centres (grid yaw 0) in one compiled call.
+
+    ``start``/``goal`` are unpadded flat indices. Returns ``(found, expanded, cells, points,
+    n_straight, n_diag)``; ``cells`` and ``points`` are empty when no path exists.
+    """
+    _build_passable(occ, rows, cols, lo, pas)
+    w = cols + 2
+    sp = (start // cols + 1) * w + start % cols + 1
+    gp = (goal // cols + 1) * w + goal % cols + 1
+    found, expanded = _jps(pas, w, sp, gp, g, parent, seen, closed, hf, hg, hn, gen)
+    if not found:
+        return False, expanded, np.empty((0, 2), np.int64), np.empty((0, 2)), 0, 0
+    cells, n_straight, n_diag = _trace_jumps(parent, gp, w)
+    pts = np.empty((cells.shape[0], 2))
+    for i in range(cells.shape[0]):
+        pts[i, 0] = (cells[i, 1] + 0.5) * res + ox
+        pts[i, 1] = (cells[i, 0] + 0.5) * res + oy
+    return True, expanded, cells, pts, n_straight, n_diag
+
+
+@njit(cache=True)
 def _trace(parent, goal, cols):
     """Cells ``(K, 2)`` start-first by walking parents from ``goal``; plus #straight, #diagonal."""
     k = 0
@@ -549,7 +573,11 @@ def _workspace(n: int) -> _Workspace:
 def _policy(unknown: str, unknown_cost: float) -> int:
     if unknown not in _POLICY_CODE:
         raise ValueError(f"unknown must be one of {UNKNOWN_POLICIES}, got {unknown!r}")
-    if not (np.isfinite(unknown_cost) and unknown_cost >= 0):
+    try:
+        ok = math.isfinite(unknown_cost) and unknown_cost >= 0
+    except TypeError:
+        ok = False
+    if not ok:
         raise ValueError(f"unknown_cost must be finite and >= 0, got {unknown_cost!r}")
     return _POLICY_CODE[unknown]
 
@@ -567,13 +595,21 @@ def _cost_array(grid: OccupancyGrid, cost_map) -> tuple[np.ndarray, bool]:
     return np.ascontiguousarray(cm).ravel(), True
 
 
+_INT_TYPES = (int, np.integer)
+
+
 def _cell(grid: OccupancyGrid, rc, what: str) -> tuple[int, int]:
-    a = np.asarray(rc)
-    if a.shape != (2,) or not np.issubdtype(a.dtype, np.integer):
-        if a.shape == (2,) and np.issubdtype(a.dtype, np.floating) and np.all(a == np.round(a)):
-            a = a.astype(np.int64)
-        else:
-            raise ValueError(f"{what} must be an integer cell (row, col), got {rc!r}")
+    if (
+        isinstance(rc, tuple)
+        and len(rc) == 2
+        and isinstance(rc[0], _INT_TYPES)
+        and isinstance(rc[1], _INT_TYPES)
+        and not isinstance(rc[0], bool)
+        and not isinstance(rc[1], bool)
+    ):
+        a = rc  # the common case, without an array round trip
+    else:
+        a = _cell_array(rc, what)
     r, c = int(a[0]), int(a[1])
     if not (0 <= r < grid.rows and 0 <= c < grid.cols):
         raise OutsideMap(
@@ -582,14 +618,36 @@ def _cell(grid: OccupancyGrid, rc, what: str) -> tuple[int, int]:
     return r, c
 
 
+def _cell_array(rc, what: str) -> np.ndarray:
+    a = np.asarray(rc)
+    if a.shape != (2,) or not np.issubdtype(a.dtype, np.integer):
+        if a.shape == (2,) and np.issubdtype(a.dtype, np.floating) and np.all(a == np.round(a)):
+            a = a.astype(np.int64)
+        else:
+            raise ValueError(f"{what} must be an integer cell (row, col), got {rc!r}")
+    return a
+
+
 def _check_endpoint(grid: OccupancyGrid, rc, what: str, policy: int, err) -> int:
     r, c = _cell(grid, rc, what)
-    v = int(grid.data[r, c])
+    v = int(grid.data.item(r, c))
     if v >= 50:
         raise err(f"{what} cell (row={r}, col={c}) is occupied")
     if v < 0 and policy == 0:
         raise err(f"{what} cell (row={r}, col={c}) is unknown and unknown cells are blocked")
     return r * grid.cols + c
+
+
+def _centres(grid: OccupancyGrid, cells: np.ndarray) -> np.ndarray:
+    """Cell centres, m; same numbers as ``grid.cell_to_world`` with a shortcut for yaw = 0."""
+    ox, oy, yaw = grid.origin
+    if yaw != 0.0:
+        return grid.cell_to_world(cells)
+    res = grid.resolution
+    out = np.empty((cells.shape[0], 2))
+    out[:, 0] = (cells[:, 1] + 0.5) * res + ox
+    out[:, 1] = (cells[:, 0] + 0.5) * res + oy
+    return out
 
 
 def _run(grid, s, goal, policy, unknown_cost, cm, has_cm, max_cost):
@@ -601,20 +659,6 @@ def _run(grid, s, goal, policy, unknown_cost, cm, has_cm, max_cost):
         cm, has_cm, max_cost, ws.g, ws.parent, ws.seen, ws.closed, ws.hf, ws.hg, ws.hn, gen,
     )  # fmt: skip
     return found, expanded, ws
-
-
-def _run_jps(grid, s, goal, policy):
-    rows, cols = grid.shape
-    w = cols + 2
-    ws = _workspace((rows + 2) * w)
-    gen = ws.next_gen()
-    _build_passable(grid.data.reshape(-1), rows, cols, 0 if policy == 0 else -128, ws.pas)
-    start_p = (s // cols + 1) * w + s % cols + 1
-    goal_p = (goal // cols + 1) * w + goal % cols + 1
-    found, expanded = _jps(
-        ws.pas, w, start_p, goal_p, ws.g, ws.parent, ws.seen, ws.closed, ws.hf, ws.hg, ws.hn, gen
-    )
-    return found, expanded, ws, w
 
 
 def warm_up() -> None:
@@ -693,25 +737,33 @@ def astar(
     if s == gl:
         cells = np.array([[s // cols, s % cols]], dtype=np.int64)
         return Path(cells, grid.cell_to_world(cells), 0.0, 0.0, 1, time.perf_counter() - t0)
+    points = None
     if uniform and method != "astar":
-        found, expanded, ws, w = _run_jps(grid, s, gl, policy)
-        goal_index = (gl // cols + 1) * w + gl % cols + 1
+        rows = grid.rows
+        ws = _workspace((rows + 2) * (cols + 2))
+        ox, oy, yaw = grid.origin
+        found, expanded, cells, points, n_straight, n_diag = _jps_query(
+            grid.data.reshape(-1), rows, cols, 0 if policy == 0 else -128, s, gl,
+            grid.resolution, ox, oy, ws.pas, ws.g, ws.parent, ws.seen, ws.closed,
+            ws.hf, ws.hg, ws.hn, ws.next_gen(),
+        )  # fmt: skip
+        if yaw != 0.0:
+            points = None
     else:
         found, expanded, ws = _run(grid, s, gl, policy, unknown_cost, cm, has_cm, math.inf)
-        w = 0
     if not found:
         raise NoPathFound(
             f"no path from (row={s // cols}, col={s % cols}) to "
             f"(row={gl // cols}, col={gl % cols}): they are not connected"
         )
-    if w:
-        cells, n_straight, n_diag = _trace_jumps(ws.parent, goal_index, w)
-    else:
+    if not (uniform and method != "astar"):
         cells, n_straight, n_diag = _trace(ws.parent, gl, cols)
+    if points is None:
+        points = _centres(grid, cells)
     length = n_straight + SQRT2 * n_diag
     return Path(
         cells,
-        grid.cell_to_world(cells),
+        points,
         float(length),
         float(length * grid.resolution),
         int(expanded),
