@@ -313,3 +313,18 @@ def linearise(v_r: float, omega_r: float, model: str = UNICYCLE):
         a = np.array([[0.0, omega_r, 0.0], [-omega_r, 0.0, 0.0], [0.0, 0.0, 0.0]])
         b = -np.eye(3)
     return a, b
+
+
+def casadi_tracking_error_rates(e, follower_u, v_r, vy_r, omega_r, model: str = UNICYCLE):
+    """CasADi twin of :func:`tracking_error_rates`; ``follower_u`` is ``[v, omega]`` for a
+    unicycle and ``[v_x, v_y, omega]`` for mecanum (the kinematic models' control order)."""
+    import casadi as ca
+
+    if _model(model) == UNICYCLE:
+        v, vy, w = follower_u[0], 0, follower_u[1]
+    else:
+        v, vy, w = follower_u[0], follower_u[1], follower_u[2]
+    c, s = ca.cos(e[2]), ca.sin(e[2])
+    return ca.vertcat(
+        v_r * c - vy_r * s - v + w * e[1], v_r * s + vy_r * c - vy - w * e[0], omega_r - w
+    )

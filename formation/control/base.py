@@ -66,19 +66,40 @@ class FollowerBase:
         Follower base limits; ``limits.model`` selects the law.
     accel_limits : bool
         Clip the change of each command channel to ``a_max dt`` / ``alpha_max dt``.
+    leader_filter_tau : float
+        Time constant of a first-order low-pass filter on the received leader command, s
+        (0 = none). Against noisy leader velocities: the course reference of a unicycle depends on
+        ``omega_L`` and on its derivative.
     """
 
     name = "base"
 
-    def __init__(self, limits: KinematicLimits, accel_limits: bool = True):
+    def __init__(
+        self, limits: KinematicLimits, accel_limits: bool = True, leader_filter_tau: float = 0.0
+    ):
         self.limits = limits
         self.model = limits.model
         self.accel_limits = bool(accel_limits)
+        self.leader_filter_tau = float(leader_filter_tau)
         self.reset()
 
     def reset(self) -> None:
         self._prev_leader_cmd = None
+        self._filtered_cmd = None
         self._direction = 1
+
+    def filter_leader(self, leader_cmd: Command, dt: float) -> Command:
+        """The leader command through the low-pass filter (identity for ``tau = 0``)."""
+        if self.leader_filter_tau <= 0:
+            return leader_cmd
+        u = leader_cmd.as_array()
+        if self._filtered_cmd is None:
+            self._filtered_cmd = u
+        else:
+            a = dt / (self.leader_filter_tau + dt)
+            self._filtered_cmd = self._filtered_cmd + a * (u - self._filtered_cmd)
+        f = self._filtered_cmd
+        return Command(float(f[0]), float(f[2]), float(f[1]))
 
     # -- inputs -------------------------------------------------------------------------------
     @staticmethod
@@ -144,9 +165,9 @@ class FollowerBase:
         vc = float(np.clip(v, lo_v, hi_v))
         wc = float(np.clip(omega, lo_w, hi_w))
         yc = float(np.clip(vy, lo_y, hi_y)) if self.model == MECANUM else 0.0
-        sat = not (np.isclose(vc, v) and np.isclose(wc, omega))
+        sat = abs(vc - v) > 1e-9 or abs(wc - omega) > 1e-9
         if self.model == MECANUM:
-            sat = sat or not np.isclose(yc, vy)
+            sat = sat or abs(yc - vy) > 1e-9
         return Command(vc, wc, yc), sat
 
     @staticmethod

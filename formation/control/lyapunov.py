@@ -84,6 +84,8 @@ class LyapunovParams:
         Heading gain while holding position (``"reverse_infeasible"``), 1/s.
     accel_limits : bool
         Clip command changes to the acceleration limits.
+    leader_filter_tau : float
+        Low-pass time constant on the received leader command, s (0 = none).
     """
 
     k_x: float = 1.0
@@ -96,8 +98,13 @@ class LyapunovParams:
     reverse_hysteresis: float = 0.02
     k_hold: float = 1.5
     accel_limits: bool = True
+    leader_filter_tau: float = 0.0
 
     def __post_init__(self):
+        if not (np.isfinite(self.leader_filter_tau) and self.leader_filter_tau >= 0):
+            raise ValueError(
+                f"{type(self).__name__}.leader_filter_tau must be >= 0, got {self.leader_filter_tau!r}"
+            )
         positive(self, "k_x", "k_y", "k_theta", "km_x", "km_y", "km_theta", "v_eps", "k_hold")
         if not (np.isfinite(self.reverse_hysteresis) and self.reverse_hysteresis >= 0):
             raise ValueError(
@@ -128,7 +135,7 @@ class LyapunovFollower(FollowerBase):
 
     def __init__(self, limits: KinematicLimits, params: LyapunovParams | None = None):
         self.params = params or LyapunovParams()
-        super().__init__(limits, self.params.accel_limits)
+        super().__init__(limits, self.params.accel_limits, self.params.leader_filter_tau)
 
     def command(
         self,
@@ -140,6 +147,7 @@ class LyapunovFollower(FollowerBase):
         obstacles=None,
     ) -> FollowerResult:
         dt = self.check_inputs(follower, leader, leader_cmd, offset, dt)
+        leader_cmd = self.filter_leader(leader_cmd, dt)
         acc = self.leader_acc(leader_cmd, dt)
         p = self.params
         if self.model == MECANUM:

@@ -1,0 +1,366 @@
+"""NMPC follower: CasADi optimal control on the follower error dynamics.
+
+Prediction model: the tracking error dynamics of :mod:`formation.dynamics`
+(:func:`~formation.dynamics.casadi_tracking_error_rates`) with the reference velocity held at its
+current value over the horizon, Euler-discretised at the control step. The stage state is
+``x_k = [e_k, u_{k-1}]`` (the previous command is carried as state so the acceleration limits stay
+inside one stage, which the structure-exploiting solver fatrop needs); the stage control is
+``[u_k, s_k]`` with a clearance slack ``s_k >= 0``.
+
+    minimise  sum_k  e_k^T Q e_k + (u_k - u_ref)^T R (u_k - u_ref) + w_1 s_k + w_2 s_k^2
+              + e_N^T P e_N                    (P: the LQR cost-to-go at the reference motion)
+    s.t.      x_{k+1} = [e_k + dt f(e_k, u_k), u_k],  u_min <= u_k <= u_max,
+              |u_k - u_{k-1}| <= (a_max, alpha_max) dt,
+              gap(p_F,k, obstacle_j) + s_k >= clearance    for the nearest points and discs.
+
+The follower position ``p_F,k = p_ref,k - R(theta_ref,k - e_theta,k) [e_x, e_y]`` is recovered from
+the predicted reference poses (leader rolled out at its current command), so obstacles and other
+robots (discs from :class:`planning.local.Obstacles`, moved at constant velocity) enter as soft
+constraints. Warm start: the previous solution shifted by one stage. fatrop by default, ipopt as
+the alternative; any solver failure or unusable output falls back to the Lyapunov law for this tick
+(status ``"fallback_lyapunov"``), never an exception into the loop.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import astuple, dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from core.kinematics import MECANUM, UNICYCLE, KinematicLimits, rollout
+from core.types import Command, State
+from formation.control.base import FollowerBase, FollowerResult, positive
+from formation.control.lqr import LQRParams, gain_table
+from formation.control.lyapunov import LyapunovFollower, LyapunovParams
+from formation.dynamics import casadi_tracking_error_rates
+from formation.virtual import FormationOffset
+
+SOLVERS = ("fatrop", "ipopt")
+
+
+@dataclass(frozen=True)
+class NMPCParams:
+    """Weights, horizon and solver of the NMPC follower.
+
+    Attributes
+    ----------
+    horizon : int
+        Prediction steps (of the control step ``dt``).
+    q_x, q_y : float
+        Position error weights, 1/m^2.
+    q_theta : float
+        Heading error weight, 1/rad^2.
+    r_v, r_vy : float
+        Weights on the deviation of the speeds from the reference speeds, s^2/m^2.
+    r_omega : float
+        Weight on the deviation of the yaw rate from the reference yaw rate, s^2/rad^2.
+    clearance : float
+        Desired gap between the robot disc and obstacle surfaces, m (soft).
+    robot_radius : float
+        Follower disc radius, m.
+    slack_weight : float
+        Linear penalty on the clearance slack, 1/m.
+    slack_weight_sq : float
+        Quadratic penalty on the clearance slack, 1/m^2.
+    k_points : int
+        Nearest static obstacle points passed to the solver.
+    k_discs : int
+        Nearest discs (other robots, moving obstacles) passed to the solver.
+    solver : str
+        ``"fatrop"`` or ``"ipopt"``.
+    max_iter : int
+        Solver iteration cap.
+    accel_limits : bool
+        Enforce the acceleration limits (in the optimisation and on the fallback command).
+    leader_filter_tau : float
+        Low-pass time constant on the received leader command, s (0 = none).
+    """
+
+    horizon: int = 10
+    q_x: float = 2.0
+    q_y: float = 2.0
+    q_theta: float = 1.0
+    r_v: float = 0.5
+    r_vy: float = 0.5
+    r_omega: float = 0.2
+    clearance: float = 0.3
+    robot_radius: float = 0.2
+    slack_weight: float = 100.0
+    slack_weight_sq: float = 1000.0
+    k_points: int = 6
+    k_discs: int = 3
+    solver: str = "fatrop"
+    max_iter: int = 50
+    accel_limits: bool = True
+    leader_filter_tau: float = 0.0
+
+    def __post_init__(self):
+        if not (np.isfinite(self.leader_filter_tau) and self.leader_filter_tau >= 0):
+            raise ValueError(
+                f"{type(self).__name__}.leader_filter_tau must be >= 0, got {self.leader_filter_tau!r}"
+            )
+        positive(self, "q_x", "q_y", "q_theta", "r_v", "r_vy", "r_omega", "slack_weight")
+        positive(self, "slack_weight_sq", "max_iter")
+        if int(self.horizon) != self.horizon or self.horizon < 2:
+            raise ValueError(f"NMPCParams.horizon must be an integer >= 2, got {self.horizon!r}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"NMPCParams.solver must be one of {SOLVERS}, got {self.solver!r}")
+        for n in ("clearance", "robot_radius"):
+            v = getattr(self, n)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"NMPCParams.{n} must be >= 0, got {v!r}")
+        for n in ("k_points", "k_discs"):
+            if getattr(self, n) < 0:
+                raise ValueError(f"NMPCParams.{n} must be >= 0, got {getattr(self, n)!r}")
+        if self.k_points + self.k_discs < 1:
+            raise ValueError("NMPCParams.k_points + k_discs must be >= 1")
+
+
+@lru_cache(maxsize=16)
+def build_solver(limits: KinematicLimits, params: NMPCParams, dt: float):
+    """Build the CasADi function ``(e0, u_prev, ref_vel, ref_poses, obstacles, P, X0, U0) ->
+    (X, U)`` for one model, limit set, parameter set and step (cached)."""
+    import casadi as ca
+
+    model = limits.model
+    n = int(params.horizon)
+    m = limits.n_controls
+    k_obs = params.k_points + params.k_discs
+    opti = ca.Opti()
+    e0 = opti.parameter(3)
+    u_prev = opti.parameter(m)
+    ref_vel = opti.parameter(3)  # v_r, vy_r, omega_r
+    ref_poses = opti.parameter(3, n + 1)
+    obs = opti.parameter(k_obs, 5)
+    p_term = opti.parameter(3, 3)
+
+    if model == UNICYCLE:
+        lo = np.array([limits.v_min, -limits.omega_max])
+        hi = np.array([limits.v_max, limits.omega_max])
+        du = np.array([limits.a_max, limits.alpha_max]) * dt
+        r = np.array([params.r_v, params.r_omega])
+        u_ref = ca.vertcat(ref_vel[0], ref_vel[2])
+    else:
+        lo = np.array([limits.v_min, -limits.vy_max, -limits.omega_max])
+        hi = np.array([limits.v_max, limits.vy_max, limits.omega_max])
+        du = np.array([limits.a_max, limits.a_max, limits.alpha_max]) * dt
+        r = np.array([params.r_v, params.r_vy, params.r_omega])
+        u_ref = ref_vel
+    q = np.array([params.q_x, params.q_y, params.q_theta])
+
+    xs, us = [], []
+    for _ in range(n):
+        xs.append(opti.variable(3 + m))
+        us.append(opti.variable(m + 1))
+    xs.append(opti.variable(3 + m))
+    opti.subject_to(xs[0] == ca.vertcat(e0, u_prev))
+    cost = 0
+    for k in range(n):
+        e, up = xs[k][:3], xs[k][3:]
+        u, s = us[k][:m], us[k][m]
+        f = casadi_tracking_error_rates(e, u, ref_vel[0], ref_vel[1], ref_vel[2], model)
+        opti.subject_to(xs[k + 1] == ca.vertcat(e + dt * f, u))
+        opti.subject_to(opti.bounded(lo, u, hi))
+        if params.accel_limits:
+            opti.subject_to(opti.bounded(-du, u - up, du))
+        opti.subject_to(s >= 0)
+        if k > 0:
+            th = ref_poses[2, k] - e[2]
+            c, sn = ca.cos(th), ca.sin(th)
+            px = ref_poses[0, k] - (c * e[0] - sn * e[1])
+            py = ref_poses[1, k] - (sn * e[0] + c * e[1])
+            t = k * dt
+            gap = (
+                ca.sqrt((px - obs[:, 0] - t * obs[:, 2]) ** 2 + (py - obs[:, 1] - t * obs[:, 3]) ** 2 + 1e-12)
+                - obs[:, 4]
+                - params.robot_radius
+            )  # fmt: skip
+            opti.subject_to(gap + s >= params.clearance)
+        du_ref = u - u_ref
+        cost += ca.sum1(q * e**2) + ca.sum1(r * du_ref**2)
+        cost += params.slack_weight * s + params.slack_weight_sq * s**2
+    e_n = xs[n][:3]
+    cost += ca.bilin(p_term, e_n, e_n)
+    opti.minimize(cost)
+    if params.solver == "fatrop":
+        opts = {
+            "expand": True,
+            "structure_detection": "auto",
+            "print_time": False,
+            "fatrop": {"print_level": 0, "max_iter": int(params.max_iter)},
+        }
+        opti.solver("fatrop", opts)
+    else:
+        opti.solver(
+            "ipopt",
+            {"expand": True, "print_time": False},
+            {"print_level": 0, "max_iter": int(params.max_iter), "sb": "yes"},
+        )
+    x_all, u_all = ca.horzcat(*xs), ca.horzcat(*us)
+    return opti.to_function(
+        "formation_nmpc",
+        [e0, u_prev, ref_vel, ref_poses, obs, p_term, x_all, u_all],
+        [x_all, u_all],
+    )
+
+
+def _obstacles(obstacles):
+    from planning.local.base import Obstacles
+
+    if obstacles is None:
+        return Obstacles.empty()
+    if isinstance(obstacles, Obstacles):
+        return obstacles
+    return Obstacles(points=np.asarray(obstacles, dtype=float).reshape(-1, 2))
+
+
+class NMPCFollower(FollowerBase):
+    """Nonlinear MPC follower with soft clearance constraints (module docstring)."""
+
+    name = "mpc"
+
+    def __init__(self, limits: KinematicLimits, params: NMPCParams | None = None):
+        self.params = params or NMPCParams()
+        super().__init__(limits, self.params.accel_limits, self.params.leader_filter_tau)
+        self._fallback = LyapunovFollower(
+            limits, LyapunovParams(accel_limits=self.params.accel_limits)
+        )
+        self._lqr_key = astuple(
+            LQRParams(
+                q_x=self.params.q_x,
+                q_y=self.params.q_y,
+                q_theta=self.params.q_theta,
+                r_v=self.params.r_v,
+                r_vy=self.params.r_vy,
+                r_omega=self.params.r_omega,
+            )
+        )
+
+    def reset(self) -> None:
+        super().reset()
+        self._warm = None
+        if hasattr(self, "_fallback"):
+            self._fallback.reset()
+
+    def solver(self, dt: float):
+        """The compiled CasADi solver function for control step ``dt`` (s)."""
+        return build_solver(self.limits, self.params, float(dt))
+
+    def command(
+        self,
+        follower: State,
+        leader: State,
+        leader_cmd: Command,
+        offset: FormationOffset,
+        dt: float,
+        obstacles=None,
+    ) -> FollowerResult:
+        dt = self.check_inputs(follower, leader, leader_cmd, offset, dt)
+        leader_cmd = self.filter_leader(leader_cmd, dt)
+        obs = _obstacles(obstacles)
+        memory = (self._prev_leader_cmd, self._direction)
+        acc = self.leader_acc(leader_cmd, dt)
+        p = self.params
+        direction = 1 if self.model == MECANUM else self.direction(leader_cmd, offset, 0.02)
+        ref = self.reference(leader, leader_cmd, offset, acc, direction)
+        e = self.errors_to(ref, follower)
+        m = self.limits.n_controls
+        u_prev = (
+            np.array([follower.v, follower.omega])
+            if m == 2
+            else np.array([follower.v, follower.vy, follower.omega])
+        )
+        ref_vel = np.array([ref.v, ref.vy, ref.omega])
+        ref_poses = self._ref_poses(leader, leader_cmd, offset, ref, dt)
+        obs_rows = self._obs_matrix(obs, follower)
+        tab = gain_table(self.model, self.limits.v_max, self.limits.omega_max, self._lqr_key, dt)
+        p_term = tab.cost_matrix(ref.v, ref.omega)
+        x0, u0 = self._initial_guess(e, u_prev, ref_vel, m)
+        t0 = time.perf_counter()
+        status, info = "ok", {}
+        try:
+            fn = self.solver(dt)
+            xs, us = fn(e, u_prev, ref_vel, ref_poses, obs_rows, p_term, x0, u0)
+            xs, us = np.asarray(xs), np.asarray(us)
+            stats = fn.stats()
+            ok = bool(stats.get("success", False)) and np.all(np.isfinite(us))
+            info["iterations"] = int(stats.get("iter_count", 0))
+            info["solver_status"] = str(stats.get("return_status", ""))
+        except RuntimeError as exc:  # CasADi raises RuntimeError for evaluation/solver errors
+            ok, xs, us = False, None, None
+            info["solver_status"] = str(exc).splitlines()[0][:200]
+        solve_time = time.perf_counter() - t0
+        if ok:
+            u = us[:m, 0]
+            cmd, sat = (
+                self.limit(u[0], 0.0, u[1], follower, dt)
+                if m == 2
+                else self.limit(u[0], u[1], u[2], follower, dt)
+            )
+            self._warm = (xs, us)
+            info["slack_max"] = float(np.max(us[m]))
+            info["predicted_errors"] = xs[:3].T
+            if direction < 0 and self.limits.v_min >= 0:
+                status = "reverse_infeasible"
+        else:
+            self._warm = None
+            # the fallback starts from this controller's memory, so a switch mid-run is smooth
+            self._fallback._prev_leader_cmd, self._fallback._direction = memory
+            fb = self._fallback.command(follower, leader, leader_cmd, offset, dt)
+            cmd, sat = fb.command, fb.info.get("saturated", False)
+            status = "fallback_lyapunov"
+        info.update(self.base_info(ref, leader, follower, offset))
+        info.update(
+            V=float(e @ p_term @ e), saturated=sat, law=self.name, solve_time_s=solve_time,
+            solver=p.solver,
+        )  # fmt: skip
+        return FollowerResult(cmd, status, e, info)
+
+    # -- helpers ------------------------------------------------------------------------------
+    def _ref_poses(self, leader, leader_cmd, offset, ref, dt) -> np.ndarray:
+        """``(3, N+1)`` reference poses: the leader rolled out at its current command.
+
+        With the command held, the course angle ``beta`` is constant over the horizon, so the
+        reference heading turns with the leader's heading.
+        """
+        n = int(self.params.horizon)
+        ctrl = np.broadcast_to(leader_cmd.as_array(), (1, n, 3))
+        lp = leader.pose.as_array()
+        poses = np.vstack([lp, rollout(lp, ctrl, dt, MECANUM)[0]])
+        a = offset.phi_lv + poses[:, 2]
+        out = np.empty((3, n + 1))
+        out[0] = poses[:, 0] + offset.d_lv * np.cos(a)
+        out[1] = poses[:, 1] + offset.d_lv * np.sin(a)
+        out[2] = ref.pose[2] + (poses[:, 2] - lp[2])
+        return out
+
+    def _obs_matrix(self, obs, follower) -> np.ndarray:
+        from planning.local.base import Obstacles
+        from planning.local.critics import obstacle_matrix
+
+        p = self.params
+        xy = follower.pose.xy
+        pts, discs = obs.nearest(xy, p.k_points, p.k_discs)
+        near = Obstacles(
+            points=pts,
+            centers=obs.centers[discs],
+            velocities=obs.velocities[discs],
+            radii=obs.radii[discs],
+        )
+        return obstacle_matrix(near, p.k_points, p.k_discs, xy)
+
+    def _initial_guess(self, e, u_prev, ref_vel, m):
+        n = int(self.params.horizon)
+        if self._warm is not None:
+            xs, us = self._warm
+            x0 = np.hstack([xs[:, 1:], xs[:, -1:]])
+            u0 = np.hstack([us[:, 1:], us[:, -1:]])
+            x0[:3, 0] = e
+            x0[3:, 0] = u_prev
+            return x0, u0
+        x0 = np.tile(np.concatenate([e, u_prev])[:, None], (1, n + 1))
+        u_ref = np.array([ref_vel[0], ref_vel[2]]) if m == 2 else ref_vel
+        u0 = np.vstack([np.tile(u_ref[:, None], (1, n)), np.zeros((1, n))])
+        return x0, u0
