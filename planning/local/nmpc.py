@@ -304,7 +304,6 @@ class NMPCController:
                     "max_iter": int(p.max_iter),
                     "tol": p.tol,
                     "mu_init": p.mu_init,
-                    "warm_start_init_point": True,
                 },
             }
         else:
