@@ -38,6 +38,24 @@ def sim_params():
     )
 
 
+def scaled(params, s: float):
+    """``params`` with every noise standard deviation multiplied by ``s``."""
+    from dataclasses import replace
+
+    s2 = s * s
+    return replace(
+        params,
+        alpha1=params.alpha1 * s2,
+        alpha2=params.alpha2 * s2,
+        alpha3=params.alpha3 * s2,
+        alpha4=params.alpha4 * s2,
+        q_trans=params.q_trans * s2,
+        q_rot=params.q_rot * s2,
+        range_sigma=params.range_sigma * s,
+        bearing_sigma=params.bearing_sigma * s,
+    )
+
+
 def commands(t: np.ndarray, phase: float) -> np.ndarray:
     """Smooth convoy-like commands ``(T, 2)`` ``v`` m/s, ``omega`` rad/s at times ``t``."""
     v = 0.35 + 0.1 * np.sin(0.21 * t + phase)
@@ -120,9 +138,7 @@ def simulate_pair(
     }
 
 
-def run_filter(
-    sim: dict, params, lean: bool = True, prior_sigma=(0.05, 0.05), noise_scale: float = 1.0
-):
+def run_filter(sim: dict, params, lean: bool = True, prior_sigma=(0.05, 0.05)):
     """Run a relative filter over a simulated pair from the true start with ``prior_sigma``.
 
     Returns
@@ -136,7 +152,6 @@ def run_filter(
     cls = LeanRelativeEKF if lean else RelativeEKF
     cov0 = np.diag([prior_sigma[0] ** 2, prior_sigma[0] ** 2, prior_sigma[1] ** 2])
     f = cls(params, truth[0], cov0, 0.0)
-    R = noise_scale**2 * params.detection_cov()
     T = len(truth)
     xs, Ps = np.empty((T, 3)), np.empty((T, 3, 3))
     xs[0], Ps[0] = f.x, f.P
@@ -147,7 +162,7 @@ def run_filter(
     for k in range(1, T):
         f.predict_to(k * dt, *odo[k - 1, :4])
         for kind, z in by_step.get(k, ()):
-            r = f._update(kind, z, k * dt, R)
+            r = f._update(kind, z, k * dt, None)
             if r.accepted:
                 nis.append((k, r.nis))
         xs[k], Ps[k] = f.x, f.P
@@ -185,7 +200,8 @@ def monte_carlo(
     pos2, head2, dr2 = [], [], []
     for _ in range(runs):
         sim = simulate_pair(params, rng, steps=steps, noise_scale=noise_scale)
-        out = run_filter(sim, params, lean=lean, noise_scale=noise_scale)
+        # the filter knows the noise level: consistency at every level
+        out = run_filter(sim, scaled(params, noise_scale), lean=lean)
         truth, x = sim["truth"], out["x"]
         all_nees.append(nees(truth, x, out["P"]))
         all_nis.append([v for _, v in out["nis"]])
@@ -277,32 +293,32 @@ def run(args) -> list[dict]:
     for scale in (0.5, 1.0, 2.0):
         mc = monte_carlo(pm, runs, seed, steps=steps, noise_scale=scale)
         case = f"monte carlo, noise x{scale:g}"
-        if scale == 1.0:
-            rows.append(
-                result(
-                    case,
-                    "nees_mean",
-                    mc["nees_mean"],
-                    "-",
-                    expected=3.0,
-                    in_bounds_fraction=mc["nees_in_bounds"],
-                    bounds=mc["nees_bounds"],
-                    runs=runs,
-                    steps=steps,
-                )
+        # consistency at every noise level (the filter is told the level)
+        rows.append(
+            result(
+                case,
+                "nees_mean",
+                mc["nees_mean"],
+                "-",
+                expected=3.0,
+                in_bounds_fraction=mc["nees_in_bounds"],
+                bounds=mc["nees_bounds"],
+                runs=runs,
+                steps=steps,
             )
-            rows.append(
-                result(
-                    case,
-                    "nis_mean",
-                    mc["nis_mean"],
-                    "-",
-                    expected=2.0,
-                    in_bounds_fraction=mc["nis_in_bounds"],
-                    bounds=mc["nis_bounds"],
-                    runs=runs,
-                )
+        )
+        rows.append(
+            result(
+                case,
+                "nis_mean",
+                mc["nis_mean"],
+                "-",
+                expected=2.0,
+                in_bounds_fraction=mc["nis_in_bounds"],
+                bounds=mc["nis_bounds"],
+                runs=runs,
             )
+        )
         rows.append(
             result(
                 case,
