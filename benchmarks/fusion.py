@@ -37,7 +37,7 @@ def run(args) -> list[dict]:
     base = dict(prior_sigma_xy=0.2, prior_sigma_theta=float(np.radians(3.0)))
     variants = {
         "pose_graph": FusionParams(**base),
-        "icp_chain": FusionParams(**base, use_pose_graph=False),
+        "icp_chain": FusionParams(**base, use_pose_graph=False, max_pairs_per_view=0),
         "naive_merge": FusionParams(**base, register=False),
     }
     ms, err = {}, {}

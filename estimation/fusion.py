@@ -10,13 +10,18 @@ Registration
    pose of the estimates and run coarse-to-fine over ``FusionParams.icp_distances``. Planar scans
    have no usable surface normals, hence point-to-point. Every ICP result is projected to SE(2).
    A pair is accepted when its fitness reaches ``min_fitness`` and its correction of the initial
-   relative pose stays within ``max_correction_m`` / ``max_correction_rad``.
+   relative pose stays within ``max_correction_m`` / ``max_correction_rad``; a loop pair must
+   also agree with the chain of odometry registrations between its views (``loop_gate_sigma``).
 2. A pose graph over all views (Open3D ``PoseGraph`` + ``global_optimization``,
    Levenberg-Marquardt): consecutive views give odometry edges, other overlapping pairs give loop
-   edges (``uncertain``, pruned by the line process when inconsistent). Edge information matrices
+   edges. Edge information matrices
    come from ``get_information_matrix_from_point_clouds``, normalised per correspondence and
-   scaled to the pair uncertainty ``pair_sigma_xy`` (SI units). Edges the solution contradicts
-   (planar chi-square above ``max_edge_chi2``) are dropped and the graph is solved again.
+   scaled to the pair uncertainty ``pair_sigma_xy`` (SI units), with the translation block
+   reweighted by the spread of the matched wall normals (point-to-point information alone is
+   isotropic and would trust a corridor match along the corridor). While the edge the solution
+   contradicts most has a planar chi-square above ``max_edge_chi2``, it is dropped and the graph
+   is solved again. (Open3D's own line process is not used: it weighs edges against the initial
+   estimate, whose errors are the pose noise itself, and would switch good edges off.)
 3. The gauge: an extra anchor node fixed at the world origin is linked to every view by a prior
    edge carrying the view's estimated pose with information ``diag(1/prior_sigma**2)``. The scans
    fix the views' relative geometry; the priors fix where the whole set sits in the world (their
@@ -72,6 +77,9 @@ class FusionParams:
     min_fitness : float
         Smallest fraction of a view's points with a correspondence (at the finest distance) for
         a pairwise registration to be accepted, in [0, 1].
+    fitness_distance : float  # m
+        Correspondence distance at which fitness and inlier RMSE are measured: scan noise plus
+        the spacing of neighbouring beams' end points at typical range.
     max_correction_m : float  # m
         Largest accepted change of a pair's relative translation by ICP (guards false minima).
     max_correction_rad : float  # rad
@@ -87,6 +95,14 @@ class FusionParams:
         After the pose-graph solve, registration edges whose planar residual has a squared
         Mahalanobis norm above this are dropped and the graph is solved again (7.81 is the 95 %
         point of chi-square with 3 degrees of freedom).
+    loop_gate_sigma : float
+        A loop registration is accepted only within this many standard deviations of the
+        relative pose predicted by the odometry registrations between its views (by the
+        estimated poses where that chain is broken).
+    degenerate_ratio : float
+        A pair whose matched wall normals spread less than this (smaller over larger eigenvalue
+        of their scatter) is degenerate, like a corridor: loops are then not checked against
+        an odometry chain through it.
     prior_sigma_xy : float  # m
         Standard deviation of the estimated positions (anchor prior edges).
     prior_sigma_theta : float  # rad
@@ -110,20 +126,26 @@ class FusionParams:
     use_pose_graph : bool
         False keeps only the pairwise ICP of consecutive views chained from the first view (the
         plain ICP chain, for comparison).
+    threads : int
+        Open3D worker threads during the call (restored afterwards). With 1 the result is
+        bit-for-bit reproducible; parallel reductions reorder floating-point sums.
     """
 
     voxel_size: float = 0.05
-    icp_distances: tuple = (1.0, 0.5, 0.25, 0.12, 0.06)
+    icp_distances: tuple = (1.0, 0.4, 0.15, 0.06)
     icp_max_iterations: int = 30
     icp_method: str = "point_to_point"
     normal_radius: float = 0.3
     min_fitness: float = 0.3
+    fitness_distance: float = 0.15
     max_correction_m: float = 1.0
     max_correction_rad: float = 0.35
     pair_max_distance: float = 6.0
     max_pairs_per_view: int = 4
     pair_sigma_xy: float = 0.03
     max_edge_chi2: float = 7.81
+    loop_gate_sigma: float = 3.0
+    degenerate_ratio: float = 0.1
     prior_sigma_xy: float = 0.3
     prior_sigma_theta: float = 0.07
     min_points: int = 10
@@ -135,6 +157,7 @@ class FusionParams:
     edge_prune_threshold: float = 0.25
     register: bool = True
     use_pose_graph: bool = True
+    threads: int = 1
 
     def __post_init__(self):
         pos = {
@@ -145,10 +168,13 @@ class FusionParams:
             "prior_sigma_xy": self.prior_sigma_xy,
             "pair_sigma_xy": self.pair_sigma_xy,
             "max_edge_chi2": self.max_edge_chi2,
+            "loop_gate_sigma": self.loop_gate_sigma,
+            "degenerate_ratio": self.degenerate_ratio,
             "prior_sigma_theta": self.prior_sigma_theta,
             "outlier_std_ratio": self.outlier_std_ratio,
             "radius_m": self.radius_m,
             "normal_radius": self.normal_radius,
+            "fitness_distance": self.fitness_distance,
         }
         for name, v in pos.items():
             if not (np.isfinite(v) and v > 0):
@@ -159,7 +185,13 @@ class FusionParams:
         if any(b > a for a, b in zip(d, d[1:], strict=False)):
             raise ConfigError(f"FusionParams.icp_distances must not increase, got {d!r}")
         object.__setattr__(self, "icp_distances", d)
-        for name in ("icp_max_iterations", "min_points", "outlier_neighbors", "radius_min_points"):
+        for name in (
+            "icp_max_iterations",
+            "min_points",
+            "outlier_neighbors",
+            "radius_min_points",
+            "threads",
+        ):
             v = getattr(self, name)
             if int(v) != v or v < 1:
                 raise ConfigError(f"FusionParams.{name} must be an integer >= 1, got {v!r}")
@@ -371,12 +403,15 @@ def matrix_to_se2(T) -> np.ndarray:
     return np.array([T[0, 3], T[1, 3], np.arctan2(T[1, 0] - T[0, 1], T[0, 0] + T[1, 1])])
 
 
-def _planar_info(sigma_xy: float, sigma_theta: float) -> np.ndarray:
-    # Open3D orders the 6-vector (rx, ry, rz, tx, ty, tz); the out-of-plane entries get a stiff
-    # weight so the graph stays planar, the in-plane ones the stated uncertainty.
+def _planar_info(sigma_xy: float, sigma_theta: float, tz_info: float) -> np.ndarray:
+    # Open3D orders the 6-vector (rx, ry, rz, tx, ty, tz); roll and pitch get a stiff weight so
+    # the graph stays planar, the in-plane entries the stated uncertainty. Open3D reads the
+    # (tz, tz) entry as the edge's correspondence count when it scales its line process, so it is
+    # set to the registration edges' value rather than to a stiff one (z never moves anyway: every
+    # edge is planar).
     stiff = 1e6
     return np.diag(
-        [stiff, stiff, 1.0 / sigma_theta**2, 1.0 / sigma_xy**2, 1.0 / sigma_xy**2, stiff]
+        [stiff, stiff, 1.0 / sigma_theta**2, 1.0 / sigma_xy**2, 1.0 / sigma_xy**2, tz_info]
     )
 
 
@@ -431,8 +466,19 @@ def fuse_views(views: Sequence[View], params: FusionParams | None = None) -> Fus
             + "; ".join(f"view {k}: {r}" for k, r in sorted(skipped.items()))
         )
     idx = np.flatnonzero(used)
-    heights = np.array([views[k].sensor_height for k in idx])
 
+    threads = o3d.utility.get_max_threads()
+    o3d.utility.set_max_threads(params.threads)
+    try:
+        return _fuse(views, init, used, skipped, pts, idx, params, t0)
+    finally:
+        o3d.utility.set_max_threads(threads)
+
+
+def _fuse(views, init, used, skipped, pts, idx, params: FusionParams, t0: float) -> FusionResult:
+    import open3d as o3d
+
+    heights = np.array([views[k].sensor_height for k in idx])
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
         down = [_cloud(p, 0.0, params.voxel_size) for p in pts]
         timings = {"prepare": time.perf_counter() - t0}
@@ -521,6 +567,41 @@ def _set_planar_normals(pc, radius: float) -> None:
     pc.normals = o3d.utility.Vector3dVector(n)
 
 
+def _planar_normals(xy: np.ndarray, radius: float, k: int = 8) -> np.ndarray:
+    """``(M, 2)`` unit in-plane normals of the line through each point's neighbours (zero where
+    fewer than three neighbours lie within ``radius``)."""
+    n = np.zeros((len(xy), 2))
+    if len(xy) < 3:
+        return n
+    k = min(k, len(xy))
+    d, j = cKDTree(xy).query(xy, k=k, distance_upper_bound=radius)
+    ok = np.isfinite(d)
+    jj = np.where(ok, j, 0)
+    q = xy[jj]  # (M, k, 2)
+    cnt = ok.sum(axis=1)
+    w = ok[..., None].astype(float)
+    mean = (q * w).sum(axis=1) / np.maximum(cnt, 1)[:, None]
+    r = (q - mean[:, None, :]) * w
+    cov = np.einsum("mki,mkj->mij", r, r)
+    _, vec = np.linalg.eigh(cov)
+    n = vec[:, :, 0]
+    n[cnt < 3] = 0.0
+    return n
+
+
+def _normal_spread(src, tgt, T, tgt_normals: np.ndarray, dist: float) -> tuple[np.ndarray, int]:
+    """Mean ``n n^T`` (2x2, trace 1 when defined) of the target normals matched by ``src``
+    under ``T`` within ``dist``, and the number of matches with a normal."""
+    p = (np.asarray(src.points) @ T[:3, :3].T + T[:3, 3])[:, :2]
+    d, j = cKDTree(np.asarray(tgt.points)[:, :2]).query(p, distance_upper_bound=dist)
+    ok = np.isfinite(d)
+    n = tgt_normals[j[ok]]
+    n = n[np.any(n != 0.0, axis=1)]
+    if len(n) == 0:
+        return np.full((2, 2), 0.0), 0
+    return n.T @ n / len(n), len(n)
+
+
 def _candidate_pairs(poses: np.ndarray, params: FusionParams) -> list[tuple[int, int, str]]:
     n = len(poses)
     out = [(i + 1, i, "odometry") for i in range(n - 1)]
@@ -567,6 +648,9 @@ def _register_pairs(down, poses: np.ndarray, params: FusionParams):
                     _set_planar_normals(pc, max(params.normal_radius, 2.5 * vox))
     level_of = {dist: levels[max(params.voxel_size, dist / 4.0)] for dist in params.icp_distances}
     results, edges = [], []
+    # accepted odometry: source -> (relative pose, heading sigma, degenerate geometry)
+    odo: dict[int, tuple[np.ndarray, float, bool]] = {}
+    normals = [_planar_normals(np.asarray(pc.points)[:, :2], params.normal_radius) for pc in down]
     for s, t, kind in _candidate_pairs(poses, params):
         rel0 = relative(poses[t], poses[s])
         if kind == "loop" and np.hypot(*rel0[:2]) >= params.pair_max_distance:
@@ -577,7 +661,7 @@ def _register_pairs(down, poses: np.ndarray, params: FusionParams):
             r = reg.registration_icp(lv[s], lv[t], dist, T, p2p, crit)
             T = se2_to_matrix(matrix_to_se2(r.transformation))
         fine = params.icp_distances[-1]
-        ev = reg.evaluate_registration(down[s], down[t], fine, T)
+        ev = reg.evaluate_registration(down[s], down[t], params.fitness_distance, T)
         rel = matrix_to_se2(T)
         dxy = float(np.hypot(*(rel[:2] - rel0[:2])))
         dth = abs(wrap_angle(rel[2] - rel0[2]))
@@ -588,6 +672,10 @@ def _register_pairs(down, poses: np.ndarray, params: FusionParams):
             reason = f"translation correction {dxy:.2f} m > {params.max_correction_m}"
         elif dth > params.max_correction_rad:
             reason = f"heading correction {dth:.2f} rad > {params.max_correction_rad}"
+        elif (why := _prior_check(rel, rel0, params)) != "":
+            reason = why
+        elif kind == "loop":
+            reason = _loop_check(s, t, rel, rel0, odo, params)
         ok = not reason
         results.append(
             PairResult(s, t, kind, float(ev.fitness), float(ev.inlier_rmse), ok, rel, reason)
@@ -600,8 +688,67 @@ def _register_pairs(down, poses: np.ndarray, params: FusionParams):
             # translation uncertainty pair_sigma_xy (rotation follows from the points' spread).
             n_corr = max(float(info[3, 3]), 1.0)
             info = info / (n_corr * params.pair_sigma_xy**2)
+            # Point-to-point information is isotropic in translation, blind to a corridor's
+            # sliding direction. Reweight the translation coordinates by the distribution of the
+            # matched wall normals (a congruence, so the matrix stays positive semi-definite).
+            N, n_ok = _normal_spread(down[s], down[t], T, normals[t], fine)
+            w, v = np.linalg.eigh(2.0 * N)
+            degenerate = n_ok == 0 or w[0] < params.degenerate_ratio * w[1]
+            if degenerate:
+                # the few normals along a corridor come from clutter; the slide stays unknown
+                w[0] = 0.0
+            S = np.eye(6)
+            S[3:5, 3:5] = v @ np.diag(np.sqrt(np.clip(w, 0.0, None))) @ v.T
+            info = S.T @ info @ S
             edges.append((s, t, T, info, kind == "loop", len(results) - 1))
+            if kind == "odometry":
+                sub = np.linalg.pinv(info[np.ix_([3, 4, 2], [3, 4, 2])])
+                odo[s] = (rel, float(np.sqrt(max(sub[2, 2], 0.0))), degenerate)
     return results, edges
+
+
+def _prior_check(rel, rel0, params: FusionParams) -> str:
+    """The registration's change of the estimated relative pose must be plausible under the
+    estimates' own uncertainty (``loop_gate_sigma`` standard deviations): a match one door
+    further along a corridor is not."""
+    g = params.loop_gate_sigma
+    var_th = 2.0 * params.prior_sigma_theta**2
+    var_xy = 2.0 * params.prior_sigma_xy**2 + float(rel0[:2] @ rel0[:2]) * var_th
+    dxy = float(np.hypot(*(rel[:2] - rel0[:2])))
+    dth = abs(wrap_angle(rel[2] - rel0[2]))
+    if dxy > g * np.sqrt(var_xy):
+        return f"correction {dxy:.2f} m implausible under the pose estimates"
+    if dth > g * np.sqrt(var_th):
+        return f"correction {dth:.3f} rad implausible under the pose estimates"
+    return ""
+
+
+def _loop_check(s, t, rel, rel0, odo, params: FusionParams) -> str:
+    """Verify a loop registration against the chain of odometry registrations between its views
+    (or, where that chain is broken, against the estimated poses): 3-sigma gates on translation
+    and heading. Aliased matches (a corridor slid by a door's width) fail it."""
+    g = params.loop_gate_sigma
+    if all(k in odo and not odo[k][2] for k in range(t + 1, s + 1)):
+        pred = np.zeros(3)
+        var_th = 0.0
+        for k in range(t + 1, s + 1):
+            pred = compose(pred, odo[k][0])
+            var_th += odo[k][1] ** 2
+        n = s - t
+        var_xy = n * params.pair_sigma_xy**2 + float(pred[:2] @ pred[:2]) * var_th
+        source = "odometry chain"
+    else:
+        pred = rel0
+        var_th = 2.0 * params.prior_sigma_theta**2
+        var_xy = 2.0 * params.prior_sigma_xy**2 + float(rel0[:2] @ rel0[:2]) * var_th
+        source = "estimated poses"
+    dxy = float(np.hypot(*(rel[:2] - pred[:2])))
+    dth = abs(wrap_angle(rel[2] - pred[2]))
+    if dxy > g * np.sqrt(var_xy):
+        return f"loop disagrees with the {source} by {dxy:.2f} m"
+    if dth > g * np.sqrt(var_th):
+        return f"loop disagrees with the {source} by {dth:.3f} rad"
+    return ""
 
 
 def _optimise_graph(poses: np.ndarray, edges, params: FusionParams, rounds: int = 10):
@@ -641,12 +788,17 @@ def _solve_graph(poses: np.ndarray, edges, params: FusionParams) -> np.ndarray:
         graph.nodes.append(reg.PoseGraphNode(se2_to_matrix(p)))
     anchor = n
     graph.nodes.append(reg.PoseGraphNode(np.eye(4)))
-    prior = _planar_info(params.prior_sigma_xy, params.prior_sigma_theta)
+    prior = _planar_info(
+        params.prior_sigma_xy, params.prior_sigma_theta, 1.0 / params.pair_sigma_xy**2
+    )
     for k, p in enumerate(poses):
         # edge convention: node_target^-1 * node_source == transformation
         graph.edges.append(reg.PoseGraphEdge(k, anchor, se2_to_matrix(p), prior, uncertain=False))
-    for s, t, T, info, uncertain, _ in edges:
-        graph.edges.append(reg.PoseGraphEdge(s, t, T, info, uncertain=uncertain))
+    for s, t, T, info, _loop, _ in edges:
+        # Open3D's line process judges "uncertain" edges against the initial estimate, whose
+        # errors (the pose noise) exceed any good edge's scale, so it would switch off good
+        # edges: all edges are certain and wrong ones are removed by _optimise_graph instead
+        graph.edges.append(reg.PoseGraphEdge(s, t, T, info, uncertain=False))
     option = reg.GlobalOptimizationOption(
         max_correspondence_distance=params.icp_distances[-1],
         edge_prune_threshold=params.edge_prune_threshold,
