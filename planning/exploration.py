@@ -70,6 +70,12 @@ class ExplorationParams:
         Extra cost multiplier of an unknown cell when ``unknown="penalised"`` (>= 0).
     gain_radius : float
         Frontier cells within this distance of a candidate count as its information gain, m (> 0).
+    min_gain : int
+        Candidates need at least this many frontier cells within ``gain_radius`` (>= 1); smaller
+        specks of unknown are not worth a trip.
+    retire_radius : float
+        On reaching a local goal, frontier cells within this distance and in line of sight stay
+        frontier only if they cannot be resolved from there: they are retired, m (>= 0).
     gain_weight : float
         Weight of the normalised gain against the normalised distance of Eq. 21 (>= 0).
     heading_weight : float
@@ -91,6 +97,8 @@ class ExplorationParams:
     unknown: str = "free"
     unknown_cost: float = 1.0
     gain_radius: float = 0.5
+    min_gain: int = 4
+    retire_radius: float = 2.0
     gain_weight: float = 0.5
     heading_weight: float = 1.0
     visited_radius: float = 1.0
@@ -113,6 +121,7 @@ class ExplorationParams:
             "visited_radius",
             "visited_penalty",
             "failed_radius",
+            "retire_radius",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
@@ -120,6 +129,10 @@ class ExplorationParams:
         if self.unknown not in ("free", "penalised"):
             raise ValueError(
                 f"ExplorationParams.unknown must be 'free' or 'penalised', got {self.unknown!r}"
+            )
+        if int(self.min_gain) != self.min_gain or self.min_gain < 1:
+            raise ValueError(
+                f"ExplorationParams.min_gain must be an integer >= 1, got {self.min_gain!r}"
             )
         if int(self.max_decisions) != self.max_decisions or self.max_decisions < 1:
             raise ValueError("ExplorationParams.max_decisions must be an integer >= 1")
@@ -469,13 +482,40 @@ class GridExplorer(abc.ABC):
             self._stamp(self._failed, np.array([cell]), self._fp_failed)
 
     def _retire_around(self, known, cell) -> None:
-        """Frontier cells next to a reached local goal that stayed unknown-adjacent give no gain."""
+        """Retire frontier cells that stayed frontier although the robot stood next to them.
+
+        Cells within ``gain_radius`` of the reached local goal, and cells within ``retire_radius``
+        in line of sight (close enough that the beams sample every cell), cannot be resolved from
+        here; they no longer count as gain.
+        """
         if cell is None:
             return
-        rad = max(int(math.ceil(self.params.gain_radius / known.resolution)), 1)
+        from core.raycast import visible_cells
+
+        p = self.params
+        res = known.resolution
+        rad = max(int(math.ceil(max(p.gain_radius, p.retire_radius) / res)), 1)
         r0, c0 = max(cell[0] - rad, 0), max(cell[1] - rad, 0)
         r1, c1 = min(cell[0] + rad + 1, known.rows), min(cell[1] + rad + 1, known.cols)
-        self._retired[r0:r1, c0:c1] |= frontier_mask(known)[r0:r1, c0:c1]
+        sub = known.with_data(known.data[r0:r1, c0:c1])
+        f = frontier_mask(sub)
+        g = max(int(math.ceil(p.gain_radius / res)), 1)
+        near = np.zeros_like(f)
+        near[
+            max(cell[0] - g - r0, 0) : cell[0] + g + 1 - r0,
+            max(cell[1] - g - c0, 0) : cell[1] + g + 1 - c0,
+        ] = True
+        if p.retire_radius > 0:
+            xy = known.cell_to_world(cell)
+            seen = visible_cells(
+                sub.occupied_mask | sub.unknown_mask,
+                res,
+                (*sub_origin(known, r0, c0), known.origin[2]),
+                xy,
+                p.retire_radius,
+            )
+            near |= seen
+        self._retired[r0:r1, c0:c1] |= f & near
 
     def _block_next_unknown(self, known, cur) -> None:
         """After a stall, treat the unknown cells around the robot as blocked (they stay unseen)."""
@@ -509,6 +549,14 @@ class GridExplorer(abc.ABC):
     @abc.abstractmethod
     def _select(self, known, cur):
         """Local goal cell and path when the goal is unknown, or the status ``EXPLORED``."""
+
+
+def sub_origin(grid: OccupancyGrid, r0: int, c0: int) -> tuple[float, float]:
+    """World ``(x, y)`` of the lower-left corner of cell ``(r0, c0)``: the origin of a sub-grid."""
+    ox, oy, yaw = grid.origin
+    gx, gy = c0 * grid.resolution, r0 * grid.resolution
+    c, s = math.cos(yaw), math.sin(yaw)
+    return (ox + c * gx - s * gy, oy + s * gx + c * gy)
 
 
 def _cell_of(grid: OccupancyGrid, x: float, y: float):
@@ -616,7 +664,7 @@ class ExploratoryAStar(GridExplorer):
         lab, _ = ndimage.label((win >= 0) & (win < 50))
         reach = lab == lab[cur[0] - r0, cur[1] - c0]
         gain = self._gain(known, (r0, r1, c0, c1))
-        cand = reach & (gain > 0) & ~self._failed[r0:r1, c0:c1]
+        cand = reach & (gain >= p.min_gain) & ~self._failed[r0:r1, c0:c1]
         rr, cc = np.nonzero(cand)
         g = gain[rr, cc].astype(float)
         rr, cc = rr + r0, cc + c0
@@ -633,7 +681,7 @@ class ExploratoryAStar(GridExplorer):
             target = (int(rr[j]), int(cc[j]))
         else:
             ctg = cost_to_go(grid, cur, unknown="blocked")
-            far = np.isfinite(ctg) & (self._gain(known) > 0) & ~self._failed
+            far = np.isfinite(ctg) & (self._gain(known) >= p.min_gain) & ~self._failed
             if not far.any():
                 return EXPLORED
             j = int(np.argmin(np.where(far, ctg, np.inf)))

@@ -64,11 +64,14 @@ class FrontierExplorer(GridExplorer):
         return out
 
     def _select(self, known, cur, grid=None):
-        from planning.astar import astar, cost_to_go
+        from planning.astar import astar
 
         grid = grid if grid is not None else self.planning_grid(known, cur)
-        ctg = cost_to_go(grid, cur, unknown="blocked")
-        f = frontier_mask(known) & np.isfinite(ctg) & ~self._failed
+        # reachable = 4-connected to the robot through free cells (the same relation as
+        # 8-connected moves without corner cutting); distances are Euclidean, as in explore_lite
+        free = (grid.data >= 0) & (grid.data < 50)
+        lab, _ = ndimage.label(free)
+        f = frontier_mask(known) & (lab == lab[cur]) & ~self._failed
         if not f.any():
             return EXPLORED
         labels, n = ndimage.label(f, structure=np.ones((3, 3), dtype=bool))

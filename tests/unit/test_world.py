@@ -1,0 +1,69 @@
+"""World: true map, moving discs, collision checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core.grid import OCCUPIED, UNKNOWN, OccupancyGrid
+from core.types import Pose2D, State
+from simulation.world import STATIC_ID, DiscParams, World
+
+
+def _grid():
+    occ = np.zeros((40, 60), bool)
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
+    occ[10:30, 30] = True
+    return OccupancyGrid.from_occupied(occ, 0.1)
+
+
+def test_unknown_cells_are_solid():
+    data = np.zeros((10, 10), np.int8)
+    data[5, 5] = UNKNOWN
+    w = World(OccupancyGrid(data, 0.1), [State(Pose2D(0.25, 0.25))], 0.1)
+    assert w.grid.data[5, 5] == OCCUPIED and w.occupied[5, 5]
+    assert w.disc_hits_static([0.55, 0.45], 0.06)  # touches the cell [0.5, 0.6] x [0.5, 0.6]
+    assert not w.disc_hits_static([0.55, 0.35], 0.04)
+
+
+def test_bouncing_disc_never_enters_walls_and_is_deterministic():
+    rng = np.random.default_rng(5)
+    discs = World.random_discs(_grid(), 3, 0.2, 1.0, rng)
+    w1 = World(_grid(), [], 0.2, discs)
+    w2 = World(_grid(), [], 0.2, discs)
+    for _ in range(500):
+        w1.step(0.05)
+        w2.step(0.05)
+        for k, d in enumerate(w1.disc_states):
+            assert not w1.disc_hits_static(d.xy, discs[k].radius)
+    for a, b in zip(w1.disc_states, w2.disc_states, strict=True):
+        np.testing.assert_array_equal(a.xy, b.xy)
+    assert w1.time == pytest.approx(25.0)
+
+
+def test_waypoint_disc_cycles():
+    d = DiscParams(0.1, 1.0, (1.0, 1.0), "waypoints", waypoints=((2.0, 1.0), (1.0, 1.0)))
+    w = World(_grid(), [], 0.2, [d])
+    w.step(0.5)
+    np.testing.assert_allclose(w.disc_states[0].xy, [1.5, 1.0])
+    w.step(1.0)  # 0.5 m to the first waypoint, 0.5 m back
+    np.testing.assert_allclose(w.disc_states[0].xy, [1.5, 1.0])
+
+
+def test_collisions_static_disc_robot():
+    robots = [State(Pose2D(1.0, 1.0)), State(Pose2D(1.3, 1.0)), State(Pose2D(2.98, 1.5))]
+    d = DiscParams(0.2, 0.0, (1.0, 1.35))
+    w = World(_grid(), robots, 0.2, [d])
+    assert sorted(w.collisions(0)) == [1, 3]  # robot 1 at 0.3 m (< 0.4), disc id 3 at 0.35 m
+    assert STATIC_ID in w.collisions(2)  # within 0.2 m of the wall x in [3.0, 3.1]
+    w.set_pose(2, Pose2D(2.5, 1.5))
+    assert w.collisions(2) == []
+
+
+def test_bad_discs_raise():
+    with pytest.raises(ValueError):
+        DiscParams(0.0, 1.0, (1.0, 1.0))
+    with pytest.raises(ValueError):
+        DiscParams(0.1, 1.0, (1.0, 1.0), "waypoints")
+    with pytest.raises(ValueError):
+        World(_grid(), [], 0.2, [DiscParams(0.3, 1.0, (3.05, 2.0))])  # inside the wall
