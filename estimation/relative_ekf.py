@@ -746,7 +746,10 @@ class RelativeLocalizer:
         return f
 
     def predict(self, dt: float, own: tuple[float, float], neighbours: dict) -> None:
-        """Predict every filter over ``dt`` s with ``own = (v, omega)`` and each neighbour's."""
+        """Predict every filter over ``dt`` s with ``own = (v, omega)`` and each neighbour's.
+
+        A neighbour missing from ``neighbours`` keeps its last odometry (zero-order hold).
+        """
         for nid, f in self.filters.items():
             v_j, w_j = neighbours.get(nid, f._u_hold[2:])
             f.propagate(own[0], own[1], v_j, w_j, dt)
@@ -759,15 +762,17 @@ class RelativeLocalizer:
     def update_detections(self, detections, time: float | None = None) -> dict:
         """Associate unlabelled detections (see :func:`estimation.detection.associate`) and update.
 
-        Returns ``{nid: UpdateResult}`` for the neighbours that received a detection.
+        Only neighbours with a prior take part; start the others with :meth:`add_neighbour`
+        (``pose=...``) or a labelled :meth:`update`. Returns ``{nid: UpdateResult}`` for the
+        neighbours that received a detection.
         """
         from estimation.detection import associate
 
         preds = {}
         for nid, f in self.filters.items():
             if f.initialised:
-                zhat, S, _ = f.predicted_measurement(OBSERVER)
-                preds[nid] = (zhat, S)
+                zhat, _, H = f.predicted_measurement(OBSERVER)
+                preds[nid] = (zhat, H @ f.P @ H.T)  # the detection adds its own covariance
         pairs = associate(detections, preds, self.params.gate_probability)
         return {
             nid: self.update(nid, detections[k].z, OBSERVER, time, detections[k].cov)
