@@ -28,10 +28,13 @@ Policies
   first predicts forward, holding the last odometry (zero-order hold). Several measurements at the
   same time are all applied; an exact repeat (same kind, time and values) is dropped as a duplicate.
 - Invalid measurements (NaN, non-positive range) are rejected and counted, never raised.
+- Lost track: after ``reinit_after`` consecutive gated detections of ``j`` by ``i`` the filter
+  restarts its position from the latest detection (heading mean kept, variance widened).
 
 Two implementations share the models and the policies: :class:`RelativeEKF` runs the predict and
-update of filterpy's ``ExtendedKalmanFilter`` (the reference) and :class:`LeanRelativeEKF` the same
-maths with fewer array allocations (the fast path). :class:`RelativeLocalizer` is a bank of one
+update of filterpy's ``ExtendedKalmanFilter`` (the reference, Joseph-form covariance update) and
+:class:`LeanRelativeEKF` the same maths in scalar arithmetic (the fast path, ``P - K S K^T``
+update); both agree to rounding. :class:`RelativeLocalizer` is a bank of one
 filter per neighbour (neighbours are independent given ``i``'s odometry; the bank neglects the
 cross-correlation through ``i``'s shared odometry noise, which only matters for neighbour-to-
 neighbour relative poses).
