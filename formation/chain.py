@@ -92,7 +92,7 @@ class ChainParams:
     d_robot: float = 3.5
     distance_margin: float = 0.2
     angle_margin: float = 0.05
-    los_margin: float = 0.1
+    los_margin: float = 0.05
     horizon_steps: int = 10
 
     def __post_init__(self):
@@ -412,11 +412,17 @@ def grid_line_of_sight(grid, margin_m: float, unknown_blocks: bool = True) -> Li
     margin_m : float
         Clearance the segment keeps from blocking cells, m.
     unknown_blocks : bool
-        Unknown cells block the view (the safe choice on a partially known map).
+        Unknown regions block the view (the safe choice on a partially known map). Single unknown
+        cells between LiDAR beams (a cell wide, inside seen space) are specks of the sampling, not
+        regions; an erosion by one cell removes them before the test.
     """
+    from scipy import ndimage
+
     from core.raycast import line_of_sight
 
-    occ = grid.occupied_mask | (grid.unknown_mask if unknown_blocks else False)
+    occ = grid.occupied_mask
+    if unknown_blocks:
+        occ = occ | ndimage.binary_erosion(grid.unknown_mask, border_value=1)
     res, origin = grid.resolution, grid.origin
 
     def los(a_xy, b_xy) -> bool:

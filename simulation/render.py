@@ -274,7 +274,7 @@ def write_map_png(
     ax.set_ylabel("y [m]")
     if title:
         ax.set_title(title, fontsize=9)
-    ax.legend(loc="upper right", fontsize=6, framealpha=0.8)
+    ax.legend(loc="best", fontsize=6, framealpha=0.8)
     fig.tight_layout()
 
     def write(f):

@@ -274,18 +274,26 @@ class ExplorationConfig:
         goal is seen or nothing reachable is left).
     planner : str
         ``exploratory`` (exploratory A*) or ``frontier`` (frontier baseline).
-    lookahead : float
-        Distance along the planned path of the leader's local goal, m.
+    inflation_margin : float
+        Added to the robot radius when the planner inflates the known map, m.
+    goal_tolerance : float
+        The goal counts as reached within this distance, m.
+    local_tolerance : float
+        A local goal counts as reached within this distance, m.
     """
 
     mode: str = "goal-known"
     planner: str = "exploratory"
-    lookahead: float = 0.8
+    inflation_margin: float = 0.05
+    goal_tolerance: float = 0.3
+    local_tolerance: float = 0.3
 
     def __post_init__(self):
         _choice("exploration.mode", self.mode, EXPLORATION_MODES)
         _choice("exploration.planner", self.planner, PLANNERS)
-        _pos("exploration.lookahead", self.lookahead)
+        _pos("exploration.inflation_margin", self.inflation_margin, zero_ok=True)
+        _pos("exploration.goal_tolerance", self.goal_tolerance)
+        _pos("exploration.local_tolerance", self.local_tolerance)
 
 
 @dataclass(frozen=True)
@@ -305,13 +313,16 @@ class ControlConfig:
     clearance : float
         Clearance a follower-law command must keep over its short rollout to be used as it is,
         m; closer than that the local controller takes over.
+    max_gap : float
+        A moving robot waits while its moving follower is farther behind than this, m.
     """
 
     local: str = "dwa"
     follower: str = "lyapunov"
     localisation: str = "ekf"
     every_steps: int = 1
-    clearance: float = 0.25
+    clearance: float = 0.08
+    max_gap: float = 1.5
 
     def __post_init__(self):
         _choice("control.local", self.local, LOCAL_CONTROLLERS)
@@ -319,6 +330,7 @@ class ControlConfig:
         _choice("control.localisation", self.localisation, LOCALISATIONS)
         _need(self.every_steps >= 1, "control.every_steps", f"must be >= 1, got {self.every_steps}")
         _pos("control.clearance", self.clearance, zero_ok=True)
+        _pos("control.max_gap", self.max_gap)
 
 
 @dataclass(frozen=True)

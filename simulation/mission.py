@@ -1,0 +1,1180 @@
+"""The team mission: convoy exploration, chain deployment and monitoring, as one seeded closed loop.
+
+``Mission(scenario)`` is driven like a Gymnasium environment: ``reset(seed)`` builds the world and
+returns ``(observation, info)``, ``step()`` advances one fixed step and returns ``(info, done)``,
+``run()`` steps to the end and returns the summary dict. One ``numpy.random.Generator`` is owned
+by the run and spawned into one child per component (map discs, LiDAR noise, odometry noise,
+detections), so the same seed gives the same run bit for bit.
+
+One tick (``sim.dt``)
+---------------------
+1. Every ``lidar.every_steps``: each robot scans the TRUE world (walls, discs, teammates).
+2. Every ``mapping.every_steps``: the scans enter the shared log-odds map at the robots' poses.
+   Returns on teammates are not mapped (the team knows where its members are), so a standing
+   monitor never turns into a wall in the known map.
+3. The leader's exploratory A* decides on the known map (re-planning only when its planner asks).
+4. Every ``control.every_steps``, each moving robot gets a command (held in between):
+
+   * leader: the local controller (classic DWA, improved DWA or NMPC) tracks a look-ahead point
+     of the planned path;
+   * follower ``i`` follows robot ``i + 1`` in convoy. Its follower law (Lyapunov, LQR or NMPC)
+     tracks the virtual robot behind ``i + 1`` (Eq. 2), with the pose of ``i + 1`` taken from the
+     relative EKF (or the truth, ablation). The law's command is used as it is when its short
+     rollout keeps ``control.clearance`` from every perceived obstacle; otherwise the local
+     controller takes over with the virtual robot as its goal and the trail of robot ``i + 1`` as
+     its path, so the follower goes around obstacles the way its predecessor went.
+   * a last safety check brakes a command whose next step would touch a perceived obstacle or
+     teammate (the robot turns on the spot instead).
+
+5. Kinematics move the robots; the world moves its discs; collisions are counted from the true
+   geometry (static, dynamic, robot-robot; each contact onset once).
+6. The chain supervisor (:mod:`formation.chain`) turns robots into monitors.
+7. Each follower's relative EKF predicts from both robots' noisy wheel odometry and updates from
+   LiDAR detections of its predecessor.
+
+At the end the monitors' scans are fused into one point cloud, their coverage of the true free space
+is measured and the moving discs they saw are tracked.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from core.errors import ConfigError, PlanningError
+from core.grid import OccupancyGrid
+from core.kinematics import rollout
+from core.kinematics import step as kin_step
+from core.se2 import compose, relative
+from core.types import Command, LidarScan, Pose2D, State
+from formation.chain import MONITOR, ChainSupervisor, grid_line_of_sight
+from simulation.render import Frame
+from simulation.scenario import Scenario, map_file_path, resolve_scenario
+
+STATUS_REACHED = "reached"
+STATUS_EXPLORED = "explored"
+STATUS_UNREACHABLE = "unreachable"
+STATUS_CHAIN_LIMIT = "chain-limit"
+STATUS_TIMEOUT = "timeout"
+STATUS_RUNNING = "running"
+
+ODOMETRY_NOISE = (0.02, 0.01)  # relative std of wheel-odometry speed, abs std of yaw rate (rad/s)
+FOLLOWER_ROLLOUT_STEPS = 8  # steps of the follower-law safety rollout
+TRAIL_SPACING = 0.1  # m between breadcrumbs of a robot's trail
+FOLLOW_TOLERANCE = 0.15  # m from the virtual robot at which a follower counts as in place
+PATH_WINDOW = 2.5  # m of the planned path handed to a local controller
+TRAIL_KEEP = 400  # breadcrumbs kept per follower (40 m)
+SAFETY_MARGIN = 0.03  # m added to the robot radius by the local controllers
+
+
+@dataclass(frozen=True, eq=False)
+class MissionSetup:
+    """The world a scenario describes, before any step: true map, start, goal, robot poses."""
+
+    grid: OccupancyGrid
+    start_xy: np.ndarray
+    goal_xy: np.ndarray | None
+    poses: np.ndarray
+
+
+def build_true_map(sc: Scenario) -> tuple[OccupancyGrid, np.ndarray, np.ndarray | None]:
+    """True grid, start ``(x, y)`` and goal ``(x, y)`` (or None) of a scenario."""
+    m = sc.map
+    r = sc.team.radius
+    if m.kind == "file":
+        from core.mapio import load_map
+
+        grid = load_map(map_file_path(sc))
+        start = np.asarray(m.start, dtype=float)
+        goal = None if m.goal is None else np.asarray(m.goal, dtype=float)
+    else:
+        from core.generators import paper_map_150, paper_map_300, random_block_map
+
+        kw = {"resolution": m.resolution, "robot_radius": 2 * r}
+        if m.kind == "paper-300":
+            gm = paper_map_300(m.seed, **kw)
+        elif m.kind == "paper-150":
+            gm = paper_map_150(m.seed, **kw)
+        else:
+            gm = random_block_map(m.rows, m.cols, m.coverage, m.seed, **kw)
+        grid = gm.grid
+        start = np.asarray(m.start if m.start is not None else gm.start_xy, dtype=float)
+        goal = np.asarray(m.goal if m.goal is not None else gm.goal_xy, dtype=float)
+    where = f"{sc.source}: " if sc.source else ""
+    clear = clearance_with_border(grid)
+    rc = grid.world_to_cell(start)
+    if not grid.in_bounds(rc) or clear[rc[0], rc[1]] <= 0:
+        raise ConfigError(f"{where}map.start: {tuple(start)} m is not in free space")
+    # Generated starts and goals sit in corner cells; move them to the nearest cell with room
+    # for a robot (the map border counts as a wall).
+    start = _room_for(grid, clear, start, 1.6 * r, rc)
+    if goal is not None:
+        if not grid.in_bounds(grid.world_to_cell(goal)):
+            raise ConfigError(f"{where}map.goal: {tuple(goal)} m is outside the map")
+        goal = _room_for(grid, clear, goal, 1.6 * r, rc)
+    return grid, start, goal
+
+
+def clearance_with_border(grid: OccupancyGrid) -> np.ndarray:
+    """Distance (m) from each cell centre to the nearest occupied/unknown cell or the map edge."""
+    from scipy import ndimage
+
+    solid = np.pad(grid.occupied_mask | grid.unknown_mask, 1, constant_values=True)
+    return (
+        ndimage.distance_transform_edt(~solid)[1:-1, 1:-1] * grid.resolution - grid.resolution / 2
+    )
+
+
+def _room_for(grid, clear, xy, need: float, start_rc) -> np.ndarray:
+    from scipy import ndimage
+
+    lab, _ = ndimage.label(clear > 0)
+    comp = lab == lab[start_rc[0], start_rc[1]]
+    ok = np.argwhere(comp & (clear > need))
+    if ok.size == 0:
+        raise ConfigError(f"map: no free cell with {need:.2f} m clearance near {tuple(xy)}")
+    c = grid.cell_to_world(ok)
+    j = int(np.argmin(np.hypot(*(c - np.asarray(xy)).T)))
+    rc = grid.world_to_cell(xy)
+    if grid.in_bounds(rc) and clear[rc[0], rc[1]] > need and comp[rc[0], rc[1]]:
+        return np.asarray(xy, dtype=float)
+    return c[j]
+
+
+def place_convoy(grid: OccupancyGrid, start_xy, goal_xy, n: int, spacing: float, radius: float):
+    """Single-file start poses along the route into the area.
+
+    The tail stands at ``start``; the others stand ``spacing`` apart along the shortest path from
+    the start towards the goal (or, without a goal, towards the farthest reachable free cell) on
+    the TRUE map inflated by the robot radius, the leader in front, each facing along the route.
+    This is the experimenter's set-up, not something the robots know.
+
+    Returns ``(n, 3)`` poses with index 0 the tail and ``n - 1`` the leader.
+    """
+    from planning.astar import astar, cost_to_go
+
+    clear = clearance_with_border(grid)
+    safe = grid.with_data(np.where(clear > 1.2 * radius, 0, 100).astype(np.int8))
+    s = tuple(int(v) for v in grid.world_to_cell(start_xy))
+    if not safe.is_free(s):
+        safe.data[s] = 0
+    if goal_xy is not None:
+        g = tuple(int(v) for v in grid.world_to_cell(goal_xy))
+    else:
+        d = cost_to_go(safe, s)
+        d[~np.isfinite(d)] = -1
+        g = tuple(int(v) for v in np.unravel_index(int(np.argmax(d)), d.shape))
+    safe.data[g] = 0
+    try:
+        route = astar(safe, s, g).points
+    except PlanningError as e:
+        raise ConfigError(f"map.start: cannot line up {n} robots from the start ({e})") from None
+    seg = np.hypot(*np.diff(route, axis=0).T)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    need = (n - 1) * spacing
+    if cum[-1] < need:
+        raise ConfigError(
+            f"map.start: the route from the start is {cum[-1]:.2f} m, too short for {n} robots "
+            f"{spacing} m apart"
+        )
+    poses = np.zeros((n, 3))
+    for i in range(n):
+        at = i * spacing
+        x = np.interp(at, cum, route[:, 0])
+        y = np.interp(at, cum, route[:, 1])
+        ahead = min(at + 0.3, cum[-1])
+        xa, ya = np.interp(ahead, cum, route[:, 0]), np.interp(ahead, cum, route[:, 1])
+        poses[i] = [x, y, math.atan2(ya - y, xa - x)]
+    return poses
+
+
+def trail_virtual(trail: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """The point ``spacing`` metres back along a trail from its end, with the trail's heading there.
+
+    Parameters
+    ----------
+    trail : numpy.ndarray
+        ``(K, 2)`` positions, oldest first, the last one the robot's current position, m.
+    spacing : float
+        Arc length behind the end, m.
+
+    Returns
+    -------
+    pose : numpy.ndarray
+        ``[x, y, theta]`` of the virtual robot.
+    segment : numpy.ndarray
+        The trail from the virtual robot's place to the end, oldest first.
+    """
+    t = np.asarray(trail, dtype=float)
+    if len(t) == 1:
+        return np.array([t[0, 0], t[0, 1], 0.0]), t
+    seg = np.hypot(*np.diff(t, axis=0).T)
+    back = np.concatenate([[0.0], np.cumsum(seg[::-1])])[::-1]  # arc length from each to the end
+    if back[0] <= spacing:
+        # trail shorter than the spacing: extend it straight back from its first point
+        d = t[1] - t[0]
+        u = d / max(np.hypot(*d), 1e-12)
+        p = t[0] - u * (spacing - back[0])
+        return np.array([p[0], p[1], math.atan2(u[1], u[0])]), t
+    k = int(np.searchsorted(-back, -spacing, side="left")) - 1  # back[k] >= spacing > back[k+1]
+    k = min(max(k, 0), len(t) - 2)
+    f = (back[k] - spacing) / max(seg[k], 1e-12)
+    p = t[k] + f * (t[k + 1] - t[k])
+    d = t[k + 1] - t[k]
+    return np.array([p[0], p[1], math.atan2(d[1], d[0])]), np.vstack([p[None], t[k + 1 :]])
+
+
+def path_window(path: np.ndarray, xy, length: float = PATH_WINDOW) -> np.ndarray:
+    """The part of a polyline from the vertex nearest to ``xy`` onwards, cut after ``length``
+    metres: the local controllers only need what lies within their horizon, and scoring against
+    a whole route costs time proportional to its length."""
+    p = np.asarray(path, dtype=float)
+    if len(p) <= 2:
+        return p
+    i0 = int(np.argmin(np.hypot(*(p - np.asarray(xy)[:2]).T)))
+    seg = p[i0:]
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(seg, axis=0).T))])
+    seg = seg[: int(np.searchsorted(cum, length, side="right")) + 1]
+    # vertices every ~0.3 m are plenty for the path-distance critic (its cost grows with them)
+    return np.vstack([seg[:-1:3], seg[-1:]])
+
+
+def make_local_controller(name: str, limits, robot_radius: float, dt: float):
+    """A local controller tuned for the mission's narrow passages.
+
+    The body radius the controllers protect is the robot radius plus ``SAFETY_MARGIN``; the
+    improved DWA and the NMPC prefer a gap ``mu`` of 0.08 m (their default 0.4 m does not fit
+    the 0.3-1 m corridors of the 45 % maps).
+    """
+    from planning.local.dwa import ClassicDWA, DWAParams, ImprovedDWA, ImprovedDWAParams
+
+    r = robot_radius + SAFETY_MARGIN
+    if name == "dwa-classic":
+        return ClassicDWA(DWAParams(limits=limits, dt=dt, robot_radius=r, lookahead=0.8))
+    if name == "dwa":
+        return ImprovedDWA(
+            ImprovedDWAParams(
+                limits=limits,
+                dt=dt,
+                robot_radius=r,
+                mu=0.15,
+                lam=0.15,
+                lookahead=0.8,
+                predict_time=1.5,
+            )
+        )
+    if name == "mpc":
+        from planning.local.nmpc import NMPCController, NMPCParams
+
+        return NMPCController(
+            NMPCParams(limits=limits, dt=dt, robot_radius=r, mu=0.08, lam=0.1, lookahead=0.8)
+        )
+    raise ConfigError(f"control.local must be one of dwa, dwa-classic, mpc; got {name!r}")
+
+
+class Mission:
+    """A seeded closed-loop team mission.
+
+    Parameters
+    ----------
+    scenario : Scenario or str or pathlib.Path
+        A scenario, a built-in name (``"demo"``) or a YAML file.
+    controller, follower, localisation : str, optional
+        Override ``control.local`` / ``control.follower`` / ``control.localisation``.
+    seed : int, optional
+        Override ``sim.seed``.
+    record_frames : bool
+        Keep animation frames (``output.frame_every_steps``).
+    """
+
+    def __init__(
+        self,
+        scenario,
+        *,
+        controller: str | None = None,
+        follower: str | None = None,
+        localisation: str | None = None,
+        seed: int | None = None,
+        record_frames: bool = True,
+    ):
+        sc = scenario if isinstance(scenario, Scenario) else resolve_scenario(scenario)
+        ctl = {
+            k: v
+            for k, v in (
+                ("local", controller),
+                ("follower", follower),
+                ("localisation", localisation),
+            )
+            if v is not None
+        }
+        sc = sc.with_overrides(control=ctl, sim={"seed": seed} if seed is not None else None)
+        self.scenario = sc
+        self.record_frames = record_frames
+        self._built = False
+
+    # ------------------------------------------------------------------------------------------
+    # set-up
+    # ------------------------------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> tuple[dict, dict]:
+        """Build the world and every component. Returns ``(observation, info)``."""
+        from estimation.mapping import OccupancyMapper
+        from formation.control import make_follower
+        from formation.virtual import FormationOffset
+        from simulation.lidar import Lidar, LidarParams
+        from simulation.world import DiscParams, World
+
+        if seed is not None:
+            self.scenario = self.scenario.with_overrides(sim={"seed": seed})
+        sc = self.scenario
+        self.dt = sc.sim.dt
+        self.dt_control = sc.sim.dt * sc.control.every_steps
+        self.n = sc.team.n_robots
+        self.limits = sc.team.limits()
+        self.rng = np.random.default_rng(sc.sim.seed)
+        (
+            self._rng_discs,
+            self._rng_lidar,
+            self._rng_odom,
+            self._rng_detect,
+        ) = self.rng.spawn(4)
+
+        grid, start, goal = build_true_map(sc)
+        self.true_grid = grid
+        self.start_xy, self.goal_xy = start, goal
+        poses = place_convoy(grid, start, goal, self.n, sc.team.spacing, sc.team.radius)
+        discs = self._place_discs(grid, poses, DiscParams)
+        self.world = World(grid, [State(Pose2D(*p)) for p in poses], sc.team.radius, discs)
+        self.lidar = Lidar(
+            LidarParams(
+                range_max=sc.lidar.max_range,
+                fov=sc.lidar.fov,
+                n_beams=sc.lidar.beams,
+                noise_std=sc.lidar.noise_std,
+                dropout_prob=sc.lidar.dropout,
+            )
+        )
+        self.mapper = OccupancyMapper(grid)
+        self.known = self.mapper.grid()
+        self._los = grid_line_of_sight(self.known, sc.chain.los_margin)
+        self.planner = self._make_planner()
+        self.local = [
+            make_local_controller(sc.control.local, self.limits, sc.team.radius, self.dt_control)
+            for _ in range(self.n)
+        ]
+        self.followers = [make_follower(sc.control.follower, self.limits) for _ in range(self.n)]
+        self.offset = FormationOffset(sc.team.spacing, math.pi)
+        self.chain = ChainSupervisor(self.n, sc.chain)
+        self._make_estimators()
+
+        self.t = 0.0
+        self.k = 0
+        self.cmds = [Command.stop() for _ in range(self.n)]
+        self.scans: list[LidarScan | None] = [None] * self.n
+        self._pending_scans: list[LidarScan] = []
+        self.travelled = np.zeros(self.n)
+        self.trails = [[poses[i, :2].copy()] for i in range(self.n)]
+        # what each follower has recorded of its predecessor's (estimated) positions; at the start
+        # the team lines up, so the straight segment between the two seeds it
+        self.est_trails = [
+            [poses[i, :2].copy(), poses[i + 1, :2].copy()] if i + 1 < self.n else []
+            for i in range(self.n)
+        ]
+        self.follower_status: dict[str, int] = {}
+        self.status = STATUS_RUNNING
+        self.leader_done_status: str | None = None
+        self.leader_done_time: float | None = None
+        self.decision = None
+        self.leader_path = None
+        self.replans = 0
+        self.planner_errors: list[str] = []
+        self.local_status: dict[str, int] = {}
+        self._replan_check = True
+        self._detector = None
+        self._known_dist = None
+        self.detections_used = 0
+        self._contacts: set[tuple] = set()
+        self.collisions = {"static": 0, "dynamic": 0, "robot": 0}
+        self.mode_counts = {"follower-law": 0, "local": 0, "brake": 0, "wait": 0}
+        self._waiting = [False] * self.n
+        self.times: list[float] = []
+        self.states: list[np.ndarray] = []
+        self.roles: list[list[str]] = []
+        self.disc_tracks: list[np.ndarray] = []
+        self.link_log: list[list] = []
+        self.form_err_sq: list[float] = []
+        self.ekf_err: list[float] = []
+        self.clearance_min = np.full(self.n, np.inf)
+        self.clear_log: list[np.ndarray] = []
+        self.disc_yields = 0
+        self.frames: list[Frame] = []
+        self.monitor_scans: dict[int, list[LidarScan]] = {i: [] for i in range(self.n)}
+        self.planning_time = 0.0
+        self.control_time = 0.0
+        self._wall0 = _time.perf_counter()
+        self._wall = 0.0
+        self._clearance_map = OccupancyGrid.from_occupied(
+            self.world.occupied, grid.resolution, grid.origin
+        ).distance_to_obstacles()
+        self._count_collisions()
+        self._sense(force=True)
+        self._record()
+        self._built = True
+        return self.observation(), self.info()
+
+    def _place_discs(self, grid, poses, DiscParams):
+        d = self.scenario.dynamic
+        if d.count == 0:
+            return []
+        clear = OccupancyGrid.from_occupied(
+            grid.occupied_mask | grid.unknown_mask, grid.resolution, grid.origin
+        ).distance_to_obstacles()
+        free = np.argwhere(clear > d.radius + grid.resolution)
+        xy = grid.cell_to_world(free)
+        far = np.min(np.stack([np.hypot(*(xy - p[:2]).T) for p in poses]), axis=0)
+        xy = xy[far > 2.5]
+        if xy.shape[0] < d.count:
+            raise ConfigError(f"dynamic.count: no room for {d.count} moving discs on this map")
+        out = []
+        for _ in range(d.count):
+            j = int(self._rng_discs.integers(xy.shape[0]))
+            heading = float(self._rng_discs.uniform(-math.pi, math.pi))
+            c = xy[j]
+            if d.mode == "waypoints":
+                # patrol between the start point and a second random free point
+                j2 = int(self._rng_discs.integers(xy.shape[0]))
+                wps = ((float(c[0]), float(c[1])), (float(xy[j2, 0]), float(xy[j2, 1])))
+                out.append(DiscParams(d.radius, d.speed, tuple(c), "waypoints", heading, wps))
+            else:
+                out.append(
+                    DiscParams(d.radius, d.speed, (float(c[0]), float(c[1])), "bounce", heading)
+                )
+        return out
+
+    def _make_planner(self):
+        from planning.exploration import ExplorationParams, ExploratoryAStar
+        from planning.frontier import FrontierExplorer
+
+        sc = self.scenario
+        params = ExplorationParams(
+            scan_range=sc.lidar.max_range,
+            robot_radius=sc.team.radius + sc.exploration.inflation_margin,
+            goal_tolerance=sc.exploration.goal_tolerance,
+            local_tolerance=sc.exploration.local_tolerance,
+        )
+        if sc.exploration.planner == "frontier":
+            return FrontierExplorer(params)
+        return ExploratoryAStar(params)
+
+    def _make_estimators(self):
+        from estimation.relative_ekf import RelativeLocalizer
+
+        self.ekf = [None] * self.n
+        if self.scenario.control.localisation != "ekf":
+            return
+        poses = self._true_poses()
+        for i in range(self.n - 1):
+            loc = RelativeLocalizer(lean=True)
+            prior = relative(poses[i], poses[i + 1])
+            loc.add_neighbour(i + 1, prior, np.diag([0.02**2, 0.02**2, 0.02**2]), 0.0)
+            self.ekf[i] = loc
+
+    # ------------------------------------------------------------------------------------------
+    # views
+    # ------------------------------------------------------------------------------------------
+    def _true_poses(self) -> np.ndarray:
+        return np.array([self.world.pose(i).as_array() for i in range(self.n)])
+
+    def _true_states(self) -> np.ndarray:
+        return np.array([self.world.robots[i].as_array() for i in range(self.n)])
+
+    def observation(self) -> dict:
+        """What a user's own loop can read: poses, roles, known map, latest scans."""
+        return {
+            "time": self.t,
+            "poses": self._true_poses(),
+            "roles": list(self.chain.roles),
+            "known_map": self.known,
+            "scans": list(self.scans),
+        }
+
+    def info(self) -> dict:
+        return {
+            "time": self.t,
+            "step": self.k,
+            "status": self.status,
+            "monitors": self.chain.monitors,
+            "collisions": dict(self.collisions),
+            "explored_fraction": self.explored_fraction(),
+        }
+
+    # ------------------------------------------------------------------------------------------
+    # the tick
+    # ------------------------------------------------------------------------------------------
+    def step(self) -> tuple[dict, bool]:
+        """Advance one step of ``sim.dt``. Returns ``(info, done)``."""
+        if not self._built:
+            self.reset()
+        if self.done:
+            return self.info(), True
+        sc = self.scenario
+        w0 = _time.perf_counter()
+        self.k += 1
+        self._decide_leader()
+        if (self.k - 1) % sc.control.every_steps == 0:
+            tc = _time.perf_counter()
+            self._control()
+            self.control_time += _time.perf_counter() - tc
+        self._move()
+        self.t = self.k * self.dt
+        self._count_collisions()
+        self._sense()
+        self._estimate()
+        self._update_trails()
+        self._supervise()
+        self._record()
+        self._check_done()
+        self._wall += _time.perf_counter() - w0
+        return self.info(), self.done
+
+    @property
+    def done(self) -> bool:
+        return self.status != STATUS_RUNNING
+
+    # -- sensing and mapping -------------------------------------------------------------------
+    def _sense(self, force: bool = False) -> None:
+        sc = self.scenario
+        if force or self.k % sc.lidar.every_steps == 0:
+            for i in range(self.n):
+                s = self.lidar.scan(self.world, i, self._rng_lidar, self.t)
+                self.scans[i] = s
+                self._pending_scans.append(self._mappable(s, i))
+                if self.chain.is_monitor(i):
+                    self.monitor_scans[i].append(s)
+        if self._pending_scans and (force or self.k % sc.mapping.every_steps == 0):
+            for s in self._pending_scans:
+                self.mapper.update(s)
+            self._pending_scans.clear()
+            self.known = self.mapper.grid()
+            self._known_dist = None
+            self._los = grid_line_of_sight(self.known, sc.chain.los_margin)
+            self._replan_check = True
+
+    def _mappable(self, s: LidarScan, i: int) -> LidarScan:
+        """The scan without returns on teammates (their positions are known to the team)."""
+        pts = s.points_world(hits_only=False)
+        others = np.delete(self._true_poses()[:, :2], i, axis=0)
+        d = np.min(
+            np.hypot(pts[:, None, 0] - others[None, :, 0], pts[:, None, 1] - others[None, :, 1]),
+            axis=1,
+        )
+        on_mate = s.hits & (d < self.scenario.team.radius + 0.1)
+        if not on_mate.any():
+            return s
+        return LidarScan(
+            s.ranges, s.angles, s.hits & ~on_mate, s.pose, s.max_range, s.time, s.labels
+        )
+
+    # -- leader --------------------------------------------------------------------------------
+    def _decide_leader(self) -> None:
+        """Step the leader's planner after each map update (it re-plans only when needed)."""
+        from core.errors import PlanningError
+
+        lead = self.n - 1
+        if self.chain.is_monitor(lead) or self.leader_done_status is not None:
+            return
+        if not (self._replan_check or self.decision is None):
+            return
+        self._replan_check = False
+        sc = self.scenario
+        goal = self.goal_xy if sc.exploration.mode == "goal-known" else None
+        t0 = _time.perf_counter()
+        try:
+            dec = self.planner.step(self.known, self.world.pose(lead), goal)
+        except PlanningError as e:  # e.g. noise marked the leader's own cell occupied
+            self.planner_errors.append(f"t={self.t:.1f}s: {e}")
+            dec = None
+        self.planning_time += _time.perf_counter() - t0
+        if dec is None:
+            return
+        self.decision = dec
+        self.replans += int(dec.replanned)
+        if dec.path is not None:
+            self.leader_path = dec.path.points[dec.index :]
+        status = dec.status
+        if goal is None and self.goal_xy is not None and status == "moving":
+            # mode (b): the target is found once the LiDAR has seen its cell
+            gc = self.known.world_to_cell(self.goal_xy)
+            if self.known.is_free(gc):
+                status = STATUS_REACHED
+        if status in (STATUS_REACHED, STATUS_EXPLORED, STATUS_UNREACHABLE):
+            self.leader_done_status = status
+            self.leader_done_time = self.t
+        elif status == STATUS_TIMEOUT:
+            self.leader_done_status = STATUS_TIMEOUT
+            self.leader_done_time = self.t
+
+    # -- control -------------------------------------------------------------------------------
+    def _obstacles(self, i: int):
+        from planning.local import Obstacles
+
+        s = self.scans[i]
+        P = self._true_states()
+        others = [j for j in range(self.n) if j != i]
+        centres = P[others, :2]
+        # teammates enter as discs with their (communicated) velocity, not as scan points
+        pts = self._mappable(s, i).points_world() if s is not None else np.empty((0, 2))
+        vel = np.column_stack(
+            [P[others, 3] * np.cos(P[others, 2]), P[others, 3] * np.sin(P[others, 2])]
+        )
+        radii = np.full(len(others), self.scenario.team.radius)
+        return Obstacles(points=pts, centers=centres, velocities=vel, radii=radii)
+
+    def _control(self) -> None:
+        from planning.local import Reference
+
+        lead = self.n - 1
+        for i in range(self.n):
+            if self.chain.is_monitor(i):
+                self.cmds[i] = Command.stop()
+                continue
+            state = self.world.robots[i]
+            obs = self._obstacles(i)
+            if i == lead:
+                path = self.leader_path
+                if self.leader_done_status is not None or path is None or len(path) == 0:
+                    cmd = self._stop_command(i)
+                else:
+                    seg = path_window(path, state.pose.xy)
+                    ref = Reference(goal=seg[-1], path=seg if len(seg) >= 2 else None)
+                    res = self.local[i].command(state, ref, obs)
+                    self.local_status[res.status] = self.local_status.get(res.status, 0) + 1
+                    cmd = res.command
+                    self.mode_counts["local"] += 1
+            else:
+                cmd = self._follow(i, state, obs, Reference)
+            self.cmds[i] = self._brake(i, cmd, obs)
+        self._wait_for_followers()
+
+    def _wait_for_followers(self) -> None:
+        """A moving robot whose moving follower fell more than ``control.max_gap`` behind waits
+        (brakes) so the convoy stays compact; a stretched convoy would break the chain when the
+        laggard becomes a monitor."""
+        P = self._true_poses()
+        gap = self.scenario.control.max_gap
+        for j in range(self.n - 1, 0, -1):
+            if self.chain.is_monitor(j) or self.chain.is_monitor(j - 1):
+                continue
+            behind = math.hypot(*(P[j, :2] - P[j - 1, :2]))
+            if behind > gap or (
+                j + 1 < self.n and self.cmds[j + 1].v == 0 and self._waiting[j + 1]
+            ):
+                self.cmds[j] = self._stop_command(j)
+                self._waiting[j] = True
+                self.mode_counts["wait"] += 1
+            else:
+                self._waiting[j] = False
+
+    def _stop_command(self, i: int) -> Command:
+        """Brake at the acceleration limit (and stop turning)."""
+        from planning.local.base import brake, command_of, controls_of
+
+        u = controls_of(self.world.robots[i], self.limits.model)
+        return command_of(brake(u, self.limits, self.dt), self.limits.model)
+
+    def _predecessor_estimate(self, i: int) -> np.ndarray:
+        """World pose of robot ``i + 1`` as robot ``i`` believes it (EKF or truth)."""
+        P = self._true_poses()
+        loc = self.ekf[i]
+        if loc is None:
+            return P[i + 1]
+        est = loc.estimates().get(i + 1)
+        if est is None:
+            return P[i + 1]
+        return compose(P[i], np.asarray(est.pose))
+
+    def _follow(self, i: int, state: State, obs, Reference) -> Command:
+        """Convoy following: track the virtual robot on the predecessor's trail.
+
+        The virtual robot (Eq. 2, ``d_LV = team.spacing`` straight behind) is taken along the
+        trail that robot ``i`` has recorded of its predecessor's estimated positions, at arc length
+        ``spacing`` behind it, heading along the trail: where the predecessor turned a corner, the
+        follower turns the same corner instead of cutting it. The follower law receives a reference
+        robot placed ``spacing`` ahead of that point along its heading, moving with the
+        predecessor's odometry, so its own virtual robot is exactly the trail point.
+        """
+        sc = self.scenario
+        j = i + 1
+        virt, trail_seg = trail_virtual(np.array(self.est_trails[i]), sc.team.spacing)
+        ref_pose = compose(virt, np.array([sc.team.spacing, 0.0, 0.0]))
+        lead_true = self.world.robots[j]
+        lead_state = State(Pose2D(*ref_pose), lead_true.v, lead_true.omega, lead_true.vy)
+        res = self.followers[i].command(
+            state, lead_state, self.cmds[j], self.offset, self.dt_control, obs.points
+        )
+        self.follower_status[res.status] = self.follower_status.get(res.status, 0) + 1
+        cmd = res.command
+        far = math.hypot(*(virt[:2] - state.pose.xy)) > FOLLOW_TOLERANCE
+        # A unicycle tracking law cannot close a lateral gap to a standing reference ("leader_slow"):
+        # then the local controller drives to the virtual robot instead.
+        law_ok = res.status != "leader_slow" or not far
+        if law_ok and self._rollout_clear(i, cmd, obs):
+            self.mode_counts["follower-law"] += 1
+            return cmd
+        if not far:
+            return self._stop_command(i)
+        me = state.pose.xy
+        seg = path_window(trail_seg, me)
+        ref = Reference(goal=virt[:2], path=seg if len(seg) >= 2 else None)
+        self.mode_counts["local"] += 1
+        return self.local[i].command(state, ref, obs).command
+
+    def _rollout_clear(self, i: int, cmd: Command, obs) -> bool:
+        sc = self.scenario
+        T = FOLLOWER_ROLLOUT_STEPS
+        p = self.world.pose(i).as_array()
+        u = np.tile(
+            [cmd.v, cmd.omega] if self.limits.model == "unicycle" else [cmd.v, cmd.vy, cmd.omega],
+            (1, T, 1),
+        )
+        traj = rollout(p, u, self.dt, self.limits.model)[0, :, :2]
+        need = sc.team.radius + sc.control.clearance
+        if obs.n_points:
+            d = np.hypot(
+                traj[:, None, 0] - obs.points[None, :, 0], traj[:, None, 1] - obs.points[None, :, 1]
+            )
+            if d.min() < need:
+                return False
+        if obs.n_discs:
+            c = obs.disc_centers_at(self.dt * np.arange(1, T + 1))
+            d = (
+                np.hypot(traj[:, None, 0] - c[..., 0], traj[:, None, 1] - c[..., 1])
+                - obs.radii[None]
+            )
+            if d.min() < sc.team.radius + SAFETY_MARGIN:
+                return False
+        return True
+
+    def _brake(self, i: int, cmd: Command, obs) -> Command:
+        """Turn on the spot instead of stepping into a perceived obstacle or teammate."""
+        r = self.scenario.team.radius
+        p = self.world.pose(i).as_array()
+        nxt = kin_step(p, cmd.as_array(), self.dt, self.limits.model)
+        margin = 0.03
+        worse = False
+        if obs.n_points:
+            d_now = np.hypot(*(obs.points - p[:2]).T)
+            d_next = np.hypot(*(obs.points - nxt[:2]).T)
+            worse |= bool(np.any((d_next < r + margin) & (d_next < d_now)))
+        if obs.n_discs:
+            c_next = obs.disc_centers_at([self.dt])[0]
+            d_now = np.hypot(*(obs.centers - p[:2]).T) - obs.radii
+            d_next = np.hypot(*(c_next - nxt[:2]).T) - obs.radii
+            worse |= bool(np.any((d_next < r + margin) & (d_next < d_now)))
+        if worse:
+            self.mode_counts["brake"] += 1
+            return Command(0.0, cmd.omega, 0.0)
+        return cmd
+
+    # -- motion and collisions -----------------------------------------------------------------
+    def _move(self) -> None:
+        model = self.limits.model
+        for i in range(self.n):
+            s = self.world.robots[i]
+            c = self.cmds[i]
+            p = kin_step(s.pose.as_array(), c.as_array(), self.dt, model)
+            self.travelled[i] += math.hypot(p[0] - s.pose.x, p[1] - s.pose.y)
+            self.world.set_state(i, State(Pose2D(*p), c.v, c.omega, c.vy))
+            if math.hypot(*(p[:2] - self.trails[i][-1])) >= TRAIL_SPACING:
+                self.trails[i].append(p[:2].copy())
+        self._step_discs()
+
+    def _step_discs(self) -> None:
+        """Move the discs. A disc whose step would bring it into contact with a robot does not take
+        it and turns back (it bounces off robots as off walls): the discs play pedestrians who do
+        not walk into people, so a standing monitor is never run over."""
+        before = [(st.xy.copy(), st.velocity.copy(), st.waypoint) for st in self.world.disc_states]
+        self.world.step(self.dt)
+        P = self._true_poses()[:, :2]
+        r = self.scenario.team.radius
+        for k, st in enumerate(self.world.disc_states):
+            rad = self.world.discs[k].radius
+            xy0, v0, wp0 = before[k]
+            d_new = np.hypot(*(P - st.xy).T)
+            d_old = np.hypot(*(P - xy0).T)
+            if np.any((d_new < rad + r + 0.05) & (d_new < d_old)):
+                st.xy, st.waypoint = xy0, wp0
+                st.velocity = -v0 if self.world.discs[k].mode == "bounce" else v0
+                self.disc_yields += 1
+
+    def _update_trails(self) -> None:
+        for i in range(self.n - 1):
+            if self.chain.is_monitor(i):
+                continue
+            p = self._predecessor_estimate(i)[:2]
+            tr = self.est_trails[i]
+            if math.hypot(*(p - tr[-1])) >= TRAIL_SPACING:
+                tr.append(p.copy())
+                if len(tr) > TRAIL_KEEP:
+                    del tr[0]
+            else:
+                tr[-1] = p.copy() if len(tr) > 2 else tr[-1]
+
+    def _count_collisions(self) -> None:
+        from simulation.world import STATIC_ID
+
+        now = set()
+        for i in range(self.n):
+            for obj in self.world.collisions(i):
+                key = (min(i, obj), max(i, obj)) if 0 <= obj < self.n else (i, obj)
+                now.add(key)
+        for key in now - self._contacts:
+            a, b = key
+            if b == STATIC_ID or a == STATIC_ID:
+                self.collisions["static"] += 1
+            elif b < self.n and a < self.n and a >= 0:
+                self.collisions["robot"] += 1
+            else:
+                self.collisions["dynamic"] += 1
+        self._contacts = now
+        P = self._true_poses()
+        rc = self.true_grid.world_to_cell(P[:, :2])
+        ok = self.true_grid.in_bounds(rc)
+        rr = np.clip(rc[:, 0], 0, self.true_grid.rows - 1)
+        cc = np.clip(rc[:, 1], 0, self.true_grid.cols - 1)
+        clear = np.where(ok, self._clearance_map[rr, cc], 0.0) - self.scenario.team.radius
+        if self.world.disc_states:
+            dxy = np.array([st.xy for st in self.world.disc_states])
+            drad = np.array([d.radius for d in self.world.discs])
+            dd = np.hypot(P[:, None, 0] - dxy[None, :, 0], P[:, None, 1] - dxy[None, :, 1]) - drad
+            clear = np.minimum(clear, dd.min(axis=1) - self.scenario.team.radius)
+        self.clearance_min = np.minimum(self.clearance_min, clear)
+        self.clear_log.append(clear)
+
+    # -- estimation ----------------------------------------------------------------------------
+    def _estimate(self) -> None:
+        if self.scenario.control.localisation != "ekf":
+            return
+        P = self._true_states()
+        sv, sw = ODOMETRY_NOISE
+        odo = [
+            (
+                P[i, 3] * (1 + sv * self._rng_odom.standard_normal()),
+                P[i, 5] + sw * self._rng_odom.standard_normal(),
+            )
+            for i in range(self.n)
+        ]
+        scanned = self.k % self.scenario.lidar.every_steps == 0
+        for i in range(self.n - 1):
+            loc = self.ekf[i]
+            if loc is None or self.chain.is_monitor(i):
+                continue
+            loc.predict(self.dt, odo[i], {i + 1: odo[i + 1]})
+            if scanned:
+                self._detect_update(i, loc)
+            est = loc.estimates().get(i + 1)
+            if est is not None:
+                truth = relative(P[i, :3], P[i + 1, :3])
+                pose = np.asarray(est.pose)
+                self.ekf_err.append(float(np.hypot(*(pose[:2] - truth[:2]))))
+
+    def _detect_update(self, i: int, loc) -> None:
+        """Update robot ``i``'s filter from the robots its latest scan detects (associated and
+        gated by the filter bank)."""
+        from estimation.detection import DetectorParams, detect_robots
+
+        s = self.scans[i]
+        if s is None:
+            return
+        if self._detector is None:
+            sc = self.scenario
+            self._detector = DetectorParams(
+                robot_radius=sc.team.radius, scan_range_sigma=max(sc.lidar.noise_std, 1e-3)
+            )
+        if self._known_dist is None:
+            self._known_dist = self.known.distance_to_obstacles()
+        dets = detect_robots(s, self._detector, grid=self.known, distance_field=self._known_dist)
+        if dets:
+            res = loc.update_detections(dets, time=self.t)
+            self.detections_used += len(res)
+
+    # -- chain ---------------------------------------------------------------------------------
+    def _predictions(self) -> list[np.ndarray]:
+        H = self.scenario.chain.horizon_steps
+        out = []
+        for i in range(self.n):
+            c = self.cmds[i]
+            u = [c.v, c.omega] if self.limits.model == "unicycle" else [c.v, c.vy, c.omega]
+            traj = rollout(
+                self.world.pose(i).as_array(), np.tile(u, (1, H, 1)), self.dt, self.limits.model
+            )[0, :, :2]
+            # every third predicted step and the last: the motion is smooth at this scale and
+            # each kept step costs one line-of-sight query
+            out.append(np.vstack([traj[2::3], traj[-1:]]))
+        return out
+
+    def _supervise(self) -> None:
+        P = self._true_poses()
+        leader_done = self.leader_done_status is not None
+        events = self.chain.update(
+            self.t, P, self._predictions(), self.travelled, self._los, leader_done
+        )
+        for ev in events:
+            self.cmds[ev.robot] = Command.stop()
+            # the robot stands now: its body velocity is zero from this instant
+            s = self.world.robots[ev.robot]
+            self.world.set_state(ev.robot, State(s.pose, 0.0, 0.0, 0.0))
+            if self.scans[ev.robot] is not None:
+                self.monitor_scans[ev.robot].append(self.scans[ev.robot])
+        if leader_done and not self.chain.all_stopped:
+            if self.t - self.leader_done_time >= self.scenario.sim.settle_time:
+                for ev in self.chain.stop_all(self.t, P):
+                    self.world.set_state(ev.robot, State(self.world.pose(ev.robot)))
+                    if self.scans[ev.robot] is not None:
+                        self.monitor_scans[ev.robot].append(self.scans[ev.robot])
+
+    # -- records -------------------------------------------------------------------------------
+    def _record(self) -> None:
+        sc = self.scenario
+        S = self._true_states()
+        self.times.append(self.t)
+        self.states.append(S)
+        self.roles.append(list(self.chain.roles))
+        if self.world.disc_states:
+            self.disc_tracks.append(np.array([st.xy for st in self.world.disc_states]))
+        true_los = self._true_los
+        links = self.chain.links(S[:, :3], true_los)
+        self.link_log.append([None if ls is None else ls.ok for ls in links])
+
+        for i in range(self.n - 1):
+            if not self.chain.is_monitor(i) and not self.chain.is_monitor(i + 1):
+                tr = np.vstack([self.trails[i + 1], S[i + 1, :2][None]])
+                v, _ = trail_virtual(tr, sc.team.spacing)
+                self.form_err_sq.append(float(np.sum((S[i, :2] - v[:2]) ** 2)))
+        if self.record_frames and self.k % sc.output.frame_every_steps == 0:
+            discs = (
+                np.array(
+                    [
+                        [*st.xy, d.radius]
+                        for st, d in zip(self.world.disc_states, self.world.discs, strict=True)
+                    ]
+                )
+                if self.world.disc_states
+                else np.empty((0, 3))
+            )
+            self.frames.append(
+                Frame(
+                    self.t,
+                    self.known.data.copy(),
+                    S[:, :3].copy(),
+                    np.array([r == MONITOR for r in self.chain.roles]),
+                    discs,
+                )
+            )
+
+    def _true_los(self, a, b) -> bool:
+        from core.raycast import line_of_sight
+
+        return bool(
+            line_of_sight(
+                self.world.occupied, self.true_grid.resolution, self.true_grid.origin, a, b, 0.0
+            )
+        )
+
+    def _check_done(self) -> None:
+        if self.chain.all_stopped:
+            if self.leader_done_status is not None:
+                self.status = self.leader_done_status
+            else:
+                self.status = STATUS_CHAIN_LIMIT
+        elif self.t >= self.scenario.sim.max_time - 1e-9:
+            self.status = STATUS_TIMEOUT
+
+    # ------------------------------------------------------------------------------------------
+    # metrics
+    # ------------------------------------------------------------------------------------------
+    def explored_fraction(self) -> float:
+        """Known-free cells over the true free cells reachable from the start."""
+        reach = self._reachable()
+        known_free = self.known.free_mask & reach
+        return float(known_free.sum() / max(reach.sum(), 1))
+
+    def _reachable(self) -> np.ndarray:
+        if getattr(self, "_reach", None) is None:
+            from scipy import ndimage
+
+            free = ~self.world.occupied
+            lab, _ = ndimage.label(free)
+            rc = self.true_grid.world_to_cell(self.start_xy)
+            self._reach = lab == lab[rc[0], rc[1]]
+        return self._reach
+
+    def run(self, progress: bool = False) -> dict:
+        """Step until done (status other than ``running``). Returns :meth:`summary`."""
+        if not self._built:
+            self.reset()
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=round(self.scenario.sim.max_time / self.dt), unit="step", leave=False)
+        while not self.done:
+            self.step()
+            if bar is not None:
+                bar.update(1)
+        if bar is not None:
+            bar.close()
+        return self.summary()
+
+    def finish(self) -> dict:
+        """End-of-mission products: coverage, fused cloud, tracking. Computed once, cached."""
+        if getattr(self, "_final", None) is not None:
+            return self._final
+        t0 = _time.perf_counter()
+        out = {"coverage_fraction": None, "coverage_mask": None, "fusion": None, "tracking": None}
+        mons = self.chain.monitors
+        P = self._true_poses()
+        try:
+            from estimation.coverage import coverage_fraction
+
+            cov = coverage_fraction(
+                self.true_grid,
+                P[mons, :2],
+                self.scenario.lidar.max_range,
+                reachable=self._reachable(),
+            )
+            out["coverage_fraction"] = float(cov.fraction)
+            out["coverage_mask"] = cov.seen
+        except ImportError:
+            pass
+        self._final = out
+        self._wall += _time.perf_counter() - t0
+        return out
+
+    def summary(self) -> dict:
+        """Every metric of the run (see the CLI docs); JSON-ready."""
+        from core.metrics import trajectory_metrics
+
+        fin = self.finish()
+        S = np.array(self.states)
+        T = np.array(self.times)
+        sim_time = float(T[-1])
+        robots = []
+        C = np.array(self.clear_log)
+        # commands applied from each recorded time: the velocities the next state moved with
+        U = np.vstack([S[1:, :, 3:6], np.zeros((1, self.n, 3))])
+        for i in range(self.n):
+            m = trajectory_metrics(T, S[:, i, :3], U[:, i], clearances=C[:, i], limits=self.limits)
+            robots.append(
+                {
+                    "robot": i,
+                    "role": self.chain.roles[i],
+                    "path_length_m": m["path_length"],
+                    "smoothness_cost": m["smoothness"],
+                    "smoothness_normalised": m["smoothness_normalised"],
+                    "mean_abs_omega": m["mean_abs_omega"],
+                    "min_clearance_m": m["min_clearance"],
+                    "steps_in_contact": m["collisions"],
+                    "final_pose": [float(v) for v in S[-1, i, :3]],
+                }
+            )
+        links = [x for row in self.link_log for x in row if x is not None]
+        stop = {e.robot: e for e in self.chain.events}
+        for r in robots:
+            e = stop.get(r["robot"])
+            r["stop_time_s"] = None if e is None else e.time
+            r["stop_reason"] = None if e is None else e.reason
+        wall = self._wall
+        return {
+            "scenario": self.scenario.name,
+            "status": self.status,
+            "seed": self.scenario.sim.seed,
+            "controller": self.scenario.control.local,
+            "follower": self.scenario.control.follower,
+            "localisation": self.scenario.control.localisation,
+            "n_robots": self.n,
+            "sim_time_s": sim_time,
+            "wall_time_s": wall,
+            "realtime_factor": sim_time / wall if wall > 0 else None,
+            "collisions": int(sum(self.collisions.values())),
+            "collisions_by_kind": dict(self.collisions),
+            "coverage_fraction": fin["coverage_fraction"],
+            "explored_fraction": self.explored_fraction(),
+            "los_link_fraction": float(np.mean(links)) if links else None,
+            "formation_error_rms_m": float(np.sqrt(np.mean(self.form_err_sq)))
+            if self.form_err_sq
+            else None,
+            "smoothness_cost": float(sum(r["smoothness_cost"] for r in robots)),
+            "ekf_error_rms_m": float(np.sqrt(np.mean(np.square(self.ekf_err))))
+            if self.ekf_err
+            else None,
+            "tracking_error_rms_m": None,
+            "monitors": self.chain.monitors,
+            "chain_events": [
+                {"time_s": e.time, "robot": e.robot, "reason": e.reason, "pose": list(e.pose)}
+                for e in self.chain.events
+            ],
+            "control_modes": dict(self.mode_counts),
+            "planning_time_s": self.planning_time,
+            "control_time_s": self.control_time,
+            "robots": robots,
+        }
+
+    # ------------------------------------------------------------------------------------------
+    # outputs
+    # ------------------------------------------------------------------------------------------
+    def write_outputs(self, out_dir, animation: bool = True) -> dict[str, Path]:
+        """Write ``summary.json``, ``trajectories.csv``, ``map.png``, ``cloud.ply`` and (unless
+        ``animation`` is False or no frames were recorded) ``animation.gif`` into ``out_dir``."""
+        from simulation.outputs import write_summary, write_trajectories
+        from simulation.render import write_animation, write_map_png
+
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        t0 = _time.perf_counter()
+        fin = self.finish()
+        files: dict[str, Path] = {}
+        S = np.array(self.states)
+        files["trajectories"] = write_trajectories(
+            out / "trajectories.csv", np.array(self.times), S, self.roles
+        )
+        tracks = np.array(self.disc_tracks) if self.disc_tracks else None
+        mons = self.chain.monitors
+        files["map"] = write_map_png(
+            out / "map.png",
+            self.known,
+            S[:, :, :2],
+            S[-1, :, :3],
+            mons,
+            coverage=fin.get("coverage_mask"),
+            disc_tracks=tracks,
+            start=self.start_xy,
+            goal=self.goal_xy,
+            title=f"{self.scenario.name}: {self.status}, t = {self.t:.1f} s, {len(mons)} monitors",
+            robot_radius=self.scenario.team.radius,
+        )
+        cloud = fin.get("fusion")
+        if cloud is not None and getattr(cloud, "write_ply", None) is not None:
+            files["cloud"] = cloud.write_ply(out / "cloud.ply")
+        if animation and self.frames:
+            o = self.scenario.output
+            files["animation"] = write_animation(
+                out / "animation.gif",
+                self.frames,
+                self.true_grid.resolution,
+                self.true_grid.origin,
+                self.scenario.team.radius,
+                frame_size=o.frame_size,
+                max_frames=o.max_frames,
+                fps=o.fps,
+            )
+        self.output_time = _time.perf_counter() - t0
+        self._wall += self.output_time
+        files["summary"] = write_summary(out / "summary.json", self.summary())
+        return files
+
+
+__all__ = ["Mission", "build_true_map", "place_convoy"]
