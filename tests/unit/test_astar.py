@@ -245,3 +245,25 @@ def test_repeated_calls_do_not_leak_state():
         for goal in [(39, 39), (20, 5), (0, 0)]:
             if np.isfinite(d[goal]) and not occ[goal]:
                 assert astar(grid, (0, 0), goal).length_cells == pytest.approx(d[goal], abs=1e-9)
+
+
+def test_heap_compaction_keeps_results_exact():
+    # A heap of 40 slots on a 3 x 80 strip: every node is pushed at least once (240 pushes), so
+    # the search only finishes if stale entries are compacted away, and must stay exact.
+    from planning.astar import _search, _Workspace
+
+    rng = np.random.default_rng(5)
+    rows, cols = 3, 80
+    cm = rng.random((rows, cols)) * 3.0
+    grid = OccupancyGrid(np.zeros((rows, cols), np.int8))
+    ref = cost_to_go(grid, (1, 0), cost_map=cm)
+    ws = _Workspace(rows * cols)
+    cap = 40
+    hf, hg, hn = np.empty(cap), np.empty(cap), np.empty(cap, np.int32)
+    found, expanded = _search(
+        grid.data.reshape(-1), rows, cols, cols, -1, 0, 0.0, cm.ravel(), True, np.inf,
+        ws.g, ws.parent, ws.seen, ws.closed, hf, hg, hn, 1,
+    )  # fmt: skip
+    assert not found and expanded == rows * cols
+    got = np.where(ws.closed == 1, ws.g, np.inf).reshape(rows, cols)
+    np.testing.assert_allclose(got, ref, rtol=1e-12)
