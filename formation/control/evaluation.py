@@ -114,11 +114,13 @@ def run_closed_loop(
     noise: NoiseModel | None = None,
     rng: np.random.Generator | None = None,
     substeps: int = 1,
+    obstacles=None,
 ) -> dict:
     """Simulate a leader on ``profile`` and one follower driven by ``controller``.
 
     Both robots move with :func:`core.kinematics.step` (the follower with its own model), the
-    follower's command held for ``dt`` and integrated in ``substeps`` Euler steps.
+    follower's command held for ``dt`` and integrated in ``substeps`` Euler steps. ``obstacles``
+    (static :class:`planning.local.Obstacles` or ``(M, 2)`` points) is passed to the controller.
 
     Returns
     -------
@@ -151,7 +153,7 @@ def run_closed_loop(
             truth = clean.command(follower, leader, lcmd, offset, dt)
         else:
             seen, seen_cmd = leader, lcmd
-        res = controller.command(follower, seen, seen_cmd, offset, dt)
+        res = controller.command(follower, seen, seen_cmd, offset, dt, obstacles)
         if noise is not None:
             e_true = truth.errors
             v_true = truth.info["V"]

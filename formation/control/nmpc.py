@@ -2,7 +2,7 @@
 
 Prediction model: the tracking error dynamics of :mod:`formation.dynamics`
 (:func:`~formation.dynamics.casadi_tracking_error_rates`) with the reference velocity held at its
-current value over the horizon, Euler-discretised at the control step. The stage state is
+current value over the horizon, Euler-discretised at the prediction step (``prediction_dt``). The stage state is
 ``x_k = [e_k, u_{k-1}]`` (the previous command is carried as state so the acceleration limits stay
 inside one stage, which the structure-exploiting solver fatrop needs); the stage control is
 ``[u_k, s_k]`` with a clearance slack ``s_k >= 0``.
@@ -47,7 +47,10 @@ class NMPCParams:
     Attributes
     ----------
     horizon : int
-        Prediction steps (of the control step ``dt``).
+        Prediction steps.
+    prediction_dt : float
+        Prediction step, s (0 = the control step). A step longer than the control period buys a
+        longer look-ahead (detours around obstacles need about 2 s) at the same solve cost.
     q_x, q_y : float
         Position error weights, 1/m^2.
     q_theta : float
@@ -68,6 +71,9 @@ class NMPCParams:
         Nearest static obstacle points passed to the solver.
     k_discs : int
         Nearest discs (other robots, moving obstacles) passed to the solver.
+    restart_margin : float
+        With an obstacle closer than ``robot_radius + clearance + restart_margin`` (m), a second
+        solve starts from the feed-forward guess and the cheaper solution wins.
     solver : str
         ``"fatrop"`` or ``"ipopt"``.
     max_iter : int
@@ -79,6 +85,7 @@ class NMPCParams:
     """
 
     horizon: int = 10
+    prediction_dt: float = 0.2
     q_x: float = 2.0
     q_y: float = 2.0
     q_theta: float = 1.0
@@ -91,8 +98,9 @@ class NMPCParams:
     slack_weight_sq: float = 1000.0
     k_points: int = 6
     k_discs: int = 3
+    restart_margin: float = 1.0
     solver: str = "fatrop"
-    max_iter: int = 50
+    max_iter: int = 150
     accel_limits: bool = True
     leader_filter_tau: float = 0.0
 
@@ -107,7 +115,7 @@ class NMPCParams:
             raise ValueError(f"NMPCParams.horizon must be an integer >= 2, got {self.horizon!r}")
         if self.solver not in SOLVERS:
             raise ValueError(f"NMPCParams.solver must be one of {SOLVERS}, got {self.solver!r}")
-        for n in ("clearance", "robot_radius"):
+        for n in ("clearance", "robot_radius", "restart_margin", "prediction_dt"):
             v = getattr(self, n)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"NMPCParams.{n} must be >= 0, got {v!r}")
@@ -202,7 +210,7 @@ def build_solver(limits: KinematicLimits, params: NMPCParams, dt: float):
     return opti.to_function(
         "formation_nmpc",
         [e0, u_prev, ref_vel, ref_poses, obs, p_term, x_all, u_all],
-        [x_all, u_all],
+        [x_all, u_all, opti.f],
     )
 
 
@@ -245,7 +253,7 @@ class NMPCFollower(FollowerBase):
             self._fallback.reset()
 
     def solver(self, dt: float):
-        """The compiled CasADi solver function for control step ``dt`` (s)."""
+        """The compiled CasADi solver function for prediction step ``dt`` (s)."""
         return build_solver(self.limits, self.params, float(dt))
 
     def command(
@@ -273,24 +281,41 @@ class NMPCFollower(FollowerBase):
             else np.array([follower.v, follower.vy, follower.omega])
         )
         ref_vel = np.array([ref.v, ref.vy, ref.omega])
-        ref_poses = self._ref_poses(leader, leader_cmd, offset, ref, dt)
+        h = self.params.prediction_dt or dt
+        ref_poses = self._ref_poses(leader, leader_cmd, offset, ref, h)
         obs_rows = self._obs_matrix(obs, follower)
-        tab = gain_table(self.model, self.limits.v_max, self.limits.omega_max, self._lqr_key, dt)
+        tab = gain_table(self.model, self.limits.v_max, self.limits.omega_max, self._lqr_key, h)
         p_term = tab.cost_matrix(ref.v, ref.omega)
-        x0, u0 = self._initial_guess(e, u_prev, ref_vel, m)
+        args = (e, u_prev, ref_vel, ref_poses, obs_rows, p_term)
+        guesses = [self._initial_guess(e, u_prev, ref_vel, m, warm=True)]
+        gap_now = np.hypot(*(obs_rows[:, :2] - follower.pose.xy).T) - obs_rows[:, 4]
+        if (
+            self._warm is not None
+            and np.min(gap_now) < p.robot_radius + p.clearance + p.restart_margin
+        ):
+            # near obstacles the shifted solution can sit in a local minimum (stopped in front of
+            # an obstacle); a second start from the plain feed-forward often passes it
+            guesses.append(self._initial_guess(e, u_prev, ref_vel, m, warm=False))
         t0 = time.perf_counter()
         status, info = "ok", {}
-        try:
-            fn = self.solver(dt)
-            xs, us = fn(e, u_prev, ref_vel, ref_poses, obs_rows, p_term, x0, u0)
-            xs, us = np.asarray(xs), np.asarray(us)
-            stats = fn.stats()
-            ok = bool(stats.get("success", False)) and np.all(np.isfinite(us))
-            info["iterations"] = int(stats.get("iter_count", 0))
-            info["solver_status"] = str(stats.get("return_status", ""))
-        except RuntimeError as exc:  # CasADi raises RuntimeError for evaluation/solver errors
-            ok, xs, us = False, None, None
-            info["solver_status"] = str(exc).splitlines()[0][:200]
+        ok, best = False, None
+        fn = self.solver(h)
+        for x0, u0 in guesses:
+            try:
+                xs, us, cost = fn(*args, x0, u0)
+                xs, us, cost = np.asarray(xs), np.asarray(us), float(cost)
+                stats = fn.stats()
+                good = bool(stats.get("success", False)) and bool(np.all(np.isfinite(us)))
+                info["iterations"] = info.get("iterations", 0) + int(stats.get("iter_count", 0))
+                info["solver_status"] = str(stats.get("return_status", ""))
+            except RuntimeError as exc:  # CasADi raises RuntimeError for evaluation errors
+                good = False
+                info["solver_status"] = str(exc).splitlines()[0][:200]
+            if good and (best is None or cost < best[2]):
+                ok, best = True, (xs, us, cost)
+        info["starts"] = len(guesses)
+        if ok:
+            xs, us, info["cost"] = best
         solve_time = time.perf_counter() - t0
         if ok:
             u = us[:m, 0]
@@ -351,9 +376,9 @@ class NMPCFollower(FollowerBase):
         )
         return obstacle_matrix(near, p.k_points, p.k_discs, xy)
 
-    def _initial_guess(self, e, u_prev, ref_vel, m):
+    def _initial_guess(self, e, u_prev, ref_vel, m, warm: bool = True):
         n = int(self.params.horizon)
-        if self._warm is not None:
+        if warm and self._warm is not None:
             xs, us = self._warm
             x0 = np.hstack([xs[:, 1:], xs[:, -1:]])
             u0 = np.hstack([us[:, 1:], us[:, -1:]])

@@ -127,3 +127,38 @@ def test_noise_gives_bounded_steady_state_error(name, model):
     assert np.all(rms[:2] < 0.06), rms
     assert rms[2] < 0.08, rms
     assert np.abs(e).max() < 0.25
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_nmpc_follower_keeps_clearance_around_an_obstacle(model):
+    """An obstacle point sits on the virtual robot's path (line formation, 1 m to the left). The
+    Lyapunov law drives through it; the NMPC keeps its soft clearance, then re-joins."""
+    from planning.local import Obstacles
+
+    off = FormationOffset(1.0, np.pi / 2)
+    obstacle = np.array([[4.0, 1.0]])
+    runs = {}
+    for name in ("mpc", "lyapunov"):
+        runs[name] = run_closed_loop(
+            make_follower(name, MODELS[model]), PROFILES["straight"], off, (0.0, 0.0, 0.0),
+            20.0, 0.1, obstacles=Obstacles(points=obstacle),
+        )  # fmt: skip
+    dist = {k: np.hypot(*(r["follower"][:, :2] - obstacle[0]).T).min() for k, r in runs.items()}
+    assert dist["lyapunov"] < 0.05
+    # desired centre distance 0.5 m (radius 0.2 + clearance 0.3); soft, so allow some slack
+    assert dist["mpc"] > 0.35, dist
+    assert settling_time(runs["mpc"]["t"], runs["mpc"]["errors"]) <= 19.0
+
+
+def test_nmpc_follower_avoids_another_robot():
+    """Another robot (a disc of radius 0.2 m) parked on the path counts as an obstacle."""
+    from planning.local import Obstacles
+
+    off = FormationOffset(1.0, np.pi / 2)
+    other = Obstacles(centers=[[4.0, 1.1]], velocities=[[0.0, 0.0]], radii=[0.2])
+    run = run_closed_loop(
+        make_follower("mpc", MEC), PROFILES["straight"], off, (0.0, 0.0, 0.0), 12.0, 0.1,
+        obstacles=other,
+    )  # fmt: skip
+    gap = np.hypot(*(run["follower"][:, :2] - [4.0, 1.1]).T) - 0.2 - 0.2
+    assert gap.min() > 0.1  # no contact (the 0.3 m clearance is soft)
