@@ -7,9 +7,11 @@ import json
 import pytest
 
 from simulation.cli import main
+from tests.conftest import data_path
 
 
 def test_quick_benchmark_json_rows(capsys):
+    data_path("movingai")  # the MovingAI cases need the shared data
     assert main(["bench", "astar", "--quick", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["benchmark"] == "astar"
