@@ -374,7 +374,7 @@ class GoalDistanceCritic(Critic):
     def evaluate(self, ctx):
         d = ctx.poses[:, -1, :2] - ctx.goal
         s2 = self.smoothing**2
-        return np.sqrt(np.sum(d * d, axis=1) + s2 + _EPS2) - np.sqrt(s2 + _EPS2)
+        return np.sqrt(np.sum(d * d, axis=1) + s2 + _EPS2) - self.smoothing
 
     def evaluate_casadi(self, sym):
         import casadi as ca
@@ -383,7 +383,7 @@ class GoalDistanceCritic(Critic):
         dx = sym.poses[T - 1, 0] - sym.goal[0]
         dy = sym.poses[T - 1, 1] - sym.goal[1]
         s2 = self.smoothing**2
-        return ca.sqrt(dx**2 + dy**2 + s2 + _EPS2) - np.sqrt(s2 + _EPS2)
+        return ca.sqrt(dx**2 + dy**2 + s2 + _EPS2) - self.smoothing
 
 
 class SmoothnessCritic(Critic):
@@ -475,7 +475,7 @@ class GaussianClearanceCritic(Critic):
         if self.softmin is None:
             return ctx.gaps
         # soft minimum over every obstacle (points as discs of radius 0)
-        rows = obstacle_matrix(ctx.obstacles, ctx.obstacles.n_points, ctx.obstacles.n_discs, 0)
+        rows = obstacle_matrix(ctx.obstacles, ctx.obstacles.n_points, ctx.obstacles.n_discs, (0, 0))
         if rows.shape[0] == 0:
             return np.full(ctx.poses.shape[:2], np.inf)
         t = (np.arange(ctx.poses.shape[1]) + 1.0) * ctx.dt

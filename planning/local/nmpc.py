@@ -99,6 +99,9 @@ class NMPCParams:
         Distance at which the goal counts as reached, m.
     lookahead : float
         Look-ahead along a reference path, m.
+    seed_with_dwa : bool
+        Each step, also score the improved DWA's best sample as an initial guess and start
+        from whichever of it and the shifted previous solution is cheaper (costs one DWA pass).
     stuck : StuckParams or None
         Progress watchdog and recovery.
     """
@@ -127,6 +130,7 @@ class NMPCParams:
     robot_radius: float = 0.3
     goal_tolerance: float = 0.15
     lookahead: float = 1.5
+    seed_with_dwa: bool = True
     stuck: StuckParams | None = field(default_factory=StuckParams)
 
     def __post_init__(self):
@@ -399,7 +403,13 @@ class NMPCController:
             x, success, iters, ret = None, False, 0, f"exception: {e}"
         solve_s = time.perf_counter() - t_s
 
-        info = {"solver": p.solver, "return_status": ret, "solve_s": solve_s, "carrot": carrot}
+        info = {
+            "solver": p.solver,
+            "return_status": ret,
+            "solve_s": solve_s,
+            "carrot": carrot,
+            "seed": self._seed,
+        }
         if success:
             stride = nz + nw
             U = np.array([x[k * stride + nz : k * stride + nz + m] for k in range(N)])
@@ -449,22 +459,32 @@ class NMPCController:
         return np.array([lim.a_max, lim.a_max, lim.alpha_max]) * self.dt
 
     def _initial_guess(self, pose, u_now, state, reference, obstacles) -> np.ndarray:
+        """Shifted previous solution, or the improved DWA's best constant command, whichever
+        the NMPC's own (smooth) critics score lower: the sampled seed lets the optimiser leave
+        a local minimum (e.g. stalled in front of an obstacle) that the warm start would keep."""
         N, m, nz, nw = self._N, self._m, self._nz, self._nw
         stride = nz + nw
+        candidates, names = [], []
         if self._warm is not None:
             w = self._warm
-            Zs = [w[k * stride : k * stride + nz] for k in range(N)] + [w[N * stride :]]
             Ws = [w[k * stride + nz : (k + 1) * stride] for k in range(N)]
-            Zs = Zs[1:] + [Zs[-1]]
             Ws = Ws[1:] + [Ws[-1]]
-            Zs[0] = np.concatenate([pose, u_now])
-            U = np.array([wk[:m] for wk in Ws])
-        else:
+            candidates.append(np.array([wk[:m] for wk in Ws]))
+            names.append("warm")
+        if self._warm is None or self.params.seed_with_dwa:
             fb = self.fallback.evaluate(state, reference, obstacles)
             u0 = controls_of(
                 State(state.pose, fb.command.v, fb.command.omega, fb.command.vy), self.limits.model
             )
-            U = np.repeat(u0[None], N, axis=0)
+            candidates.append(np.repeat(u0[None], N, axis=0))
+            names.append("dwa")
+        if len(candidates) == 1:
+            U = candidates[0]
+            self._seed = names[0]
+        else:
+            k = int(np.argmin(self._seed_costs(pose, u_now, candidates, reference, obstacles)))
+            U = candidates[k]
+            self._seed = names[k]
         # states consistent with the guessed controls (a feasible dynamics start)
         poses = rollout(pose, U[None], self.dt, self.limits.model)[0]
         out = np.empty(N * stride + nz)
@@ -477,6 +497,26 @@ class NMPCController:
             prev = U[k]
         out[N * stride :] = np.concatenate([poses[-1], U[-1]])
         return out
+
+    def _seed_costs(self, pose, u_now, candidates, reference, obstacles) -> np.ndarray:
+        U = np.stack(candidates)
+        poses = rollout(pose, U, self.dt, self.limits.model)
+        ctx = CriticContext(
+            poses=poses,
+            controls=U,
+            u_current=u_now,
+            start=pose,
+            goal=reference.carrot(pose, self.params.lookahead),
+            obstacles=obstacles,
+            dt=self.dt,
+            limits=self.limits,
+            robot_radius=self.params.robot_radius,
+            path=reference.polyline() if reference.path is not None else None,
+        )
+        total, _ = total_cost(self.critics, ctx)
+        viol = np.maximum(self.params.margin - ctx.gaps, 0.0)
+        p = self.params
+        return total + p.slack_weight * viol.sum(1) + p.slack_weight_sq * (viol**2).sum(1)
 
     def _obstacle_rows(self, pose, x0, obstacles: Obstacles) -> np.ndarray:
         """Nearest points to the guessed trajectory and nearest discs, packed for the NLP."""

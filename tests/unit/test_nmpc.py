@@ -1,0 +1,127 @@
+"""NMPC: builds with both solvers, respects the window, uses the DWA's critics, warm-starts,
+degrades to the DWA and to a safe stop instead of raising."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core.kinematics import KinematicLimits, step
+from core.types import Pose2D, State
+from planning.local import NMPCController, NMPCParams, Obstacles, Reference, make_controller
+
+LIM = KinematicLimits(v_max=1.0, v_min=0.0, omega_max=1.5, a_max=1.0, alpha_max=3.0)
+DISCS = Obstacles(centers=[[1.5, 0.45], [3.0, -0.5]], radii=[0.3, 0.3])
+
+
+@pytest.fixture(scope="module")
+def fatrop():
+    return NMPCController(NMPCParams(limits=LIM, horizon=15, stuck=None))
+
+
+def _loop(ctrl, steps, goal=(4.0, 0.0), obstacles=DISCS):
+    pose, u = np.zeros(3), np.zeros(3)
+    out = []
+    ctrl.reset()
+    for _ in range(steps):
+        res = ctrl.command(State(Pose2D.from_array(pose), v=u[0], omega=u[2]),
+                           Reference(goal=goal), obstacles)  # fmt: skip
+        out.append((pose.copy(), res))
+        u = res.command.as_array()
+        pose = step(pose, u, ctrl.dt)
+    return out
+
+
+def test_closed_loop_respects_limits_and_avoids_discs(fatrop):
+    runs = _loop(fatrop, 30)
+    prev = np.zeros(2)
+    for pose, res in runs:
+        assert res.status == "ok", res.info
+        u = np.array([res.command.v, res.command.omega])
+        assert LIM.v_min - 1e-9 <= u[0] <= LIM.v_max + 1e-9
+        assert abs(u[1]) <= LIM.omega_max + 1e-9
+        # acceleration bounds = the dynamic window as constraints
+        assert abs(u[0] - prev[0]) <= LIM.a_max * 0.1 + 1e-6
+        assert abs(u[1] - prev[1]) <= LIM.alpha_max * 0.1 + 1e-6
+        prev = u
+        gaps = np.hypot(*(DISCS.centers - pose[:2]).T) - 0.3 - 0.3
+        assert np.all(gaps > 0)
+        assert res.trajectory.shape == (15, 3)
+        assert res.iterations > 0 and res.info["solver"] == "fatrop"
+    assert runs[-1][0][0] > 2.0  # made progress past the first disc
+
+
+def test_same_cost_terms_as_improved_dwa(fatrop):
+    res = fatrop.command(State(Pose2D(0, 0, 0)), Reference(goal=[3, 0], path=[[0, 0], [3, 0]]),
+                         DISCS)  # fmt: skip
+    dwa = make_controller("dwa", LIM)
+    res_d = dwa.command(State(Pose2D(0, 0, 0)), Reference(goal=[3, 0], path=[[0, 0], [3, 0]]),
+                        DISCS)  # fmt: skip
+    assert set(res.cost_terms) == set(res_d.cost_terms) == {
+        "goal", "smoothness", "clearance", "heading", "path"
+    }  # fmt: skip
+
+
+def test_warm_start_is_the_shifted_previous_solution():
+    c = NMPCController(NMPCParams(limits=LIM, horizon=10, stuck=None, seed_with_dwa=False))
+    s0 = State(Pose2D(0, 0, 0), v=0.2)
+    r0 = c.command(s0, Reference(goal=[4, 0]), DISCS)
+    assert r0.info["seed"] == "dwa"  # cold start from the sampler
+    prev = c._warm.copy()
+    s1 = State(Pose2D.from_array(step(np.zeros(3), r0.command.as_array(), 0.1)),
+               v=r0.command.v, omega=r0.command.omega)  # fmt: skip
+    guess = c._initial_guess(s1.pose.as_array(), np.array([s1.v, s1.omega]), s1,
+                             Reference(goal=[4, 0]), DISCS)  # fmt: skip
+    stride, m = 5 + 3, 2
+    shifted_u = [prev[(k + 1) * stride + 5 : (k + 1) * stride + 5 + m] for k in range(9)]
+    got_u = [guess[k * stride + 5 : k * stride + 5 + m] for k in range(9)]
+    assert np.allclose(got_u, shifted_u)
+    r1 = c.command(s1, Reference(goal=[4, 0]), DISCS)
+    assert r1.info["seed"] == "warm" and r1.status == "ok"
+
+
+def test_ipopt_selectable_and_agrees():
+    ip = NMPCController(NMPCParams(limits=LIM, horizon=15, solver="ipopt", stuck=None))
+    fa = NMPCController(NMPCParams(limits=LIM, horizon=15, stuck=None))
+    s, ref = State(Pose2D(0, 0, 0), v=0.3), Reference(goal=[4.0, 0.0])
+    a, b = ip.command(s, ref, DISCS), fa.command(s, ref, DISCS)
+    assert a.status == b.status == "ok"
+    assert a.info["solver"] == "ipopt"
+    assert a.command.v == pytest.approx(b.command.v, abs=1e-2)
+    assert a.command.omega == pytest.approx(b.command.omega, abs=5e-2)
+
+
+def test_solver_failure_falls_back_to_dwa_without_raising():
+    c = NMPCController(NMPCParams(limits=LIM, horizon=10, max_iter=1, stuck=None))
+    res = c.command(State(Pose2D(0, 0, 0), v=0.5), Reference(goal=[4, 1]), DISCS)
+    assert res.status == "fallback-dwa"
+    assert res.info["fallback_status"] == "ok"
+    assert res.command.v > 0
+
+
+def test_collision_already_gives_safe_stop(fatrop):
+    res = fatrop.command(State(Pose2D(0, 0, 0), v=0.5), Reference(goal=[3, 0]),
+                         Obstacles(points=[[0.1, 0.0]]))  # fmt: skip
+    assert res.status == "safe-stop"
+    assert res.command.v == pytest.approx(0.4)
+
+
+def test_goal_at_robot_and_mecanum():
+    m = KinematicLimits(model="mecanum", v_max=1.0, vy_max=0.5, omega_max=1.5)
+    c = NMPCController(NMPCParams(limits=m, horizon=10, stuck=None))
+    res = c.command(State(Pose2D(0, 0, 0)), Reference(goal=[0.0, 0.0]), Obstacles.empty())
+    assert res.status == "goal-reached" and res.command.v == 0.0
+    res = c.command(State(Pose2D(0, 0, 0)), Reference(goal=[0.0, 2.0]), Obstacles.empty())
+    assert res.status == "ok"
+    assert res.command.vy > 0.05  # slides towards a goal on its left
+
+
+def test_params_validation():
+    with pytest.raises(ValueError, match="solver"):
+        NMPCParams(solver="snopt")
+    with pytest.raises(ValueError, match="horizon"):
+        NMPCParams(horizon=0)
+    with pytest.raises(ValueError, match="k_points"):
+        NMPCParams(k_points=0, k_discs=0)
+    with pytest.raises(ValueError, match="tol"):
+        NMPCParams(tol=-1.0)
