@@ -1,0 +1,122 @@
+"""Detection of unexplained points, clustering, cross-monitor fusion, Kalman tracks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core.errors import ConfigError
+from core.grid import OccupancyGrid
+from estimation.tracking import (
+    MultiTargetTracker,
+    TrackerParams,
+    cluster_points,
+    detect,
+    fuse_detections,
+    unexplained_points,
+)
+
+
+def _box():
+    occ = np.zeros((60, 60), dtype=bool)
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
+    return OccupancyGrid.from_occupied(occ, 0.1)
+
+
+def test_points_on_walls_are_explained_others_not():
+    g = _box()
+    pts = np.array([[0.05, 3.0], [0.2, 3.0], [3.0, 3.0], [10.0, 10.0]])
+    assert unexplained_points(pts, g, 0.25).tolist() == [False, False, True, False]
+
+
+def test_clusters_and_detection_centroid_correction():
+    g = _box()
+    ang = np.linspace(-np.pi / 2, np.pi / 2, 15) + np.pi  # the half of the disc facing x < 3
+    disc = np.array([3.0, 3.0]) + 0.25 * np.column_stack([np.cos(ang), np.sin(ang)])
+    wall = np.column_stack([np.full(20, 0.05), np.linspace(1, 5, 20)])
+    noise = np.array([[4.5, 1.0]])
+    pts = np.vstack([disc, wall, noise])
+    assert len(cluster_points(disc, 0.3, 2)) == 1
+    d0 = detect(pts, (1.0, 3.0), g, TrackerParams())
+    assert d0.shape == (1, 2)  # wall explained, lone point too small a cluster
+    assert np.linalg.norm(d0[0] - [3.0, 3.0]) > 0.1  # centroid of the visible arc is biased
+    d1 = detect(pts, (1.0, 3.0), g, TrackerParams(target_radius=0.25))
+    assert np.linalg.norm(d1[0] - [3.0, 3.0]) < 0.03
+
+
+def test_fusion_of_detections_across_monitors():
+    a = np.array([[1.0, 1.0], [4.0, 4.0]])
+    b = np.array([[1.2, 1.0]])
+    f = fuse_detections([a, b, np.zeros((0, 2))], 0.5)
+    assert len(f) == 2
+    assert any(np.allclose(x, [1.1, 1.0]) for x in f)
+
+
+def test_constant_velocity_track_birth_and_death():
+    p = TrackerParams(confirm_m=3, confirm_n=5, max_misses=3)
+    tr = MultiTargetTracker(p, dt=0.1)
+    rng = np.random.default_rng(0)
+    out = []
+    for k in range(1, 31):
+        z = np.array([[0.5 * k * 0.1, 1.0]]) + rng.normal(0, 0.03, (1, 2))
+        out.append(tr.step(z))
+    assert out[0] == [] and out[1] == []  # tentative until 3 hits
+    assert len(out[2]) == 1
+    assert len({t.id for o in out[2:] for t in o}) == 1
+    final = out[-1][0]
+    assert final.velocity == pytest.approx([0.5, 0.0], abs=0.1)
+    for _ in range(3):
+        assert len(tr.step(np.zeros((0, 2)))) == 1  # coasting through misses
+    assert tr.step(np.zeros((0, 2))) == []
+
+
+def test_out_of_view_tracks_are_unobserved_not_missed():
+    tr = MultiTargetTracker(TrackerParams(max_misses=2, max_unobserved_s=1.0), dt=0.1)
+    for k in range(5):
+        tr.step([[1.0 + 0.05 * k, 1.0]])
+
+    def nowhere(xy):
+        return np.zeros(len(xy), dtype=bool)
+
+    for _ in range(5):
+        tracks = tr.step(np.zeros((0, 2)), in_view=nowhere)
+    assert len(tracks) == 1 and not tracks[0].observed and tracks[0].misses == 0
+    for _ in range(6):
+        tracks = tr.step(np.zeros((0, 2)), in_view=nowhere)
+    assert tracks == []  # dropped after max_unobserved_s
+
+
+def test_two_crossing_targets_keep_their_ids():
+    tr = MultiTargetTracker(TrackerParams(), dt=0.1)
+    rng = np.random.default_rng(1)
+    ids = []
+    for k in range(1, 60):
+        t = 0.1 * k
+        z = np.array([[t, 0.8 * t], [t, 4.0 - 0.8 * t]]) + rng.normal(0, 0.03, (2, 2))
+        tracks = tr.step(z)
+        if len(tracks) == 2:
+            ids.append([min(tracks, key=lambda x: abs(x.position[1] - 0.8 * t)).id])
+    assert len(ids) > 40
+    assert len({i[0] for i in ids}) == 1
+
+
+@pytest.mark.parametrize(
+    "kw, field",
+    [
+        ({"confirm_m": 6, "confirm_n": 5}, "confirm_m"),
+        ({"gate_chi2": 0}, "gate_chi2"),
+        ({"target_radius": -1}, "target_radius"),
+        ({"max_misses": 0}, "max_misses"),
+    ],
+)
+def test_params_validated(kw, field):
+    with pytest.raises(ConfigError, match=field):
+        TrackerParams(**kw)
+
+
+def test_bad_detections_and_dt():
+    with pytest.raises(ConfigError, match="dt"):
+        MultiTargetTracker(dt=0.0)
+    tr = MultiTargetTracker()
+    assert tr.step(np.array([[np.nan, 1.0]])) == []
+    assert tr.tracks == []
