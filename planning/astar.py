@@ -419,8 +419,11 @@ def _jps(pas, w, start, goal, g, parent, seen, closed, hf, hg, hn, gen):
 
 
 @njit(cache=True)
-def _trace_jumps(parent, goal, w):
-    """Cells ``(K, 2)`` (unpadded) from the start to ``goal`` through the jump points."""
+def _trace_jumps(parent, goal, w, out):
+    """Fill ``out[:K]`` with the cells (unpadded, start first) through the jump points to ``goal``.
+
+    Returns ``K``, the number of straight steps and the number of diagonal steps.
+    """
     k = 1
     n = goal
     n_straight = 0
@@ -435,7 +438,6 @@ def _trace_jumps(parent, goal, w):
         else:
             n_straight += max(ar, ac)
         n = p
-    out = np.empty((k, 2), np.int64)
     i = k - 1
     n = goal
     r = n // w
@@ -455,31 +457,38 @@ def _trace_jumps(parent, goal, w):
             out[i, 0] = r - 1
             out[i, 1] = c - 1
         n = p
-    return out, n_straight, n_diag
+    return k, n_straight, n_diag
 
 
 @njit(cache=True)
-def _jps_query(
-    occ, rows, cols, lo, start, goal, res, ox, oy, pas, g, parent, seen, closed, hf, hg, hn, gen
-):  # fmt: skip
+def _jps_query(occ, rows, cols, lo, start, goal, res, ox, oy, pas, fbuf, ibuf, cells, pts, gen):
     """Passability, search, path and cell centres (grid yaw 0) in one compiled call.
 
-    ``start``/``goal`` are unpadded flat indices. Returns ``(found, expanded, cells, points,
-    n_straight, n_diag)``; ``cells`` and ``points`` are empty when no path exists.
+    ``start``/``goal`` are unpadded flat indices; ``fbuf``/``ibuf`` hold the work arrays laid out
+    as in :class:`_Workspace`. Fills ``cells[:K]`` and ``pts[:K]``; returns ``(found, expanded,
+    K, n_straight, n_diag)``.
     """
+    n = pas.shape[0]
+    cap = 2 * n + 8
+    g = fbuf[:n]
+    hf = fbuf[n : n + cap]
+    hg = fbuf[n + cap :]
+    parent = ibuf[:n]
+    seen = ibuf[n : 2 * n]
+    closed = ibuf[2 * n : 3 * n]
+    hn = ibuf[3 * n :]
     _build_passable(occ, rows, cols, lo, pas)
     w = cols + 2
     sp = (start // cols + 1) * w + start % cols + 1
     gp = (goal // cols + 1) * w + goal % cols + 1
     found, expanded = _jps(pas, w, sp, gp, g, parent, seen, closed, hf, hg, hn, gen)
     if not found:
-        return False, expanded, np.empty((0, 2), np.int64), np.empty((0, 2)), 0, 0
-    cells, n_straight, n_diag = _trace_jumps(parent, gp, w)
-    pts = np.empty((cells.shape[0], 2))
-    for i in range(cells.shape[0]):
+        return False, expanded, 0, 0, 0
+    k, n_straight, n_diag = _trace_jumps(parent, gp, w, cells)
+    for i in range(k):
         pts[i, 0] = (cells[i, 1] + 0.5) * res + ox
         pts[i, 1] = (cells[i, 0] + 0.5) * res + oy
-    return True, expanded, cells, pts, n_straight, n_diag
+    return True, expanded, k, n_straight, n_diag
 
 
 @njit(cache=True)
@@ -527,20 +536,29 @@ def _final_costs(g, seen, closed, gen, out):
 class _Workspace:
     """Per-size work arrays, valid across calls thanks to generation stamps."""
 
-    __slots__ = ("n", "g", "parent", "seen", "closed", "hn", "hf", "hg", "pas", "gen")
+    __slots__ = (
+        "n", "fbuf", "ibuf", "g", "parent", "seen", "closed", "hn", "hf", "hg", "pas",
+        "cells", "points", "gen",
+    )  # fmt: skip
 
     def __init__(self, n: int):
         self.n = n
-        self.g = np.empty(n, np.float64)
-        self.parent = np.empty(n, np.int32)
-        self.seen = np.zeros(n, np.int32)
-        self.closed = np.zeros(n, np.int32)
-        # lazy heap: at most one live entry per node, so 2n + 8 slots leave room to compact
+        # lazy heap: at most one live entry per node, so 2n + 8 slots leave room to compact.
+        # Two flat buffers (float: g | hf | hg, int32: parent | seen | closed | hn) keep the
+        # compiled call's argument list short; the named arrays are views into them.
         cap = 2 * n + 8
-        self.hn = np.empty(cap, np.int32)
-        self.hf = np.empty(cap, np.float64)
-        self.hg = np.empty(cap, np.float64)
+        self.fbuf = np.empty(n + 2 * cap, np.float64)
+        self.ibuf = np.zeros(3 * n + cap, np.int32)
+        self.g = self.fbuf[:n]
+        self.hf = self.fbuf[n : n + cap]
+        self.hg = self.fbuf[n + cap :]
+        self.parent = self.ibuf[:n]
+        self.seen = self.ibuf[n : 2 * n]
+        self.closed = self.ibuf[2 * n : 3 * n]
+        self.hn = self.ibuf[3 * n :]
         self.pas = np.empty(n, np.uint8)
+        self.cells = np.empty((n, 2), np.int64)
+        self.points = np.empty((n, 2), np.float64)
         self.gen = 0
 
     def next_gen(self) -> int:
@@ -742,13 +760,13 @@ def astar(
         rows = grid.rows
         ws = _workspace((rows + 2) * (cols + 2))
         ox, oy, yaw = grid.origin
-        found, expanded, cells, points, n_straight, n_diag = _jps_query(
+        found, expanded, k, n_straight, n_diag = _jps_query(
             grid.data.reshape(-1), rows, cols, 0 if policy == 0 else -128, s, gl,
-            grid.resolution, ox, oy, ws.pas, ws.g, ws.parent, ws.seen, ws.closed,
-            ws.hf, ws.hg, ws.hn, ws.next_gen(),
+            grid.resolution, ox, oy, ws.pas, ws.fbuf, ws.ibuf, ws.cells, ws.points, ws.next_gen(),
         )  # fmt: skip
-        if yaw != 0.0:
-            points = None
+        cells = ws.cells[:k].copy()
+        if yaw == 0.0:
+            points = ws.points[:k].copy()
     else:
         found, expanded, ws = _run(grid, s, gl, policy, unknown_cost, cm, has_cm, math.inf)
     if not found:
