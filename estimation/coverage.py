@@ -174,10 +174,8 @@ def coverage(
 
 def write_coverage_png(path, grid: OccupancyGrid, result: CoverageResult, monitors=None) -> Path:
     """PNG of the map: walls black, seen reachable cells green, unseen reachable cells red."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # a bare Figure renders with Agg without touching pyplot's global backend
+    from matplotlib.figure import Figure
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -188,7 +186,8 @@ def write_coverage_png(path, grid: OccupancyGrid, result: CoverageResult, monito
     img[result.reachable & ~result.seen] = (0.95, 0.55, 0.55)
     ox, oy, _ = grid.origin
     extent = (ox, ox + grid.width_m, oy, oy + grid.height_m)
-    fig, ax = plt.subplots(figsize=(7, 7 * grid.rows / max(grid.cols, 1) + 0.5))
+    fig = Figure(figsize=(7, 7 * grid.rows / max(grid.cols, 1) + 0.5))
+    ax = fig.subplots()
     ax.imshow(img, origin="lower", extent=extent, interpolation="nearest")
     if monitors is not None and np.size(monitors):
         m = np.asarray(monitors, dtype=float).reshape(-1, np.shape(monitors)[-1])
@@ -199,5 +198,4 @@ def write_coverage_png(path, grid: OccupancyGrid, result: CoverageResult, monito
     ax.set_ylabel("y [m]")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path

@@ -931,14 +931,13 @@ def write_cloud(points: np.ndarray, path) -> Path:
 
 def write_top_down_png(result: FusionResult, path, title: str = "", reference=None) -> Path:
     """Top-down plot of the cloud before and after registration, with the view poses."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # a bare Figure renders with Agg without touching pyplot's global backend
+    from matplotlib.figure import Figure
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig, axes = plt.subplots(1, 2, figsize=(12, 6), sharex=True, sharey=True)
+    fig = Figure(figsize=(12, 6))
+    axes = fig.subplots(1, 2, sharex=True, sharey=True)
     for ax, cloud, poses, label in (
         (axes[0], result.cloud_initial, result.poses_initial, "estimated poses"),
         (axes[1], result.cloud, result.poses, f"registered ({result.status})"),
@@ -957,7 +956,6 @@ def write_top_down_png(result: FusionResult, path, title: str = "", reference=No
         fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
     return path
 
 
