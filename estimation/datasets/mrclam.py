@@ -211,7 +211,15 @@ def load_mrclam(folder, robots=ROBOT_SUBJECTS) -> MrclamDataset:
 
 # --- evaluation of the relative EKF on a robot pair ---------------------------------------------
 
-#: Noise model used on MRCLAM for every pair (see the README section of the EKF for the reasoning).
+#: Noise model used on MRCLAM for every pair, set once from all five robots of Dataset6, not per
+#: pair. Odometry: a least-squares fit of the squared errors of 1 s odometry steps against Vicon
+#: steps gives travel ~ 0.0003 m^2/m + 0.002 m^2/rad and turn ~ 0.015 rad^2/rad + 0.0008 rad^2/s
+#: (the logged odometry is the commanded velocity, so a robot "turns" even when told not to);
+#: the values below round these up, as errors over longer windows grow faster than a random walk
+#: (biases). Detections: robust spread of robot-robot detections against Vicon is 0.095 m and
+#: 0.007 rad with heavy tails (std 0.17 m, 0.09 rad); 0.1 m and 0.02 rad, with a 99.7% gate.
+#: Halving or doubling any one value moves the mean EKF RMSE over the 20 pairs by under 5%
+#: (0.97-1.02 m) and the EKF still beats dead reckoning on every pair.
 MRCLAM_PARAMS = RelativeEKFParams(
     alpha1=0.001,
     alpha2=0.003,
@@ -223,6 +231,10 @@ MRCLAM_PARAMS = RelativeEKFParams(
     bearing_sigma=0.02,
     gate_probability=0.997,
 )
+
+#: MRCLAM odometry logs commanded velocities; the robots follow them about 0.2 s later (the yaw-rate
+#: error against Vicon is smallest at this lag for all five robots of Dataset6), s.
+MRCLAM_ODOMETRY_DELAY = 0.2
 
 #: Standard deviations of the given prior (position m, heading rad): Vicon ground truth at the start.
 MRCLAM_PRIOR_SIGMA = (0.02, 0.02)
@@ -336,6 +348,7 @@ def run_pair(
     lean: bool = False,
     start_offset: float = 0.0,
     return_traces: bool = False,
+    odometry_delay: float | None = None,
 ):
     """Run the relative EKF of robot ``j`` in robot ``i``'s frame and score it.
 
@@ -356,6 +369,9 @@ def run_pair(
         Start this many seconds after the first common time, s.
     return_traces : bool
         Also return ``dict`` of arrays (times, estimates, covariances, truth, dead reckoning).
+    odometry_delay : float, optional
+        Time from a logged command to the motion it causes, s; defaults to
+        :data:`MRCLAM_ODOMETRY_DELAY`. Dead reckoning uses the same shifted odometry.
 
     Returns
     -------
@@ -374,7 +390,11 @@ def run_pair(
     p = params if params is not None else MRCLAM_PARAMS
     if not (np.isfinite(step) and step > 0):
         raise ValueError(f"run_pair: step must be > 0, got {step!r}")
+    delay = MRCLAM_ODOMETRY_DELAY if odometry_delay is None else float(odometry_delay)
+    if not np.isfinite(delay):
+        raise ValueError(f"run_pair: odometry_delay must be finite, got {odometry_delay!r}")
     t0, t1 = pair_window(ds, i, j, None)
+    t0 += max(delay, 0.0)
     t0 += float(start_offset)
     if duration is not None:
         t1 = min(t1, t0 + float(duration))
@@ -389,8 +409,9 @@ def run_pair(
     grid = np.unique(np.concatenate([t0 + step * np.arange(n_steps), [t1], zij[:, 0], zji[:, 0]]))
     rel = grid - t0  # filter time, s since the start (keeps float resolution)
     dt = np.diff(rel)
-    ui = hold_mean(a.odometry, grid)
-    uj = hold_mean(b.odometry, grid)
+    shift = np.array([delay, 0.0, 0.0])
+    ui = hold_mean(a.odometry + shift, grid)
+    uj = hold_mean(b.odometry + shift, grid)
     gi, gj = groundtruth_at(a.groundtruth, grid), groundtruth_at(b.groundtruth, grid)
     truth = relative(gi, gj)
     # events: (grid index, kind, z)

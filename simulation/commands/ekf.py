@@ -24,13 +24,26 @@ def register(sub) -> None:
     )
     p.add_argument("--duration", type=float, metavar="S", help="limit each run to S seconds")
     p.add_argument("--step", type=float, default=0.1, help="longest prediction step, s (0.1)")
+    p.add_argument(
+        "--odometry-delay",
+        type=float,
+        default=None,
+        metavar="S",
+        help="lag from a logged command to the motion, s (default 0.2, measured on Dataset6)",
+    )
     p.add_argument("--lean", action="store_true", help="use the lean filter (same maths, faster)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from estimation.datasets.mrclam import MRCLAM_PARAMS, load_mrclam, robot_pairs, run_pair
+    from estimation.datasets.mrclam import (
+        MRCLAM_ODOMETRY_DELAY,
+        MRCLAM_PARAMS,
+        load_mrclam,
+        robot_pairs,
+        run_pair,
+    )
     from simulation.cli import CliError
 
     if args.duration is not None and not args.duration > 0:
@@ -46,8 +59,20 @@ def _run(args: argparse.Namespace) -> int:
         if (i, j) not in pairs:
             raise CliError(f"--pair {i} {j}: robot {i} never detects robot {j} in {ds.name}")
         pairs = [(i, j)]
+    delay = MRCLAM_ODOMETRY_DELAY if args.odometry_delay is None else args.odometry_delay
+    if not (0.0 <= delay <= 5.0):
+        raise CliError(f"--odometry-delay must be in [0, 5] s, got {delay}")
     results = [
-        run_pair(ds, i, j, MRCLAM_PARAMS, step=args.step, duration=args.duration, lean=args.lean)
+        run_pair(
+            ds,
+            i,
+            j,
+            MRCLAM_PARAMS,
+            step=args.step,
+            duration=args.duration,
+            lean=args.lean,
+            odometry_delay=delay,
+        )
         for i, j in pairs
     ]
     total_s = time.perf_counter() - tic
@@ -56,6 +81,8 @@ def _run(args: argparse.Namespace) -> int:
             "dataset": ds.name,
             "filter": "lean" if args.lean else "filterpy",
             "params": {k: getattr(MRCLAM_PARAMS, k) for k in MRCLAM_PARAMS.__dataclass_fields__},
+            "odometry_delay_s": delay,
+            "prior": "Vicon relative pose at the first common time, sigma 0.02 m / 0.02 rad",
             "skipped_rows": ds.skipped,
             "load_time_s": load_s,
             "total_time_s": total_s,

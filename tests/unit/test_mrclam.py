@@ -166,8 +166,8 @@ def test_dataset6_counts(dataset6):
 
 @pytest.mark.parametrize(
     "pair, lean, ekf_bound",
-    # measured on the first 300 s: (5, 2) EKF 0.30 m vs dead reckoning 1.20 m;
-    # (1, 2) EKF 0.48 m vs 1.85 m
+    # measured on the first 300 s: (5, 2) EKF 0.32 m vs dead reckoning 1.11 m;
+    # (1, 2) EKF 0.48 m vs 1.59 m
     [((5, 2), False, 0.40), ((1, 2), True, 0.60)],
 )
 def test_ekf_beats_dead_reckoning_on_a_real_slice(dataset6, pair, lean, ekf_bound):
@@ -176,6 +176,14 @@ def test_ekf_beats_dead_reckoning_on_a_real_slice(dataset6, pair, lean, ekf_boun
     assert r.ekf_position_rmse_m < ekf_bound < r.odometry_position_rmse_m
     assert r.gated_fraction < 0.1 and r.stale == 0
     assert 1.0 < r.nees_mean < 10.0
+
+
+def test_command_delay_makes_odometry_better(dataset6):
+    """Commands act ~0.2 s after they are logged: shifting them cuts dead-reckoning error."""
+    late = run_pair(dataset6, 5, 2, duration=300.0, lean=True)
+    raw = run_pair(dataset6, 5, 2, duration=300.0, lean=True, odometry_delay=0.0)
+    assert late.odometry_position_rmse_m < 0.95 * raw.odometry_position_rmse_m
+    assert late.odometry_heading_rmse_rad < 0.95 * raw.odometry_heading_rmse_rad
 
 
 def test_cli_runs_one_pair_as_json(capsys):
