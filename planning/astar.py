@@ -613,30 +613,21 @@ def _cost_array(grid: OccupancyGrid, cost_map) -> tuple[np.ndarray, bool]:
     return np.ascontiguousarray(cm).ravel(), True
 
 
-_INT_TYPES = (int, np.integer)
-
-
 def _cell(grid: OccupancyGrid, rc, what: str) -> tuple[int, int]:
-    if (
-        isinstance(rc, tuple)
-        and len(rc) == 2
-        and isinstance(rc[0], _INT_TYPES)
-        and isinstance(rc[1], _INT_TYPES)
-        and not isinstance(rc[0], bool)
-        and not isinstance(rc[1], bool)
-    ):
-        a = rc  # the common case, without an array round trip
+    if type(rc) is tuple and len(rc) == 2 and type(rc[0]) is int and type(rc[1]) is int:
+        r, c = rc  # the common case, without an array round trip
     else:
         a = _cell_array(rc, what)
-    r, c = int(a[0]), int(a[1])
-    if not (0 <= r < grid.rows and 0 <= c < grid.cols):
-        raise OutsideMap(
-            f"{what} cell (row={r}, col={c}) is outside the {grid.rows}x{grid.cols} grid"
-        )
+        r, c = int(a[0]), int(a[1])
+    rows, cols = grid.data.shape
+    if not (0 <= r < rows and 0 <= c < cols):
+        raise OutsideMap(f"{what} cell (row={r}, col={c}) is outside the {rows}x{cols} grid")
     return r, c
 
 
 def _cell_array(rc, what: str) -> np.ndarray:
+    if isinstance(rc, bool) or (isinstance(rc, (tuple, list)) and any(type(v) is bool for v in rc)):
+        raise ValueError(f"{what} must be an integer cell (row, col), got {rc!r}")
     a = np.asarray(rc)
     if a.shape != (2,) or not np.issubdtype(a.dtype, np.integer):
         if a.shape == (2,) and np.issubdtype(a.dtype, np.floating) and np.all(a == np.round(a)):
@@ -653,7 +644,7 @@ def _check_endpoint(grid: OccupancyGrid, rc, what: str, policy: int, err) -> int
         raise err(f"{what} cell (row={r}, col={c}) is occupied")
     if v < 0 and policy == 0:
         raise err(f"{what} cell (row={r}, col={c}) is unknown and unknown cells are blocked")
-    return r * grid.cols + c
+    return r * grid.data.shape[1] + c
 
 
 def _centres(grid: OccupancyGrid, cells: np.ndarray) -> np.ndarray:
@@ -751,13 +742,12 @@ def astar(
         raise ValueError("method='jps' needs uniform step costs (no cost_map, no unknown penalty)")
     s = _check_endpoint(grid, start, "start", policy, StartOccupied)
     gl = _check_endpoint(grid, goal, "goal", policy, GoalOccupied)
-    cols = grid.cols
+    rows, cols = grid.data.shape
     if s == gl:
         cells = np.array([[s // cols, s % cols]], dtype=np.int64)
         return Path(cells, grid.cell_to_world(cells), 0.0, 0.0, 1, time.perf_counter() - t0)
     points = None
     if uniform and method != "astar":
-        rows = grid.rows
         ws = _workspace((rows + 2) * (cols + 2))
         ox, oy, yaw = grid.origin
         found, expanded, k, n_straight, n_diag = _jps_query(
