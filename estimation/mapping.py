@@ -141,6 +141,9 @@ class OccupancyMapper:
         g = to_grid_units(end, self.origin, self.resolution)
         col, row = np.floor(g[:, 0]).astype(np.int64), np.floor(g[:, 1]).astype(np.int64)
         inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
+        # a return exactly at a cell corner may come from either side cell: mark none of them
+        fx, fy = g[:, 0] - np.rint(g[:, 0]), g[:, 1] - np.rint(g[:, 1])
+        inside &= ~((np.abs(fx) < 1e-6) & (np.abs(fy) < 1e-6))
         hit_idx = row[inside] * w + col[inside]
         flat = self.log_odds.reshape(-1)
         free = np.zeros(flat.shape, dtype=bool)

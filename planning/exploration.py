@@ -71,8 +71,8 @@ class ExplorationParams:
     gain_radius : float
         Frontier cells within this distance of a candidate count as its information gain, m (> 0).
     min_gain : int
-        Candidates need at least this many frontier cells within ``gain_radius`` (>= 1); smaller
-        specks of unknown are not worth a trip.
+        Candidates inside the scan range need at least this many frontier cells within
+        ``gain_radius`` (>= 1); smaller specks are visited only when nothing else is in range.
     retire_radius : float
         On reaching a local goal, frontier cells within this distance and in line of sight stay
         frontier only if they cannot be resolved from there: they are retired, m (>= 0).
@@ -416,7 +416,8 @@ class GridExplorer(abc.ABC):
         return self._decision(MOVING, True, t0, f"{reason}; {why}" if why else reason)
 
     def _replan(self, known, cur, goal_cell) -> tuple[str, str]:
-        for _ in range(8):
+        # every failed attempt excludes a disc of cells (or blocks unknown ones), so this ends
+        for _ in range(256):
             try:
                 if goal_cell is not None:
                     out = self._plan_known_goal(known, cur, goal_cell)
@@ -454,7 +455,6 @@ class GridExplorer(abc.ABC):
         if idx >= len(self._path) - 1 or cur == self._local:
             return "local goal reached"
         if changed and self._blocked(known, self._path.cells[idx + 1 :], cur).any():
-            self._mark_failed(self._local)
             return "path cut by the map"
         return self._extra_replan_reason(known, cur)
 
@@ -681,7 +681,8 @@ class ExploratoryAStar(GridExplorer):
             target = (int(rr[j]), int(cc[j]))
         else:
             ctg = cost_to_go(grid, cur, unknown="blocked")
-            far = np.isfinite(ctg) & (self._gain(known) >= p.min_gain) & ~self._failed
+            # completeness: any frontier left, however small, is worth the trip now
+            far = np.isfinite(ctg) & (self._gain(known) >= 1) & ~self._failed
             if not far.any():
                 return EXPLORED
             j = int(np.argmin(np.where(far, ctg, np.inf)))

@@ -1,0 +1,184 @@
+"""Exploratory A* and the frontier baseline on hand-made known maps."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from core.errors import OutsideMap, StartOccupied
+from core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from core.types import Pose2D
+from planning.exploration import (
+    EXPLORED,
+    MOVING,
+    REACHED,
+    TIMEOUT,
+    UNREACHABLE,
+    ExplorationParams,
+    ExploratoryAStar,
+    follow_path,
+    footprint_offsets,
+    frontier_mask,
+    make_path,
+)
+from planning.frontier import FrontierCost, FrontierExplorer
+
+RES = 0.1
+
+
+def _grid(data):
+    return OccupancyGrid(np.asarray(data, np.int8), RES)
+
+
+def _pose(cell):
+    return Pose2D((cell[1] + 0.5) * RES, (cell[0] + 0.5) * RES, 0.0)
+
+
+def _params(**kw):
+    base = {"robot_radius": 0.0, "scan_range": 3.0}
+    base.update(kw)
+    return ExplorationParams(**base)
+
+
+def _corridor(length_free=(10, 91)):
+    """A 5-cell wide corridor (rows 48-52) between known walls, unknown beyond both ends."""
+    d = np.full((100, 100), UNKNOWN, np.int8)
+    d[47, :] = d[53, :] = OCCUPIED
+    d[48:53, length_free[0] : length_free[1]] = FREE
+    return d
+
+
+def test_goal_known_local_goal_is_farthest_route_cell_in_range():
+    g = _grid(np.zeros((100, 100)))
+    pl = ExploratoryAStar(_params())
+    dec = pl.step(g, _pose((50, 10)), (9.05, 5.05))
+    assert dec.status == MOVING and dec.replanned
+    assert dec.local_goal == (50, 40)  # exactly R = 3 m towards the goal
+    assert dec.path.length_m == pytest.approx(3.0)
+    assert len(dec.path) == 31
+
+
+def test_goal_known_local_goal_stays_on_known_free_cells():
+    d = np.full((100, 100), UNKNOWN, np.int8)
+    rr, cc = np.mgrid[:100, :100]
+    d[(rr - 50) ** 2 + (cc - 20) ** 2 <= 15**2] = FREE  # seen disc of 1.5 m
+    pl = ExploratoryAStar(_params())
+    dec = pl.step(_grid(d), _pose((50, 20)), (9.05, 5.05))
+    assert dec.local_goal == (50, 35)
+    vals = d[dec.path.cells[:, 0], dec.path.cells[:, 1]]
+    assert np.all(vals == FREE)
+
+
+def test_goal_unknown_eq21_farthest_reachable_frontier_point_in_range():
+    pl = ExploratoryAStar(_params(scan_range=4.0))
+    dec = pl.step(_grid(_corridor()), _pose((50, 30)), None)
+    assert dec.status == MOVING
+    assert dec.local_goal[1] == 10  # left end, 2 m away; the right end (6 m) is out of range
+    pl = ExploratoryAStar(_params(scan_range=8.0))
+    dec = pl.step(_grid(_corridor()), _pose((50, 30)), None)
+    assert dec.local_goal[1] >= 88  # now the farther right end is in range and wins
+
+
+def test_goal_unknown_ignores_unreachable_pockets():
+    d = _corridor((10, 40))
+    d[48:53, 40] = OCCUPIED  # corridor closed at col 40
+    d[48:53, 41:60] = FREE  # a known-free pocket behind it with a frontier at col 60
+    pl = ExploratoryAStar(_params(scan_range=4.0))
+    dec = pl.step(_grid(d), _pose((50, 35)), None)
+    assert dec.local_goal[1] <= 15
+
+
+def test_heading_hint_prefers_that_direction():
+    pl = ExploratoryAStar(_params(scan_range=8.0, heading_weight=3.0), heading_hint=math.pi)
+    dec = pl.step(_grid(_corridor()), _pose((50, 30)), None)
+    assert dec.local_goal[1] == 10
+
+
+def test_replans_only_when_needed_and_when_the_path_is_cut():
+    data = np.zeros((60, 60), np.int8)
+    pl = ExploratoryAStar(_params(scan_range=2.0))
+    goal = (5.55, 0.55)
+    dec = pl.step(_grid(data), _pose((5, 5)), goal)
+    assert dec.replanned and dec.local_goal == (5, 25)
+    flags = []
+    for _ in range(10):
+        idx, _ = follow_path(dec.path, dec.index, 1)
+        cell = tuple(dec.path.cells[idx])
+        dec = pl.step(_grid(data), _pose(cell), goal)
+        flags.append(dec.replanned)
+    assert not any(flags)
+    data[5, 20] = OCCUPIED  # a new obstacle on the rest of the path
+    dec = pl.step(_grid(data), _pose(cell), goal)
+    assert dec.replanned and "cut" in dec.reason
+    assert not np.any((dec.path.cells[:, 0] == 5) & (dec.path.cells[:, 1] == 20))
+
+
+def test_terminal_statuses():
+    free = np.zeros((40, 40), np.int8)
+    free[0, :] = free[-1, :] = free[:, 0] = free[:, -1] = OCCUPIED
+    # reached
+    assert ExploratoryAStar(_params()).step(_grid(free), _pose((5, 5)), (0.55, 0.55)).status == (
+        REACHED
+    )
+    # explored: everything known, nothing left
+    assert ExploratoryAStar(_params()).step(_grid(free), _pose((5, 5)), None).status == EXPLORED
+    # unreachable: goal boxed in by known walls, or itself occupied
+    boxed = free.copy()
+    boxed[20:25, 20] = boxed[20:25, 24] = boxed[20, 20:25] = boxed[24, 20:25] = OCCUPIED
+    pl = ExploratoryAStar(_params())
+    dec = pl.step(_grid(boxed), _pose((5, 5)), (2.25, 2.25))
+    assert dec.status == UNREACHABLE and dec.done
+    assert pl.step(_grid(boxed), _pose((5, 5)), (2.25, 2.25)).status == UNREACHABLE  # stays put
+    dec = ExploratoryAStar(_params()).step(_grid(boxed), _pose((5, 5)), (2.05, 2.25))
+    assert dec.status == UNREACHABLE
+    # timeout after max_decisions steps
+    pl = ExploratoryAStar(_params(max_decisions=2))
+    statuses = [pl.step(_grid(free), _pose((5, 5)), (3.55, 3.55)).status for _ in range(3)]
+    assert statuses == [MOVING, MOVING, TIMEOUT]
+
+
+def test_bad_inputs_raise_typed_errors():
+    data = np.zeros((20, 20), np.int8)
+    data[5, 5] = OCCUPIED
+    pl = ExploratoryAStar(_params())
+    with pytest.raises(OutsideMap):
+        pl.step(_grid(data), _pose((2, 2)), (5.0, 0.5))
+    with pytest.raises(OutsideMap):
+        pl.step(_grid(data), Pose2D(-1.0, 0.5), None)
+    with pytest.raises(StartOccupied):
+        pl.step(_grid(data), _pose((5, 5)), None)
+    with pytest.raises(ValueError):
+        ExplorationParams(scan_range=0.0)
+    with pytest.raises(ValueError):
+        ExplorationParams(unknown="blocked")
+
+
+def test_frontier_cost_picks_as_explore_lite():
+    d = np.full((100, 100), OCCUPIED, np.int8)
+    d[10:91, 10:91] = FREE
+    d[49:51, 9] = UNKNOWN  # small frontier (2 cells) 2 m west of the robot
+    d[30:70, 91] = UNKNOWN  # large frontier (40 cells) 6 m east
+    pose = _pose((50, 30))
+    near = FrontierExplorer(_params()).step(_grid(d), pose, None)
+    assert near.local_goal[1] == 10  # 3*2.0 - 0.2 = 5.8 < 3*6.0 - 4.0 = 14
+    far = FrontierExplorer(_params(), FrontierCost(3.0, 10.0)).step(_grid(d), pose, None)
+    assert far.local_goal[1] == 90  # 6 - 2 = 4 > 18 - 40 = -22
+    d[49:51, 9] = d[30:70, 91] = OCCUPIED
+    assert FrontierExplorer(_params()).step(_grid(d), pose, None).status == EXPLORED
+
+
+def test_helpers():
+    g = _grid(np.zeros((5, 5)))
+    p = make_path(g, [[0, 0], [1, 1], [1, 2]])
+    assert p.length_cells == pytest.approx(1 + math.sqrt(2)) and p.length_m == pytest.approx(
+        0.1 + 0.1 * math.sqrt(2)
+    )
+    assert follow_path(p, 0, 5) == (2, pytest.approx(p.length_m))
+    assert len(footprint_offsets(0.0)) == 1 and len(footprint_offsets(1.0)) == 5
+    d = np.full((4, 4), UNKNOWN, np.int8)
+    d[1:3, 1:3] = FREE
+    d[1, 1] = OCCUPIED
+    f = frontier_mask(_grid(d))
+    assert f.sum() == 3 and not f[1, 1]
