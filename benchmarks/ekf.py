@@ -20,6 +20,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--runs", type=int, default=None, help="Monte-Carlo runs (default 100)")
 
 
+#: Closest the simulated robots may come (two robot radii), m.
+MIN_SEPARATION = 0.4
+
+
 def sim_params():
     """Noise of the simulated pairs (filter and truth alike): odometry good to ~3 cm per metre and
     ~0.07 rad per radian, detections 5 cm / 0.02 rad; no gating, so NIS is not truncated."""
@@ -182,6 +186,9 @@ def monte_carlo(
 ) -> dict:
     """NEES/NIS consistency and RMSE over ``runs`` simulated pairs (seeded).
 
+    Runs in which the robots would come closer than :data:`MIN_SEPARATION` (a collision) are
+    drawn again and counted in ``redrawn``.
+
     Returns
     -------
     dict
@@ -198,8 +205,13 @@ def monte_carlo(
     rng = np.random.default_rng(seed)
     all_nees, all_nis = [], []
     pos2, head2, dr2 = [], [], []
+    redrawn = 0
     for _ in range(runs):
         sim = simulate_pair(params, rng, steps=steps, noise_scale=noise_scale)
+        # robots 0.2 m in radius cannot pass through each other: draw such runs again
+        while np.min(np.hypot(sim["truth"][:, 0], sim["truth"][:, 1])) < MIN_SEPARATION:
+            redrawn += 1
+            sim = simulate_pair(params, rng, steps=steps, noise_scale=noise_scale)
         # the filter knows the noise level: consistency at every level
         out = run_filter(sim, scaled(params, noise_scale), lean=lean)
         truth, x = sim["truth"], out["x"]
@@ -221,6 +233,7 @@ def monte_carlo(
     nis_t = N.mean(axis=0)
     return {
         "runs": runs,
+        "redrawn": redrawn,
         "steps": steps,
         "noise_scale": noise_scale,
         "nees_mean": float(E.mean()),
@@ -304,6 +317,7 @@ def run(args) -> list[dict]:
                 in_bounds_fraction=mc["nees_in_bounds"],
                 bounds=mc["nees_bounds"],
                 runs=runs,
+                redrawn=mc["redrawn"],
                 steps=steps,
             )
         )
