@@ -93,6 +93,9 @@ def test_yaml_query_in_metres_with_png(tmp_path, capsys):
     assert out["length_m"] == pytest.approx(0.5 * (3 + 3 * SQ2), abs=1e-9)
     np.testing.assert_allclose(out["points"][0], [-0.25, -0.75])
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 2000
+    # inflating by one cell (0.5 m) closes both gaps at the wall's ends
+    assert main([*args, "--inflate", "0.5"]) == 2
+    assert "no path" in capsys.readouterr().err
 
 
 def test_real_ros_map_query(capsys):
