@@ -1,0 +1,52 @@
+"""``chainscout paper E1|E2|E3 --out DIR``: one of the paper's claims as a seeded sweep + report."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "paper",
+        help="reproduce a claim of the paper (E1 exploratory A*, E2 DWA + moving obstacles, E3 chain)",
+        description=(
+            "E1: exploratory A* vs full-map A* vs frontier (300x300, 25%%). E2: exploratory A* + "
+            "improved DWA vs A*-only tracking vs classic DWA vs NMPC with moving obstacles "
+            "(150x150, 45%%). E3: chain deployment from several entry points vs a greedy "
+            "placement on the true map. Results go to DIR/results.csv (resumable) and DIR/report.md."
+        ),
+    )
+    p.add_argument("experiment", metavar="E", help="E1, E2 or E3")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--seeds", type=int, default=None, help="seeds (default: the experiment's)")
+    p.add_argument("--quick", action="store_true", help="tiny settings (seconds; for tests)")
+    p.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
+    p.add_argument("--scheduler", metavar="ADDR", help="submit to a running Dask scheduler")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from simulation.paper import experiment, run_experiment
+
+    exp = experiment(args.experiment)
+    if args.seeds is not None and args.seeds < 1:
+        raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
+    parts = ["chainscout", "paper", exp.name, "--out", args.out]
+    if args.seeds is not None:
+        parts += ["--seeds", str(args.seeds)]
+    if args.quick:
+        parts.append("--quick")
+    report = run_experiment(
+        exp.name,
+        args.out,
+        seeds=args.seeds,
+        quick=args.quick,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=not args.no_progress,
+        command=" ".join(shlex.quote(a) for a in parts),
+    )
+    print(report.read_text())
+    return 0

@@ -1,0 +1,84 @@
+"""``chainscout paper E1|E2 --quick``: tiny versions of the paper's experiments, end to end."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from simulation.cli import main
+from simulation.paper import E2Settings, experiment, experiment_jobs, run_e2
+from simulation.sweep import load_rows
+
+
+def _by_method(rows):
+    out = {}
+    for r in rows:
+        out.setdefault(r["variant.method"], []).append(r)
+    return out
+
+
+def test_e1_quick_report_and_resume(tmp_path, capsys):
+    out = tmp_path / "e1"
+    assert main(["paper", "E1", "--quick", "--out", str(out), "--no-progress"]) == 0
+    text = (out / "report.md").read_text()
+    assert "chainscout paper E1 --out" in text and "--quick" in text
+    assert "8 runs, 2 seeds, 4 groups, 0 failed runs" in text
+    rows = _by_method(load_rows(out))
+    assert set(rows) == {"full_astar", "explore_known", "explore_unknown", "frontier"}
+    for r in rows["full_astar"]:
+        assert r["success"] is True and r["length_ratio"] == 1.0 and r["replans"] == 1
+    for r in rows["explore_known"]:  # the explorer never beats the optimal length
+        assert r["success"] is True and r["length_ratio"] >= 1.0 - 1e-9
+        assert r["length_m"] >= r["optimal_m"] - 1e-9 and r["planning_time_s"] > 0
+    assert "s planning per 100 m" in text and (out / "boxplots.png").is_file()
+    capsys.readouterr()
+    # the same command again finds every run done
+    assert main(["paper", "E1", "--quick", "--out", str(out), "--no-progress"]) == 0
+    assert len(load_rows(out)) == 8
+
+
+def test_e2_quick_methods_and_smoothness_curve(tmp_path):
+    out = tmp_path / "e2"
+    assert main(["paper", "E2", "--quick", "--out", str(out), "--no-progress"]) == 0
+    rows = _by_method(load_rows(out))
+    assert set(rows) == {"fused", "astar-only", "classic-dwa", "nmpc"}
+    assert all(r["status"] != "error" for rs in rows.values() for r in rs), [
+        r["error"] for rs in rows.values() for r in rs if r["status"] == "error"
+    ]
+    for r in rows["astar-only"]:
+        # pure pursuit on the inflated static plan never touches a wall and needs no solver
+        assert r["collisions_static"] == 0 and math.isnan(r["solve_time_p50_ms"])
+        assert r["path_length_m"] > 0.5 * r["plan_length_m"]
+    for r in rows["fused"]:
+        assert r["solve_time_p50_ms"] > 0 and r["planning_time_s"] > 0
+        curve = json.loads(r["smoothness_curve"])
+        assert len(curve) == round(r["time_s"] / 0.1)
+        assert sum(curve) == pytest.approx(r["smoothness_cost"], rel=1e-3, abs=1e-3)
+    text = (out / "report.md").read_text()
+    assert "smoothness_curve.png" in text and (out / "smoothness_curve.png").is_file()
+    assert "| fused | 2 |" in text and "| astar-only | 2 |" in text
+
+
+def test_e2_same_seed_same_run():
+    p = {"method": "astar-only", **experiment("E2").quick_fixed}
+    a, b = run_e2("x", 3, p), run_e2("x", 3, p)
+    a.pop("wall_time_s"), b.pop("wall_time_s")
+    assert a == b
+
+
+def test_experiment_jobs_and_bad_input():
+    jobs = experiment_jobs(experiment("e2"), seeds=3, quick=True)
+    assert len(jobs) == 12 and {dict(j.variant)["method"] for j in jobs} == {
+        "fused",
+        "astar-only",
+        "classic-dwa",
+        "nmpc",
+    }
+    assert dict(jobs[0].fixed)["rows"] == 30
+    with pytest.raises(ValueError, match="unknown experiment"):
+        experiment("E9")
+    with pytest.raises(ValueError, match="E2Settings.coverage"):
+        E2Settings(coverage=0.9)
+    assert main(["paper", "E9", "--out", "/tmp/never"]) == 2
