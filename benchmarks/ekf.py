@@ -166,7 +166,7 @@ def run_filter(sim: dict, params, lean: bool = True, prior_sigma=(0.05, 0.05)):
     for k in range(1, T):
         f.predict_to(k * dt, *odo[k - 1, :4])
         for kind, z in by_step.get(k, ()):
-            r = f._update(kind, z, k * dt, None)
+            r = f.update_measurement(kind, z, k * dt, None)
             if r.accepted:
                 nis.append((k, r.nis))
         xs[k], Ps[k] = f.x, f.P

@@ -494,6 +494,16 @@ class _RelativeFilterBase:
         Rm = self._R[kind] if R is None else np.asarray(R, dtype=float)
         return zhat, H @ self.P @ H.T + Rm, H
 
+    def update_measurement(self, kind: str, z, time: float | None = None, R=None) -> UpdateResult:
+        """Apply a measurement of ``kind`` (``observer``, ``target`` or ``heading``).
+
+        ``time`` (s) is checked against the filter time (stale, duplicate, predict forward);
+        ``R`` overrides the measurement covariance of ``params`` (e.g. a detector's).
+        """
+        if kind not in KINDS:
+            raise ValueError(f"update_measurement: unknown kind {kind!r}; expected one of {KINDS}")
+        return self._update(kind, z, time, R)
+
     def update_observer_detection(self, z, time: float | None = None, R=None) -> UpdateResult:
         """``i``'s detection of ``j``: ``z = [range m, bearing rad]``."""
         return self._update(OBSERVER, z, time, R)
@@ -759,8 +769,7 @@ class RelativeLocalizer:
 
     def update(self, nid, z, kind: str = OBSERVER, time: float | None = None, R=None):
         """Apply a measurement of ``kind`` about neighbour ``nid``; returns :class:`UpdateResult`."""
-        f = self.filters[nid]
-        return f._update(kind, np.asarray(z, dtype=float).ravel(), time, R)
+        return self.filters[nid].update_measurement(kind, z, time, R)
 
     def update_detections(self, detections, time: float | None = None) -> dict:
         """Associate unlabelled detections (see :func:`estimation.detection.associate`) and update.

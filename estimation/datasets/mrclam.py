@@ -436,7 +436,7 @@ def run_pair(
     for k in range(1, T):
         f.predict_to(rel[k], ui[k - 1, 0], ui[k - 1, 1], uj[k - 1, 0], uj[k - 1, 1])
         while e < n_ev and ev_idx[e] == k:
-            f._update(ev_kind[e], ev_z[e], rel[k], None)
+            f.update_measurement(ev_kind[e], ev_z[e], rel[k], None)
             e += 1
         xs[k], Ps[k] = f.x, f.P
     run_time = _time.perf_counter() - tic

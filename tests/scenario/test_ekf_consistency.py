@@ -159,7 +159,7 @@ def test_filter_restarts_when_started_far_off():
     for k in range(1, len(sim["truth"])):
         f.predict_to(k * sim["dt"], *sim["odometry"][k - 1, :4])
         for kind, z in by_step.get(k, ()):
-            f._update(kind, z, k * sim["dt"], None)
+            f.update_measurement(kind, z, k * sim["dt"], None)
         errs.append(np.hypot(*(f.x[:2] - sim["truth"][k, :2])))
     assert f.stats.reinitialised == 1
     assert np.mean(errs[-50:]) < 0.1

@@ -149,7 +149,10 @@ def test_lean_and_filterpy_give_identical_estimates():
                 z = np.array([3.1 + rng.normal(0, 0.05)])
             else:
                 z = np.array([2.2, 0.4]) + rng.normal(0, 0.05, 2)
-            ra, rb = a._update(kind, z, a.time, None), b._update(kind, z, b.time, None)
+            ra, rb = (
+                a.update_measurement(kind, z, a.time, None),
+                b.update_measurement(kind, z, b.time, None),
+            )
             assert ra.status == rb.status
             statuses.append(ra.status)
             assert np.allclose(a.x, b.x, atol=1e-9) and np.allclose(a.P, b.P, atol=1e-9)
@@ -298,3 +301,10 @@ def test_localizer_bank_associates_unlabelled_detections():
     est = bank.estimates()
     assert est["left"].pose[1] > 0.9 and est["right"].pose[1] < -0.9
     assert est["left"].time == pytest.approx(0.1)
+
+
+def test_update_measurement_rejects_an_unknown_kind():
+    f = LeanRelativeEKF(pose=[2, 0, 0], cov=np.eye(3))
+    with pytest.raises(ValueError, match="unknown kind"):
+        f.update_measurement("sonar", [1.0, 0.0])
+    assert f.update_measurement(HEADING, 0.1).accepted
