@@ -261,8 +261,11 @@ def detect_robots(
         if np.mean(static[idx]) >= prm.static_fraction:
             continue
         q = pts[idx]
-        extent = np.max(np.linalg.norm(q[:, None, :] - q[None, :, :], axis=2))
-        if extent > 2 * R + prm.radius_margin:
+        limit = 2 * R + prm.radius_margin
+        # a side of the bounding box never exceeds the cluster's extent: cheap reject of walls
+        if np.max(q.max(axis=0) - q.min(axis=0)) > limit:
+            continue
+        if np.max(np.linalg.norm(q[:, None, :] - q[None, :, :], axis=2)) > limit:
             continue
         centre, rms, info = fit_circle_known_radius(q, R)
         rng_c = float(np.hypot(centre[0], centre[1]))

@@ -115,7 +115,7 @@ class RelativeEKFParams:
     init_heading_sigma: float = math.pi
     reinit_after: int = 3
     reinit_heading_sigma: float = 0.5
-    time_tolerance: float = 1e-9
+    time_tolerance: float = 1e-6
 
     def __post_init__(self):
         for name in ("alpha1", "alpha2", "alpha3", "alpha4", "q_trans", "q_rot", "time_tolerance"):
