@@ -51,6 +51,10 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         print(f"chainscout {args.command}: error: {_one_line(e)}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:
+        # Output piped into e.g. `head`: stop quietly, as other Unix tools do.
+        sys.stderr.close()
+        return 1
     except KeyboardInterrupt:
         print(f"chainscout {args.command}: interrupted", file=sys.stderr)
         return 130
