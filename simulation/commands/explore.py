@@ -97,6 +97,7 @@ def run_exploration(
     """
     from core.raycast import line_of_sight
     from core.types import Pose2D
+    from planning.exploration import follow_path
 
     p = params or RunParams()
     if p.goal_mode != "none" and goal_xy is None:
@@ -133,7 +134,7 @@ def run_exploration(
         if dec.done:
             status = dec.status
             break
-        k, d = _advance(dec.path, dec.index, p.cells_per_step)
+        k, d = follow_path(dec.path, dec.index, p.cells_per_step)
         cells = dec.path.cells[dec.index + 1 : k + 1]
         entries += int(world.occupied[cells[:, 0], cells[:, 1]].sum())
         xy = dec.path.points[k]
@@ -159,12 +160,6 @@ def run_exploration(
         coverage,
         known,
     )
-
-
-def _advance(path, index, n):
-    from planning.exploration import follow_path
-
-    return follow_path(path, index, n)
 
 
 def reachable_area(true_grid, start_xy, robot_radius: float) -> np.ndarray:
