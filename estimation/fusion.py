@@ -475,6 +475,13 @@ def fuse_views(views: Sequence[View], params: FusionParams | None = None) -> Fus
         o3d.utility.set_max_threads(threads)
 
 
+def fuse_scans(scans, sensor_height: float = 0.0, params: FusionParams | None = None):
+    """Fuse monitors' :class:`core.types.LidarScan` objects (returns at each scan's ``pose``,
+    the robot's estimate) with :func:`fuse_views`."""
+    views = [View.from_scan(s, sensor_height, name=str(k)) for k, s in enumerate(scans)]
+    return fuse_views(views, params)
+
+
 def _fuse(views, init, used, skipped, pts, idx, params: FusionParams, t0: float) -> FusionResult:
     import open3d as o3d
 
@@ -1015,8 +1022,10 @@ def registration_experiment(
     ]
     res = fuse_views(views, params)
     u = res.used
-    tb, rb = pose_errors(res.poses_initial[u], ref[u], "rigid")
-    ta, ra = pose_errors(res.poses[u], ref[u], "rigid")
+    # one view has no relative geometry to judge: compare it as it is
+    align = "rigid" if u.sum() >= 2 else "none"
+    tb, rb = pose_errors(res.poses_initial[u], ref[u], align)
+    ta, ra = pose_errors(res.poses[u], ref[u], align)
     tbu, _ = pose_errors(res.poses_initial[u], ref[u], "none")
     tau, _ = pose_errors(res.poses[u], ref[u], "none")
     ref_world = [
@@ -1025,6 +1034,7 @@ def registration_experiment(
     s = res.summary()
     metrics = {
         "views": int(u.sum()),
+        "gauge": align,
         "translation_error_before_m": float(np.median(tb)),
         "translation_error_after_m": float(np.median(ta)),
         "rotation_error_before_rad": float(np.median(rb)),

@@ -5,7 +5,8 @@ starts is drawn from ``--seed``). Their reference poses are perturbed with Gauss
 (``--pose-noise SIGMA_XY SIGMA_THETA``, metres and DEGREES), fused with registration, and the
 poses before and after registration are compared with the reference: medians over the views,
 after removing the gauge freedom by the best-fit planar rigid transform of each pose set onto the
-reference (``*_unaligned_*`` keys compare without it).
+reference (``*_unaligned_*`` keys compare without it; a single view is compared as it is).
+JSON ``gauge`` names the alignment used (``rigid`` or ``none``).
 """
 
 from __future__ import annotations
@@ -38,6 +39,17 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def _finite_or_none(v):
+    """NaN / inf (e.g. crispness of a single view) become null: strict JSON has no NaN."""
+    if isinstance(v, dict):
+        return {k: _finite_or_none(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_finite_or_none(x) for x in v]
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
 def run(args) -> int:
     import numpy as np
 
@@ -68,14 +80,13 @@ def run(args) -> int:
         "pose_noise": {"sigma_xy_m": sxy, "sigma_theta_rad": sth, "sigma_theta_deg": sth_deg},
         "scan_indices": [int(i) for i in idx],
         **metrics,
-        "gauge": "best-fit planar rigid transform onto the reference (unaligned keys: none)",
         "corrections": res.summary()["corrections"],
         "skipped": {str(k): v for k, v in res.skipped.items()},
     }
     if args.out:
         out["files"] = write_outputs(res, Path(args.out), "fused", reference=log.poses[idx])
     if args.json:
-        print(json.dumps(out))
+        print(json.dumps(_finite_or_none(out)))
         return 0
     print(f"{args.carmen}: {out['views']} views, {out['points']} points, {res.status}")
     print(

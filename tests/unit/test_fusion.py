@@ -136,6 +136,21 @@ def test_single_view_is_not_registered(room_views):
     assert res.cloud[:, 2] == pytest.approx(np.full(len(res.cloud), 0.4))
 
 
+def test_fuse_scans_takes_lidar_scans(room_views):
+    from core.types import LidarScan, Pose2D
+    from estimation.fusion import fuse_scans
+
+    truth, pts = room_views
+    scans = []
+    for p, q in zip(pts[:3], truth[:3], strict=True):
+        r, a = np.hypot(p[:, 0], p[:, 1]), np.arctan2(p[:, 1], p[:, 0])
+        scans.append(LidarScan(r, a, np.ones(len(r), bool), Pose2D.from_array(q), 10.0))
+    res = fuse_scans(scans, sensor_height=0.3)
+    assert res.status == "registered"
+    assert np.abs(res.corrections).max() < 0.02  # true poses need (almost) no correction
+    assert res.cloud[:, 2] == pytest.approx(np.full(len(res.cloud), 0.3))
+
+
 def test_inputs_without_points_raise_clear_errors():
     with pytest.raises(FusionInputError, match="at least one view"):
         fuse_views([])

@@ -56,3 +56,14 @@ def test_bench_fusion_quick(capsys):
     assert rows["fuse_ms_median"]["value"] > 0
     assert rows["fuse_ms_median"]["peer"] == "open3d_icp_chain"
     assert rows["fuse_ms_median"]["ratio"] is not None
+
+
+def test_fuse_command_single_view_is_strict_json(capsys):
+    log = data_path("carmen", "intel-corrected.log.gz")
+    assert main(["fuse", "--carmen", str(log), "--views", "1", "--json"]) == 0
+    raw = capsys.readouterr().out
+    out = json.loads(raw, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
+    assert out["status"] == "single view: no registration"
+    assert out["gauge"] == "none"
+    assert out["translation_error_before_m"] == out["translation_error_after_m"] > 0
+    assert out["crispness_after_m"] is None
