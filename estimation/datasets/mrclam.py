@@ -15,6 +15,7 @@ backwards.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -100,6 +101,14 @@ def read_table(path, ncols: int) -> np.ndarray:
         A data line with another column count or a non-numeric token (file and line named).
     """
     path = Path(path)
+    try:  # fast path: numpy's C parser; any problem falls through to the line-by-line checks
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "empty input file" for comment-only files
+            data = np.loadtxt(path, comments="#", ndmin=2, dtype=float)
+        if data.shape[1] == ncols or data.size == 0:
+            return data.reshape(-1, ncols)
+    except ValueError:
+        pass
     lines = path.read_text(encoding="utf-8", errors="replace").splitlines()
     tokens = []
     numbers = []
