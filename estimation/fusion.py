@@ -596,17 +596,23 @@ def _planar_normals(xy: np.ndarray, radius: float, k: int = 8) -> np.ndarray:
     return n
 
 
-def _normal_spread(src, tgt, T, tgt_normals: np.ndarray, dist: float) -> tuple[np.ndarray, int]:
-    """Mean ``n n^T`` (2x2, trace 1 when defined) of the target normals matched by ``src``
-    under ``T`` within ``dist``, and the number of matches with a normal."""
-    p = (np.asarray(src.points) @ T[:3, :3].T + T[:3, 3])[:, :2]
-    d, j = cKDTree(np.asarray(tgt.points)[:, :2]).query(p, distance_upper_bound=dist)
-    ok = np.isfinite(d)
-    n = tgt_normals[j[ok]]
+def _match_stats(src_xy, tree, T, normals, fit_dist: float, normal_dist: float):
+    """Nearest-neighbour matches of the source under ``T`` in the target's KD-tree.
+
+    Returns fitness and inlier RMSE within ``fit_dist`` (as Open3D's evaluate_registration),
+    and the mean ``n n^T`` (2x2) of the target normals matched within ``normal_dist`` with the
+    number of those matches.
+    """
+    c, s_ = T[0, 0], T[1, 0]
+    p = src_xy @ np.array([[c, s_], [-s_, c]]) + T[:2, 3]
+    d, j = tree.query(p, distance_upper_bound=max(fit_dist, normal_dist))
+    inl = d <= fit_dist
+    fitness = float(inl.mean()) if len(p) else 0.0
+    rmse = float(np.sqrt(np.mean(d[inl] ** 2))) if inl.any() else 0.0
+    n = normals[j[d <= normal_dist]]
     n = n[np.any(n != 0.0, axis=1)]
-    if len(n) == 0:
-        return np.full((2, 2), 0.0), 0
-    return n.T @ n / len(n), len(n)
+    N = n.T @ n / len(n) if len(n) else np.zeros((2, 2))
+    return fitness, rmse, N, len(n)
 
 
 def _candidate_pairs(poses: np.ndarray, params: FusionParams) -> list[tuple[int, int, str]]:
@@ -657,7 +663,9 @@ def _register_pairs(down, poses: np.ndarray, params: FusionParams):
     results, edges = [], []
     # accepted odometry: source -> (relative pose, heading sigma, degenerate geometry)
     odo: dict[int, tuple[np.ndarray, float, bool]] = {}
-    normals = [_planar_normals(np.asarray(pc.points)[:, :2], params.normal_radius) for pc in down]
+    xy = [np.asarray(pc.points)[:, :2] for pc in down]
+    normals = [_planar_normals(q, params.normal_radius) for q in xy]
+    trees = [cKDTree(q) for q in xy]
     for s, t, kind in _candidate_pairs(poses, params):
         rel0 = relative(poses[t], poses[s])
         if kind == "loop" and np.hypot(*rel0[:2]) >= params.pair_max_distance:
@@ -668,13 +676,15 @@ def _register_pairs(down, poses: np.ndarray, params: FusionParams):
             r = reg.registration_icp(lv[s], lv[t], dist, T, p2p, crit)
             T = se2_to_matrix(matrix_to_se2(r.transformation))
         fine = params.icp_distances[-1]
-        ev = reg.evaluate_registration(down[s], down[t], params.fitness_distance, T)
+        fitness, rmse, N, n_ok = _match_stats(
+            xy[s], trees[t], T, normals[t], params.fitness_distance, fine
+        )
         rel = matrix_to_se2(T)
         dxy = float(np.hypot(*(rel[:2] - rel0[:2])))
         dth = abs(wrap_angle(rel[2] - rel0[2]))
         reason = ""
-        if ev.fitness < params.min_fitness:
-            reason = f"fitness {ev.fitness:.2f} < {params.min_fitness}"
+        if fitness < params.min_fitness:
+            reason = f"fitness {fitness:.2f} < {params.min_fitness}"
         elif dxy > params.max_correction_m:
             reason = f"translation correction {dxy:.2f} m > {params.max_correction_m}"
         elif dth > params.max_correction_rad:
@@ -684,9 +694,7 @@ def _register_pairs(down, poses: np.ndarray, params: FusionParams):
         elif kind == "loop":
             reason = _loop_check(s, t, rel, rel0, odo, params)
         ok = not reason
-        results.append(
-            PairResult(s, t, kind, float(ev.fitness), float(ev.inlier_rmse), ok, rel, reason)
-        )
+        results.append(PairResult(s, t, kind, fitness, rmse, ok, rel, reason))
         if ok:
             info = reg.get_information_matrix_from_point_clouds(down[s], down[t], fine, T)
             # Open3D sums one unit-weight term per correspondence: its translation block is
@@ -698,7 +706,6 @@ def _register_pairs(down, poses: np.ndarray, params: FusionParams):
             # Point-to-point information is isotropic in translation, blind to a corridor's
             # sliding direction. Reweight the translation coordinates by the distribution of the
             # matched wall normals (a congruence, so the matrix stays positive semi-definite).
-            N, n_ok = _normal_spread(down[s], down[t], T, normals[t], fine)
             w, v = np.linalg.eigh(2.0 * N)
             degenerate = n_ok == 0 or w[0] < params.degenerate_ratio * w[1]
             if degenerate:
