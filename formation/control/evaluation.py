@@ -192,3 +192,66 @@ def control_effort(commands, dt: float) -> float:
     """Integral of the squared command, ``sum(|u|^2) dt`` (m^2/s and rad^2/s mixed), per run."""
     u = np.asarray(commands)
     return float(np.sum(u * u) * dt)
+
+
+def run_formation(
+    controllers,
+    topology,
+    profile: LeaderProfile,
+    duration: float,
+    dt: float = 0.1,
+    initial_errors=None,
+) -> dict:
+    """Simulate a leader and ``len(topology)`` followers, each tracking its reference robot's
+    virtual robot (:mod:`formation.topology`), the reference robot's executed command as its
+    leader command.
+
+    Followers are placed on their virtual robots plus ``initial_errors`` (``(n_f, 3)``, default 0),
+    in topology order (a convoy is built front to back). Returns ``t (K,)``, ``poses (K, n, 3)``,
+    ``errors (K, n_f, 3)``, ``step_s (K, n_f)`` (wall time of each ``command`` call, s) and
+    ``solve_s (K, n_f)`` (the solver's share where the controller reports one, else 0).
+    """
+    import time
+
+    n_f = len(topology)
+    if len(controllers) != n_f:
+        raise ValueError(f"need {n_f} controllers, got {len(controllers)}")
+    e0 = np.zeros((n_f, 3)) if initial_errors is None else np.asarray(initial_errors, float)
+    poses = np.zeros((n_f + 1, 3))
+    for i, (ref, off) in enumerate(topology):
+        poses[i + 1] = initial_follower_pose(poses[ref], off, e0[i])
+    vel = np.zeros((n_f + 1, 3))  # [v, vy, omega] executed in the last step
+    for c in controllers:
+        c.reset()
+    n = int(round(duration / dt))
+    out_t, out_p, out_e, out_s, out_solve = [], [], [], [], []
+    for k in range(n):
+        lcmd = profile.command(k * dt)
+        cmds = [lcmd.as_array()]
+        errs, times, solves = [], [], []
+        for i, ((ref, off), ctrl) in enumerate(zip(topology, controllers, strict=True)):
+            rv = vel[ref] if ref > 0 else lcmd.as_array()
+            leader = State(Pose2D.from_array(poses[ref]), rv[0], rv[2], rv[1])
+            me = State(Pose2D.from_array(poses[i + 1]), vel[i + 1, 0], vel[i + 1, 2], vel[i + 1, 1])
+            t0 = time.perf_counter()
+            res = ctrl.command(me, leader, Command(rv[0], rv[2], rv[1]), off, dt)
+            times.append(time.perf_counter() - t0)
+            errs.append(res.errors)
+            solves.append(res.info.get("solve_time_s", 0.0))
+            cmds.append(res.command.as_array())
+        out_t.append(k * dt)
+        out_p.append(poses.copy())
+        out_e.append(errs)
+        out_s.append(times)
+        out_solve.append(solves)
+        for i, u in enumerate(cmds):
+            model = "unicycle" if i == 0 else controllers[i - 1].limits.model
+            poses[i] = step(poses[i], u, dt, model)
+        vel = np.asarray(cmds)
+    return {
+        "t": np.asarray(out_t),
+        "poses": np.asarray(out_p),
+        "errors": np.asarray(out_e),
+        "step_s": np.asarray(out_s),
+        "solve_s": np.asarray(out_solve),
+    }
