@@ -240,6 +240,7 @@ class GridExplorer(abc.ABC):
         self._occ_raw: np.ndarray | None = None
         self._infl: np.ndarray | None = None
         self._trail: list[tuple[int, int]] = []
+        self._exploring = False
 
     # -- map preparation --------------------------------------------------------------------------
     def _setup(self, known: OccupancyGrid) -> None:
@@ -301,12 +302,18 @@ class GridExplorer(abc.ABC):
             return True
         changed = False
         if update is not None:
-            new = update.newly_occupied
-            for gone in (update.newly_free, update.newly_unknown):
-                if len(gone):
-                    was = self._occ_raw[gone[:, 0], gone[:, 1]]
-                    if was.any():
-                        self._clear_cells(gone[was])
+            ups = list(update) if isinstance(update, (list, tuple)) else [update]
+            new = np.concatenate([np.asarray(u.newly_occupied).reshape(-1, 2) for u in ups])
+            for u in ups:
+                for gone in (u.newly_free, u.newly_unknown):
+                    if len(gone):
+                        was = self._occ_raw[gone[:, 0], gone[:, 1]]
+                        if was.any():
+                            self._clear_cells(gone[was])
+            if len(new) and len(ups) > 1:
+                # a later scan of the same step may have cleared an earlier one's obstacle
+                raw = known.data[new[:, 0], new[:, 1]]
+                new = new[raw >= 50]
         else:
             occ = known.occupied_mask | self._blocked_unknown
             gone = np.argwhere(self._occ_raw & ~occ)
@@ -365,9 +372,10 @@ class GridExplorer(abc.ABC):
             Current robot pose, m, rad.
         goal : array_like or None
             Goal position ``(x, y)`` in m, or ``None`` when it is unknown.
-        update : estimation.mapping.MapUpdate, optional
-            What the last map update changed (all updates since the previous step); lets the
-            planner update its inflated map incrementally instead of diffing the whole grid.
+        update : MapUpdate or sequence of MapUpdate, optional
+            What the map updates since the previous step changed (``OccupancyMapper.update``
+            returns one per scan); lets the planner update its inflated map incrementally instead
+            of diffing the whole grid. Omit it to diff.
 
         Raises
         ------
@@ -403,7 +411,7 @@ class GridExplorer(abc.ABC):
         reason = self._needs_replan(known, cur, goal_cell, changed)
         if not reason:
             return self._decision(MOVING, False, t0)
-        if goal_cell is None:
+        if goal_cell is None or self._exploring:
             self._stamp(self._visited, np.array(self._trail), self._fp_visit)
             self._trail.clear()
             if reason == "local goal reached":
@@ -418,15 +426,19 @@ class GridExplorer(abc.ABC):
     def _replan(self, known, cur, goal_cell) -> tuple[str, str]:
         # every failed attempt excludes a disc of cells (or blocks unknown ones), so this ends
         for _ in range(256):
-            try:
-                if goal_cell is not None:
+            self._exploring = False
+            if goal_cell is None:
+                out = self._select(known, cur)
+            else:
+                try:
                     out = self._plan_known_goal(known, cur, goal_cell)
-                else:
+                except (GoalOccupied, NoPathFound) as e:
+                    # not provably unreachable while frontiers remain: the known map may still be
+                    # wrong (noise) or incomplete, so explore and try the goal again later
+                    self._exploring = True
                     out = self._select(known, cur)
-            except (GoalOccupied, NoPathFound) as e:
-                if goal_cell is not None:
-                    return UNREACHABLE, f"goal unreachable on the known map: {e}"
-                raise
+                    if out == EXPLORED:
+                        return UNREACHABLE, f"goal unreachable and no frontier left: {e}"
             if isinstance(out, str):
                 return out, "nothing reachable left to explore" if out == EXPLORED else ""
             local, path = out

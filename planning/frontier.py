@@ -9,7 +9,7 @@ with ``d`` the Euclidean distance (m) from the robot to the frontier's nearest c
 length (cells times resolution, m), as in ROS explore_lite. The robot drives to the frontier cell
 nearest the cheapest frontier's centroid, and re-plans when it gets there, when that cell stops
 being a frontier, or when the path is cut. With a goal: once a known-free path to it exists the
-robot takes it; until then it explores. Same :class:`planning.exploration.Decision` interface as
+robot takes it; until then it explores, and the goal is ``unreachable`` once no frontier is left. Same :class:`planning.exploration.Decision` interface as
 :class:`planning.exploration.ExploratoryAStar`.
 """
 
@@ -21,7 +21,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from core.errors import GoalOccupied, NoPathFound
 from planning.exploration import EXPLORED, ExplorationParams, GridExplorer, frontier_mask
 
 
@@ -50,18 +49,9 @@ class FrontierExplorer(GridExplorer):
     def _plan_known_goal(self, known, cur, goal_cell):
         from planning.astar import astar
 
-        v = known.data[goal_cell]
-        if v >= 50:
-            raise GoalOccupied(f"goal cell {goal_cell} is occupied in the known map")
         grid = self.planning_grid(known, cur)
-        try:
-            return goal_cell, astar(grid, cur, goal_cell, unknown="blocked")
-        except (GoalOccupied, NoPathFound):
-            pass
-        out = self._select(known, cur, grid)
-        if isinstance(out, str):
-            raise NoPathFound(f"no known path to goal {goal_cell} and no reachable frontier left")
-        return out
+        # a known-free path to the goal, or else keep exploring (the caller does that on error)
+        return goal_cell, astar(grid, cur, goal_cell, unknown="blocked")
 
     def _select(self, known, cur, grid=None):
         from planning.astar import astar

@@ -208,3 +208,25 @@ def test_cli_experiment_astar_small(tmp_path, capsys):
     assert len(rep["runs"]) == 8
     assert "explore_known" in capsys.readouterr().out
     assert main(["experiment", "astar", "--maps", "1", "--methods", "nope"]) == 2
+
+
+def test_incremental_inflation_matches_full_diff():
+    gm = random_block_map(80, 80, 0.25, 6, robot_radius=0.2)
+    world = World(gm.grid, [State(Pose2D(*gm.start_xy))], 0.2)
+    lidar = Lidar(LidarParams(range_max=RANGE, n_beams=180))
+    mapper = OccupancyMapper(world.grid)
+    params = ExplorationParams(scan_range=RANGE, robot_radius=0.2)
+    inc, full = ExploratoryAStar(params), ExploratoryAStar(params)
+    rng = np.random.default_rng(2)
+    for _ in range(300):
+        ups = [mapper.update(lidar.scan(world, 0, rng)) for _ in range(2)]
+        known = mapper.grid()
+        a = inc.step(known, world.pose(0), gm.goal_xy, update=ups)
+        b = full.step(known, world.pose(0), gm.goal_xy)
+        np.testing.assert_array_equal(inc._infl, full._infl)
+        assert a.status == b.status and a.local_goal == b.local_goal
+        if a.done:
+            break
+        k = min(a.index + 1, len(a.path) - 1)
+        world.set_pose(0, Pose2D(*a.path.points[k]))
+    assert a.status == "reached"
