@@ -11,6 +11,11 @@ Cases
 ``mppi-size``
     One scoring pass of 2000 samples x 56 steps (Nav2 MPPI's batch) with the classic critics:
     rollout + clearance + critics.
+``smoothness-course``
+    Quality, not speed: classic and improved DWA (same limits, 0.3 m robot) drive through a
+    course of seven round pillars; ``smoothness`` is :func:`core.metrics.trajectory_metrics`'
+    sum of squared command changes (the paper's Fig. 10 claims the improved DWA halves it), the
+    classic DWA is the peer, so ``ratio`` = improved / classic.
 """
 
 from __future__ import annotations
@@ -140,6 +145,59 @@ def pythonrobotics_dwa_control(x, goal, ob, c=_PRConfig):
 
 # -- run ---------------------------------------------------------------------------------------------
 
+PILLARS = np.array([[2.0, 0.3], [3.5, -0.6], [4.0, 1.2], [5.2, 0.2], [6.5, -0.9], [7.0, 0.9],
+                    [8.5, 0.0]])  # fmt: skip
+PILLAR_R = 0.35
+
+
+def _smoothness_course(quick: bool) -> list[dict]:
+    from core.kinematics import KinematicLimits, step
+    from core.metrics import trajectory_metrics
+    from core.types import Pose2D, State
+    from planning.local import Obstacles, Reference, make_controller
+    from simulation.benchmarking import result
+
+    lim = KinematicLimits(v_max=1.0, v_min=-0.3, omega_max=1.5, a_max=1.0, alpha_max=3.0)
+    a = np.linspace(0, 2 * np.pi, 36, endpoint=False)
+    ring = np.column_stack([np.cos(a), np.sin(a)]) * PILLAR_R
+    pts = np.vstack([c + ring for c in PILLARS])
+    obs, ref = Obstacles(points=pts), Reference(goal=(10.0, 0.0))
+    ctrls = {
+        "classic": make_controller(
+            "dwa-classic", lim, robot_radius=0.3, predict_time=1.5, v_resolution=0.1,
+            omega_resolution=0.15, obstacle_gain=0.1,
+        ),
+        "improved": make_controller("dwa", lim, robot_radius=0.3),
+    }  # fmt: skip
+    out = {}
+    for name, c in ctrls.items():
+        pose, u = np.zeros(3), np.zeros(3)
+        T, P, U, G = [], [], [], []
+        for k in range(60 if quick else 300):
+            res = c.command(State(Pose2D.from_array(pose), v=u[0], omega=u[2]), ref, obs)
+            u = res.command.as_array()
+            T.append(k * c.dt)
+            P.append(pose.copy())
+            U.append(u.copy())
+            G.append(float(np.min(np.hypot(*(PILLARS - pose[:2]).T)) - PILLAR_R - 0.3))
+            if res.status == "goal-reached":
+                break
+            pose = step(pose, u, c.dt)
+        out[name] = trajectory_metrics(T, P, U, clearances=G, goal=ref.goal, goal_tolerance=0.3)
+    ci, cc = out["improved"], out["classic"]
+    case = "smoothness-course"
+    return [
+        result(case, "smoothness", ci["smoothness"], "(m/s)^2+(rad/s)^2", peer="classic-dwa",
+               peer_value=cc["smoothness"]),
+        result(case, "mean_abs_omega", ci["mean_abs_omega"], "rad/s", peer="classic-dwa",
+               peer_value=cc["mean_abs_omega"]),
+        result(case, "time_to_goal", ci["time_to_goal"], "s", peer="classic-dwa",
+               peer_value=cc["time_to_goal"]),
+        result(case, "min_clearance", ci["min_clearance"], "m", peer="classic-dwa",
+               peer_value=cc["min_clearance"]),
+        result(case, "collisions", ci["collisions"] + cc["collisions"], "steps"),
+    ]  # fmt: skip
+
 
 def _demo(quick: bool):
     from core.kinematics import step
@@ -231,6 +289,8 @@ def run(args) -> list[dict]:
         total, _ = total_cost(critics, ctx)
         ok = np.all(ctx.gaps > 0, axis=1)
         return int(np.argmin(np.where(ok, total, np.inf)))
+
+    rows += _smoothness_course(quick)
 
     reps = 5 if quick else int(getattr(args, "repeats", 30))
     from simulation.benchmarking import time_calls

@@ -210,6 +210,25 @@ class Reference:
         f = (s - cum[j]) / max(seg_len[j], 1e-18)
         return a[j] + f * ab[j]
 
+    def local_path(self, xy, ahead: float, n: int, behind: float = 0.5) -> np.ndarray:
+        """``n`` points evenly spaced along the polyline from ``behind`` metres before the
+        projection of ``xy`` to ``ahead`` metres after it (clamped at both ends): the part of a
+        long A* path the critics need, at a bounded cost."""
+        pts = self.polyline()
+        if pts.shape[0] == 1:
+            return np.repeat(pts, max(int(n), 2), axis=0)
+        p = np.asarray(xy, dtype=float)[:2]
+        a, b = pts[:-1], pts[1:]
+        ab = b - a
+        seg_len = np.hypot(ab[:, 0], ab[:, 1])
+        t = np.clip(np.sum((p - a) * ab, axis=1) / np.maximum(seg_len**2, 1e-18), 0.0, 1.0)
+        proj = a + t[:, None] * ab
+        i = int(np.argmin(np.sum((proj - p) ** 2, axis=1)))
+        cum = np.concatenate([[0.0], np.cumsum(seg_len)])
+        s0 = cum[i] + t[i] * seg_len[i]
+        s = np.clip(np.linspace(s0 - behind, s0 + ahead, max(int(n), 2)), 0.0, cum[-1])
+        return np.column_stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])])
+
     def remaining(self, xy) -> float:
         """Distance left along the polyline from the projection of ``xy`` to the goal, plus the
         distance of ``xy`` to the polyline, m (the progress measure of stuck detection)."""

@@ -599,6 +599,36 @@ class SpeedCritic(Critic):
         return sym.limits.v_max - sym.controls[sym.horizon - 1, 0]
 
 
+@njit(cache=True)
+def _min_seg_d2_scan(x, y, a, ab, l2):  # pragma: no cover - compiled
+    out = np.empty(x.size)
+    for i in range(x.size):
+        b = np.inf
+        for j in range(a.shape[0]):
+            px = x[i] - a[j, 0]
+            py = y[i] - a[j, 1]
+            t = (px * ab[j, 0] + py * ab[j, 1]) / l2[j]
+            t = min(max(t, 0.0), 1.0)
+            qx = px - t * ab[j, 0]
+            qy = py - t * ab[j, 1]
+            d = qx * qx + qy * qy
+            if d < b:
+                b = d
+        out[i] = b
+    return out
+
+
+def path_distance_sq(xy: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """``(...)`` squared distance of positions ``(..., 2)`` to a polyline ``(K >= 2, 2)``
+    (compiled scan over segments; equals the minimum of :func:`_seg_dist_sq_np`)."""
+    a = np.ascontiguousarray(path[:-1], dtype=float)
+    ab = np.ascontiguousarray(path[1:] - path[:-1], dtype=float)
+    l2 = np.maximum(np.sum(ab * ab, axis=1), 1e-18)
+    x = np.ascontiguousarray(xy[..., 0], dtype=float).ravel()
+    y = np.ascontiguousarray(xy[..., 1], dtype=float).ravel()
+    return _min_seg_d2_scan(x, y, a, ab, l2).reshape(xy.shape[:-1])
+
+
 def _seg_dist_sq_np(xy: np.ndarray, path: np.ndarray) -> np.ndarray:
     """``(..., K-1)`` squared distances of positions to each path segment."""
     a, b = path[:-1], path[1:]
@@ -632,8 +662,12 @@ class PathDistanceCritic(Critic):
     def evaluate(self, ctx):
         if ctx.path is None:
             return np.zeros(ctx.n)
-        d = np.sqrt(_seg_dist_sq_np(ctx.poses[..., :2], self._poly(ctx.path)) + _EPS2)
-        m = np.min(d, axis=-1) if self.softmin is None else _softmin_np(d, self.softmin, -1)
+        poly = self._poly(ctx.path)
+        if self.softmin is None:
+            m = np.sqrt(path_distance_sq(ctx.poses[..., :2], poly) + _EPS2)
+        else:
+            d = np.sqrt(_seg_dist_sq_np(ctx.poses[..., :2], poly) + _EPS2)
+            m = _softmin_np(d, self.softmin, -1)
         return np.mean(m, axis=1)
 
     def evaluate_casadi(self, sym):
@@ -687,6 +721,7 @@ __all__ = [
     "clearance",
     "obstacle_matrix",
     "obstacles_from_matrix",
+    "path_distance_sq",
     "point_clearance_sq",
     "sym_gaps",
     "total_cost",

@@ -383,7 +383,7 @@ class _DynamicWindowController(ABC):
             dt=self.dt,
             limits=self.limits,
             robot_radius=p.robot_radius,
-            path=reference.polyline() if reference.path is not None else None,
+            path=self._local_path(reference, pose),
             clearance_method=p.clearance_method,
         )
         total, terms = total_cost(self.critics, ctx)
@@ -401,6 +401,13 @@ class _DynamicWindowController(ABC):
         return self._result(u_best, status, cost_terms, t0, samples.shape[0], poses[i], info)
 
     # -- helpers ---------------------------------------------------------------------------------
+    def _local_path(self, reference: Reference, pose) -> np.ndarray | None:
+        """The stretch of the reference path the horizon can reach, 0.25 m spacing."""
+        if reference.path is None:
+            return None
+        ahead = self.limits.v_max * self.params.predict_time + self.params.lookahead
+        return reference.local_path(pose, ahead, int(np.ceil((ahead + 0.5) / 0.25)) + 1)
+
     def _goal_reached(self, pose, u_now, reference, t0) -> ControlResult:
         u = brake(u_now, self.limits, self.dt)
         if reference.heading is not None:

@@ -181,16 +181,6 @@ class NMPCParams:
         )
 
 
-def local_path(reference: Reference, xy, length: float, n: int) -> np.ndarray:
-    """The part of the reference polyline from the projection of ``xy`` to ``length`` metres
-    ahead, resampled to ``n`` points."""
-    pts = reference.polyline()
-    if pts.shape[0] == 1:
-        return np.repeat(pts, n, axis=0)
-    s_vals = np.linspace(0.0, length, n)
-    return np.array([reference.carrot(xy, s) for s in s_vals])
-
-
 class NMPCController:
     """CasADi NMPC local controller (see the module docstring).
 
@@ -198,11 +188,16 @@ class NMPCController:
     ----------
     params : NMPCParams, optional
         Settings.
+    critics : list of Critic, optional
+        Replace the cost (default: ``params.dwa_params().critics(smooth=True)``, the improved
+        DWA's critics in smooth form). Each critic's CasADi form must be stage-separable (see
+        :mod:`planning.local.critics`); a :class:`PathDistanceCritic` is dropped when the
+        reference has no path.
     """
 
     name = "mpc"
 
-    def __init__(self, params: NMPCParams | None = None):
+    def __init__(self, params: NMPCParams | None = None, critics=None):
         import casadi as ca
 
         self.params = NMPCParams() if params is None else params
@@ -216,12 +211,17 @@ class NMPCController:
         self.stuck = (
             StuckMonitor(self.params.stuck, self.dt) if self.params.stuck is not None else None
         )
-        self.critics = self.params.dwa_params().critics(smooth=True)
-        self._build()
+        self.critics = (
+            self.params.dwa_params().critics(smooth=True) if critics is None else list(critics)
+        )
+        self._solvers: dict[bool, object] = {}
+        self._build(with_path=False)  # the path variant is built on first use
         self.reset()
 
     # -- problem -----------------------------------------------------------------------------------
-    def _build(self) -> None:
+    def _build(self, with_path: bool) -> None:
+        """Build the NLP once per variant: with or without the path term (the path critic's
+        expression is the costliest part of the Hessian, so a path-free problem omits it)."""
         import casadi as ca
 
         p = self.params
@@ -235,8 +235,7 @@ class NMPCController:
         goal = ca.SX.sym("goal", 2)
         obs = ca.SX.sym("obs", K, 5)
         path = ca.SX.sym("path", P, 2)
-        path_on = ca.SX.sym("path_on")
-        params = ca.vertcat(z_init, goal, ca.vec(obs), ca.vec(path), path_on)
+        params = ca.vertcat(z_init, goal, ca.vec(obs), ca.vec(path))
 
         Z = [ca.SX.sym(f"z{k}", nz) for k in range(N + 1)]
         W = [ca.SX.sym(f"w{k}", nw) for k in range(N)]
@@ -291,8 +290,10 @@ class NMPCController:
         )
         f = 0
         for c in self.critics:
+            if isinstance(c, PathDistanceCritic) and not with_path:
+                continue
             term = c.casadi(sym)
-            f += path_on * term if isinstance(c, PathDistanceCritic) else term
+            f += term
         slack = ca.vertcat(*[W[k][m] for k in range(N)])
         f += p.slack_weight * ca.sum1(slack) + p.slack_weight_sq * ca.sumsqr(slack)
 
@@ -323,7 +324,7 @@ class NMPCController:
                     "mu_init": p.mu_init,
                 },
             }
-        self._solver = ca.nlpsol("nmpc", p.solver, nlp, opts)
+        self._solvers[with_path] = ca.nlpsol("nmpc", p.solver, nlp, opts)
         self._lbx, self._ubx = np.array(lbx), np.array(ubx)
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
         self._nz, self._nw, self._N, self._m = nz, nw, N, m
@@ -378,7 +379,7 @@ class NMPCController:
         rows = self._obstacle_rows(pose, x0, obstacles)
         has_path = reference.path is not None
         reach = max(p.lookahead, self.limits.v_max * N * self.dt)
-        path = local_path(reference, pose, reach, p.path_points)
+        path = reference.local_path(pose, reach, p.path_points, behind=0.0)
         pv = np.concatenate(
             [
                 pose,
@@ -386,15 +387,15 @@ class NMPCController:
                 carrot,
                 rows.ravel(order="F"),
                 path.ravel(order="F"),
-                [1.0 if has_path else 0.0],
             ]
         )
+        if has_path not in self._solvers:
+            self._build(with_path=has_path)
+        solver = self._solvers[has_path]
         t_s = time.perf_counter()
         try:
-            sol = self._solver(
-                x0=x0, p=pv, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg, ubg=self._ubg
-            )
-            stats = self._solver.stats()
+            sol = solver(x0=x0, p=pv, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg, ubg=self._ubg)
+            stats = solver.stats()
             x = np.asarray(sol["x"]).ravel()
             success = bool(stats.get("success", False)) and bool(np.all(np.isfinite(x)))
             iters = int(stats.get("iter_count", 0))
@@ -434,7 +435,7 @@ class NMPCController:
                     dt=self.dt,
                     limits=self.limits,
                     robot_radius=p.robot_radius,
-                    path=reference.polyline() if has_path else None,
+                    path=self.fallback._local_path(reference, pose),
                 )
                 _, terms = total_cost(self.fallback.critics, ctx)
                 cost_terms = {k: float(v[0]) for k, v in terms.items()}
@@ -511,7 +512,7 @@ class NMPCController:
             dt=self.dt,
             limits=self.limits,
             robot_radius=self.params.robot_radius,
-            path=reference.polyline() if reference.path is not None else None,
+            path=self.fallback._local_path(reference, pose),
         )
         total, _ = total_cost(self.critics, ctx)
         viol = np.maximum(self.params.margin - ctx.gaps, 0.0)
@@ -553,4 +554,4 @@ class NMPCController:
         )
 
 
-__all__ = ["SOLVERS", "NMPCController", "NMPCParams", "local_path"]
+__all__ = ["SOLVERS", "NMPCController", "NMPCParams"]

@@ -215,6 +215,37 @@ def test_u_trap_with_waypoints(controllers, name, model):
     assert "replan-requested" not in m["statuses"]
 
 
+def astar_path(world: World, start, goal, inflate: float = 0.55) -> np.ndarray:
+    """Waypoints from planning.astar on a 0.1 m grid of the world's walls, inflated."""
+    from core.grid import OccupancyGrid
+    from planning.astar import astar_world
+
+    res, origin = 0.1, (-2.0, -4.0, 0.0)
+    rows, cols = 80, 100
+    ys = origin[1] + (np.arange(rows) + 0.5) * res
+    xs = origin[0] + (np.arange(cols) + 0.5) * res
+    X, Y = np.meshgrid(xs, ys)
+    occ = np.zeros((rows, cols), dtype=bool)
+    for p in world.wall_points:
+        occ |= (np.abs(X - p[0]) <= res / 2) & (np.abs(Y - p[1]) <= res / 2)
+    grid = OccupancyGrid.from_occupied(occ, res, origin).inflate(inflate)
+    path = astar_world(grid, start, goal)
+    return path.points
+
+
+@names
+@params
+def test_u_trap_with_astar_waypoints(controllers, name, model):
+    w = World(segments=U_WALLS)
+    pts = astar_path(w, (0.0, 0.0), (5.0, 0.0))
+    assert np.min([w.true_gap(p, 0.0) for p in pts]) > 0.2  # the planner keeps off the walls
+    ref = Reference(goal=[5.0, 0.0], path=pts)
+    m = run(controllers(name, model), w, [0, 0, 0], ref, model, 250)
+    assert m["collisions"] == 0
+    assert m["reached"], m["final_goal_distance"]
+    assert "replan-requested" not in m["statuses"]
+
+
 @names
 @params
 def test_crossing_disc(controllers, name, model):

@@ -147,6 +147,17 @@ def test_clearance_methods_agree():
         point_clearance_sq(xy, pts, "magic")
 
 
+def test_path_distance_scan_matches_broadcast():
+    from planning.local.critics import _seg_dist_sq_np, path_distance_sq
+
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(-3, 3, (30, 8, 2))
+    path = np.cumsum(rng.uniform(-1, 1, (12, 2)), axis=0)
+    path[4] = path[3]  # a zero-length segment is handled
+    ref = np.min(_seg_dist_sq_np(xy, path), axis=-1)
+    assert np.allclose(path_distance_sq(xy, path), ref, atol=1e-12)
+
+
 def test_total_cost_and_custom_critic():
     class Lateral(Critic):
         """Mean |y| of the trajectory (a formation-style critic)."""
