@@ -18,7 +18,7 @@ import json
 import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -39,113 +39,9 @@ E2_METHODS: dict[str, tuple[str, str]] = {
 }
 GUIDANCE = ("exploratory", "static")
 CONTROLLERS = ("pure-pursuit", "dwa-classic", "dwa", "mpc")
-
-
-@dataclass(frozen=True)
-class E2Settings:
-    """World and robot of one E2 run.
-
-    Attributes
-    ----------
-    rows, cols : int
-        Map size, cells.
-    coverage : float
-        Static obstacle fraction, in [0, 0.7].
-    resolution : float
-        Cell size, m/cell.
-    robot_radius : float
-        Robot disc radius, m.
-    margin : float
-        Extra inflation of the static plan and of the map's connectivity check, m.
-    v_max : float
-        Top forward speed, m/s.
-    omega_max : float
-        Top yaw rate, rad/s.
-    a_max : float
-        Linear acceleration limit, m/s^2.
-    alpha_max : float
-        Yaw acceleration limit, rad/s^2.
-    n_discs : int
-        Moving discs placed on the static shortest path.
-    disc_radius : float
-        Disc radius, m.
-    disc_speed : float
-        Disc speed, m/s.
-    lidar_range : float
-        LiDAR range and exploration scan radius, m.
-    lidar_beams : int
-        Beams per scan.
-    dt : float
-        Control period and simulation step, s.
-    max_time : float
-        Time limit of a run, s.
-    goal_tolerance : float
-        The goal counts as reached within this distance, m.
-    lookahead : float
-        Look-ahead of the pure pursuit on the static plan, m.
-    map_every_steps : int
-        Map update and exploration planner period, steps.
-    """
-
-    rows: int = 150
-    cols: int = 150
-    coverage: float = 0.45
-    resolution: float = 0.1
-    robot_radius: float = 0.2
-    margin: float = 0.1
-    v_max: float = 0.8
-    omega_max: float = 1.5
-    a_max: float = 1.0
-    alpha_max: float = 3.0
-    n_discs: int = 3
-    disc_radius: float = 0.2
-    disc_speed: float = 0.3
-    lidar_range: float = 4.0
-    lidar_beams: int = 180
-    dt: float = 0.1
-    max_time: float = 120.0
-    goal_tolerance: float = 0.3
-    lookahead: float = 0.6
-    map_every_steps: int = 2
-
-    def __post_init__(self):
-        for name in ("rows", "cols"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or v < 10:
-                raise ConfigError(f"E2Settings.{name} must be an integer >= 10, got {v!r}")
-        if not 0.0 <= self.coverage <= 0.7:
-            raise ConfigError(f"E2Settings.coverage must be in [0, 0.7], got {self.coverage}")
-        for name in (
-            "resolution",
-            "robot_radius",
-            "v_max",
-            "omega_max",
-            "a_max",
-            "alpha_max",
-            "disc_radius",
-            "lidar_range",
-            "dt",
-            "max_time",
-            "goal_tolerance",
-            "lookahead",
-        ):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ConfigError(f"E2Settings.{name} must be > 0, got {v!r}")
-        for name in ("margin", "disc_speed"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ConfigError(f"E2Settings.{name} must be >= 0, got {v!r}")
-        for name in ("n_discs", "lidar_beams", "map_every_steps"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or v < (0 if name == "n_discs" else 1):
-                raise ConfigError(f"E2Settings.{name} must be a non-negative integer, got {v!r}")
-
-    @classmethod
-    def from_params(cls, params: Mapping[str, Any]) -> E2Settings:
-        """Settings from a job's parameters (unknown keys are left to the caller)."""
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in params.items() if k in names})
+MAP_SEED_STRIDE = 10_000  # a map seed that cannot host the run is replaced by seed + k * stride
+MAP_SEED_TRIES = 20
+PURSUIT_LOOKAHEAD = 0.3  # m, look-ahead of the A*-only pure pursuit on the static plan
 
 
 def pure_pursuit(pose: np.ndarray, carrot: np.ndarray, u_prev: np.ndarray, limits, dt: float):
@@ -189,113 +85,118 @@ def pure_pursuit(pose: np.ndarray, carrot: np.ndarray, u_prev: np.ndarray, limit
     )
 
 
-@dataclass
-class _E2World:
+@dataclass(frozen=True, eq=False)
+class E2World:
+    """The seeded world of one E2 run (the same for every method).
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario with ``map.seed`` set to the map actually used.
+    grid : OccupancyGrid
+        True map (walled, as the mission builds it).
+    start, goal : numpy.ndarray
+        ``(x, y)``, m.
+    plan : Path
+        Shortest path on the true map where the robot's disc fits (the static omniscient plan).
+    discs : list of DiscParams
+        Moving discs, started on the plan at 25-75 % of its length.
+    clearance : numpy.ndarray
+        Distance from each cell centre to the nearest wall surface or the map edge, m.
+    """
+
+    scenario: Any
     grid: Any
     start: np.ndarray
     goal: np.ndarray
     plan: Any
     discs: list
-    edt: np.ndarray
+    clearance: np.ndarray
 
 
-def _e2_world(s: E2Settings, seed: int) -> _E2World:
-    from core.generators import random_block_map
-    from core.grid import OCCUPIED
+def e2_world(scenario, seed: int) -> E2World:
+    """Build the map (``map.seed = seed``, or the next seeds of stride :data:`MAP_SEED_STRIDE`
+    when it has no passage for the robots), the static plan and the discs of one E2 run."""
     from planning.astar import astar
+    from simulation.mission import SAFETY_MARGIN, build_true_map, clearance_with_border
     from simulation.world import DiscParams, World
 
-    gm = random_block_map(
-        s.rows, s.cols, s.coverage, seed, s.resolution, robot_radius=s.robot_radius + s.margin
-    )
-    # The generator puts start and goal in the corner cells, where a robot disc would overlap
-    # the map border: a free rim of ``k`` cells lets it fit without changing which cells are
-    # connected (every original cell centre is then >= (k + 0.5) cells from the border), and an
-    # outer wall of one cell makes the border visible to the LiDAR.
-    k = int(math.ceil((s.robot_radius + s.margin) / s.resolution)) + 1
-    data = np.pad(gm.grid.data, k - 1, constant_values=0)
-    grid = gm.grid.with_data(np.pad(data, 1, constant_values=OCCUPIED))
-    start_cell = (gm.start_cell[0] + k, gm.start_cell[1] + k)
-    goal_cell = (gm.goal_cell[0] + k, gm.goal_cell[1] + k)
-    inflated = _inflate_with_border(grid, s.robot_radius + s.margin)
-    plan = astar(inflated, start_cell, goal_cell)
+    last = None
+    for k in range(MAP_SEED_TRIES):
+        sc = scenario.with_overrides(map={"seed": seed + k * MAP_SEED_STRIDE})
+        try:
+            grid, start, goal = build_true_map(sc)
+            break
+        except ConfigError as e:
+            last = e
+    else:
+        raise ConfigError(f"no usable map for seed {seed} in {MAP_SEED_TRIES} tries: {last}")
+    if goal is None:
+        raise ConfigError(f"{scenario.name}: E2 needs a goal (exploration.mode goal-known)")
+    r = sc.team.radius
+    clear = clearance_with_border(grid)
+    safe = grid.with_data(np.where(clear > r + SAFETY_MARGIN + 0.02, 0, 100).astype(np.int8))
+    s_cell = tuple(int(v) for v in grid.world_to_cell(start))
+    g_cell = tuple(int(v) for v in grid.world_to_cell(goal))
+    safe.data[s_cell] = safe.data[g_cell] = 0
+    plan = astar(safe, s_cell, g_cell)
     rng = np.random.default_rng([seed, 7])
     probe = World(grid, [], 0.0)
     discs = []
     pts = plan.points
-    if s.n_discs and len(pts) > 4:
+    d = sc.dynamic
+    if d.count and len(pts) > 4:
         cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
-        for f in np.linspace(0.25, 0.75, s.n_discs):
-            i = int(np.searchsorted(cum, f * cum[-1]))
-            xy = pts[min(i, len(pts) - 1)]
+        for f in np.linspace(0.25, 0.75, d.count):
+            xy = pts[min(int(np.searchsorted(cum, f * cum[-1])), len(pts) - 1)]
             heading = float(rng.uniform(-math.pi, math.pi))
-            if probe.disc_hits_static(xy, s.disc_radius):
-                continue
-            discs.append(
-                DiscParams(
-                    s.disc_radius, s.disc_speed, (float(xy[0]), float(xy[1])), "bounce", heading
+            if not probe.disc_hits_static(xy, d.radius):
+                discs.append(
+                    DiscParams(d.radius, d.speed, (float(xy[0]), float(xy[1])), "bounce", heading)
                 )
-            )
-    return _E2World(
-        grid,
-        grid.cell_to_world(start_cell),
-        grid.cell_to_world(goal_cell),
-        plan,
-        discs,
-        grid.distance_to_obstacles(),
-    )
+    return E2World(sc, grid, start, goal, plan, discs, clear)
 
 
-def _inflate_with_border(grid, radius: float):
-    """``grid`` inflated by ``radius`` with the map border counted as an obstacle."""
-    from core.grid import OCCUPIED, OccupancyGrid
+def _e2_scenario(scenario: str, params: Mapping[str, Any]):
+    from simulation.scenario import resolve_scenario, scenario_from_dict
+    from simulation.sweep import apply_overrides
 
-    padded = np.pad(grid.data, 1, constant_values=OCCUPIED)
-    big = OccupancyGrid(padded, grid.resolution, grid.origin).inflate(radius)
-    return grid.with_data(big.data[1:-1, 1:-1])
-
-
-def _limits(s: E2Settings):
-    from core.kinematics import KinematicLimits
-
-    return KinematicLimits(
-        model="unicycle",
-        v_max=s.v_max,
-        v_min=0.0,
-        omega_max=s.omega_max,
-        a_max=s.a_max,
-        alpha_max=s.alpha_max,
-    )
-
-
-def _make_local(name: str, s: E2Settings):
-    from planning.local.dwa import make_controller
-
-    # the exploratory planner counts a local goal as reached once the robot is in its cell, so
-    # the controller must not stop short of it (the final goal is checked with goal_tolerance)
-    tol = 0.4 * s.resolution
-    return make_controller(
-        name, _limits(s), dt=s.dt, robot_radius=s.robot_radius, goal_tolerance=tol
-    )
+    sc = resolve_scenario(scenario)
+    dotted = {k: v for k, v in params.items() if "." in k}
+    if dotted:
+        sc = scenario_from_dict(apply_overrides(sc.to_dict(), dotted), source=sc.source)
+    return sc
 
 
 def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any]:
-    """One E2 run (a sweep runner): ``params["method"]`` (see :data:`E2_METHODS`) or explicit
-    ``guidance`` and ``controller``, plus any :class:`E2Settings` field.
+    """One E2 run (a sweep runner) on a scenario's map, robot, LiDAR and discs.
+
+    Parameters
+    ----------
+    scenario : str
+        Built-in name or YAML file (``paper-150-dynamic`` for the paper's setting).
+    seed : int
+        Map and run seed.
+    params : mapping
+        ``method`` (see :data:`E2_METHODS`) or explicit ``guidance`` (``exploratory`` |
+        ``static``) and ``controller`` (``pure-pursuit`` | ``dwa-classic`` | ``dwa`` | ``mpc``);
+        dotted keys override the scenario (``sim.max_time``).
 
     Returns
     -------
     dict
-        ``status`` (``goal_reached``, ``timeout``, ``collision``, ``unreachable``), ``success``
+        ``status`` (``reached``, ``timeout``, ``collision``, ``unreachable``, ...), ``success``
         (goal reached without any collision), time, path length, collisions with moving discs
-        (contact events) and with walls, smoothness cost (``core.metrics``), clearance, solver
-        time percentiles and the per-step smoothness curve.
+        (contact events) and walls, smoothness cost (``core.metrics``), clearance, solver time
+        percentiles and the per-step smoothness curve.
     """
+    from core.errors import PlanningError
     from core.kinematics import step as kin_step
     from core.metrics import trajectory_metrics
     from core.types import Pose2D, State
     from planning.local import Obstacles, Reference
     from simulation.lidar import STATIC_LABEL, Lidar, LidarParams
+    from simulation.mission import make_local_controller
     from simulation.world import STATIC_ID, World
 
     method = params.get("method")
@@ -308,16 +209,22 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
         raise ConfigError(f"E2 guidance must be one of {GUIDANCE}, got {guidance!r}")
     if ctrl_name not in CONTROLLERS:
         raise ConfigError(f"E2 controller must be one of {CONTROLLERS}, got {ctrl_name!r}")
-    s = E2Settings.from_params(params)
     t_wall = time.perf_counter()
-    w = _e2_world(s, seed)
-    limits = _limits(s)
+    w = e2_world(_e2_scenario(scenario, params), seed)
+    sc = w.scenario
+    dt, r = sc.sim.dt, sc.team.radius
+    limits = sc.team.limits()
     first = w.plan.points[min(5, len(w.plan.points) - 1)]
     th0 = math.atan2(first[1] - w.start[1], first[0] - w.start[0])
-    world = World(w.grid, [State(Pose2D(w.start[0], w.start[1], th0))], s.robot_radius, w.discs)
-    lidar = Lidar(LidarParams(range_max=s.lidar_range, n_beams=s.lidar_beams))
+    world = World(w.grid, [State(Pose2D(w.start[0], w.start[1], th0))], r, w.discs)
+    lp = sc.lidar
+    lidar = Lidar(LidarParams(lp.max_range, lp.fov, lp.beams, lp.noise_std, lp.dropout))
     rng = np.random.default_rng([seed, 11])
-    controller = None if ctrl_name == "pure-pursuit" else _make_local(ctrl_name, s)
+    controller = None
+    if ctrl_name != "pure-pursuit":
+        # the exploratory planner counts a local goal as reached once the robot is in its cell
+        tol = 0.4 * w.grid.resolution
+        controller = make_local_controller(ctrl_name, limits, r, dt, goal_tolerance=tol)
     static_ref = Reference(goal=w.goal, path=w.plan.points)
     mapper = explorer = None
     if guidance == "exploratory":
@@ -325,85 +232,96 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
         from planning.exploration import ExplorationParams, ExploratoryAStar
 
         mapper = OccupancyMapper(w.grid)
+        ex = sc.exploration
         explorer = ExploratoryAStar(
             ExplorationParams(
-                scan_range=s.lidar_range,
-                robot_radius=s.robot_radius + 0.05,
-                goal_tolerance=s.goal_tolerance,
-                local_tolerance=0.3,
+                scan_range=lp.max_range,
+                robot_radius=r + ex.inflation_margin,
+                goal_tolerance=ex.goal_tolerance,
+                local_tolerance=ex.local_tolerance,
             )
         )
     reference = static_ref if guidance == "static" else None
     u = np.zeros(2)
     poses, controls, solve_times = [world.pose(0).as_array()], [u.copy()], []
-    clear = [_clearance(world, w.edt, s)]
+    clear = [_clearance(world, w.clearance, r)]
     n_dyn = n_static = 0
     touching: set[int] = set()
     status = "timeout"
     plan_time = 0.0
-    n_steps = int(round(s.max_time / s.dt))
+    planner_errors = 0
     statuses: dict[str, int] = {}
-    for k in range(n_steps):
+    scan = None
+    for k in range(int(round(sc.sim.max_time / dt))):
         pose = world.pose(0)
-        if float(np.hypot(*(pose.xy - w.goal))) <= s.goal_tolerance:
-            status = "goal_reached"
+        if float(np.hypot(*(pose.xy - w.goal))) <= sc.exploration.goal_tolerance:
+            status = "reached"
             break
-        scan = lidar.scan(world, 0, rng, k * s.dt)
-        static_hit = scan.hits & (scan.labels == STATIC_LABEL)
-        if explorer is not None and k % s.map_every_steps == 0:
+        if scan is None or k % lp.every_steps == 0:
+            scan = lidar.scan(world, 0, rng, k * dt)
+            static_hit = scan.hits & (scan.labels == STATIC_LABEL)
+        if explorer is not None and k % sc.mapping.every_steps == 0:
             # the discs are tracked, not mapped: their returns only clear the cells in front
             mapper.update(_static_only(scan, static_hit))
-            dec = explorer.step(mapper.grid(), pose, w.goal)
-            plan_time += dec.planning_time
-            if dec.status == "reached":
-                status = "goal_reached"
-                break
-            if dec.done:
-                status = dec.status
-                break
-            if dec.path is not None and dec.local_goal_xy is not None:
+            try:
+                dec = explorer.step(mapper.grid(), pose, w.goal)
+            except PlanningError:
+                # e.g. range noise marked the robot's own cell occupied: keep the last reference
+                # and ask again after the next map update
+                planner_errors += 1
+                dec = None
+            if dec is not None:
+                plan_time += dec.planning_time
+                if dec.done:
+                    status = dec.status
+                    break
+            if dec is not None and dec.path is not None and dec.local_goal_xy is not None:
                 ahead = dec.path.points[dec.index :]
                 reference = Reference(goal=dec.local_goal_xy, path=ahead if len(ahead) else None)
         if reference is None:
             reference = Reference(goal=w.goal)
         if controller is None:
-            carrot = static_ref.carrot(pose.xy, s.lookahead)
-            u = pure_pursuit(pose.as_array(), carrot, u, limits, s.dt)
+            carrot = static_ref.carrot(pose.xy, PURSUIT_LOOKAHEAD)
+            u = pure_pursuit(pose.as_array(), carrot, u, limits, dt)
         else:
-            pts = _near_points(scan, static_hit, s)
-            reference = _local_reference(reference, pose.xy, s)
             centres = np.array([d.xy for d in world.disc_states]).reshape(-1, 2)
             vels = np.array([d.velocity for d in world.disc_states]).reshape(-1, 2)
             radii = np.array([d.radius for d in world.discs])
-            obs = Obstacles(points=pts, centers=centres, velocities=vels, radii=radii)
-            state = State(pose, float(u[0]), float(u[1]))
-            res = controller.command(state, reference, obs)
+            obs = Obstacles(
+                points=_near_points(scan, static_hit, limits.v_max, r),
+                centers=centres,
+                velocities=vels,
+                radii=radii,
+            )
+            res = controller.command(
+                State(pose, float(u[0]), float(u[1])),
+                _local_reference(reference, pose.xy, limits.v_max),
+                obs,
+            )
             solve_times.append(res.solve_time_s)
             statuses[res.status] = statuses.get(res.status, 0) + 1
             u = np.array([res.command.v, res.command.omega])
-        new = kin_step(pose.as_array(), [u[0], 0.0, u[1]], s.dt, "unicycle")
+        new = kin_step(pose.as_array(), [u[0], 0.0, u[1]], dt, "unicycle")
         world.set_state(0, State(Pose2D.from_array(new), float(u[0]), float(u[1])))
-        world.step(s.dt)
+        world.step(dt)
         poses.append(new)
         controls.append(u.copy())
+        clear.append(_clearance(world, w.clearance, r))
         hits = set(world.collisions(0))
         dyn = {h for h in hits if h >= world.n_robots}
         n_dyn += len(dyn - touching)
         touching = dyn
-        clear.append(_clearance(world, w.edt, s))
         if STATIC_ID in hits:
             n_static += 1
             status = "collision"
             break
     P, U = np.array(poses), np.array(controls)
     U3 = np.column_stack([U[:, 0], np.zeros(len(U)), U[:, 1]])
-    m = trajectory_metrics(
-        np.arange(len(P)) * s.dt, P, U3, clearances=np.array(clear), limits=limits
-    )
+    m = trajectory_metrics(np.arange(len(P)) * dt, P, U3, clearances=np.array(clear), limits=limits)
     curve = np.sum(np.diff(U3, axis=0) ** 2, axis=1)  # the per-step terms of m["smoothness"]
-    reached = status == "goal_reached"
+    reached = status == "reached"
     st = np.array(solve_times) * 1e3
-    path_len = float(np.sum(np.hypot(*np.diff(P[:, :2], axis=0).T)))
+    path_len = float(m["path_length"])
     return {
         "status": status,
         "success": bool(reached and n_dyn == 0 and n_static == 0),
@@ -411,7 +329,8 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
         "method": method or f"{guidance}+{ctrl_name}",
         "guidance": guidance,
         "controller": ctrl_name,
-        "time_s": float((len(P) - 1) * s.dt),
+        "map_seed": int(sc.map.seed),
+        "time_s": float((len(P) - 1) * dt),
         "path_length_m": path_len,
         "plan_length_m": float(w.plan.length_m),
         "path_ratio": path_len / w.plan.length_m if reached and w.plan.length_m > 0 else math.nan,
@@ -421,14 +340,15 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
         "smoothness_cost": float(m["smoothness"]),
         "smoothness_per_step": float(np.mean(curve)) if curve.size else 0.0,
         "smoothness_normalised": float(m["smoothness_normalised"]),
-        "min_clearance_m": float(np.min(clear)) if clear else math.nan,
-        "mean_clearance_m": float(np.mean(clear)) if clear else math.nan,
+        "min_clearance_m": float(m["min_clearance"]),
+        "mean_clearance_m": float(np.mean(clear)),
         "solve_time_p50_ms": float(np.percentile(st, 50)) if st.size else math.nan,
         "solve_time_p99_ms": float(np.percentile(st, 99)) if st.size else math.nan,
         "planning_time_s": float(plan_time),
+        "planner_errors": int(planner_errors),
         "controller_statuses": json.dumps(statuses, sort_keys=True),
         "n_discs": len(w.discs),
-        "smoothness_curve": [round(float(c), 5) for c in curve],
+        "smoothness_curve": [round(float(c), 6) for c in curve],
         "wall_time_s": time.perf_counter() - t_wall,
     }
 
@@ -448,18 +368,17 @@ def _static_only(scan, hits: np.ndarray):
     )
 
 
-def _near_points(scan, static_hit: np.ndarray, s: E2Settings) -> np.ndarray:
+def _near_points(scan, static_hit: np.ndarray, v_max: float, radius: float) -> np.ndarray:
     """Static LiDAR returns within reach of the controller's horizon (the rest cannot matter)."""
-    reach = 2.0 * s.v_max + s.robot_radius + 1.0
-    keep = static_hit & (scan.ranges <= reach)
+    keep = static_hit & (scan.ranges <= 2.0 * v_max + radius + 1.0)
     if not keep.any():
         return np.empty((0, 2))
     ang = scan.angles[keep] + scan.pose.theta
-    r = scan.ranges[keep]
-    return scan.pose.xy + r[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
+    rng = scan.ranges[keep]
+    return scan.pose.xy + rng[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
 
 
-def _local_reference(ref, xy: np.ndarray, s: E2Settings):
+def _local_reference(ref, xy: np.ndarray, v_max: float):
     """The reference path from the robot on, thinned (every 3rd point over the next few metres,
     every 20th beyond), so path-distance critics do not scan a long global path every step while
     the remaining length (the stuck monitor's progress measure) still shrinks as it advances."""
@@ -470,22 +389,20 @@ def _local_reference(ref, xy: np.ndarray, s: E2Settings):
     pts = ref.path
     i = int(np.argmin(np.sum((pts - xy) ** 2, axis=1)))
     seg = np.hypot(*np.diff(pts[i:], axis=0).T)
-    j = i + 1 + int(np.searchsorted(np.cumsum(seg), 2.0 * s.v_max + 2.0))
-    # grid paths have 0.1-0.14 m steps: every 3rd point keeps the shape within a few cm
+    j = i + 1 + int(np.searchsorted(np.cumsum(seg), 2.0 * v_max + 2.0))
     thin = np.vstack([pts[i : min(j + 1, len(pts)) : 3], pts[j + 1 :: 20], pts[-1:]])
     return Reference(goal=ref.goal, path=thin, heading=ref.heading)
 
 
-def _clearance(world, edt: np.ndarray, s: E2Settings) -> float:
+def _clearance(world, clearance: np.ndarray, radius: float) -> float:
     """Gap between the robot's disc and the nearest wall or disc surface, m."""
     p = world.pose(0).xy
     rc = world.grid.world_to_cell(p)
-    r = int(np.clip(rc[0], 0, edt.shape[0] - 1))
-    c = int(np.clip(rc[1], 0, edt.shape[1] - 1))
-    # EDT is centre to centre; the wall surface is up to half a cell closer
-    gap = float(edt[r, c]) - 0.5 * world.grid.resolution - s.robot_radius
+    r = int(np.clip(rc[0], 0, clearance.shape[0] - 1))
+    c = int(np.clip(rc[1], 0, clearance.shape[1] - 1))
+    gap = float(clearance[r, c]) - radius
     for d, prm in zip(world.disc_states, world.discs, strict=True):
-        gap = min(gap, float(np.hypot(*(d.xy - p))) - prm.radius - s.robot_radius)
+        gap = min(gap, float(np.hypot(*(d.xy - p))) - prm.radius - radius)
     return gap
 
 
@@ -579,6 +496,9 @@ class Experiment:
         Display names of the metrics.
     claim : str
         What the paper says (quoted in the report, in our words).
+    scenario, quick_scenario : str
+        Scenario (built-in name or file) of the runs, full and ``--quick``; empty for
+        experiments that build their own maps (the job's scenario is then a label).
     """
 
     name: str
@@ -592,17 +512,21 @@ class Experiment:
     metrics: tuple[str, ...] = ()
     labels: dict = field(default_factory=dict)
     claim: str = ""
+    scenario: str = ""
+    quick_scenario: str = ""
 
 
 E2 = Experiment(
     name="E2",
-    title="E2: exploratory A* + improved DWA vs A*-only, classic DWA and NMPC (150x150, 45%, moving discs)",
+    title="E2: exploratory A* + improved DWA vs A*-only, classic DWA and NMPC (paper-150-dynamic: 150x150, 45%, moving discs)",
     runner="simulation.paper:run_e2",
     methods=tuple(E2_METHODS),
     seeds=100,
-    fixed={},
+    fixed={"sim.max_time": 150.0},
     quick_seeds=2,
-    quick_fixed={"rows": 30, "cols": 30, "coverage": 0.15, "max_time": 12.0, "n_discs": 1},
+    quick_fixed={"sim.max_time": 12.0},
+    scenario="paper-150-dynamic",
+    quick_scenario="demo",
     metrics=(
         "collisions_dynamic",
         "collisions_static",
@@ -676,7 +600,9 @@ def experiment_jobs(exp: Experiment, seeds: int | None = None, quick: bool = Fal
 
     n = seeds if seeds is not None else (exp.quick_seeds if quick else exp.seeds)
     fixed = {**exp.fixed, **(exp.quick_fixed if quick else {}), **overrides}
-    label = f"paper-{exp.name}" + ("-quick" if quick else "")
+    label = (exp.quick_scenario if quick else exp.scenario) or (
+        f"paper-{exp.name}" + ("-quick" if quick else "")
+    )
     return expand_jobs(label, n, {"method": list(exp.methods)}, runner=exp.runner, fixed=fixed)
 
 
@@ -805,18 +731,13 @@ def _e2_findings(groups) -> str:
     return "\n".join(lines)
 
 
-def settings_dict(s: E2Settings) -> dict[str, Any]:
-    """Plain dict of E2 settings (for notebooks and reports)."""
-    return asdict(s)
-
-
 __all__ = [
     "E1",
     "E1_METHODS",
     "E2",
     "E2_METHODS",
     "EXPERIMENTS",
-    "E2Settings",
+    "E2World",
     "Experiment",
     "experiment",
     "experiment_jobs",
@@ -824,6 +745,6 @@ __all__ = [
     "run_e1",
     "run_e2",
     "run_experiment",
-    "settings_dict",
+    "e2_world",
     "write_experiment_report",
 ]

@@ -8,7 +8,7 @@ import math
 import pytest
 
 from simulation.cli import main
-from simulation.paper import E2Settings, experiment, experiment_jobs, run_e2
+from simulation.paper import experiment, experiment_jobs, run_e2
 from simulation.sweep import load_rows
 
 
@@ -55,6 +55,7 @@ def test_e2_quick_methods_and_smoothness_curve(tmp_path):
         assert r["solve_time_p50_ms"] > 0 and r["planning_time_s"] > 0
         curve = json.loads(r["smoothness_curve"])
         assert len(curve) == round(r["time_s"] / 0.1)
+        assert r["map_seed"] % 10_000 == r["seed"]
         assert sum(curve) == pytest.approx(r["smoothness_cost"], rel=1e-3, abs=1e-3)
     text = (out / "report.md").read_text()
     assert "smoothness_curve.png" in text and (out / "smoothness_curve.png").is_file()
@@ -63,7 +64,7 @@ def test_e2_quick_methods_and_smoothness_curve(tmp_path):
 
 def test_e2_same_seed_same_run():
     p = {"method": "astar-only", **experiment("E2").quick_fixed}
-    a, b = run_e2("x", 3, p), run_e2("x", 3, p)
+    a, b = run_e2("demo", 3, p), run_e2("demo", 3, p)
     a.pop("wall_time_s"), b.pop("wall_time_s")
     assert a == b
 
@@ -76,9 +77,11 @@ def test_experiment_jobs_and_bad_input():
         "classic-dwa",
         "nmpc",
     }
-    assert dict(jobs[0].fixed)["rows"] == 30
+    assert dict(jobs[0].fixed) == {"sim.max_time": 12.0} and jobs[0].scenario == "demo"
     with pytest.raises(ValueError, match="unknown experiment"):
         experiment("E9")
-    with pytest.raises(ValueError, match="E2Settings.coverage"):
-        E2Settings(coverage=0.9)
+    with pytest.raises(ValueError, match="E2 method"):
+        run_e2("demo", 0, {"method": "teleport"})
+    with pytest.raises(ValueError, match="sim.dt"):
+        run_e2("demo", 0, {"method": "astar-only", "sim.dt": -1.0})
     assert main(["paper", "E9", "--out", "/tmp/never"]) == 2
