@@ -518,16 +518,21 @@ class _RelativeFilterBase:
 
     def _update(self, kind, z, time, R) -> UpdateResult:
         st = self.stats
-        z = np.asarray(z, dtype=float).ravel()
         dim = 1 if kind == HEADING else 2
-        if z.shape != (dim,) or not np.all(np.isfinite(z)) or (dim == 2 and z[0] <= 0):
+        try:
+            z = np.asarray(z, dtype=float).ravel()
+            if R is not None:
+                R = np.asarray(R, dtype=float)
+        except (TypeError, ValueError):
             st.invalid += 1
             return UpdateResult("invalid")
-        if R is not None:
-            R = np.asarray(R, dtype=float).reshape(dim, dim)
-            if not np.all(np.isfinite(R)):
-                st.invalid += 1
-                return UpdateResult("invalid")
+        zl = z.tolist()  # plain floats: cheaper checks than numpy's on two numbers
+        if len(zl) != dim or not all(map(math.isfinite, zl)) or (dim == 2 and zl[0] <= 0):
+            st.invalid += 1
+            return UpdateResult("invalid")
+        if R is not None and (R.shape != (dim, dim) or not np.isfinite(R).all()):
+            st.invalid += 1
+            return UpdateResult("invalid")
         if time is not None:
             t = float(time)
             if not math.isfinite(t):

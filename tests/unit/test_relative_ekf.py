@@ -211,6 +211,8 @@ def test_bad_measurements_are_counted_not_raised(cls, z):
     assert f.update_target_detection(z, time=0.0).status == "invalid"
     assert f.stats.invalid == 2 and np.array_equal(f.x, x0)
     assert f.update_observer_detection([2.0, 0.0], R=np.full((2, 2), np.nan)).status == "invalid"
+    assert f.update_observer_detection([2.0, 0.0], R=np.eye(3)).status == "invalid"
+    assert f.update_observer_detection(["far", "left"]).status == "invalid"
 
 
 def test_bad_odometry_raises_value_error():
