@@ -12,8 +12,8 @@ Cases
     One scoring pass of 2000 samples x 56 steps (Nav2 MPPI's batch) with the classic critics:
     rollout + clearance + critics.
 ``smoothness-course``
-    Quality, not speed: classic and improved DWA (same limits, 0.3 m robot) drive through a
-    course of seven round pillars; ``smoothness`` is :func:`core.metrics.trajectory_metrics`'
+    Quality, not speed: classic and improved DWA (same limits, 0.3 m robot) follow the same
+    A* waypoints through a course of seven round pillars; ``smoothness`` is :func:`core.metrics.trajectory_metrics`'
     sum of squared command changes (the paper's Fig. 10 claims the improved DWA halves it), the
     classic DWA is the peer, so ``ratio`` = improved / classic.
 """
@@ -150,6 +150,19 @@ PILLARS = np.array([[2.0, 0.3], [3.5, -0.6], [4.0, 1.2], [5.2, 0.2], [6.5, -0.9]
 PILLAR_R = 0.35
 
 
+def _course_path(points: np.ndarray) -> np.ndarray:
+    """A* waypoints through the pillar course on a 0.1 m grid inflated by 0.6 m."""
+    from core.grid import OccupancyGrid
+    from planning.astar import astar_world
+
+    res, origin, rows, cols = 0.1, (-1.0, -3.0, 0.0), 60, 120
+    occ = np.zeros((rows, cols), dtype=bool)
+    rc = np.floor((points - np.array(origin[:2])) / res).astype(int)
+    occ[rc[:, 1], rc[:, 0]] = True
+    grid = OccupancyGrid.from_occupied(occ, res, origin).inflate(0.6)
+    return astar_world(grid, (0.0, 0.0), (10.0, 0.0)).points
+
+
 def _smoothness_course(quick: bool) -> list[dict]:
     from core.kinematics import KinematicLimits, step
     from core.metrics import trajectory_metrics
@@ -161,7 +174,8 @@ def _smoothness_course(quick: bool) -> list[dict]:
     a = np.linspace(0, 2 * np.pi, 36, endpoint=False)
     ring = np.column_stack([np.cos(a), np.sin(a)]) * PILLAR_R
     pts = np.vstack([c + ring for c in PILLARS])
-    obs, ref = Obstacles(points=pts), Reference(goal=(10.0, 0.0))
+    obs = Obstacles(points=pts)
+    ref = Reference(goal=(10.0, 0.0), path=_course_path(pts))
     ctrls = {
         "classic": make_controller(
             "dwa-classic", lim, robot_radius=0.3, predict_time=1.5, v_resolution=0.1,

@@ -213,3 +213,16 @@ def test_bad_inputs_raise_clear_errors():
         State(Pose2D(0, 0, 0)), Reference(goal=[1, 0]), Obstacles(points=np.empty((0, 2)))
     )
     assert res.status == "ok"
+
+
+def test_benchmark_quick_run():
+    import argparse
+
+    from simulation.benchmarking import load_benchmark
+
+    rows = load_benchmark("dwa").run(argparse.Namespace(quick=True, repeats=3))
+    by = {(r["case"], r["metric"]): r for r in rows}
+    assert by[("pythonrobotics-demo", "step_ms_median")]["peer"] == "pythonrobotics-loop"
+    assert by[("pythonrobotics-demo", "step_ms_median")]["value"] > 0
+    assert by[("mppi-size", "samples")]["value"] == 2000
+    assert by[("smoothness-course", "collisions")]["value"] == 0

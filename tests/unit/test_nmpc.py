@@ -125,3 +125,16 @@ def test_params_validation():
         NMPCParams(k_points=0, k_discs=0)
     with pytest.raises(ValueError, match="tol"):
         NMPCParams(tol=-1.0)
+
+
+def test_benchmark_quick_run():
+    import argparse
+
+    from simulation.benchmarking import load_benchmark
+
+    rows = load_benchmark("mpc").run(argparse.Namespace(quick=True, steps=20))
+    by = {(r["case"], r["metric"]): r["value"] for r in rows}
+    for s in ("fatrop", "ipopt"):
+        assert by[(s, "solves")] == 20
+        assert by[(s, "success_rate")] >= 0.9
+        assert by[(s, "min_gap")] > 0
