@@ -56,8 +56,16 @@ META_COLUMNS = (
     "version_numpy",
     "version_casadi",
 )
-# Columns that depend on the machine or the moment, not on the job (left out of comparisons).
-NONDETERMINISTIC_COLUMNS = ("job_wall_time_s", "wall_time_s")
+# Columns that measure the machine, not the run (left out when runs are compared): wall-clock
+# timings of any kind and the versions.
+TIMING_SUFFIXES = (
+    "wall_time_s",
+    "realtime_factor",
+    "planning_time_s",
+    "control_time_s",
+    "solve_time_s",
+    "_ms",
+)
 
 
 @dataclass(frozen=True)
@@ -585,14 +593,20 @@ def _run_dask(todo: Sequence[Job], address: str, record, progress: bool, timeout
         client.close()
 
 
+def is_timing_column(name: str) -> bool:
+    """True for wall-clock measurements (``wall_time_s``, ``solve_time_p50_ms``, ...)."""
+    return str(name).endswith(TIMING_SUFFIXES)
+
+
 def comparable(rows: Iterable[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
-    """Rows keyed by run id without the machine-dependent columns (wall times, versions)."""
+    """Rows keyed by run id without wall-clock timings and versions, NaN as None: two runs of the
+    same job on different machines (or pools) give equal entries."""
     out = {}
     for r in rows:
         out[str(r["run_id"])] = {
             k: (None if isinstance(v, float) and math.isnan(v) else v)
             for k, v in r.items()
-            if k not in NONDETERMINISTIC_COLUMNS and not str(k).endswith("wall_time_s")
+            if not is_timing_column(k) and not str(k).startswith("version_")
         }
     return out
 

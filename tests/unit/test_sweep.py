@@ -195,8 +195,10 @@ def _kill_after_rows(cmd, table: Path, n_rows: int, sig: int) -> int:
             proc.wait()
 
 
-@pytest.mark.parametrize(("workers", "sig"), [(1, signal.SIGKILL), (2, signal.SIGINT)])
-def test_resume_after_killed_sweep_has_no_duplicates_and_no_gaps(tmp_path, workers, sig):
+def test_resume_after_interrupted_pool_sweep_has_no_duplicates_and_no_gaps(tmp_path):
+    """Ctrl-C (SIGINT to the process group) of a 2-worker sweep; SIGKILL of a mission sweep is
+    in test_sweep_mission."""
+    workers, sig = 2, signal.SIGINT
     seeds = 16
     table = tmp_path / RESULTS_FILE
     rc = _kill_after_rows(_sweep_cmd(tmp_path, seeds, workers), table, 3, sig)
