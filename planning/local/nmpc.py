@@ -112,7 +112,7 @@ class NMPCParams:
     solver: str = "fatrop"
     max_iter: int = 50
     tol: float = 1e-4
-    mu_init: float = 1e-2
+    mu_init: float = 1e-3
     k_points: int = 8
     k_discs: int = 3
     path_points: int = 8
