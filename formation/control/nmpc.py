@@ -78,6 +78,8 @@ class NMPCParams:
         ``"fatrop"`` or ``"ipopt"``.
     max_iter : int
         Solver iteration cap.
+    tol : float
+        Solver convergence tolerance (scaled KKT error).
     accel_limits : bool
         Enforce the acceleration limits (in the optimisation and on the fallback command).
     leader_filter_tau : float
@@ -101,6 +103,7 @@ class NMPCParams:
     restart_margin: float = 1.0
     solver: str = "fatrop"
     max_iter: int = 150
+    tol: float = 1e-5
     accel_limits: bool = True
     leader_filter_tau: float = 0.0
 
@@ -110,7 +113,7 @@ class NMPCParams:
                 f"{type(self).__name__}.leader_filter_tau must be >= 0, got {self.leader_filter_tau!r}"
             )
         positive(self, "q_x", "q_y", "q_theta", "r_v", "r_vy", "r_omega", "slack_weight")
-        positive(self, "slack_weight_sq", "max_iter")
+        positive(self, "slack_weight_sq", "max_iter", "tol")
         if int(self.horizon) != self.horizon or self.horizon < 2:
             raise ValueError(f"NMPCParams.horizon must be an integer >= 2, got {self.horizon!r}")
         if self.solver not in SOLVERS:
@@ -197,14 +200,14 @@ def build_solver(limits: KinematicLimits, params: NMPCParams, dt: float):
             "expand": True,
             "structure_detection": "auto",
             "print_time": False,
-            "fatrop": {"print_level": 0, "max_iter": int(params.max_iter)},
+            "fatrop": {"print_level": 0, "max_iter": int(params.max_iter), "tol": params.tol},
         }
         opti.solver("fatrop", opts)
     else:
         opti.solver(
             "ipopt",
             {"expand": True, "print_time": False},
-            {"print_level": 0, "max_iter": int(params.max_iter), "sb": "yes"},
+            {"print_level": 0, "max_iter": int(params.max_iter), "sb": "yes", "tol": params.tol},
         )
     x_all, u_all = ca.horzcat(*xs), ca.horzcat(*us)
     return opti.to_function(
@@ -363,7 +366,12 @@ class NMPCFollower(FollowerBase):
 
     def _obs_matrix(self, obs, follower) -> np.ndarray:
         from planning.local.base import Obstacles
-        from planning.local.critics import obstacle_matrix
+        from planning.local.critics import FAR, obstacle_matrix
+
+        if obs.is_empty:  # padding rows only, far away (what obstacle_matrix would give)
+            rows = np.zeros((self.params.k_points + self.params.k_discs, 5))
+            rows[:, :2] = follower.pose.xy + FAR
+            return rows
 
         p = self.params
         xy = follower.pose.xy
