@@ -211,6 +211,7 @@ class NMPCController:
         self.stuck = (
             StuckMonitor(self.params.stuck, self.dt) if self.params.stuck is not None else None
         )
+        self._custom_critics = critics is not None
         self.critics = (
             self.params.dwa_params().critics(smooth=True) if critics is None else list(critics)
         )
@@ -437,14 +438,19 @@ class NMPCController:
                     robot_radius=p.robot_radius,
                     path=self.fallback._local_path(reference, pose),
                 )
-                _, terms = total_cost(self.fallback.critics, ctx)
+                # default cost: report the improved DWA's exact terms (comparable across the
+                # controllers); a custom cost reports its own terms
+                report = self.critics if self._custom_critics else self.fallback.critics
+                _, terms = total_cost(report, ctx)
                 cost_terms = {k: float(v[0]) for k, v in terms.items()}
                 return self._result(U[0], STATUS_OK, cost_terms, t0, iters, poses[0], info)
             info["reject"] = "predicted collision"
         # failure: improved DWA for this step, else a braking stop. An unconverged but finite
         # iterate still seeds the next solve (it is closer than a cold start).
         self._warm = x if x is not None and np.all(np.isfinite(x)) else None
-        fb = self.fallback.evaluate(state, reference, obstacles, t0=t0)
+        fb = self._dwa_step  # the sampler already ran on this state for the initial guess
+        if fb is None:
+            fb = self.fallback.evaluate(state, reference, obstacles, t0=t0)
         info.update({"fallback": fb.info, "fallback_status": fb.status})
         status = STATUS_FALLBACK_DWA if fb.status == STATUS_OK else STATUS_SAFE_STOP
         u = controls_of(
@@ -466,6 +472,7 @@ class NMPCController:
         N, m, nz, nw = self._N, self._m, self._nz, self._nw
         stride = nz + nw
         candidates, names = [], []
+        self._dwa_step = None
         if self._warm is not None:
             w = self._warm
             Ws = [w[k * stride + nz : (k + 1) * stride] for k in range(N)]
@@ -473,7 +480,7 @@ class NMPCController:
             candidates.append(np.array([wk[:m] for wk in Ws]))
             names.append("warm")
         if self._warm is None or self.params.seed_with_dwa:
-            fb = self.fallback.evaluate(state, reference, obstacles)
+            fb = self._dwa_step = self.fallback.evaluate(state, reference, obstacles)
             u0 = controls_of(
                 State(state.pose, fb.command.v, fb.command.omega, fb.command.vy), self.limits.model
             )

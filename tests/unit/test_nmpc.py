@@ -138,3 +138,14 @@ def test_benchmark_quick_run():
         assert by[(s, "solves")] == 20
         assert by[(s, "success_rate")] >= 0.9
         assert by[(s, "min_gap")] > 0
+
+
+def test_custom_critics_compose():
+    from planning.local import GoalDistanceCritic, SmoothnessCritic
+
+    crit = [GoalDistanceCritic(1.0, smoothing=0.05), SmoothnessCritic(0.1)]
+    c = NMPCController(NMPCParams(limits=LIM, horizon=10, stuck=None), critics=crit)
+    res = c.command(State(Pose2D(0, 0, 0), v=0.5), Reference(goal=[3, 1]), Obstacles.empty())
+    assert res.status == "ok"
+    assert set(res.cost_terms) == {"goal", "smoothness"}
+    assert res.command.omega > 0  # turns towards a goal on the left
