@@ -302,8 +302,11 @@ class GridExplorer(abc.ABC):
             return True
         changed = False
         if update is not None:
-            ups = list(update) if isinstance(update, (list, tuple)) else [update]
-            new = np.concatenate([np.asarray(u.newly_occupied).reshape(-1, 2) for u in ups])
+            ups = update if isinstance(update, (list, tuple)) else (update,)
+            if len(ups) == 1:
+                new = ups[0].newly_occupied
+            else:
+                new = np.concatenate([np.asarray(u.newly_occupied).reshape(-1, 2) for u in ups])
             for u in ups:
                 for gone in (u.newly_free, u.newly_unknown):
                     if len(gone):
@@ -541,7 +544,7 @@ class GridExplorer(abc.ABC):
         return self._decision(status, False, t0, reason)
 
     def _decision(self, status, replanned, t0, reason="") -> Decision:
-        xy = None if self._path is None else self._path.points[-1].copy()
+        xy = None if self._path is None else self._path.points[-1]
         return Decision(
             status,
             self._local,
