@@ -39,7 +39,13 @@ class FollowerController(Protocol):
         dt: float,
         obstacles=None,
     ) -> FollowerResult:
-        """Command for one tick of ``dt`` seconds; ``obstacles`` is ``(M, 2)`` world points (m)."""
+        """Command for one tick of ``dt`` seconds.
+
+        ``obstacles``: a :class:`planning.local.Obstacles` (LiDAR points and moving discs such as
+        other robots) or ``(M, 2)`` world points, m. The NMPC (and the DWA follower of
+        :mod:`formation.critics`) keep clearance to them; the Lyapunov and LQR laws are pure
+        tracking laws and ignore them.
+        """
         ...
 
     def reset(self) -> None:

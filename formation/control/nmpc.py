@@ -302,7 +302,11 @@ class NMPCFollower(FollowerBase):
         t0 = time.perf_counter()
         status, info = "ok", {}
         ok, best = False, None
-        fn = self.solver(h)
+        try:
+            fn = self.solver(h)
+        except RuntimeError as exc:  # e.g. a solver plugin missing: fall back, report it
+            fn, guesses = None, []
+            info["solver_status"] = str(exc).splitlines()[0][:200]
         for x0, u0 in guesses:
             try:
                 xs, us, cost = fn(*args, x0, u0)

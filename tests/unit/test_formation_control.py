@@ -178,3 +178,19 @@ def test_zoh_matches_python_control_c2d():
     ad, bd = zoh(a, b, 0.1)
     np.testing.assert_allclose(ad, sysd.A, atol=1e-12)
     np.testing.assert_allclose(bd, sysd.B, atol=1e-12)
+
+
+def test_nmpc_falls_back_when_the_solver_cannot_be_built(monkeypatch):
+    import formation.control.nmpc as nmpc
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("plugin 'fatrop' not found")
+
+    ctrl = make_follower("mpc", UNI)
+    monkeypatch.setattr(nmpc, "build_solver", broken)
+    leader = State(Pose2D(0.0, 0.0, 0.0), 0.5, 0.0)
+    follower = State(Pose2D(-1.5, 0.2, 0.0), 0.5, 0.0)
+    res = ctrl.command(follower, leader, Command(0.5, 0.0), OFF, 0.1)
+    assert res.status == "fallback_lyapunov"
+    assert "fatrop" in res.info["solver_status"]
+    assert res.command.v > 0
