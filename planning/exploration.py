@@ -12,7 +12,9 @@ Local goal selection
   route that is known free, reachable and inside the scan range ``R``: Eq. 21's farthest reachable
   point in ``scan(P_current, R)``, weighted fully by progress to the goal. The robot is only ever
   sent through known-free cells. If even the optimistic route does not exist, every way to the goal
-  crosses known obstacles, so the goal is ``unreachable``.
+  crosses known obstacles; the robot then explores as in mode b (a noisy or incomplete map may
+  still open up) and retries the goal at each new local goal. With no frontier left the goal is
+  ``unreachable``.
 * Goal unknown (mode b). Among the reachable known-free cells inside ``R`` that still see frontier
   cells (free cells next to unknown ones) within ``gain_radius``, pick the maximiser of Eq. 21's
   distance term plus an information-gain term, minus a penalty on visited places (and, with a
