@@ -1,7 +1,8 @@
 """Chain deployment: robots stop one by one and become monitors that keep each other in view.
 
 The team enters in single file; index 0 is the last robot (the tail), ``n - 1`` the leader. When
-the tail's trigger holds it stops and becomes the first monitor. From then on the lowest-index
+the tail's trigger holds, and the robot in front of it is in its view, it stops and becomes the
+first monitor. From then on the lowest-index
 robot still moving, ``k``, is checked against the monitor behind it, ``k - 1``, every control tick:
 over its predicted next steps it must stay
 
@@ -364,8 +365,18 @@ class ChainSupervisor:
         if k is None:
             return out
         if k == 0:
+            # The tail stops when its trigger holds AND it would see the robot in front of it now
+            # and over that robot's predicted steps; otherwise the first link would be born broken.
             if tail_triggered(self.params, P[0, :2], float(np.asarray(travelled)[0]), time_s):
-                out.append(self._stop(0, time_s, REASON_TRIGGER, P[0]))
+                nxt = (
+                    np.vstack(
+                        [P[1, :2][None], np.asarray(predictions[1], dtype=float).reshape(-1, 2)]
+                    )
+                    if self.n > 1
+                    else None
+                )
+                if nxt is None or link_holds(P[0], nxt, self.params, los):
+                    out.append(self._stop(0, time_s, REASON_TRIGGER, P[0]))
             return out
         pred = np.vstack([P[k, :2][None], np.asarray(predictions[k], dtype=float).reshape(-1, 2)])
         if not link_holds(P[k - 1], pred, self.params, los):

@@ -1,31 +1,35 @@
 name: paper-150-dynamic
-description: The paper's Fig. 8 setting - 150x150 map with 45% obstacles (15 x 15 m), moving discs.
+description: The paper's Fig. 8 setting - 150x150 grid with 45% obstacles at 0.2 m/cell (30 x 30 m), three moving discs.
 map:
   kind: paper-150
-  seed: 0
+  seed: 1
+  resolution: 0.2
 team:
   n_robots: 5
-  radius: 0.12
-  spacing: 0.6
-  v_max: 0.5
+  radius: 0.15
+  spacing: 0.7
+  v_max: 0.6
 lidar:
-  max_range: 4.0
+  max_range: 5.0
   beams: 180
   every_steps: 2
 mapping:
   every_steps: 2
 dynamic:
   count: 3
-  radius: 0.15
-  speed: 0.25
+  radius: 0.2
+  speed: 0.3
 exploration:
   mode: goal-known
+control:
+  every_steps: 2
+  detect_every: 2
 chain:
   trigger: entered
-  entered_distance: 1.0
+  entered_distance: 1.5
   theta_view: 2.0
-  d_robot: 3.5
+  d_robot: 5.0
 sim:
-  max_time: 180.0
+  max_time: 240.0
 output:
-  frame_every_steps: 6
+  frame_every_steps: 8

@@ -45,6 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
+from core.angles import wrap_angle
 from core.errors import ConfigError, PlanningError
 from core.grid import OccupancyGrid
 from core.kinematics import rollout
@@ -68,6 +69,7 @@ TRAIL_SPACING = 0.1  # m between breadcrumbs of a robot's trail
 FOLLOW_TOLERANCE = 0.15  # m from the virtual robot at which a follower counts as in place
 PATH_WINDOW = 2.5  # m of the planned path handed to a local controller
 TRAIL_KEEP = 400  # breadcrumbs kept per follower (40 m)
+OBSTACLE_VOXEL = 0.05  # m, one obstacle point per square of this size for the controllers
 SAFETY_MARGIN = 0.03  # m added to the robot radius by the local controllers
 
 
@@ -94,7 +96,7 @@ def build_true_map(sc: Scenario) -> tuple[OccupancyGrid, np.ndarray, np.ndarray 
     else:
         from core.generators import paper_map_150, paper_map_300, random_block_map
 
-        kw = {"resolution": m.resolution, "robot_radius": 2 * r}
+        kw = {"resolution": m.resolution, "robot_radius": r + SAFETY_MARGIN + 0.02}
         if m.kind == "paper-300":
             gm = paper_map_300(m.seed, **kw)
         elif m.kind == "paper-150":
@@ -104,6 +106,7 @@ def build_true_map(sc: Scenario) -> tuple[OccupancyGrid, np.ndarray, np.ndarray 
         grid = gm.grid
         start = np.asarray(m.start if m.start is not None else gm.start_xy, dtype=float)
         goal = np.asarray(m.goal if m.goal is not None else gm.goal_xy, dtype=float)
+    grid = walled(grid)
     where = f"{sc.source}: " if sc.source else ""
     clear = clearance_with_border(grid)
     rc = grid.world_to_cell(start)
@@ -116,7 +119,28 @@ def build_true_map(sc: Scenario) -> tuple[OccupancyGrid, np.ndarray, np.ndarray 
         if not grid.in_bounds(grid.world_to_cell(goal)):
             raise ConfigError(f"{where}map.goal: {tuple(goal)} m is outside the map")
         goal = _room_for(grid, clear, goal, 1.6 * r, rc)
+        from scipy import ndimage
+
+        lab, _ = ndimage.label(clear > r + SAFETY_MARGIN + 0.02)
+        a, b = grid.world_to_cell(start), grid.world_to_cell(goal)
+        if lab[a[0], a[1]] == 0 or lab[a[0], a[1]] != lab[b[0], b[1]]:
+            raise ConfigError(
+                f"{where}map: no passage {r + SAFETY_MARGIN + 0.02:.2f} m wide joins the start "
+                f"{tuple(np.round(start, 2))} and the goal {tuple(np.round(goal, 2))} for robots of "
+                "radius team.radius; try another map.seed or smaller robots"
+            )
     return grid, start, goal
+
+
+def walled(grid: OccupancyGrid) -> OccupancyGrid:
+    """The grid inside a one-cell occupied ring (origin moved out by a cell, interior unchanged):
+    the edge of the area is a wall the LiDAR sees, as the simulator treats leaving the map as
+    hitting one."""
+    data = np.pad(grid.data, 1, constant_values=100)
+    ox, oy, yaw = grid.origin
+    c, s = math.cos(yaw), math.sin(yaw)
+    r = grid.resolution
+    return OccupancyGrid(data, r, (ox - r * c + r * s, oy - r * s - r * c, yaw))
 
 
 def clearance_with_border(grid: OccupancyGrid) -> np.ndarray:
@@ -158,7 +182,7 @@ def place_convoy(grid: OccupancyGrid, start_xy, goal_xy, n: int, spacing: float,
     from planning.astar import astar, cost_to_go
 
     clear = clearance_with_border(grid)
-    safe = grid.with_data(np.where(clear > 1.2 * radius, 0, 100).astype(np.int8))
+    safe = grid.with_data(np.where(clear > radius + SAFETY_MARGIN + 0.02, 0, 100).astype(np.int8))
     s = tuple(int(v) for v in grid.world_to_cell(start_xy))
     if not safe.is_free(s):
         safe.data[s] = 0
@@ -192,7 +216,25 @@ def place_convoy(grid: OccupancyGrid, start_xy, goal_xy, n: int, spacing: float,
     return poses
 
 
-def trail_virtual(trail: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+def crop_points(points: np.ndarray, xy, radius: float, voxel: float) -> np.ndarray:
+    """Obstacle points within ``radius`` (m) of ``xy``, one per ``voxel``-sized square (m).
+
+    A local controller can only run into what it can reach within its horizon, and beams that hit
+    one wall a few centimetres apart say the same thing twice; both cuts shrink the controllers'
+    clearance computations without changing their answers at that resolution.
+    """
+    p = np.asarray(points, dtype=float)
+    if len(p) == 0:
+        return p.reshape(0, 2)
+    near = p[np.hypot(*(p - np.asarray(xy)[:2]).T) <= radius]
+    if len(near) == 0:
+        return near
+    key = np.floor(near / voxel).astype(np.int64)
+    _, first = np.unique(key, axis=0, return_index=True)
+    return near[np.sort(first)]
+
+
+def trail_virtual(trail: np.ndarray, spacing: float) -> tuple[np.ndarray, int]:
     """The point ``spacing`` metres back along a trail from its end, with the trail's heading there.
 
     Parameters
@@ -206,12 +248,13 @@ def trail_virtual(trail: np.ndarray, spacing: float) -> tuple[np.ndarray, np.nda
     -------
     pose : numpy.ndarray
         ``[x, y, theta]`` of the virtual robot.
-    segment : numpy.ndarray
-        The trail from the virtual robot's place to the end, oldest first.
+    index : int
+        Index of the last trail vertex at or before the virtual robot's place (-1 if the trail
+        had to be extended back beyond its first point).
     """
     t = np.asarray(trail, dtype=float)
     if len(t) == 1:
-        return np.array([t[0, 0], t[0, 1], 0.0]), t
+        return np.array([t[0, 0], t[0, 1], 0.0]), 0
     seg = np.hypot(*np.diff(t, axis=0).T)
     back = np.concatenate([[0.0], np.cumsum(seg[::-1])])[::-1]  # arc length from each to the end
     if back[0] <= spacing:
@@ -219,13 +262,13 @@ def trail_virtual(trail: np.ndarray, spacing: float) -> tuple[np.ndarray, np.nda
         d = t[1] - t[0]
         u = d / max(np.hypot(*d), 1e-12)
         p = t[0] - u * (spacing - back[0])
-        return np.array([p[0], p[1], math.atan2(u[1], u[0])]), t
+        return np.array([p[0], p[1], math.atan2(u[1], u[0])]), -1
     k = int(np.searchsorted(-back, -spacing, side="left")) - 1  # back[k] >= spacing > back[k+1]
     k = min(max(k, 0), len(t) - 2)
     f = (back[k] - spacing) / max(seg[k], 1e-12)
     p = t[k] + f * (t[k + 1] - t[k])
     d = t[k + 1] - t[k]
-    return np.array([p[0], p[1], math.atan2(d[1], d[0])]), np.vstack([p[None], t[k + 1 :]])
+    return np.array([p[0], p[1], math.atan2(d[1], d[0])]), k
 
 
 def path_window(path: np.ndarray, xy, length: float = PATH_WINDOW) -> np.ndarray:
@@ -239,39 +282,62 @@ def path_window(path: np.ndarray, xy, length: float = PATH_WINDOW) -> np.ndarray
     seg = p[i0:]
     cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(seg, axis=0).T))])
     seg = seg[: int(np.searchsorted(cum, length, side="right")) + 1]
-    # vertices every ~0.3 m are plenty for the path-distance critic (its cost grows with them)
-    return np.vstack([seg[:-1:3], seg[-1:]])
+    # vertices every ~0.5 m are plenty for the path-distance critic (its cost grows with them)
+    step = max(
+        1, int(round(0.5 / max(float(np.median(np.diff(cum))) if len(cum) > 1 else 0.5, 1e-6)))
+    )
+    return np.vstack([seg[:-1:step], seg[-1:]])
 
 
-def make_local_controller(name: str, limits, robot_radius: float, dt: float):
+def make_local_controller(
+    name: str, limits, robot_radius: float, dt: float, goal_tolerance: float = 0.15
+):
     """A local controller tuned for the mission's narrow passages.
 
     The body radius the controllers protect is the robot radius plus ``SAFETY_MARGIN``; the
-    improved DWA and the NMPC prefer a gap ``mu`` of 0.08 m (their default 0.4 m does not fit
-    the 0.3-1 m corridors of the 45 % maps).
+    improved DWA and the NMPC prefer a gap ``mu`` of 0.05 m (their default 0.4 m does not fit
+    the 0.3-1 m corridors of the 45 % maps). ``goal_tolerance`` (m) must put the robot inside
+    the cell of its local goal, which is how the exploration planner recognises arrival.
     """
     from planning.local.dwa import ClassicDWA, DWAParams, ImprovedDWA, ImprovedDWAParams
 
     r = robot_radius + SAFETY_MARGIN
     if name == "dwa-classic":
-        return ClassicDWA(DWAParams(limits=limits, dt=dt, robot_radius=r, lookahead=0.8))
+        return ClassicDWA(
+            DWAParams(
+                limits=limits, dt=dt, robot_radius=r, lookahead=0.8, goal_tolerance=goal_tolerance
+            )
+        )
     if name == "dwa":
         return ImprovedDWA(
             ImprovedDWAParams(
                 limits=limits,
                 dt=dt,
                 robot_radius=r,
-                mu=0.15,
-                lam=0.15,
+                mu=0.05,
+                lam=0.08,
+                gamma=0.3,
                 lookahead=0.8,
                 predict_time=1.5,
+                n_v=7,
+                n_omega=15,
+                goal_tolerance=goal_tolerance,
             )
         )
     if name == "mpc":
         from planning.local.nmpc import NMPCController, NMPCParams
 
         return NMPCController(
-            NMPCParams(limits=limits, dt=dt, robot_radius=r, mu=0.08, lam=0.1, lookahead=0.8)
+            NMPCParams(
+                limits=limits,
+                dt=dt,
+                robot_radius=r,
+                mu=0.05,
+                lam=0.08,
+                gamma=0.3,
+                lookahead=0.8,
+                goal_tolerance=goal_tolerance,
+            )
         )
     raise ConfigError(f"control.local must be one of dwa, dwa-classic, mpc; got {name!r}")
 
@@ -362,18 +428,27 @@ class Mission:
         self._los = grid_line_of_sight(self.known, sc.chain.los_margin)
         self.planner = self._make_planner()
         self.local = [
-            make_local_controller(sc.control.local, self.limits, sc.team.radius, self.dt_control)
+            make_local_controller(
+                sc.control.local,
+                self.limits,
+                sc.team.radius,
+                self.dt_control,
+                goal_tolerance=min(0.15, 0.35 * grid.resolution),
+            )
             for _ in range(self.n)
         ]
         self.followers = [make_follower(sc.control.follower, self.limits) for _ in range(self.n)]
         self.offset = FormationOffset(sc.team.spacing, math.pi)
         self.chain = ChainSupervisor(self.n, sc.chain)
+        # farthest an obstacle can matter to a controller: its horizon at full speed plus margins
+        self._reach_radius = sc.team.v_max * 1.5 + sc.team.radius + 0.3
         self._make_estimators()
 
         self.t = 0.0
         self.k = 0
         self.cmds = [Command.stop() for _ in range(self.n)]
         self.scans: list[LidarScan | None] = [None] * self.n
+        self.scans_static: list[LidarScan | None] = [None] * self.n  # teammates' returns removed
         self._pending_scans: list[LidarScan] = []
         self.travelled = np.zeros(self.n)
         self.trails = [[poses[i, :2].copy()] for i in range(self.n)]
@@ -551,7 +626,8 @@ class Mission:
             for i in range(self.n):
                 s = self.lidar.scan(self.world, i, self._rng_lidar, self.t)
                 self.scans[i] = s
-                self._pending_scans.append(self._mappable(s, i))
+                self.scans_static[i] = self._mappable(s, i)
+                self._pending_scans.append(self._for_map(self.scans_static[i]))
                 if self.chain.is_monitor(i):
                     self.monitor_scans[i].append(s)
         if self._pending_scans and (force or self.k % sc.mapping.every_steps == 0):
@@ -562,6 +638,17 @@ class Mission:
             self._known_dist = None
             self._los = grid_line_of_sight(self.known, sc.chain.los_margin)
             self._replan_check = True
+
+    def _for_map(self, s: LidarScan) -> LidarScan:
+        """Returns pushed half a cell on along their beams before mapping.
+
+        A simulated return lies exactly on the boundary of the wall cell it hit; with any range
+        noise about half of them fall short, into the free cell in front, which the map would
+        then hold occupied (walls one cell thicker, corridors one cell narrower). Half a cell
+        puts them back inside the wall cell for noise below half a cell.
+        """
+        r = np.where(s.hits, s.ranges + 0.5 * self.true_grid.resolution, s.ranges)
+        return LidarScan(r, s.angles, s.hits, s.pose, s.max_range, s.time, s.labels)
 
     def _mappable(self, s: LidarScan, i: int) -> LidarScan:
         """The scan without returns on teammates (their positions are known to the team)."""
@@ -621,12 +708,13 @@ class Mission:
     def _obstacles(self, i: int):
         from planning.local import Obstacles
 
-        s = self.scans[i]
         P = self._true_states()
         others = [j for j in range(self.n) if j != i]
         centres = P[others, :2]
         # teammates enter as discs with their (communicated) velocity, not as scan points
-        pts = self._mappable(s, i).points_world() if s is not None else np.empty((0, 2))
+        st = self.scans_static[i]
+        pts = st.points_world() if st is not None else np.empty((0, 2))
+        pts = crop_points(pts, P[i, :2], self._reach_radius, OBSTACLE_VOXEL)
         vel = np.column_stack(
             [P[others, 3] * np.cos(P[others, 2]), P[others, 3] * np.sin(P[others, 2])]
         )
@@ -639,7 +727,7 @@ class Mission:
         lead = self.n - 1
         for i in range(self.n):
             if self.chain.is_monitor(i):
-                self.cmds[i] = Command.stop()
+                self.cmds[i] = self._face_successor(i)
                 continue
             state = self.world.robots[i]
             obs = self._obstacles(i)
@@ -678,6 +766,21 @@ class Mission:
             else:
                 self._waiting[j] = False
 
+    def _face_successor(self, i: int) -> Command:
+        """A monitor stands where it stopped but turns on the spot (within its yaw-rate and
+        yaw-acceleration limits) to keep the robot it watches, ``i + 1``, in the middle of its
+        field of view: Eq. 23 then binds only while the successor moves faster than it can turn."""
+        if i + 1 >= self.n:
+            return Command.stop()
+        P = self._true_poses()
+        d = P[i + 1, :2] - P[i, :2]
+        err = wrap_angle(math.atan2(d[1], d[0]) - P[i, 2])
+        lim = self.limits
+        w_now = self.world.robots[i].omega
+        w = float(np.clip(2.0 * err, -lim.omega_max, lim.omega_max))
+        dw = lim.alpha_max * self.dt_control
+        return Command(0.0, float(np.clip(w, w_now - dw, w_now + dw)), 0.0)
+
     def _stop_command(self, i: int) -> Command:
         """Brake at the acceleration limit (and stop turning)."""
         from planning.local.base import brake, command_of, controls_of
@@ -708,7 +811,8 @@ class Mission:
         """
         sc = self.scenario
         j = i + 1
-        virt, trail_seg = trail_virtual(np.array(self.est_trails[i]), sc.team.spacing)
+        trail = np.array(self.est_trails[i])
+        virt, k_virt = trail_virtual(trail, sc.team.spacing)
         ref_pose = compose(virt, np.array([sc.team.spacing, 0.0, 0.0]))
         lead_true = self.world.robots[j]
         lead_state = State(Pose2D(*ref_pose), lead_true.v, lead_true.omega, lead_true.vy)
@@ -727,7 +831,10 @@ class Mission:
         if not far:
             return self._stop_command(i)
         me = state.pose.xy
-        seg = path_window(trail_seg, me)
+        # the predecessor's trail from where the follower is up to its virtual robot
+        upto = np.vstack([trail[: k_virt + 1], virt[None, :2]]) if k_virt >= 0 else virt[None, :2]
+        k_me = int(np.argmin(np.hypot(*(upto - me).T)))
+        seg = path_window(upto[k_me:], me)
         ref = Reference(goal=virt[:2], path=seg if len(seg) >= 2 else None)
         self.mode_counts["local"] += 1
         return self.local[i].command(state, ref, obs).command
@@ -867,10 +974,12 @@ class Mission:
             )
             for i in range(self.n)
         ]
-        scanned = self.k % self.scenario.lidar.every_steps == 0
+        scanned = (
+            self.k % (self.scenario.lidar.every_steps * self.scenario.control.detect_every) == 0
+        )
         for i in range(self.n - 1):
             loc = self.ekf[i]
-            if loc is None or self.chain.is_monitor(i):
+            if loc is None or (self.chain.is_monitor(i) and self.chain.is_monitor(i + 1)):
                 continue
             loc.predict(self.dt, odo[i], {i + 1: odo[i + 1]})
             if scanned:
@@ -1029,27 +1138,64 @@ class Mission:
             bar.close()
         return self.summary()
 
+    def chain_pose_estimates(self) -> np.ndarray:
+        """World poses of the robots as the chain knows them: the tail's true pose (the entrance
+        is surveyed) composed link by link with the relative EKF estimates (truth in the
+        ablation)."""
+        P = self._true_poses()
+        est = P.copy()
+        for i in range(self.n - 1):
+            loc = self.ekf[i]
+            e = loc.estimates().get(i + 1) if loc is not None else None
+            rel = np.asarray(e.pose) if e is not None else relative(P[i], P[i + 1])
+            est[i + 1] = compose(est[i], rel)
+        return est
+
     def finish(self) -> dict:
-        """End-of-mission products: coverage, fused cloud, tracking. Computed once, cached."""
+        """End-of-mission products, computed once: the monitors' coverage of the true free space,
+        their views fused into one point cloud at the chain's estimated poses (with Open3D
+        registration), and the pose error of those estimates before and after registration."""
         if getattr(self, "_final", None) is not None:
             return self._final
+        from estimation.coverage import coverage
+        from estimation.fusion import FusionInputError, View, fuse_views
+
         t0 = _time.perf_counter()
-        out = {"coverage_fraction": None, "coverage_mask": None, "fusion": None, "tracking": None}
+        sc = self.scenario
+        out = {"coverage": None, "coverage_mask": None, "fusion": None, "fusion_summary": None}
         mons = self.chain.monitors
         P = self._true_poses()
-        try:
-            from estimation.coverage import coverage_fraction
-
-            cov = coverage_fraction(
+        if mons:
+            cov = coverage(
                 self.true_grid,
-                P[mons, :2],
-                self.scenario.lidar.max_range,
-                reachable=self._reachable(),
+                P[mons],
+                sc.lidar.max_range,
+                start_xy=self.start_xy,
+                fov=sc.lidar.fov,
             )
-            out["coverage_fraction"] = float(cov.fraction)
+            out["coverage"] = cov
             out["coverage_mask"] = cov.seen
-        except ImportError:
-            pass
+        est = self.chain_pose_estimates()
+        views = []
+        for i in mons:
+            s = self._mappable(self.lidar.scan(self.world, i, self._rng_lidar, self.t), i)
+            views.append(View(s.points_sensor(), est[i], sensor_height=0.2, name=f"robot {i}"))
+        if len(views) >= 1:
+            try:
+                res = fuse_views(views)
+            except FusionInputError as e:
+                out["fusion_error"] = str(e)
+            else:
+                out["fusion"] = res
+                before = np.hypot(*(res.poses_initial[:, :2] - P[mons, :2]).T)
+                after = np.hypot(*(res.poses[:, :2] - P[mons, :2]).T)
+                out["fusion_summary"] = {
+                    "status": res.status,
+                    "views": len(views),
+                    "points": int(len(res.cloud)),
+                    "pose_error_before_m": float(np.median(before)),
+                    "pose_error_after_m": float(np.median(after)),
+                }
         self._final = out
         self._wall += _time.perf_counter() - t0
         return out
@@ -1101,7 +1247,7 @@ class Mission:
             "realtime_factor": sim_time / wall if wall > 0 else None,
             "collisions": int(sum(self.collisions.values())),
             "collisions_by_kind": dict(self.collisions),
-            "coverage_fraction": fin["coverage_fraction"],
+            "coverage_fraction": None if fin["coverage"] is None else fin["coverage"].fraction,
             "explored_fraction": self.explored_fraction(),
             "los_link_fraction": float(np.mean(links)) if links else None,
             "formation_error_rms_m": float(np.sqrt(np.mean(self.form_err_sq)))
@@ -1117,7 +1263,12 @@ class Mission:
                 {"time_s": e.time, "robot": e.robot, "reason": e.reason, "pose": list(e.pose)}
                 for e in self.chain.events
             ],
+            "fusion": fin["fusion_summary"],
             "control_modes": dict(self.mode_counts),
+            "local_controller_status": dict(self.local_status),
+            "follower_status": dict(self.follower_status),
+            "replans": self.replans,
+            "disc_yields": self.disc_yields,
             "planning_time_s": self.planning_time,
             "control_time_s": self.control_time,
             "robots": robots,
@@ -1156,9 +1307,11 @@ class Mission:
             title=f"{self.scenario.name}: {self.status}, t = {self.t:.1f} s, {len(mons)} monitors",
             robot_radius=self.scenario.team.radius,
         )
-        cloud = fin.get("fusion")
-        if cloud is not None and getattr(cloud, "write_ply", None) is not None:
-            files["cloud"] = cloud.write_ply(out / "cloud.ply")
+        fused = fin.get("fusion")
+        if fused is not None:
+            from estimation.fusion import write_cloud
+
+            files["cloud"] = write_cloud(fused.cloud, out / "cloud.ply")
         if animation and self.frames:
             o = self.scenario.output
             files["animation"] = write_animation(

@@ -31,6 +31,7 @@ def atomic_write(path, write: Callable[[io.IOBase], None], binary: bool = False)
             write(f)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; outputs are ordinary readable files
         os.replace(tmp, p)
     except BaseException:
         if os.path.exists(tmp):

@@ -284,7 +284,7 @@ class ExplorationConfig:
 
     mode: str = "goal-known"
     planner: str = "exploratory"
-    inflation_margin: float = 0.05
+    inflation_margin: float = 0.0
     goal_tolerance: float = 0.3
     local_tolerance: float = 0.3
 
@@ -315,6 +315,8 @@ class ControlConfig:
         m; closer than that the local controller takes over.
     max_gap : float
         A moving robot waits while its moving follower is farther behind than this, m.
+    detect_every : int
+        Neighbour detections feed the EKF from every this-many-th scan.
     """
 
     local: str = "dwa"
@@ -323,6 +325,7 @@ class ControlConfig:
     every_steps: int = 1
     clearance: float = 0.08
     max_gap: float = 1.5
+    detect_every: int = 1
 
     def __post_init__(self):
         _choice("control.local", self.local, LOCAL_CONTROLLERS)
@@ -331,6 +334,9 @@ class ControlConfig:
         _need(self.every_steps >= 1, "control.every_steps", f"must be >= 1, got {self.every_steps}")
         _pos("control.clearance", self.clearance, zero_ok=True)
         _pos("control.max_gap", self.max_gap)
+        _need(
+            self.detect_every >= 1, "control.detect_every", f"must be >= 1, got {self.detect_every}"
+        )
 
 
 @dataclass(frozen=True)
