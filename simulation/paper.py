@@ -464,6 +464,215 @@ def run_e1(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
 
 
 # ------------------------------------------------------------------------------------------------
+# E3: chain deployment from several entry directions vs a greedy placement on the true map
+# ------------------------------------------------------------------------------------------------
+
+# entry -> (start corner, goal corner) as fractions of the map's width and height
+E3_ENTRIES: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {
+    "sw-ne": ((0.0, 0.0), (1.0, 1.0)),
+    "ne-sw": ((1.0, 1.0), (0.0, 0.0)),
+    "nw-se": ((0.0, 1.0), (1.0, 0.0)),
+    "se-nw": ((1.0, 0.0), (0.0, 1.0)),
+}
+
+
+def _corner_cell(grid, clear: np.ndarray, frac, need: float, region: np.ndarray) -> np.ndarray:
+    """Centre (m) of the cell of ``region`` with ``need`` m of room nearest to a map corner."""
+    ok = np.argwhere(region & (clear > need))
+    if ok.size == 0:
+        raise ConfigError(f"no free cell with {need:.2f} m of room on the map")
+    target = np.array([frac[1] * (grid.rows - 1), frac[0] * (grid.cols - 1)])
+    j = int(np.argmin(np.sum((ok - target) ** 2, axis=1)))
+    return grid.cell_to_world(ok[j])
+
+
+def e3_scenario(scenario, seed: int, entry: str):
+    """The scenario on map ``seed`` (or the next seeds of stride :data:`MAP_SEED_STRIDE` when no
+    passage joins the two corners) with start and goal near the corners of ``entry``."""
+    from scipy import ndimage
+
+    from simulation.mission import build_true_map, clearance_with_border
+
+    if entry not in E3_ENTRIES:
+        raise ConfigError(f"E3 entry must be one of {', '.join(E3_ENTRIES)}, got {entry!r}")
+    a, b = E3_ENTRIES[entry]
+    need = 1.6 * scenario.team.radius
+    last = None
+    for k in range(MAP_SEED_TRIES):
+        sc = scenario.with_overrides(map={"seed": seed + k * MAP_SEED_STRIDE})
+        try:
+            grid, _, _ = build_true_map(sc)
+            clear = clearance_with_border(grid)
+            lab, n = ndimage.label(clear > need)
+            if n == 0:
+                raise ConfigError("no room for a robot anywhere")
+            region = lab == 1 + int(np.argmax(np.bincount(lab.ravel())[1:]))
+            start = _corner_cell(grid, clear, a, need, region)
+            goal = _corner_cell(grid, clear, b, need, region)
+            # build_true_map works on the unwalled map's frame: its start/goal are in metres too
+            sc = sc.with_overrides(
+                map={"start": list(map(float, start)), "goal": list(map(float, goal))}
+            )
+            build_true_map(sc)
+            return sc
+        except ConfigError as e:
+            last = e
+    raise ConfigError(f"no usable map for seed {seed}, entry {entry}: {last}")
+
+
+def greedy_chain_placement(
+    grid,
+    start_xy,
+    n_monitors: int,
+    max_range: float,
+    link_range: float,
+    los_margin: float = 0.0,
+    robot_radius: float = 0.0,
+    stride: int | None = None,
+) -> np.ndarray:
+    """Greedy monitor positions on a known (true) map under the chain's line-of-sight rule.
+
+    The chain is anchored at the entrance ``start_xy``: each monitor is the candidate that adds
+    the most newly seen reachable free cells among those within ``link_range`` of the previous
+    monitor (of the entrance, for the first) and in line of sight of it (with ``los_margin``). It is an upper reference for a team that does not know the map: same
+    number of monitors, same sensor and link constraints, full knowledge.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+        The true map.
+    start_xy : array_like
+        Entrance ``(x, y)``, m.
+    n_monitors : int
+        Monitors to place (>= 0).
+    max_range : float
+        Sensor range, m.
+    link_range : float
+        Largest distance between consecutive monitors, m (``chain.d_robot``).
+    los_margin : float
+        Clearance of the line of sight from walls, m.
+    robot_radius : float
+        Candidates keep this clearance from walls, m.
+    stride : int, optional
+        Candidate spacing in cells (default: about 0.3 m).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(K, 2)`` positions, m, ``K <= n_monitors`` (fewer when the chain cannot be extended).
+    """
+    from core.raycast import line_of_sight, visible_cells
+    from estimation.coverage import reachable_free
+
+    if n_monitors < 0:
+        raise ConfigError(f"n_monitors must be >= 0, got {n_monitors}")
+    if n_monitors == 0:
+        return np.zeros((0, 2))
+    res = grid.resolution
+    blocked = grid.occupied_mask | grid.unknown_mask
+    reach = reachable_free(grid, start_xy)
+    room = grid.distance_to_obstacles(unknown_is_obstacle=True) - 0.5 * res > robot_radius
+    step = stride if stride is not None else max(1, int(round(0.3 / res)))
+    cand = np.zeros_like(reach)
+    cand[::step, ::step] = True
+    cells = np.argwhere(cand & reach & room)
+    if cells.size == 0:
+        raise ConfigError("greedy placement: no reachable cell with room for a robot")
+    xy = grid.cell_to_world(cells)
+    flat_reach = reach.ravel()
+    cache: dict[int, np.ndarray] = {}
+
+    def seen_by(j: int) -> np.ndarray:
+        if j not in cache:
+            m = visible_cells(blocked, res, grid.origin, xy[j], max_range).ravel()
+            cache[j] = np.flatnonzero(m & flat_reach)
+        return cache[j]
+
+    seen = np.zeros(reach.size, dtype=bool)
+    chosen: list[int] = []
+    last = np.asarray(start_xy, dtype=float).reshape(2)
+    while len(chosen) < n_monitors:
+        d = np.hypot(*(xy - last).T)
+        best, best_gain = -1, -1
+        for j in np.flatnonzero(d <= link_range):
+            if j in chosen:
+                continue
+            gain = int(np.count_nonzero(~seen[seen_by(j)]))
+            if gain > best_gain and line_of_sight(
+                blocked, res, grid.origin, last, xy[j], los_margin
+            ):
+                best, best_gain = j, gain
+        if best < 0:
+            break
+        chosen.append(best)
+        seen[seen_by(best)] = True
+        last = xy[best]
+    return xy[chosen]
+
+
+def run_e3(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any]:
+    """One E3 run (a sweep runner): the team mission entering from ``params["entry"]`` (see
+    :data:`E3_ENTRIES`) on map ``seed``, then the greedy reference with the same monitor count.
+
+    Returns
+    -------
+    dict
+        Mission ``status``, monitors used, LOS-link fraction, explored fraction, final coverage of
+        the monitors, the greedy placement's coverage and the ratio of the two.
+    """
+    from estimation.coverage import coverage
+    from simulation.mission import Mission
+    from simulation.scenario import resolve_scenario, scenario_from_dict
+    from simulation.sweep import apply_overrides
+
+    entry = params.get("entry", "sw-ne")
+    sc = resolve_scenario(scenario)
+    dotted = {k: v for k, v in params.items() if "." in k}
+    if dotted:
+        sc = scenario_from_dict(apply_overrides(sc.to_dict(), dotted), source=sc.source)
+    sc = e3_scenario(sc, seed, entry)
+    t0 = time.perf_counter()
+    mission = Mission(sc)
+    mission.reset(seed)
+    summary = mission.run()
+    mons = list(summary.get("monitors") or [])
+    grid, start = mission.true_grid, mission.start_xy
+    poses = np.array([summary["robots"][i]["final_pose"] for i in mons]).reshape(-1, 3)
+    mission_cov = summary.get("coverage_fraction")
+    greedy = greedy_chain_placement(
+        grid,
+        start,
+        len(mons),
+        sc.lidar.max_range,
+        sc.chain.d_robot,
+        sc.chain.los_margin,
+        sc.team.radius,
+    )
+    g_cov = (
+        coverage(grid, greedy, sc.lidar.max_range, start_xy=start).fraction if len(greedy) else 0.0
+    )
+    m_cov = float(mission_cov) if mission_cov is not None else 0.0
+    return {
+        "status": summary["status"],
+        "entry": entry,
+        "map_seed": int(sc.map.seed),
+        "n_robots": int(summary["n_robots"]),
+        "monitors": len(mons),
+        "los_link_fraction": summary.get("los_link_fraction"),
+        "explored_fraction": summary.get("explored_fraction"),
+        "coverage_fraction": m_cov,
+        "greedy_monitors": int(len(greedy)),
+        "greedy_coverage_fraction": float(g_cov),
+        "coverage_vs_greedy": m_cov / g_cov if g_cov > 0 else math.nan,
+        "collisions": int(summary.get("collisions", 0)),
+        "sim_time_s": float(summary["sim_time_s"]),
+        "monitor_poses": json.dumps(np.round(poses, 3).tolist()),
+        "greedy_positions": json.dumps(np.round(greedy, 3).tolist()),
+        "wall_time_s": time.perf_counter() - t0,
+    }
+
+
+# ------------------------------------------------------------------------------------------------
 # experiment registry
 # ------------------------------------------------------------------------------------------------
 
@@ -583,7 +792,42 @@ E1 = Experiment(
     ),
 )
 
-EXPERIMENTS: dict[str, Experiment] = {"E1": E1, "E2": E2}
+E3 = Experiment(
+    name="E3",
+    title="E3: chain deployment from four entry directions vs a greedy placement on the true map",
+    runner="simulation.paper:run_e3",
+    methods=tuple(E3_ENTRIES),
+    seeds=100,
+    fixed={"output.animation": False},
+    quick_seeds=1,
+    quick_fixed={"output.animation": False, "sim.max_time": 12.0},
+    metrics=(
+        "monitors",
+        "los_link_fraction",
+        "explored_fraction",
+        "coverage_fraction",
+        "greedy_coverage_fraction",
+        "coverage_vs_greedy",
+        "sim_time_s",
+    ),
+    labels={
+        "monitors": "monitors",
+        "los_link_fraction": "LOS links",
+        "explored_fraction": "explored",
+        "coverage_fraction": "coverage",
+        "greedy_coverage_fraction": "greedy coverage",
+        "coverage_vs_greedy": "coverage / greedy",
+        "sim_time_s": "time (s)",
+    },
+    claim=(
+        "Paper (Figs. 8 and 11): from many entry directions and start/end points the team spreads "
+        "into a chain whose members keep line of sight to each other (grey dotted links)."
+    ),
+    scenario="paper-150-dynamic",
+    quick_scenario="demo",
+)
+
+EXPERIMENTS: dict[str, Experiment] = {"E1": E1, "E2": E2, "E3": E3}
 
 
 def experiment(name: str) -> Experiment:
@@ -655,6 +899,8 @@ def write_experiment_report(
     groups = {g.label: g for g in aggregate(rows, exp.metrics, "variant.method")}
     if exp.name == "E1":
         notes.append(_e1_findings(rows))
+    if exp.name == "E3":
+        notes.append(_e3_findings(groups))
     if exp.name == "E2":
         notes.append(_e2_findings(groups))
         curves = {}
@@ -707,6 +953,18 @@ def _e1_findings(rows: Sequence[Mapping[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def _e3_findings(groups) -> str:
+    lines = ["**Measured** (success = mission status reached or explored):"]
+    for label, g in groups.items():
+        c, gr = g.metrics["coverage_fraction"], g.metrics["greedy_coverage_fraction"]
+        lines.append(
+            f"- {label}: {g.metrics['monitors'].value:.1f} monitors, coverage {c.value:.1%} vs "
+            f"greedy {gr.value:.1%} on the true map; LOS links held "
+            f"{g.metrics['los_link_fraction'].format()} of the time."
+        )
+    return "\n".join(lines)
+
+
 def _e2_findings(groups) -> str:
     lines = ["**Measured.**"]
     if "astar-only" in groups:
@@ -742,6 +1000,10 @@ __all__ = [
     "experiment",
     "experiment_jobs",
     "pure_pursuit",
+    "E3",
+    "E3_ENTRIES",
+    "greedy_chain_placement",
+    "run_e3",
     "run_e1",
     "run_e2",
     "run_experiment",

@@ -1,0 +1,75 @@
+"""E3: the greedy chain placement on a known map, and ``chainscout paper E3 --quick`` end to end."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from core.grid import OccupancyGrid
+from core.raycast import line_of_sight
+from estimation.coverage import coverage
+from simulation.cli import main
+from simulation.paper import e3_scenario, greedy_chain_placement
+from simulation.scenario import resolve_scenario
+from simulation.sweep import load_rows
+
+
+def _l_corridor() -> OccupancyGrid:
+    """A 1 m wide L: 6 m along the bottom, then 6 m up the right side (0.1 m cells)."""
+    occ = np.ones((60, 60), dtype=bool)
+    occ[0:10, 0:60] = False
+    occ[0:60, 50:60] = False
+    return OccupancyGrid.from_occupied(occ, 0.1)
+
+
+def test_greedy_chain_turns_the_corner_with_line_of_sight():
+    g = _l_corridor()
+    start = np.array([0.5, 0.5])
+    pos = greedy_chain_placement(g, start, 3, max_range=3.0, link_range=3.0, robot_radius=0.15)
+    assert pos.shape == (3, 2)
+    blocked = g.occupied_mask
+    prev = start
+    for p in pos:  # every link is short enough and unobstructed
+        assert np.hypot(*(p - prev)) <= 3.0 + 1e-9
+        assert line_of_sight(blocked, g.resolution, g.origin, prev, p)
+        prev = p
+    covs = [coverage(g, pos[:k], 3.0, start_xy=start).fraction for k in (1, 2, 3)]
+    assert covs[0] < covs[1] < covs[2]
+    # three 3 m sensors chained from the corner's far end see well over half of the 12 m of L
+    assert covs[2] > 0.55
+    assert pos[-1][1] > 1.0  # the chain went round the corner
+    assert greedy_chain_placement(g, start, 0, 3.0, 3.0).shape == (0, 2)
+
+
+def test_greedy_chain_stops_when_no_candidate_keeps_the_link():
+    g = _l_corridor()
+    pos = greedy_chain_placement(g, [0.5, 0.5], 10, max_range=1.0, link_range=0.2)
+    assert len(pos) < 10  # links of 0.2 m on a 0.3 m candidate lattice run out quickly
+
+
+def test_e3_entries_put_start_and_goal_in_opposite_corners():
+    sc = resolve_scenario("demo")
+    a = e3_scenario(sc, 0, "sw-ne")
+    b = e3_scenario(sc, 0, "ne-sw")
+    assert a.map.start[0] < 1.5 and a.map.goal[0] > 4.5
+    assert b.map.start == pytest.approx(a.map.goal, abs=0.5)
+    with pytest.raises(ValueError, match="entry"):
+        e3_scenario(sc, 0, "up")
+
+
+def test_e3_quick_cli(tmp_path):
+    out = tmp_path / "e3"
+    assert main(["paper", "E3", "--quick", "--out", str(out), "--no-progress"]) == 0
+    rows = load_rows(out)
+    assert sorted(r["variant.method"] for r in rows) == ["ne-sw", "nw-se", "se-nw", "sw-ne"]
+    for r in rows:
+        assert r["status"] != "error", r["error"]
+        assert r["greedy_monitors"] <= r["monitors"]
+        assert 0.0 <= r["coverage_fraction"] <= 1.0 and 0.0 <= r["greedy_coverage_fraction"] <= 1.0
+        assert len(json.loads(r["greedy_positions"])) == r["greedy_monitors"]
+        if r["monitors"]:
+            assert r["los_link_fraction"] > 0.5
+    text = (out / "report.md").read_text()
+    assert "greedy coverage" in text and "coverage / greedy" in text
