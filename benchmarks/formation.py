@@ -11,6 +11,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--quick", action="store_true", help="tiny run (a few steps)")
     parser.add_argument("--followers", type=int, default=4, help="followers in the convoy")
     parser.add_argument("--duration", type=float, default=20.0, help="simulated seconds per case")
+    parser.add_argument(
+        "--controllers", default="lyapunov,lqr,mpc", help="comma-separated follower controllers"
+    )
 
 
 def run(args) -> list[dict]:
@@ -34,7 +37,11 @@ def run(args) -> list[dict]:
     rows = []
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     rows.append(result("machine", "load_average_1min", load, "processes"))
-    for name in CONTROLLERS:
+    names = [n for n in str(getattr(args, "controllers", ",".join(CONTROLLERS))).split(",") if n]
+    unknown = sorted(set(names) - set(CONTROLLERS))
+    if unknown:
+        raise ValueError(f"--controllers: unknown {unknown}; known: {list(CONTROLLERS)}")
+    for name in names:
         for model, lim in limits.items():
             ctrls = [make_follower(name, lim) for _ in range(n_f)]
             run_formation(ctrls, topo, profile, 0.3, 0.1)  # build solvers / gain tables
@@ -42,6 +49,10 @@ def run(args) -> list[dict]:
             ms = out["step_s"] * 1e3  # (K, n_f)
             case = f"{name}/{model}/{n_f}-followers"
             rows.append(result(case, "step_ms_median", float(np.median(ms)), "ms/follower/step"))
+            cpu = out["cpu_s"] * 1e3
+            rows.append(
+                result(case, "step_cpu_ms_median", float(np.median(cpu)), "ms/follower/step")
+            )
             rows.append(
                 result(case, "step_ms_p95", float(np.percentile(ms, 95)), "ms/follower/step")
             )

@@ -209,7 +209,8 @@ def run_formation(
     Followers are placed on their virtual robots plus ``initial_errors`` (``(n_f, 3)``, default 0),
     in topology order (a convoy is built front to back). Returns ``t (K,)``, ``poses (K, n, 3)``,
     ``errors (K, n_f, 3)``, ``step_s (K, n_f)`` (wall time of each ``command`` call, s) and
-    ``solve_s (K, n_f)`` (the solver's share where the controller reports one, else 0).
+    ``solve_s (K, n_f)`` (the solver's share where the controller reports one, else 0) and
+    ``cpu_s (K, n_f)`` (process CPU time of each call, s: unaffected by other processes).
     """
     import time
 
@@ -224,18 +225,19 @@ def run_formation(
     for c in controllers:
         c.reset()
     n = int(round(duration / dt))
-    out_t, out_p, out_e, out_s, out_solve = [], [], [], [], []
+    out_t, out_p, out_e, out_s, out_solve, out_cpu = [], [], [], [], [], []
     for k in range(n):
         lcmd = profile.command(k * dt)
         cmds = [lcmd.as_array()]
-        errs, times, solves = [], [], []
+        errs, times, solves, cpus = [], [], [], []
         for i, ((ref, off), ctrl) in enumerate(zip(topology, controllers, strict=True)):
             rv = vel[ref] if ref > 0 else lcmd.as_array()
             leader = State(Pose2D.from_array(poses[ref]), rv[0], rv[2], rv[1])
             me = State(Pose2D.from_array(poses[i + 1]), vel[i + 1, 0], vel[i + 1, 2], vel[i + 1, 1])
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = ctrl.command(me, leader, Command(rv[0], rv[2], rv[1]), off, dt)
             times.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
             errs.append(res.errors)
             solves.append(res.info.get("solve_time_s", 0.0))
             cmds.append(res.command.as_array())
@@ -244,6 +246,7 @@ def run_formation(
         out_e.append(errs)
         out_s.append(times)
         out_solve.append(solves)
+        out_cpu.append(cpus)
         for i, u in enumerate(cmds):
             model = "unicycle" if i == 0 else controllers[i - 1].limits.model
             poses[i] = step(poses[i], u, dt, model)
@@ -254,4 +257,5 @@ def run_formation(
         "errors": np.asarray(out_e),
         "step_s": np.asarray(out_s),
         "solve_s": np.asarray(out_solve),
+        "cpu_s": np.asarray(out_cpu),
     }
