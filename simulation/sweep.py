@@ -573,6 +573,7 @@ def _run_dask(todo: Sequence[Job], address: str, record, progress: bool, timeout
         client = Client(address, timeout=f"{timeout_s}s")
     except OSError as e:
         raise ConfigError(f"cannot reach the Dask scheduler at {address}: {e}") from e
+    futures = []
     try:
         by_key = {f"chainscout-run-{j.run_id}": j for j in todo}
         futures = client.map(execute, list(todo), key=list(by_key), pure=False, retries=0)
@@ -587,7 +588,8 @@ def _run_dask(todo: Sequence[Job], address: str, record, progress: bool, timeout
                 bar.update(1)
                 fut.release()
     except BaseException:
-        client.cancel(futures) if "futures" in locals() else None
+        # Ctrl-C or a failing write: do not leave the cluster busy with this sweep
+        client.cancel(futures)
         raise
     finally:
         client.close()
