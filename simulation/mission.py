@@ -440,6 +440,14 @@ class Mission:
         self.followers = [make_follower(sc.control.follower, self.limits) for _ in range(self.n)]
         self.offset = FormationOffset(sc.team.spacing, math.pi)
         self.chain = ChainSupervisor(self.n, sc.chain)
+        self.tracker = None
+        self.track_err: list[float] = []
+        if sc.dynamic.count:
+            from estimation.tracking import MultiTargetTracker, TrackerParams
+
+            self.tracker = MultiTargetTracker(
+                TrackerParams(target_radius=sc.dynamic.radius), dt=self.dt * sc.lidar.every_steps
+            )
         # farthest an obstacle can matter to a controller: its horizon at full speed plus margins
         self._reach_radius = sc.team.v_max * 1.5 + sc.team.radius + 0.3
         self._make_estimators()
@@ -630,6 +638,7 @@ class Mission:
                 self._pending_scans.append(self._for_map(self.scans_static[i]))
                 if self.chain.is_monitor(i):
                     self.monitor_scans[i].append(s)
+            self._track_targets()
         if self._pending_scans and (force or self.k % sc.mapping.every_steps == 0):
             for s in self._pending_scans:
                 self.mapper.update(s)
@@ -638,6 +647,33 @@ class Mission:
             self._known_dist = None
             self._los = grid_line_of_sight(self.known, sc.chain.los_margin)
             self._replan_check = True
+
+    def _track_targets(self) -> None:
+        """Monitors detect what the known static map does not explain, fuse their detections and
+        track them (constant-velocity Kalman filters); errors are scored against the true discs."""
+        mons = self.chain.monitors
+        if self.tracker is None or not mons:
+            return
+        from estimation.tracking import detect, fuse_detections
+
+        if self._known_dist is None:
+            self._known_dist = self.known.distance_to_obstacles()
+        per = [
+            detect(
+                self.scans_static[i].points_world(),
+                self.world.pose(i).xy,
+                self.known,
+                self.tracker.params,
+                self._known_dist,
+            )
+            for i in mons
+            if self.scans_static[i] is not None
+        ]
+        self.tracker.step(fuse_detections(per, self.tracker.params.merge_distance))
+        truth = np.array([st.xy for st in self.world.disc_states])
+        for tr in self.tracker.tracks:
+            if tr.confirmed and tr.observed and len(truth):
+                self.track_err.append(float(np.min(np.hypot(*(truth - tr.position).T))))
 
     def _for_map(self, s: LidarScan) -> LidarScan:
         """Returns pushed half a cell on along their beams before mapping.
@@ -1257,7 +1293,16 @@ class Mission:
             "ekf_error_rms_m": float(np.sqrt(np.mean(np.square(self.ekf_err))))
             if self.ekf_err
             else None,
-            "tracking_error_rms_m": None,
+            "tracking_error_rms_m": float(np.sqrt(np.mean(np.square(self.track_err))))
+            if self.track_err
+            else None,
+            "tracks": None
+            if self.tracker is None
+            else {
+                "confirmed": int(sum(t.confirmed for t in self.tracker.tracks)),
+                "ids_created": int(self.tracker._next_id),
+                "targets": len(self.world.discs),
+            },
             "monitors": self.chain.monitors,
             "chain_events": [
                 {"time_s": e.time, "robot": e.robot, "reason": e.reason, "pose": list(e.pose)}

@@ -1,0 +1,104 @@
+"""Seeded closed-loop missions on small worlds: status, safety, chain invariant, determinism."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from simulation.mission import Mission
+from simulation.scenario import scenario_from_dict
+
+# Coverage measured on these worlds (seed 0): 0.988 (open room, goal reached) and 0.991
+# (short sight, chain limit); the bounds leave a margin for platform round-off in ray casting.
+OPEN_COVERAGE_MIN = 0.9
+CHAIN_COVERAGE_MIN = 0.9
+
+
+def open_room(**over):
+    base = {
+        "name": "open-room",
+        "map": {"kind": "random", "rows": 40, "cols": 40, "coverage": 0.0, "seed": 1},
+        "team": {"n_robots": 3, "radius": 0.12, "spacing": 0.5},
+        "lidar": {"max_range": 3.0, "beams": 90},
+        "dynamic": {"count": 1, "radius": 0.12, "speed": 0.2},
+        "chain": {"entered_distance": 0.5, "theta_view": 3.0, "d_robot": 8.0},
+        "sim": {"max_time": 40.0, "seed": 0, "settle_time": 2.0},
+        "output": {"frame_every_steps": 10},
+    }
+    for k, v in over.items():
+        base[k] = {**base.get(k, {}), **v}
+    return scenario_from_dict(base)
+
+
+def run(sc, **kw):
+    m = Mission(sc, **kw)
+    m.reset()
+    return m, m.run()
+
+
+def assert_safe_and_chained(m, s):
+    assert s["collisions"] == 0, s["collisions_by_kind"]
+    assert all(r["min_clearance_m"] > 0 for r in s["robots"])
+    # every monitor keeps line of sight (true map) and view of its predecessor at every step
+    for k, row in enumerate(m.link_log):
+        for i, ok in enumerate(row, start=1):
+            if ok is not None and m.roles[k][i] == "monitor":
+                assert ok, f"link {i - 1}->{i} broken at t = {m.times[k]:.1f} s"
+    assert s["los_link_fraction"] == 1.0
+
+
+@pytest.fixture(scope="module")
+def open_run():
+    return run(open_room())
+
+
+def test_open_room_reaches_goal_and_deploys(open_run):
+    m, s = open_run
+    assert s["status"] == "reached"
+    assert s["monitors"] == [0, 1, 2]
+    assert s["chain_events"][0]["reason"] == "tail-trigger"
+    assert s["sim_time_s"] < 40.0
+    assert_safe_and_chained(m, s)
+    assert s["coverage_fraction"] >= OPEN_COVERAGE_MIN
+    assert s["explored_fraction"] > 0.5
+    assert s["ekf_error_rms_m"] < 0.1
+    assert s["formation_error_rms_m"] < 0.5
+    assert len(s["robots"]) == 3 and s["robots"][2]["path_length_m"] > 3.0
+
+
+def test_same_seed_same_summary(open_run):
+    _, s1 = open_run
+    _, s2 = run(open_room())
+    drop = ("wall_time_s", "realtime_factor", "planning_time_s", "control_time_s")
+    a = {k: v for k, v in s1.items() if k not in drop}
+    b = {k: v for k, v in s2.items() if k not in drop}
+    assert a == b
+
+
+def test_short_sight_limits_the_chain():
+    sc = open_room(
+        chain={"d_robot": 1.3, "distance_margin": 0.1},
+        dynamic={"count": 0},
+        sim={"max_time": 40.0},
+    )
+    m, s = run(sc, localisation="truth")
+    assert s["status"] == "chain-limit"
+    assert s["chain_events"][-1]["reason"] == "chain-limit"
+    assert_safe_and_chained(m, s)
+    P = np.array([r["final_pose"] for r in s["robots"]])
+    gaps = np.hypot(*np.diff(P[:, :2], axis=0).T)
+    assert np.all(gaps < 1.3)
+    assert s["coverage_fraction"] >= CHAIN_COVERAGE_MIN
+    assert s["ekf_error_rms_m"] is None  # ablation: no filter ran
+
+
+def test_gym_like_stepping():
+    m = Mission(open_room(sim={"max_time": 1.0}))
+    obs, info = m.reset(seed=3)
+    assert obs["poses"].shape == (3, 3) and info["step"] == 0
+    done, k = False, 0
+    while not done:
+        info, done = m.step()
+        k += 1
+    assert k == 10 and info["status"] == "timeout"
+    assert m.summary()["seed"] == 3
