@@ -643,17 +643,22 @@ def _seg_dist_sq_np(xy: np.ndarray, path: np.ndarray) -> np.ndarray:
 class PathDistanceCritic(Critic):
     """Mean distance of the predicted poses to the path polyline (A* waypoints), m.
 
-    Zero without a path. ``softmin`` (1/m) replaces the minimum over segments by a soft minimum
-    (smooth for the optimiser). A one-point path is treated as a point.
+    Zero without a path. ``softmin`` (1/m) replaces the minimum over segments by a soft minimum,
+    and ``smoothing`` ``s`` (m) rounds the distance ``d`` to ``sqrt(d^2 + s^2) - s`` (the cone
+    on the path itself would otherwise stall a Newton-type optimiser); both are for the NMPC.
+    A one-point path is treated as a point.
     """
 
     name = "path"
 
-    def __init__(self, weight: float = 1.0, softmin: float | None = None):
+    def __init__(self, weight: float = 1.0, softmin: float | None = None, smoothing: float = 0.0):
         super().__init__(weight)
         if softmin is not None and not (np.isfinite(softmin) and softmin > 0):
             raise ValueError(f"PathDistanceCritic.softmin must be > 0, got {softmin!r}")
+        if not (np.isfinite(smoothing) and smoothing >= 0):
+            raise ValueError(f"PathDistanceCritic.smoothing must be >= 0, got {smoothing!r}")
         self.softmin = softmin
+        self.smoothing = float(smoothing)
 
     @staticmethod
     def _poly(path):
@@ -663,10 +668,11 @@ class PathDistanceCritic(Critic):
         if ctx.path is None:
             return np.zeros(ctx.n)
         poly = self._poly(ctx.path)
+        s2 = self.smoothing**2
         if self.softmin is None:
-            m = np.sqrt(path_distance_sq(ctx.poses[..., :2], poly) + _EPS2)
+            m = np.sqrt(path_distance_sq(ctx.poses[..., :2], poly) + s2 + _EPS2) - self.smoothing
         else:
-            d = np.sqrt(_seg_dist_sq_np(ctx.poses[..., :2], poly) + _EPS2)
+            d = np.sqrt(_seg_dist_sq_np(ctx.poses[..., :2], poly) + s2 + _EPS2) - self.smoothing
             m = _softmin_np(d, self.softmin, -1)
         return np.mean(m, axis=1)
 
@@ -688,7 +694,7 @@ class PathDistanceCritic(Critic):
             ap = p - a
             s = ca.fmin(ca.fmax(ca.sum2(ap * ab) / l2, 0.0), 1.0)
             q = ap - ca.repmat(s, 1, 2) * ab
-            d = ca.sqrt(ca.sum2(q**2) + _EPS2)
+            d = ca.sqrt(ca.sum2(q**2) + self.smoothing**2 + _EPS2) - self.smoothing
             if self.softmin is None:
                 total += ca.mmin(d)
             else:

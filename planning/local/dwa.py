@@ -267,7 +267,8 @@ class ImprovedDWAParams:
     def critics(self, smooth: bool = False) -> list:
         """The critic set; ``smooth=True`` gives the differentiable variants the NMPC uses
         (stage-wise mean clearance with a soft minimum, cosine heading fading out within 0.3 m of
-        the goal, goal cone rounded over 0.05 m)."""
+        the goal, goal cone rounded over 0.05 m, path distance soft-minimised over segments and
+        rounded over 0.1 m)."""
         return [
             GoalDistanceCritic(self.alpha, smoothing=0.05 if smooth else 0.0),
             SmoothnessCritic(self.beta),
@@ -280,7 +281,11 @@ class ImprovedDWAParams:
                 softmin=20.0 if smooth else None,
             ),
             HeadingCritic(self.delta, smooth=smooth, fade=0.3 if smooth else 0.0),
-            PathDistanceCritic(self.path_weight, softmin=20.0 if smooth else None),
+            PathDistanceCritic(
+                self.path_weight,
+                softmin=20.0 if smooth else None,
+                smoothing=0.1 if smooth else 0.0,
+            ),
         ]
 
 

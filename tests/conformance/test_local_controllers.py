@@ -133,6 +133,12 @@ def run(ctrl, world: World, start, reference: Reference, model: str, steps: int)
     return m
 
 
+def assert_mostly_solved(name: str, statuses) -> None:
+    """The NMPC must answer itself (not through its DWA fallback) on at least 90% of steps."""
+    if name == "mpc":
+        assert statuses.count("fallback-dwa") <= 0.1 * len(statuses), statuses
+
+
 def _segments_ring(r: float, n: int = 24) -> np.ndarray:
     a = np.linspace(0, 2 * np.pi, n + 1)
     pts = np.column_stack([r * np.cos(a), r * np.sin(a)])
@@ -198,6 +204,7 @@ def test_corridor(controllers, name, model):
     m = run(controllers(name, model), w, [0, 0.1, 0], Reference(goal=[6.0, 0.0]), model, 150)
     assert m["collisions"] == 0 and m["min_clearance"] > 0
     assert m["reached"], m["final_goal_distance"]
+    assert_mostly_solved(name, m["statuses"])
 
 
 U_WALLS = [[3, -1.5, 3, 1.5], [1.5, 1.5, 3, 1.5], [1.5, -1.5, 3, -1.5]]
@@ -213,6 +220,7 @@ def test_u_trap_with_waypoints(controllers, name, model):
     assert m["collisions"] == 0
     assert m["reached"], m["final_goal_distance"]
     assert "replan-requested" not in m["statuses"]
+    assert_mostly_solved(name, m["statuses"])
 
 
 def astar_path(world: World, start, goal, inflate: float = 0.55) -> np.ndarray:
@@ -244,6 +252,7 @@ def test_u_trap_with_astar_waypoints(controllers, name, model):
     assert m["collisions"] == 0
     assert m["reached"], m["final_goal_distance"]
     assert "replan-requested" not in m["statuses"]
+    assert_mostly_solved(name, m["statuses"])
 
 
 @names

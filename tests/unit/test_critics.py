@@ -239,6 +239,8 @@ ALL_CRITICS = [
     SpeedCritic(0.8),
     PathDistanceCritic(0.6),
     PathDistanceCritic(0.6, softmin=20.0),
+    PathDistanceCritic(0.6, softmin=20.0, smoothing=0.1),
+    PathDistanceCritic(0.6, smoothing=0.1),
 ]
 
 
