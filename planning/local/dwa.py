@@ -347,7 +347,7 @@ class _DynamicWindowController(ABC):
         if dist_goal <= p.goal_tolerance:
             if self.stuck is not None:
                 self.stuck.progress_made()
-            return self._goal_reached(pose, u_now, reference, t0)
+            return self.settle_at_goal(pose, u_now, reference, t0)
 
         if self.stuck is not None:
             if not self.stuck.recovering and self.stuck.observe(reference.remaining(pose)):
@@ -388,7 +388,7 @@ class _DynamicWindowController(ABC):
             dt=self.dt,
             limits=self.limits,
             robot_radius=p.robot_radius,
-            path=self._local_path(reference, pose),
+            path=self.path_window(reference, pose),
             clearance_method=p.clearance_method,
         )
         total, terms = total_cost(self.critics, ctx)
@@ -406,14 +406,16 @@ class _DynamicWindowController(ABC):
         return self._result(u_best, status, cost_terms, t0, samples.shape[0], poses[i], info)
 
     # -- helpers ---------------------------------------------------------------------------------
-    def _local_path(self, reference: Reference, pose) -> np.ndarray | None:
+    def path_window(self, reference: Reference, pose) -> np.ndarray | None:
         """The stretch of the reference path the horizon can reach, 0.25 m spacing."""
         if reference.path is None:
             return None
         ahead = self.limits.v_max * self.params.predict_time + self.params.lookahead
         return reference.local_path(pose, ahead, int(np.ceil((ahead + 0.5) / 0.25)) + 1)
 
-    def _goal_reached(self, pose, u_now, reference, t0) -> ControlResult:
+    def settle_at_goal(self, pose, u_now, reference, t0) -> ControlResult:
+        """Inside the goal tolerance: brake at the acceleration limits and, if the reference
+        asks for a heading, turn towards it; status ``"goal-reached"``."""
         u = brake(u_now, self.limits, self.dt)
         if reference.heading is not None:
             err = float(angle_diff(reference.heading, pose[2]))

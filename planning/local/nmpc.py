@@ -348,7 +348,7 @@ class NMPCController:
             if self.stuck is not None:
                 self.stuck.progress_made()
             self._warm = None
-            return self.fallback._goal_reached(pose, u_now, reference, t0)
+            return self.fallback.settle_at_goal(pose, u_now, reference, t0)
         if self.stuck is not None:
             if not self.stuck.recovering and self.stuck.observe(reference.remaining(pose)):
                 status = self.stuck.start(pose, obstacles, p.robot_radius)
@@ -436,7 +436,7 @@ class NMPCController:
                     dt=self.dt,
                     limits=self.limits,
                     robot_radius=p.robot_radius,
-                    path=self.fallback._local_path(reference, pose),
+                    path=self.fallback.path_window(reference, pose),
                 )
                 # default cost: report the improved DWA's exact terms (comparable across the
                 # controllers); a custom cost reports its own terms
@@ -519,7 +519,7 @@ class NMPCController:
             dt=self.dt,
             limits=self.limits,
             robot_radius=self.params.robot_radius,
-            path=self.fallback._local_path(reference, pose),
+            path=self.fallback.path_window(reference, pose),
         )
         total, _ = total_cost(self.critics, ctx)
         viol = np.maximum(self.params.margin - ctx.gaps, 0.0)
