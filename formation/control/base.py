@@ -162,9 +162,9 @@ class FollowerBase:
             lo_v, hi_v = min(lo_v, lim.v_max), max(hi_v, lim.v_min)
             lo_w, hi_w = min(lo_w, lim.omega_max), max(hi_w, -lim.omega_max)
             lo_y, hi_y = min(lo_y, lim.vy_max), max(hi_y, -lim.vy_max)
-        vc = float(np.clip(v, lo_v, hi_v))
-        wc = float(np.clip(omega, lo_w, hi_w))
-        yc = float(np.clip(vy, lo_y, hi_y)) if self.model == MECANUM else 0.0
+        vc = min(max(float(v), lo_v), hi_v)  # scalar clip (np.clip is slow on scalars)
+        wc = min(max(float(omega), lo_w), hi_w)
+        yc = min(max(float(vy), lo_y), hi_y) if self.model == MECANUM else 0.0
         sat = abs(vc - v) > 1e-9 or abs(wc - omega) > 1e-9
         if self.model == MECANUM:
             sat = sat or abs(yc - vy) > 1e-9
@@ -172,11 +172,12 @@ class FollowerBase:
 
     @staticmethod
     def base_info(ref: Reference, leader: State, follower: State, offset) -> dict:
-        from formation.virtual import follower_errors, virtual_pose_of
-
+        lp = leader.pose
+        a = offset.phi_lv + lp.theta
+        virtual = np.array(
+            [lp.x + offset.d_lv * np.cos(a), lp.y + offset.d_lv * np.sin(a), lp.theta]
+        )  # Eq. 2 (inputs already validated)
         return {
             "reference": np.array([*ref.pose, ref.v, ref.vy, ref.omega]),
-            "errors_virtual": follower_errors(
-                virtual_pose_of(leader.pose.as_array(), offset), follower.pose.as_array()
-            ),
+            "errors_virtual": relative(follower.pose.as_array(), virtual),
         }
