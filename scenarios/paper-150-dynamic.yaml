@@ -12,9 +12,9 @@ team:
 lidar:
   max_range: 5.0
   beams: 180
-  every_steps: 2
+  every_steps: 3
 mapping:
-  every_steps: 2
+  every_steps: 3
 dynamic:
   count: 3
   radius: 0.2
@@ -23,7 +23,8 @@ exploration:
   mode: goal-known
 control:
   every_steps: 2
-  detect_every: 2
+  detect_every: 4
+  clearance: 0.03
 chain:
   trigger: entered
   entered_distance: 1.5

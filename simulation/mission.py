@@ -441,6 +441,7 @@ class Mission:
         self.offset = FormationOffset(sc.team.spacing, math.pi)
         self.chain = ChainSupervisor(self.n, sc.chain)
         self.tracker = None
+        self._crop_cache: dict = {}
         self.track_err: list[float] = []
         if sc.dynamic.count:
             from estimation.tracking import MultiTargetTracker, TrackerParams
@@ -749,8 +750,17 @@ class Mission:
         centres = P[others, :2]
         # teammates enter as discs with their (communicated) velocity, not as scan points
         st = self.scans_static[i]
-        pts = st.points_world() if st is not None else np.empty((0, 2))
-        pts = crop_points(pts, P[i, :2], self._reach_radius, OBSTACLE_VOXEL)
+        if st is None:
+            pts = np.empty((0, 2))
+        else:
+            # crop once per scan (a margin wider than the reach covers the motion until the next)
+            key = (i, id(st))
+            if self._crop_cache.get(i, (None,))[0] != key:
+                full = crop_points(
+                    st.points_world(), P[i, :2], self._reach_radius + 0.5, OBSTACLE_VOXEL
+                )
+                self._crop_cache[i] = (key, full)
+            pts = self._crop_cache[i][1]
         vel = np.column_stack(
             [P[others, 3] * np.cos(P[others, 2]), P[others, 3] * np.sin(P[others, 2])]
         )
