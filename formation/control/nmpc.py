@@ -86,8 +86,8 @@ class NMPCParams:
         Low-pass time constant on the received leader command, s (0 = none).
     """
 
-    horizon: int = 10
-    prediction_dt: float = 0.2
+    horizon: int = 8
+    prediction_dt: float = 0.25
     q_x: float = 2.0
     q_y: float = 2.0
     q_theta: float = 1.0

@@ -150,7 +150,7 @@ def test_nmpc_reports_solver_and_falls_back():
     follower = State(Pose2D(-2.5, 0.4, 0.2), 0.4, 0.0)
     ok = make_follower("mpc", UNI).command(follower, leader, Command(0.5, 0.0), OFF, 0.1)
     assert ok.status == "ok" and ok.info["solve_time_s"] > 0
-    assert ok.info["predicted_errors"].shape == (11, 3)
+    assert ok.info["predicted_errors"].shape == (9, 3)
     # an iteration cap of 1 cannot converge from this start: the Lyapunov law answers
     starved = make_follower("mpc", UNI, max_iter=1)
     res = starved.command(follower, leader, Command(0.5, 0.0), OFF, 0.1)
