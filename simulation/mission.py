@@ -857,7 +857,8 @@ class Mission:
         """
         sc = self.scenario
         j = i + 1
-        trail = np.array(self.est_trails[i])
+        # the breadcrumbs plus where the predecessor is now
+        trail = np.vstack([self.est_trails[i], self._predecessor_estimate(i)[None, :2]])
         virt, k_virt = trail_virtual(trail, sc.team.spacing)
         ref_pose = compose(virt, np.array([sc.team.spacing, 0.0, 0.0]))
         lead_true = self.world.robots[j]
@@ -973,8 +974,6 @@ class Mission:
                 tr.append(p.copy())
                 if len(tr) > TRAIL_KEEP:
                     del tr[0]
-            else:
-                tr[-1] = p.copy() if len(tr) > 2 else tr[-1]
 
     def _count_collisions(self) -> None:
         from simulation.world import STATIC_ID
