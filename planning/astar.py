@@ -780,14 +780,26 @@ def astar(
 
 
 def astar_world(grid: OccupancyGrid, start_xy, goal_xy, **kw) -> Path:
-    """:func:`astar` between world points ``(x, y)`` in metres (mapped with ``world_to_cell``)."""
-    s = grid.world_to_cell(np.asarray(start_xy, dtype=float))
-    g = grid.world_to_cell(np.asarray(goal_xy, dtype=float))
-    if not grid.in_bounds(s):
-        raise OutsideMap(f"start point {tuple(np.round(start_xy, 3))} m is outside the map")
-    if not grid.in_bounds(g):
-        raise OutsideMap(f"goal point {tuple(np.round(goal_xy, 3))} m is outside the map")
-    return astar(grid, (int(s[0]), int(s[1])), (int(g[0]), int(g[1])), **kw)
+    """:func:`astar` between world points ``(x, y)`` in metres (mapped with ``world_to_cell``).
+
+    Raises
+    ------
+    ValueError
+        A point is not two finite numbers.
+    OutsideMap
+        A point lies outside the grid.
+    """
+    cells = []
+    for name, xy in (("start", start_xy), ("goal", goal_xy)):
+        p = np.asarray(xy, dtype=float)
+        text = ", ".join(f"{v:.3f}" for v in p.ravel())
+        if p.shape != (2,) or not np.isfinite(p).all():
+            raise ValueError(f"{name} point ({text}) must be two finite numbers (x, y) in m")
+        rc = grid.world_to_cell(p)
+        if not grid.in_bounds(rc):
+            raise OutsideMap(f"{name} point ({text}) m is outside the map")
+        cells.append((int(rc[0]), int(rc[1])))
+    return astar(grid, cells[0], cells[1], **kw)
 
 
 def cost_to_go(

@@ -45,16 +45,14 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     try:
         return int(args.func(args) or 0)
-    except (ChainscoutError, FileNotFoundError, IsADirectoryError, PermissionError) as e:
-        print(f"chainscout {args.command}: error: {_one_line(e)}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except ValueError as e:
-        print(f"chainscout {args.command}: error: {_one_line(e)}", file=sys.stderr)
-        return EXIT_BAD_INPUT
     except BrokenPipeError:
         # Output piped into e.g. `head`: stop quietly, as other Unix tools do.
         sys.stderr.close()
         return 1
+    except (ChainscoutError, ValueError, OSError) as e:
+        # OSError: a missing input, or an output path that is a file, unwritable, on a full disk
+        print(f"chainscout {args.command}: error: {_one_line(e)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(f"chainscout {args.command}: interrupted", file=sys.stderr)
         return 130

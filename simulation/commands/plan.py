@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from pathlib import Path as FsPath
 
@@ -81,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
 
 def _cell_arg(values, what: str) -> tuple[int, int]:
     x, y = values
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ValueError(f"--{what} X Y must be finite cell coordinates, got {x} {y}")
     if x != int(x) or y != int(y):
         raise ValueError(f"--{what} X Y must be integer cell coordinates for a .map, got {x} {y}")
     return int(y), int(x)  # MovingAI x = column, y = row

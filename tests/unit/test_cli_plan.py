@@ -134,6 +134,13 @@ def test_bad_inputs_give_one_line_and_exit_2(tmp_path, capsys):
     assert "integer" in _err(
         capsys, ["plan", "--map", str(mp), "--start", "29.5", "54", "--goal", "28", "8"]
     )
+    line = _err(capsys, ["plan", "--map", str(mp), "--start", "nan", "54", "--goal", "28", "8"])
+    assert "--start" in line and "finite" in line
+    line = _err(capsys, ["plan", "--map", str(mp), "--start", "29", "54", "--goal", "28", "inf"])
+    assert "--goal" in line and "finite" in line
+    png_in_file = tmp_path / "bad.map" / "p.png"  # parent is a file, not a directory
+    line = _err(capsys, ["plan", "--map", str(mp), *q, "--png", str(png_in_file)])
+    assert "p.png" in line
     assert "--goal" in _err(capsys, ["plan", "--map", str(mp), "--start", "29", "54"])
     assert "--scen" in _err(capsys, ["plan", "--map", str(mp), "--scen", str(scen), *q])
     other = data_path("movingai", "maze-32-32-2", "maze-32-32-2-even-1.scen")
@@ -148,7 +155,11 @@ def test_bad_inputs_give_one_line_and_exit_2(tmp_path, capsys):
     line = _err(
         capsys, ["plan", "--map", yaml_path, "--start", "-0.5", "0.5", "--goal", "4.5", "0.5"]
     )
-    assert "outside" in line
+    assert "outside" in line and "(-0.500, 0.500)" in line
+    line = _err(
+        capsys, ["plan", "--map", yaml_path, "--start", "nan", "0.5", "--goal", "4.5", "0.5"]
+    )
+    assert "start point (nan, 0.500)" in line and "finite" in line
     assert ".map" in _err(capsys, ["plan", "--map", yaml_path, "--scen", str(scen)])
     assert "inflate" in _err(capsys, ["plan", "--map", str(mp), *q, "--inflate", "-1"])
 
