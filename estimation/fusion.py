@@ -974,13 +974,31 @@ def write_top_down_png(result: FusionResult, path, title: str = "", reference=No
 
 
 def write_outputs(result: FusionResult, out_dir, stem: str = "fused", reference=None) -> dict:
-    """Write ``STEM.ply``, ``STEM.pcd`` and ``STEM.png`` into ``out_dir``; returns their paths."""
+    """Write ``STEM.ply``, ``STEM.pcd`` and ``STEM.png`` into ``out_dir``; returns their paths.
+
+    All three are written under temporary names first and renamed only once every one has been
+    written, so a failure leaves no partial set of files behind.
+
+    Raises
+    ------
+    OSError
+        ``out_dir`` is not a directory or a file cannot be written.
+    """
     out = Path(out_dir)
-    return {
-        "ply": str(write_cloud(result.cloud, out / f"{stem}.ply")),
-        "pcd": str(write_cloud(result.cloud, out / f"{stem}.pcd")),
-        "png": str(write_top_down_png(result, out / f"{stem}.png", stem, reference)),
-    }
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(20, "not a directory", str(out))
+    final = {k: out / f"{stem}.{k}" for k in ("ply", "pcd", "png")}
+    tmp = {k: out / f".{stem}.partial.{k}" for k in final}
+    try:
+        write_cloud(result.cloud, tmp["ply"])
+        write_cloud(result.cloud, tmp["pcd"])
+        write_top_down_png(result, tmp["png"], stem, reference)
+        for k in final:
+            tmp[k].replace(final[k])
+    finally:
+        for t in tmp.values():
+            t.unlink(missing_ok=True)
+    return {k: str(v) for k, v in final.items()}
 
 
 def perturb_poses(poses, sigma_xy: float, sigma_theta: float, rng: np.random.Generator):

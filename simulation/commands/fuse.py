@@ -61,6 +61,8 @@ def run(args) -> int:
         raise ValueError(f"--pose-noise must be two numbers >= 0, got {sxy} {sth_deg}")
     if args.views < 1:
         raise ValueError(f"--views must be >= 1, got {args.views}")
+    if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
+        raise ValueError(f"--out {args.out}: exists and is not a directory")
     sth = math.radians(sth_deg)
     log = read_carmen(args.carmen)
     rng = np.random.default_rng(args.seed)

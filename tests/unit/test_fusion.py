@@ -217,6 +217,26 @@ def test_outputs_written_and_readable(room_views, tmp_path):
     assert Image.open(files["png"]).size[0] > 500
 
 
+def test_failed_write_leaves_no_partial_outputs(room_views, tmp_path, monkeypatch):
+    import estimation.fusion as fusion
+
+    truth, pts = room_views
+    res = fuse_views([View(p, q) for p, q in zip(pts[:2], truth[:2], strict=True)], _params())
+
+    def broken_png(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(fusion, "write_top_down_png", broken_png)
+    with pytest.raises(OSError, match="No space"):
+        write_outputs(res, tmp_path, "room")
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    afile = tmp_path / "taken"
+    afile.write_text("x")
+    with pytest.raises(NotADirectoryError):
+        write_outputs(res, afile, "room")
+    assert afile.read_text() == "x"
+
+
 def test_real_carmen_slice_registration():
     """12 views from the first 400 Intel scans, 0.2 m / 3 deg noise, five seeds."""
     from estimation.datasets.carmen import read_carmen, spread_indices

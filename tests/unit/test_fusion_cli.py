@@ -47,6 +47,12 @@ def test_fuse_command_bad_inputs(tmp_path, capsys):
     log = data_path("carmen", "intel-corrected.log.gz")
     assert main(["fuse", "--carmen", str(log), "--pose-noise", "-1", "3"]) == 2
     assert "pose-noise" in capsys.readouterr().err
+    taken = tmp_path / "taken"
+    taken.write_text("x")
+    assert main(["fuse", "--carmen", str(log), "--views", "2", "--out", str(taken)]) == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and "not a directory" in err and len(err.strip().splitlines()) == 1
+    assert taken.read_text() == "x"
 
 
 def test_bench_fusion_quick(capsys):
