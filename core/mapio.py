@@ -266,6 +266,7 @@ def load_movingai_map(path, resolution: float = 1.0) -> OccupancyGrid:
     except UnicodeDecodeError:
         raise MapFormatError(path, None, "not a text file") from None
     header: dict[str, str] = {}
+    header_line: dict[str, int] = {}
     i = 0
     while i < len(lines):
         ln = lines[i].strip()
@@ -277,18 +278,25 @@ def load_movingai_map(path, resolution: float = 1.0) -> OccupancyGrid:
         parts = ln.split()
         if len(parts) != 2 or parts[0] not in ("type", "height", "width"):
             raise MapFormatError(path, i, f"unexpected header line {ln[:40]!r}")
+        if parts[0] in header:
+            raise MapFormatError(path, i, f"repeated '{parts[0]}' header")
         header[parts[0]] = parts[1]
+        header_line[parts[0]] = i
     else:
         raise MapFormatError(path, None, "missing 'map' line")
+    size = {}
     for key in ("height", "width"):
         if key not in header:
             raise MapFormatError(path, None, f"missing '{key}' header")
-    try:
-        h, w = int(header["height"]), int(header["width"])
-    except ValueError:
-        raise MapFormatError(path, None, "height/width must be integers") from None
-    if h <= 0 or w <= 0:
-        raise MapFormatError(path, None, f"bad size {w}x{h}")
+        try:
+            size[key] = int(header[key])
+        except ValueError:
+            size[key] = 0
+        if size[key] <= 0:
+            raise MapFormatError(
+                path, header_line[key], f"'{key}' must be an integer > 0, got {header[key]!r}"
+            )
+    h, w = size["height"], size["width"]
     body = lines[i : i + h]
     if len(body) < h:
         raise MapFormatError(path, len(lines), f"expected {h} map rows, found {len(body)}")
@@ -332,6 +340,11 @@ class ScenarioQuery:
         return (self.goal_y, self.goal_x)
 
 
+_SCEN_FIELDS = (
+    "bucket", "map", "width", "height", "start_x", "start_y", "goal_x", "goal_y", "optimal"
+)  # fmt: skip
+
+
 def load_movingai_scen(path) -> list[ScenarioQuery]:
     """Parse a MovingAI ``.scen`` file (version 1)."""
     path = FsPath(path)
@@ -350,14 +363,24 @@ def load_movingai_scen(path) -> list[ScenarioQuery]:
             f = ln.split()
         if len(f) != 9:
             raise MapFormatError(path, n, f"expected 9 fields, found {len(f)}")
+        ints = []
+        for k in (0, 2, 3, 4, 5, 6, 7):
+            try:
+                ints.append(int(f[k]))
+            except ValueError:
+                raise MapFormatError(
+                    path, n, f"non-numeric field {_SCEN_FIELDS[k]!r}: {f[k]!r} (an integer)"
+                ) from None
         try:
-            q = ScenarioQuery(
-                int(f[0]), f[1], int(f[2]), int(f[3]), int(f[4]), int(f[5]), int(f[6]),
-                int(f[7]), float(f[8]), n,
-            )  # fmt: skip
+            optimal = float(f[8])
         except ValueError:
-            raise MapFormatError(path, n, "non-numeric field") from None
-        out.append(q)
+            optimal = math.nan
+        if not (math.isfinite(optimal) and optimal >= 0):
+            raise MapFormatError(
+                path, n, f"field 'optimal' must be a finite number >= 0, got {f[8]!r}"
+            )
+        b, w, h, sx, sy, gx, gy = ints
+        out.append(ScenarioQuery(b, f[1], w, h, sx, sy, gx, gy, optimal, n))
     return out
 
 

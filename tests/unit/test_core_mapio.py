@@ -190,7 +190,9 @@ def _raises(path, line, match, loader=load_map):
         ("type octile\nheight 3\nwidth 2\nmap\n..\n..\n", 6, "expected 3 map rows"),
         ("type octile\nheigth 2\nwidth 2\nmap\n..\n..\n", 2, "header"),
         ("type octile\nheight 2\nwidth 2\n", None, "'map'"),
-        ("type octile\nheight two\nwidth 2\nmap\n..\n..\n", None, "integer"),
+        ("type octile\nheight two\nwidth 2\nmap\n..\n..\n", 2, "integer"),
+        ("type octile\nheight 2\nwidth 0\nmap\n..\n..\n", 3, "'width' must be an integer > 0"),
+        ("type octile\nheight 2\nheight 3\nwidth 2\nmap\n..\n..\n", 3, "repeated 'height'"),
         ("type octile\nwidth 2\nmap\n..\n..\n", None, "height"),
     ],
 )
@@ -209,6 +211,10 @@ def test_malformed_movingai_map(tmp_path, text, line, match):
             3,
             "numeric",
         ),
+        ("0\tm.map\t2\t2\t0\tx\t1\t1\t1\n", 1, "'start_y': 'x'"),
+        ("0\tm.map\t2\t2\t0\t0\t1\t1\tnan\n", 1, "'optimal' must be a finite number"),
+        ("0\tm.map\t2\t2\t0\t0\t1\t1\t-1\n", 1, "'optimal'"),
+        ("0\tm.map\t2\t2\t0\t0\t1\t1\tabc\n", 1, "'optimal'"),
     ],
 )
 def test_malformed_scen(tmp_path, text, line, match):
