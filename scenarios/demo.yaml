@@ -6,7 +6,7 @@ map:
   cols: 60
   coverage: 0.12
   resolution: 0.1
-  seed: 3
+  seed: 0
 team:
   n_robots: 4
   model: unicycle

@@ -70,6 +70,7 @@ FOLLOW_TOLERANCE = 0.15  # m from the virtual robot at which a follower counts a
 PATH_WINDOW = 2.5  # m of the planned path handed to a local controller
 TRAIL_KEEP = 400  # breadcrumbs kept per follower (40 m)
 OBSTACLE_VOXEL = 0.05  # m, one obstacle point per square of this size for the controllers
+TRACK_MATCH = 1.0  # m, a confirmed track this close to a true disc counts as tracking it
 SAFETY_MARGIN = 0.03  # m added to the robot radius by the local controllers
 
 
@@ -443,6 +444,8 @@ class Mission:
         self.tracker = None
         self._crop_cache: dict = {}
         self.track_err: list[float] = []
+        self.track_true_ids: set[int] = set()
+        self.track_false_ids: set[int] = set()
         if sc.dynamic.count:
             from estimation.tracking import MultiTargetTracker, TrackerParams
 
@@ -674,7 +677,12 @@ class Mission:
         truth = np.array([st.xy for st in self.world.disc_states])
         for tr in self.tracker.tracks:
             if tr.confirmed and tr.observed and len(truth):
-                self.track_err.append(float(np.min(np.hypot(*(truth - tr.position).T))))
+                d = float(np.min(np.hypot(*(truth - tr.position).T)))
+                if d <= TRACK_MATCH:
+                    self.track_err.append(d)
+                    self.track_true_ids.add(tr.id)
+                else:
+                    self.track_false_ids.add(tr.id)
 
     def _for_map(self, s: LidarScan) -> LidarScan:
         """Returns pushed half a cell on along their beams before mapping.
@@ -1308,9 +1316,9 @@ class Mission:
             "tracks": None
             if self.tracker is None
             else {
-                "confirmed": int(sum(t.confirmed for t in self.tracker.tracks)),
-                "ids_created": int(self.tracker._next_id),
                 "targets": len(self.world.discs),
+                "tracks_on_targets": len(self.track_true_ids),
+                "false_tracks": len(self.track_false_ids - self.track_true_ids),
             },
             "monitors": self.chain.monitors,
             "chain_events": [
