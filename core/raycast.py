@@ -254,6 +254,48 @@ def ray_cells(occupied, resolution, origin, origins_xy, angles, lengths) -> np.n
     )
 
 
+def ray_circle_ranges(origin_xy, dirs, centres, radii, max_range):
+    """First intersection of rays from one point with circles (exact, vectorised).
+
+    Parameters
+    ----------
+    origin_xy : array_like
+        Ray start ``(2,)``, m.
+    dirs : numpy.ndarray
+        ``(B, 2)`` unit directions.
+    centres, radii : numpy.ndarray
+        ``(K, 2)`` circle centres and ``(K,)`` radii, m.
+    max_range : float
+        Longest range, m.
+
+    Returns
+    -------
+    ranges : numpy.ndarray
+        ``(B,)`` distance to the nearest circle (``inf`` if none within ``max_range``); 0 when the
+        start lies inside a circle.
+    index : numpy.ndarray
+        ``(B,)`` index of that circle, ``-1`` for none.
+    """
+    dirs = np.asarray(dirs, dtype=float).reshape(-1, 2)
+    centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+    radii = np.asarray(radii, dtype=float).reshape(-1)
+    b_n = dirs.shape[0]
+    if centres.shape[0] == 0:
+        return np.full(b_n, np.inf), np.full(b_n, -1, dtype=np.int64)
+    f = np.asarray(origin_xy, dtype=float)[None, :] - centres  # (K, 2)
+    b = dirs @ f.T  # (B, K): u . f
+    c = np.einsum("kj,kj->k", f, f) - radii**2  # (K,)
+    disc = b * b - c[None, :]
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    t_near = -b - sq
+    t_far = -b + sq
+    t = np.where(t_near >= 0, t_near, np.where(t_far >= 0, 0.0, np.inf))
+    t = np.where((disc >= 0) & (t <= max_range), t, np.inf)
+    idx = np.argmin(t, axis=1)
+    rng = t[np.arange(b_n), idx]
+    return rng, np.where(np.isfinite(rng), idx, -1)
+
+
 def default_beam_count(max_range: float, resolution: float, fov: float = 2 * math.pi) -> int:
     """Beams so that neighbouring beams are at most half a cell apart at ``max_range``."""
     return max(8, int(math.ceil(fov * max_range / resolution * 2.0)))

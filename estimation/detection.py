@@ -24,6 +24,7 @@ from scipy.optimize import linear_sum_assignment
 from scipy.stats import chi2
 
 from core.errors import ConfigError
+from core.raycast import ray_circle_ranges
 from core.types import LidarScan, Pose2D
 
 
@@ -363,18 +364,8 @@ def analytic_scan(
     angles = np.asarray(angles, dtype=float)
     d = np.column_stack([np.cos(angles + pose.theta), np.sin(angles + pose.theta)])
     o = np.array([pose.x, pose.y])
-    best = np.full(len(angles), np.inf)
-    label = np.full(len(angles), -1, dtype=int)
     circ = np.asarray(circles, dtype=float).reshape(-1, 3)
-    for k, (cx, cy, cr) in enumerate(circ):
-        oc = np.array([cx, cy]) - o
-        tb = d @ oc
-        disc = tb * tb - (oc @ oc - cr * cr)
-        t = np.where(disc >= 0, tb - np.sqrt(np.maximum(disc, 0)), np.inf)
-        t = np.where(t > 1e-9, t, np.inf)
-        closer = t < best
-        best[closer] = t[closer]
-        label[closer] = k
+    best, label = ray_circle_ranges(o, d, circ[:, :2], circ[:, 2], np.inf)
     seg = np.asarray(segments, dtype=float).reshape(-1, 4)
     for x0, y0, x1, y1 in seg:
         e = np.array([x1 - x0, y1 - y0])

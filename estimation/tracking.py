@@ -32,7 +32,7 @@ from scipy.spatial import cKDTree
 
 from core.errors import ConfigError
 from core.grid import OccupancyGrid
-from core.raycast import cast_rays, visible_cells
+from core.raycast import cast_rays, ray_circle_ranges, visible_cells
 
 
 @dataclass(frozen=True)
@@ -383,17 +383,12 @@ class TrackingScene:
         occ = self.grid.occupied_mask
         r = cast_rays(occ, self.grid.resolution, self.grid.origin, q[:2], a, self.max_range)
         d = np.column_stack([np.cos(a), np.sin(a)])
-        for tg in self.targets:
-            c = tg.position(t)
-            if c is None:
-                continue
-            # ray-circle intersection: |o + s d - c| = radius, nearest s > 0
-            oc = q[:2] - c
-            b = d @ oc
-            disc = b * b - (oc @ oc - tg.radius**2)
-            s = -b - np.sqrt(np.clip(disc, 0.0, None))
-            hit = (disc >= 0) & (s > 0) & (s < r)
-            r = np.where(hit, s, r)
+        live = [(tg.position(t), tg.radius) for tg in self.targets]
+        live = [(c, rad) for c, rad in live if c is not None]
+        if live:
+            centres = np.array([c for c, _ in live], dtype=float)
+            s, _ = ray_circle_ranges(q[:2], d, centres, np.array([rad for _, rad in live]), np.inf)
+            r = np.minimum(r, s)
         ok = r < self.max_range
         r = r + rng.normal(0.0, self.range_noise, size=r.shape)
         return q[:2] + r[ok, None] * d[ok]

@@ -1,0 +1,43 @@
+"""``core.raycast.ray_circle_ranges``: the one ray-circle intersection shared by the scan models."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from core.raycast import ray_circle_ranges
+
+
+def test_ray_circle_ranges_known_values():
+    dirs = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [math.sqrt(0.5), math.sqrt(0.5)]])
+    centres = np.array([[3.0, 0.0], [5.0, 0.0], [0.0, 2.0]])
+    radii = np.array([0.5, 1.0, 0.25])
+    r, k = ray_circle_ranges([0.0, 0.0], dirs, centres, radii, 10.0)
+    np.testing.assert_allclose(r[:3], [2.5, 1.75, np.inf])
+    np.testing.assert_array_equal(k, [0, 2, -1, -1])  # the diagonal passes between the circles
+    # out of range, no circles, and a start inside a circle (range 0)
+    r, k = ray_circle_ranges([0.0, 0.0], dirs[:1], centres[:1], radii[:1], 2.0)
+    assert r[0] == np.inf and k[0] == -1
+    r, k = ray_circle_ranges([0.0, 0.0], dirs, np.zeros((0, 2)), np.zeros(0), 10.0)
+    assert np.isinf(r).all() and (k == -1).all()
+    r, k = ray_circle_ranges([3.1, 0.0], dirs, centres[:1], radii[:1], 10.0)
+    assert (r == 0.0).all() and (k == 0).all()
+
+
+def test_ray_circle_ranges_match_brute_force_sampling():
+    rng = np.random.default_rng(4)
+    a = rng.uniform(-math.pi, math.pi, 200)
+    dirs = np.column_stack([np.cos(a), np.sin(a)])
+    centres = rng.uniform(-5, 5, (6, 2))
+    centres = centres[np.hypot(*centres.T) > 1.2]
+    radii = np.full(len(centres), 0.6)
+    r, k = ray_circle_ranges([0.0, 0.0], dirs, centres, radii, 20.0)
+    s = np.linspace(0.0, 20.0, 20001)  # 1 mm steps along each ray
+    pts = s[None, :, None] * dirs[:, None, :]  # (B, S, 2)
+    inside = np.linalg.norm(pts[:, :, None, :] - centres[None, None], axis=-1) <= radii
+    first = np.where(inside.any(axis=(1, 2)), inside.any(axis=2).argmax(axis=1), -1)
+    hit = first >= 0
+    np.testing.assert_array_equal(np.isfinite(r), hit)
+    np.testing.assert_allclose(r[hit], s[first[hit]], atol=1.5e-3)
+    assert hit.sum() > 10
