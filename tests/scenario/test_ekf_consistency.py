@@ -20,6 +20,22 @@ from simulation.benchmarking import load_benchmark
 bench = load_benchmark("ekf")
 
 
+@pytest.mark.parametrize("lean", [True, False])
+def test_same_seed_same_simulation_bit_for_bit(lean):
+    a = bench.monte_carlo(bench.sim_params(), runs=3, seed=21, steps=60, lean=lean)
+    b = bench.monte_carlo(bench.sim_params(), runs=3, seed=21, steps=60, lean=lean)
+    assert a == b and a["ekf_position_rmse_m"] > 0
+    c = bench.monte_carlo(bench.sim_params(), runs=3, seed=22, steps=60, lean=lean)
+    assert c["ekf_position_rmse_m"] != a["ekf_position_rmse_m"]
+    sims = [
+        bench.simulate_pair(bench.sim_params(), np.random.default_rng(5), steps=60)
+        for _ in range(2)
+    ]
+    x = [bench.run_filter(s, bench.sim_params(), lean=lean) for s in sims]
+    assert np.array_equal(sims[0]["truth"], sims[1]["truth"])
+    assert np.array_equal(x[0]["x"], x[1]["x"]) and np.array_equal(x[0]["P"], x[1]["P"])
+
+
 def test_nees_and_nis_inside_95_percent_bounds():
     mc = bench.monte_carlo(bench.sim_params(), runs=50, seed=11, steps=200)
     lo, hi = mc["nees_bounds"]
