@@ -779,9 +779,15 @@ class Mission:
         from planning.local import Reference
 
         lead = self.n - 1
+        waiting = self._waiting_robots()
         for i in range(self.n):
             if self.chain.is_monitor(i):
                 self.cmds[i] = self._face_successor(i)
+                continue
+            if waiting[i]:
+                # decided before any controller runs: a waiting robot costs nothing
+                self.cmds[i] = self._stop_command(i)
+                self.mode_counts["wait"] += 1
                 continue
             state = self.world.robots[i]
             obs = self._obstacles(i)
@@ -799,26 +805,20 @@ class Mission:
             else:
                 cmd = self._follow(i, state, obs, Reference)
             self.cmds[i] = self._brake(i, cmd, obs)
-        self._wait_for_followers()
+        self._waiting = waiting
 
-    def _wait_for_followers(self) -> None:
+    def _waiting_robots(self) -> list[bool]:
         """A moving robot whose moving follower fell more than ``control.max_gap`` behind waits
         (brakes) so the convoy stays compact; a stretched convoy would break the chain when the
         laggard becomes a monitor."""
         P = self._true_poses()
         gap = self.scenario.control.max_gap
-        for j in range(self.n - 1, 0, -1):
+        out = [False] * self.n
+        for j in range(1, self.n):
             if self.chain.is_monitor(j) or self.chain.is_monitor(j - 1):
                 continue
-            behind = math.hypot(*(P[j, :2] - P[j - 1, :2]))
-            if behind > gap or (
-                j + 1 < self.n and self.cmds[j + 1].v == 0 and self._waiting[j + 1]
-            ):
-                self.cmds[j] = self._stop_command(j)
-                self._waiting[j] = True
-                self.mode_counts["wait"] += 1
-            else:
-                self._waiting[j] = False
+            out[j] = math.hypot(*(P[j, :2] - P[j - 1, :2])) > gap
+        return out
 
     def _face_successor(self, i: int) -> Command:
         """A monitor stands where it stopped but turns on the spot (within its yaw-rate and
@@ -1368,6 +1368,7 @@ class Mission:
             goal=self.goal_xy,
             title=f"{self.scenario.name}: {self.status}, t = {self.t:.1f} s, {len(mons)} monitors",
             robot_radius=self.scenario.team.radius,
+            disc_radius=self.scenario.dynamic.radius,
         )
         fused = fin.get("fusion")
         if fused is not None:

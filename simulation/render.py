@@ -196,6 +196,7 @@ def write_map_png(
     goal=None,
     title: str = "",
     robot_radius: float = 0.15,
+    disc_radius: float = 0.15,
 ) -> Path:
     """Write ``map.png`` like the paper's Fig. 8.
 
@@ -229,7 +230,7 @@ def write_map_png(
     if disc_tracks is not None and disc_tracks.size:
         for k in range(disc_tracks.shape[1]):
             ax.plot(disc_tracks[:, k, 0], disc_tracks[:, k, 1], color="red", lw=0.6, alpha=0.6)
-            ax.add_patch(Circle(disc_tracks[-1, k], 0.15, color="red", alpha=0.8))
+            ax.add_patch(Circle(disc_tracks[-1, k], disc_radius, color="red", alpha=0.8))
     n = trajectories.shape[1]
     for i in range(n):
         col = robot_colour(i) / 255.0
