@@ -61,6 +61,10 @@ def run(args) -> int:
         raise ValueError(f"--pose-noise must be two numbers >= 0, got {sxy} {sth_deg}")
     if args.views < 1:
         raise ValueError(f"--views must be >= 1, got {args.views}")
+    if not (math.isfinite(args.spacing) and args.spacing > 0):
+        raise ValueError(f"--spacing must be a finite number > 0 (m), got {args.spacing}")
+    if not math.isfinite(args.sensor_height):
+        raise ValueError(f"--sensor-height must be finite (m), got {args.sensor_height}")
     if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
         raise ValueError(f"--out {args.out}: exists and is not a directory")
     sth = math.radians(sth_deg)

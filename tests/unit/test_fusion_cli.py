@@ -47,6 +47,10 @@ def test_fuse_command_bad_inputs(tmp_path, capsys):
     log = data_path("carmen", "intel-corrected.log.gz")
     assert main(["fuse", "--carmen", str(log), "--pose-noise", "-1", "3"]) == 2
     assert "pose-noise" in capsys.readouterr().err
+    for opt, value in (("--spacing", "nan"), ("--spacing", "-1"), ("--sensor-height", "inf")):
+        assert main(["fuse", "--carmen", str(log), opt, value]) == 2
+        err = capsys.readouterr().err
+        assert opt in err and len(err.strip().splitlines()) == 1
     taken = tmp_path / "taken"
     taken.write_text("x")
     assert main(["fuse", "--carmen", str(log), "--views", "2", "--out", str(taken)]) == 2
