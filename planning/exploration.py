@@ -74,10 +74,12 @@ class ExplorationParams:
         Frontier cells within this distance of a candidate count as its information gain, m (> 0).
     min_gain : int
         Candidates inside the scan range need at least this many frontier cells within
-        ``gain_radius`` (>= 1); smaller specks are visited only when nothing else is in range.
+        ``gain_radius`` (>= 1; the default 8 at 0.1 m/cell is about explore_lite's 0.75 m minimum
+        frontier size); smaller specks are visited only when nothing bigger is left.
     retire_radius : float
         On reaching a local goal, frontier cells within this distance and in line of sight stay
-        frontier only if they cannot be resolved from there: they are retired, m (>= 0).
+        frontier only if they cannot be resolved from there: they are retired, m (>= 0; capped at
+        half the scan range, where 360 beams at 8 m are still less than a 0.1 m cell apart).
     gain_weight : float
         Weight of the normalised gain against the normalised distance of Eq. 21 (>= 0).
     heading_weight : float
@@ -99,8 +101,8 @@ class ExplorationParams:
     unknown: str = "free"
     unknown_cost: float = 1.0
     gain_radius: float = 0.5
-    min_gain: int = 4
-    retire_radius: float = 2.0
+    min_gain: int = 8
+    retire_radius: float = 4.0
     gain_weight: float = 0.5
     heading_weight: float = 1.0
     visited_radius: float = 1.0
@@ -511,7 +513,8 @@ class GridExplorer(abc.ABC):
 
         p = self.params
         res = known.resolution
-        rad = max(int(math.ceil(max(p.gain_radius, p.retire_radius) / res)), 1)
+        retire = min(p.retire_radius, 0.5 * p.scan_range)
+        rad = max(int(math.ceil(max(p.gain_radius, retire) / res)), 1)
         r0, c0 = max(cell[0] - rad, 0), max(cell[1] - rad, 0)
         r1, c1 = min(cell[0] + rad + 1, known.rows), min(cell[1] + rad + 1, known.cols)
         sub = known.with_data(known.data[r0:r1, c0:c1])
@@ -522,14 +525,14 @@ class GridExplorer(abc.ABC):
             max(cell[0] - g - r0, 0) : cell[0] + g + 1 - r0,
             max(cell[1] - g - c0, 0) : cell[1] + g + 1 - c0,
         ] = True
-        if p.retire_radius > 0:
+        if retire > 0:
             xy = known.cell_to_world(cell)
             seen = visible_cells(
                 sub.occupied_mask | sub.unknown_mask,
                 res,
                 (*sub_origin(known, r0, c0), known.origin[2]),
                 xy,
-                p.retire_radius,
+                retire,
             )
             near |= seen
         self._retired[r0:r1, c0:c1] |= f & near
@@ -698,8 +701,12 @@ class ExploratoryAStar(GridExplorer):
             target = (int(rr[j]), int(cc[j]))
         else:
             ctg = cost_to_go(grid, cur, unknown="blocked")
-            # completeness: any frontier left, however small, is worth the trip now
-            far = np.isfinite(ctg) & (self._gain(known) >= 1) & ~self._failed
+            gain = self._gain(known)
+            open_ = np.isfinite(ctg) & ~self._failed
+            far = open_ & (gain >= p.min_gain)
+            if not far.any():
+                # completeness: any frontier left, however small, is worth the trip now
+                far = open_ & (gain >= 1)
             if not far.any():
                 return EXPLORED
             j = int(np.argmin(np.where(far, ctg, np.inf)))

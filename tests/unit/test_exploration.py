@@ -37,7 +37,8 @@ def _pose(cell):
 
 
 def _params(**kw):
-    base = {"robot_radius": 0.0, "scan_range": 3.0}
+    # min_gain 4: the 5-cell frontiers of these corridors count as worth a trip
+    base = {"robot_radius": 0.0, "scan_range": 3.0, "min_gain": 4}
     base.update(kw)
     return ExplorationParams(**base)
 
