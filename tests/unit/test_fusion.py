@@ -254,3 +254,24 @@ def test_real_carmen_slice_registration():
         reductions.append(m["translation_reduction"])
     assert np.median(reductions) >= 0.5, reductions
     assert min(reductions) > 0.3, reductions
+
+
+def test_real_freiburg_slice_registration():
+    """12 views from the first 600 Freiburg 079 scans, 0.2 m / 3 deg noise, five seeds (measured:
+    translation error reduced by 64-88 %, rotation error by 56-90 %)."""
+    from estimation.datasets.carmen import read_carmen, spread_indices
+
+    log = read_carmen(data_path("carmen", "freiburg-079-corrected.log.gz"), max_scans=600)
+    reductions = []
+    for seed in range(5):
+        idx = spread_indices(log, 12, 1.5, np.random.default_rng(seed))
+        pts = [log.points_sensor(i) for i in idx]
+        _, m = registration_experiment(
+            pts, log.poses[idx], SIGMA_XY, SIGMA_TH, np.random.default_rng(seed)
+        )
+        assert m["views"] == 12
+        assert m["crispness_after_m"] < 0.5 * m["crispness_before_m"], m
+        assert m["rotation_error_after_rad"] < m["rotation_error_before_rad"], m
+        reductions.append(m["translation_reduction"])
+    assert np.median(reductions) >= 0.5, reductions
+    assert min(reductions) > 0.5, reductions
