@@ -65,16 +65,22 @@ def reachable_free(grid: OccupancyGrid, start_xy) -> np.ndarray:
 
     Raises
     ------
+    ValueError
+        ``start_xy`` is not finite.
     OutsideMap
         ``start_xy`` lies outside the grid or on a cell that is not free.
     """
-    cell = grid.world_to_cell(np.asarray(start_xy, dtype=float).reshape(2))
+    p = np.asarray(start_xy, dtype=float).reshape(2)
+    text = f"({p[0]:.3f}, {p[1]:.3f})"
+    if not np.isfinite(p).all():
+        raise ValueError(f"coverage start {text} m must be finite")
+    cell = grid.world_to_cell(p)
     if not grid.in_bounds(cell):
-        raise OutsideMap(f"coverage start {tuple(np.round(start_xy, 3))} m is outside the map")
+        raise OutsideMap(f"coverage start {text} m is outside the map")
     free = grid.free_mask
     r, c = int(cell[0]), int(cell[1])
     if not free[r, c]:
-        raise OutsideMap(f"coverage start {tuple(np.round(start_xy, 3))} m is not on a free cell")
+        raise OutsideMap(f"coverage start {text} m is not on a free cell")
     labels, _ = ndimage.label(free)
     return labels == labels[r, c]
 

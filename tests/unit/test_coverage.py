@@ -65,8 +65,10 @@ def test_walls_block_sight():
 
 def test_bad_inputs():
     g = _two_rooms()
-    with pytest.raises(OutsideMap, match="outside"):
+    with pytest.raises(OutsideMap, match=r"\(50\.000, 2\.000\) m is outside"):
         coverage(g, [[50.0, 2.0]], 5.0)
+    with pytest.raises(ValueError, match="finite"):
+        coverage(g, [[2.0, 2.0]], 5.0, start_xy=(float("nan"), 2.0))
     with pytest.raises(OutsideMap, match="not on a free cell"):
         coverage(g, [[5.05, 1.0]], 5.0)
     with pytest.raises(ValueError, match="start_xy"):
