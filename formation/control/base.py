@@ -2,17 +2,18 @@
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.errors import ConfigError
 from core.kinematics import MECANUM, KinematicLimits
 from core.se2 import relative
 from core.types import Command, State
 from formation.dynamics import Reference, tracking_reference, virtual_velocity
 from formation.virtual import FormationOffset
+from planning.local.base import build_params, check_nonneg, check_positive
+
+__all__ = ["FollowerBase", "FollowerResult", "build_params", "check_nonneg", "positive"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,21 +41,7 @@ class FollowerResult:
     info: dict = field(default_factory=dict)
 
 
-def build_params(cls, overrides: dict):
-    """``cls(**overrides)``, turning unknown fields into a ConfigError that names them."""
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(overrides) - names)
-    if unknown:
-        raise ConfigError(f"{cls.__name__}: unknown field(s) {unknown}; known: {sorted(names)}")
-    return cls(**overrides)
-
-
-def positive(obj, *names: str) -> None:
-    """Raise ValueError naming the first field of ``obj`` that is not finite and > 0."""
-    for n in names:
-        v = getattr(obj, n)
-        if not (np.isfinite(v) and v > 0):
-            raise ValueError(f"{type(obj).__name__}.{n} must be > 0, got {v!r}")
+positive = check_positive  # the formation parameter sets' name for the shared check
 
 
 class FollowerBase:

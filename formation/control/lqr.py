@@ -21,7 +21,7 @@ import numpy as np
 
 from core.kinematics import MECANUM, UNICYCLE, KinematicLimits
 from core.types import Command, State
-from formation.control.base import FollowerBase, FollowerResult, positive
+from formation.control.base import FollowerBase, FollowerResult, check_nonneg, positive
 from formation.dynamics import linearise
 from formation.virtual import FormationOffset
 
@@ -71,10 +71,7 @@ class LQRParams:
     leader_filter_tau: float = 0.0
 
     def __post_init__(self):
-        if not (np.isfinite(self.leader_filter_tau) and self.leader_filter_tau >= 0):
-            raise ValueError(
-                f"{type(self).__name__}.leader_filter_tau must be >= 0, got {self.leader_filter_tau!r}"
-            )
+        check_nonneg(self, "leader_filter_tau")
         positive(self, "q_x", "q_y", "q_theta", "r_v", "r_vy", "r_omega", "min_speed", "k_hold")
         if self.n_speeds < 2 or self.n_speeds % 2:
             raise ValueError(f"LQRParams.n_speeds must be even and >= 2, got {self.n_speeds!r}")

@@ -58,7 +58,7 @@ import numpy as np
 
 from core.kinematics import MECANUM, KinematicLimits
 from core.types import Command, State
-from formation.control.base import FollowerBase, FollowerResult, positive
+from formation.control.base import FollowerBase, FollowerResult, check_nonneg, positive
 from formation.virtual import FormationOffset
 
 
@@ -101,10 +101,7 @@ class LyapunovParams:
     leader_filter_tau: float = 0.0
 
     def __post_init__(self):
-        if not (np.isfinite(self.leader_filter_tau) and self.leader_filter_tau >= 0):
-            raise ValueError(
-                f"{type(self).__name__}.leader_filter_tau must be >= 0, got {self.leader_filter_tau!r}"
-            )
+        check_nonneg(self, "leader_filter_tau")
         positive(self, "k_x", "k_y", "k_theta", "km_x", "km_y", "km_theta", "v_eps", "k_hold")
         if not (np.isfinite(self.reverse_hysteresis) and self.reverse_hysteresis >= 0):
             raise ValueError(

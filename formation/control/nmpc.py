@@ -31,7 +31,7 @@ import numpy as np
 
 from core.kinematics import MECANUM, UNICYCLE, KinematicLimits, rollout
 from core.types import Command, State
-from formation.control.base import FollowerBase, FollowerResult, positive
+from formation.control.base import FollowerBase, FollowerResult, check_nonneg, positive
 from formation.control.lqr import LQRParams, gain_table
 from formation.control.lyapunov import LyapunovFollower, LyapunovParams
 from formation.dynamics import casadi_tracking_error_rates
@@ -108,20 +108,14 @@ class NMPCParams:
     leader_filter_tau: float = 0.0
 
     def __post_init__(self):
-        if not (np.isfinite(self.leader_filter_tau) and self.leader_filter_tau >= 0):
-            raise ValueError(
-                f"{type(self).__name__}.leader_filter_tau must be >= 0, got {self.leader_filter_tau!r}"
-            )
+        check_nonneg(self, "leader_filter_tau")
         positive(self, "q_x", "q_y", "q_theta", "r_v", "r_vy", "r_omega", "slack_weight")
         positive(self, "slack_weight_sq", "max_iter", "tol")
         if int(self.horizon) != self.horizon or self.horizon < 2:
             raise ValueError(f"NMPCParams.horizon must be an integer >= 2, got {self.horizon!r}")
         if self.solver not in SOLVERS:
             raise ValueError(f"NMPCParams.solver must be one of {SOLVERS}, got {self.solver!r}")
-        for n in ("clearance", "robot_radius", "restart_margin", "prediction_dt"):
-            v = getattr(self, n)
-            if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"NMPCParams.{n} must be >= 0, got {v!r}")
+        check_nonneg(self, "clearance", "robot_radius", "restart_margin", "prediction_dt")
         for n in ("k_points", "k_discs"):
             if getattr(self, n) < 0:
                 raise ValueError(f"NMPCParams.{n} must be >= 0, got {getattr(self, n)!r}")

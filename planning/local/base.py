@@ -9,11 +9,13 @@ arrays) are programming errors and raise ``ValueError`` at construction of the v
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from core.errors import ConfigError
 from core.types import Command, State
 
 # Status strings a controller may report in ControlResult.status.
@@ -329,6 +331,32 @@ def brake(u, limits, dt: float) -> np.ndarray:
     step = np.full(u.shape, limits.a_max * dt)
     step[-1] = limits.alpha_max * dt
     return u - np.clip(u, -step, step)
+
+
+def check_positive(obj, *names: str) -> None:
+    """Raise ValueError naming the first field of ``obj`` that is not finite and > 0."""
+    for n in names:
+        v = getattr(obj, n)
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"{type(obj).__name__}.{n} must be > 0, got {v!r}")
+
+
+def check_nonneg(obj, *names: str) -> None:
+    """Raise ValueError naming the first field of ``obj`` that is not finite and >= 0."""
+    for n in names:
+        v = getattr(obj, n)
+        if not (np.isfinite(v) and v >= 0):
+            raise ValueError(f"{type(obj).__name__}.{n} must be >= 0, got {v!r}")
+
+
+def build_params(cls, overrides: dict):
+    """``cls(**overrides)`` for a parameter dataclass; unknown fields raise a
+    :class:`core.errors.ConfigError` that names them."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise ConfigError(f"{cls.__name__}: unknown field(s) {unknown}; known: {sorted(names)}")
+    return cls(**overrides)
 
 
 def check_state(state: State) -> np.ndarray:

@@ -39,6 +39,9 @@ from planning.local.base import (
     Obstacles,
     Reference,
     brake,
+    build_params,
+    check_nonneg,
+    check_positive,
     check_state,
     command_of,
     controls_of,
@@ -57,20 +60,6 @@ from planning.local.critics import (
 from planning.local.stuck import StuckMonitor, StuckParams
 
 _DEG = math.pi / 180.0
-
-
-def _positive(obj, *names):
-    for n in names:
-        v = getattr(obj, n)
-        if not (np.isfinite(v) and v > 0):
-            raise ValueError(f"{type(obj).__name__}.{n} must be > 0, got {v!r}")
-
-
-def _nonneg(obj, *names):
-    for n in names:
-        v = getattr(obj, n)
-        if not (np.isfinite(v) and v >= 0):
-            raise ValueError(f"{type(obj).__name__}.{n} must be >= 0, got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -132,9 +121,11 @@ class DWAParams:
     def __post_init__(self):
         if not isinstance(self.limits, KinematicLimits):
             raise ValueError("DWAParams.limits must be a KinematicLimits")
-        _positive(self, "dt", "predict_time", "v_resolution", "omega_resolution", "goal_tolerance")
-        _nonneg(self, "heading_gain", "speed_gain", "obstacle_gain", "path_gain")
-        _nonneg(self, "robot_radius", "lookahead", "stuck_flag_cons")
+        check_positive(
+            self, "dt", "predict_time", "v_resolution", "omega_resolution", "goal_tolerance"
+        )
+        check_nonneg(self, "heading_gain", "speed_gain", "obstacle_gain", "path_gain")
+        check_nonneg(self, "robot_radius", "lookahead", "stuck_flag_cons")
         if self.predict_time < self.dt:
             raise ValueError("DWAParams.predict_time must be >= dt")
 
@@ -250,9 +241,9 @@ class ImprovedDWAParams:
     def __post_init__(self):
         if not isinstance(self.limits, KinematicLimits):
             raise ValueError("ImprovedDWAParams.limits must be a KinematicLimits")
-        _positive(self, "dt", "predict_time", "lam", "goal_tolerance")
-        _nonneg(self, "alpha", "beta", "gamma", "delta", "path_weight", "mu", "robot_radius")
-        _nonneg(self, "lookahead")
+        check_positive(self, "dt", "predict_time", "lam", "goal_tolerance")
+        check_nonneg(self, "alpha", "beta", "gamma", "delta", "path_weight", "mu", "robot_radius")
+        check_nonneg(self, "lookahead")
         for n in ("n_v", "n_vy", "n_omega"):
             v = getattr(self, n)
             if int(v) != v or v < 1:
@@ -535,19 +526,20 @@ def make_controller(name: str, limits: KinematicLimits | None = None, **override
     limits : KinematicLimits, optional
         Base limits (default: the parameter set's).
     **overrides
-        Fields of the controller's parameter dataclass.
+        Fields of the controller's parameter dataclass; an unknown field raises
+        :class:`core.errors.ConfigError` naming it.
     """
     kw = dict(overrides)
     if limits is not None:
         kw["limits"] = limits
     if name == "dwa-classic":
-        return ClassicDWA(DWAParams(**kw))
+        return ClassicDWA(build_params(DWAParams, kw))
     if name == "dwa":
-        return ImprovedDWA(ImprovedDWAParams(**kw))
+        return ImprovedDWA(build_params(ImprovedDWAParams, kw))
     if name == "mpc":
         from planning.local.nmpc import NMPCController, NMPCParams
 
-        return NMPCController(NMPCParams(**kw))
+        return NMPCController(build_params(NMPCParams, kw))
     raise ValueError(f"unknown controller {name!r}; choose dwa-classic, dwa or mpc")
 
 

@@ -40,6 +40,8 @@ from planning.local.base import (
     Obstacles,
     Reference,
     brake,
+    check_nonneg,
+    check_positive,
     check_state,
     command_of,
     controls_of,
@@ -138,18 +140,9 @@ class NMPCParams:
             raise ValueError("NMPCParams.limits must be a KinematicLimits")
         if self.solver not in SOLVERS:
             raise ValueError(f"NMPCParams.solver must be one of {SOLVERS}, got {self.solver!r}")
-        for n in ("dt", "tol", "mu_init", "lam", "goal_tolerance"):
-            v = getattr(self, n)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"NMPCParams.{n} must be > 0, got {v!r}")
-        for n in ("alpha", "beta", "gamma", "delta", "path_weight", "mu", "margin"):
-            v = getattr(self, n)
-            if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"NMPCParams.{n} must be >= 0, got {v!r}")
-        for n in ("slack_weight", "slack_weight_sq", "robot_radius", "lookahead"):
-            v = getattr(self, n)
-            if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"NMPCParams.{n} must be >= 0, got {v!r}")
+        check_positive(self, "dt", "tol", "mu_init", "lam", "goal_tolerance")
+        check_nonneg(self, "alpha", "beta", "gamma", "delta", "path_weight", "mu", "margin")
+        check_nonneg(self, "slack_weight", "slack_weight_sq", "robot_radius", "lookahead")
         for n, lo in (("horizon", 1), ("max_iter", 1), ("k_points", 0), ("k_discs", 0)):
             v = getattr(self, n)
             if int(v) != v or v < lo:

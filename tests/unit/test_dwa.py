@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from core.errors import ConfigError
 from core.kinematics import KinematicLimits, step
 from core.types import Pose2D, State
 from planning.local import (
@@ -206,7 +207,7 @@ def test_bad_inputs_raise_clear_errors():
         make_controller("dwa", gamma=-1.0)
     with pytest.raises(ValueError, match="unknown controller"):
         make_controller("teleport")
-    with pytest.raises(TypeError):
+    with pytest.raises(ConfigError, match="no_such_field"):
         make_controller("dwa", no_such_field=1)
     # empty obstacle arrays are fine
     res = c.command(
