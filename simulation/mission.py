@@ -474,6 +474,7 @@ class Mission:
         self.status = STATUS_RUNNING
         self.leader_done_status: str | None = None
         self.leader_done_time: float | None = None
+        self._stopped_at: float | None = None
         self.decision = None
         self.leader_path = None
         self.replans = 0
@@ -1147,6 +1148,13 @@ class Mission:
         )
 
     def _check_done(self) -> None:
+        if self.chain.all_stopped and self._turning_monitors():
+            # everyone stands; monitors still turning towards their successors get up to
+            # sim.settle_time more to do so (they only rotate on the spot)
+            if self._stopped_at is None:
+                self._stopped_at = self.t
+            if self.t - self._stopped_at < self.scenario.sim.settle_time:
+                return
         if self.chain.all_stopped:
             if self.leader_done_status is not None:
                 self.status = self.leader_done_status
@@ -1154,6 +1162,16 @@ class Mission:
                 self.status = STATUS_CHAIN_LIMIT
         elif self.t >= self.scenario.sim.max_time - 1e-9:
             self.status = STATUS_TIMEOUT
+
+    def _turning_monitors(self) -> bool:
+        """True while some monitor does not yet have its successor inside its field of view."""
+        P = self._true_poses()
+        tv = self.scenario.chain.theta_view
+        for i in range(self.n - 1):
+            d = P[i + 1, :2] - P[i, :2]
+            if abs(wrap_angle(math.atan2(d[1], d[0]) - P[i, 2])) >= tv:
+                return True
+        return False
 
     # ------------------------------------------------------------------------------------------
     # metrics

@@ -102,3 +102,12 @@ def test_gym_like_stepping():
         k += 1
     assert k == 10 and info["status"] == "timeout"
     assert m.summary()["seed"] == 3
+
+
+def test_mecanum_team_reaches_goal_without_collisions():
+    m, s = run(open_room(team={"model": "mecanum"}, dynamic={"count": 0}))
+    assert s["status"] == "reached"
+    assert s["collisions"] == 0
+    assert s["coverage_fraction"] >= OPEN_COVERAGE_MIN
+    # the final chain holds: every monitor sees its successor once all stand
+    assert all(m.link_log[-1])
