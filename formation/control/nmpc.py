@@ -36,6 +36,7 @@ from formation.control.lqr import LQRParams, gain_table
 from formation.control.lyapunov import LyapunovFollower, LyapunovParams
 from formation.dynamics import casadi_tracking_error_rates
 from formation.virtual import FormationOffset
+from planning.local.base import control_bounds, control_steps
 
 SOLVERS = ("fatrop", "ipopt")
 
@@ -141,16 +142,12 @@ def build_solver(limits: KinematicLimits, params: NMPCParams, dt: float):
     obs = opti.parameter(k_obs, 5)
     p_term = opti.parameter(3, 3)
 
+    lo, hi = control_bounds(limits)
+    du = control_steps(limits, dt)
     if model == UNICYCLE:
-        lo = np.array([limits.v_min, -limits.omega_max])
-        hi = np.array([limits.v_max, limits.omega_max])
-        du = np.array([limits.a_max, limits.alpha_max]) * dt
         r = np.array([params.r_v, params.r_omega])
         u_ref = ca.vertcat(ref_vel[0], ref_vel[2])
     else:
-        lo = np.array([limits.v_min, -limits.vy_max, -limits.omega_max])
-        hi = np.array([limits.v_max, limits.vy_max, limits.omega_max])
-        du = np.array([limits.a_max, limits.a_max, limits.alpha_max]) * dt
         r = np.array([params.r_v, params.r_vy, params.r_omega])
         u_ref = ref_vel
     q = np.array([params.q_x, params.q_y, params.q_theta])

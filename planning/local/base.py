@@ -324,12 +324,33 @@ def command_of(u, model: str) -> Command:
     return Command(v=float(u[0]), omega=float(u[2]), vy=float(u[1]))
 
 
+def control_bounds(limits) -> tuple[np.ndarray, np.ndarray]:
+    """``(low, high)`` velocity limits in the kinematic model's control order (m/s, rad/s):
+    ``(v, omega)`` for a unicycle, ``(vx, vy, omega)`` for mecanum (Eq. 16)."""
+    if limits.n_controls == 2:
+        return (
+            np.array([limits.v_min, -limits.omega_max]),
+            np.array([limits.v_max, limits.omega_max]),
+        )
+    return (
+        np.array([limits.v_min, -limits.vy_max, -limits.omega_max]),
+        np.array([limits.v_max, limits.vy_max, limits.omega_max]),
+    )
+
+
+def control_steps(limits, dt: float) -> np.ndarray:
+    """Largest change of each control channel within one step of ``dt`` s (model order):
+    ``a_max dt`` for the linear channels, ``alpha_max dt`` for the yaw rate (Eq. 17)."""
+    out = np.full(limits.n_controls, limits.a_max * dt)
+    out[-1] = limits.alpha_max * dt
+    return out
+
+
 def brake(u, limits, dt: float) -> np.ndarray:
     """Controls one step closer to rest, each channel changed by at most its acceleration
     limit times ``dt`` (the hardest stop the window allows)."""
     u = np.asarray(u, dtype=float)
-    step = np.full(u.shape, limits.a_max * dt)
-    step[-1] = limits.alpha_max * dt
+    step = control_steps(limits, dt)
     return u - np.clip(u, -step, step)
 
 

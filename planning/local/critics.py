@@ -44,7 +44,7 @@ from numba import njit
 
 from core.angles import angle_diff
 from core.kinematics import KinematicLimits
-from planning.local.base import Obstacles
+from planning.local.base import Obstacles, control_steps
 
 _EPS2 = 1e-12  # added under square roots: smooth at 0, < 1e-6 m error
 FAR = 1.0e3  # offset of padding obstacles, m (never the nearest)
@@ -400,9 +400,7 @@ class SmoothnessCritic(Critic):
 
     @staticmethod
     def _scale(limits: KinematicLimits, dt: float) -> np.ndarray:
-        if limits.n_controls == 2:
-            return np.array([limits.a_max * dt, limits.alpha_max * dt])
-        return np.array([limits.a_max * dt, limits.a_max * dt, limits.alpha_max * dt])
+        return control_steps(limits, dt)
 
     def evaluate(self, ctx):
         du = (ctx.controls - ctx.prev_controls) / self._scale(ctx.limits, ctx.dt)

@@ -44,6 +44,8 @@ from planning.local.base import (
     check_positive,
     check_state,
     command_of,
+    control_bounds,
+    control_steps,
     controls_of,
 )
 from planning.local.critics import (
@@ -284,14 +286,8 @@ def dynamic_window(u: np.ndarray, limits: KinematicLimits, dt: float) -> np.ndar
     """Eqs. 16-17: ``(m, 2)`` ``[low, high]`` per control channel (model order), the speeds
     reachable within ``dt`` that the base allows."""
     u = np.asarray(u, dtype=float)
-    if limits.model == UNICYCLE:
-        lo_lim = np.array([limits.v_min, -limits.omega_max])
-        hi_lim = np.array([limits.v_max, limits.omega_max])
-        acc = np.array([limits.a_max, limits.alpha_max]) * dt
-    else:
-        lo_lim = np.array([limits.v_min, -limits.vy_max, -limits.omega_max])
-        hi_lim = np.array([limits.v_max, limits.vy_max, limits.omega_max])
-        acc = np.array([limits.a_max, limits.a_max, limits.alpha_max]) * dt
+    lo_lim, hi_lim = control_bounds(limits)
+    acc = control_steps(limits, dt)
     lo = np.maximum(lo_lim, u - acc)
     hi = np.minimum(hi_lim, u + acc)
     # a state outside the limits (e.g. after a limit change): window collapses onto the nearer bound

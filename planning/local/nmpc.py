@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.kinematics import UNICYCLE, KinematicLimits, casadi_step, rollout
+from core.kinematics import KinematicLimits, casadi_step, rollout
 from core.types import State
 from planning.local.base import (
     STATUS_FALLBACK_DWA,
@@ -44,6 +44,8 @@ from planning.local.base import (
     check_positive,
     check_state,
     command_of,
+    control_bounds,
+    control_steps,
     controls_of,
 )
 from planning.local.critics import (
@@ -234,13 +236,8 @@ class NMPCController:
         Z = [ca.SX.sym(f"z{k}", nz) for k in range(N + 1)]
         W = [ca.SX.sym(f"w{k}", nw) for k in range(N)]
         xs, lbx, ubx = [], [], []
-        if lim.model == UNICYCLE:
-            u_lo, u_hi = [lim.v_min, -lim.omega_max], [lim.v_max, lim.omega_max]
-            du = np.array([lim.a_max, lim.alpha_max]) * self.dt
-        else:
-            u_lo = [lim.v_min, -lim.vy_max, -lim.omega_max]
-            u_hi = [lim.v_max, lim.vy_max, lim.omega_max]
-            du = np.array([lim.a_max, lim.a_max, lim.alpha_max]) * self.dt
+        u_lo, u_hi = (b.tolist() for b in control_bounds(lim))
+        du = control_steps(lim, self.dt)
         for k in range(N):
             xs += [Z[k], W[k]]
             lbx += [-np.inf] * nz + u_lo + [0.0]
@@ -410,7 +407,7 @@ class NMPCController:
             U = np.array([x[k * stride + nz : k * stride + nz + m] for k in range(N)])
             U = np.clip(U, self._lbx[nz : nz + m], self._ubx[nz : nz + m])
             # the first control must respect the window from the *measured* state
-            du = self._lbg_du()
+            du = control_steps(self.limits, self.dt)
             U[0] = np.clip(U[0], u_now - du, u_now + du)
             poses = rollout(pose, U[None], self.dt, self.limits.model)
             gaps = clearance(poses, obstacles, self.dt, p.robot_radius)
@@ -452,12 +449,6 @@ class NMPCController:
         return self._result(u, status, fb.cost_terms, t0, iters, fb.trajectory, info)
 
     # -- helpers -----------------------------------------------------------------------------------
-    def _lbg_du(self) -> np.ndarray:
-        lim = self.limits
-        if self._m == 2:
-            return np.array([lim.a_max, lim.alpha_max]) * self.dt
-        return np.array([lim.a_max, lim.a_max, lim.alpha_max]) * self.dt
-
     def _initial_guess(self, pose, u_now, state, reference, obstacles) -> np.ndarray:
         """Shifted previous solution, or the improved DWA's best constant command, whichever
         the NMPC's own (smooth) critics score lower: the sampled seed lets the optimiser leave

@@ -24,6 +24,7 @@ from planning.local.base import (
     STATUS_STUCK_RECOVERY,
     Obstacles,
     brake,
+    control_steps,
 )
 from planning.local.critics import clearance
 
@@ -155,8 +156,7 @@ class StuckMonitor:
 
 
 def _towards(u, target, limits: KinematicLimits, dt: float) -> np.ndarray:
-    step = np.full(u.shape, limits.a_max * dt)
-    step[-1] = limits.alpha_max * dt
+    step = control_steps(limits, dt)
     return u + np.clip(target - u, -step, step)
 
 
