@@ -300,46 +300,17 @@ def make_local_controller(
     the 0.3-1 m corridors of the 45 % maps). ``goal_tolerance`` (m) must put the robot inside
     the cell of its local goal, which is how the exploration planner recognises arrival.
     """
-    from planning.local.dwa import ClassicDWA, DWAParams, ImprovedDWA, ImprovedDWAParams
+    from planning.local.dwa import make_controller
 
     r = robot_radius + SAFETY_MARGIN
+    common = {"dt": dt, "robot_radius": r, "lookahead": 0.8, "goal_tolerance": goal_tolerance}
+    tuned = {"mu": 0.05, "lam": 0.08, "gamma": 0.3}
     if name == "dwa-classic":
-        return ClassicDWA(
-            DWAParams(
-                limits=limits, dt=dt, robot_radius=r, lookahead=0.8, goal_tolerance=goal_tolerance
-            )
-        )
+        return make_controller(name, limits, **common)
     if name == "dwa":
-        return ImprovedDWA(
-            ImprovedDWAParams(
-                limits=limits,
-                dt=dt,
-                robot_radius=r,
-                mu=0.05,
-                lam=0.08,
-                gamma=0.3,
-                lookahead=0.8,
-                predict_time=1.5,
-                n_v=7,
-                n_omega=15,
-                goal_tolerance=goal_tolerance,
-            )
-        )
+        return make_controller(name, limits, **common, **tuned, predict_time=1.5, n_v=7, n_omega=15)
     if name == "mpc":
-        from planning.local.nmpc import NMPCController, NMPCParams
-
-        return NMPCController(
-            NMPCParams(
-                limits=limits,
-                dt=dt,
-                robot_radius=r,
-                mu=0.05,
-                lam=0.08,
-                gamma=0.3,
-                lookahead=0.8,
-                goal_tolerance=goal_tolerance,
-            )
-        )
+        return make_controller(name, limits, **common, **tuned)
     raise ConfigError(f"control.local must be one of dwa, dwa-classic, mpc; got {name!r}")
 
 
