@@ -16,7 +16,7 @@ import numpy as np
 
 from core.kinematics import MECANUM, rollout
 from core.types import Command, State
-from formation.control.base import FollowerBase, FollowerResult
+from formation.control.base import FollowerBase, FollowerResult, as_obstacles
 from formation.virtual import FormationOffset, virtual_pose
 from planning.local.critics import Critic
 
@@ -137,14 +137,11 @@ class DWAFollower(FollowerBase):
         dt: float,
         obstacles=None,
     ) -> FollowerResult:
-        from planning.local.base import Obstacles, Reference
+        from planning.local.base import Reference
 
         t0 = time.perf_counter()
         dt = self.check_inputs(follower, leader, leader_cmd, offset, dt)
-        if obstacles is None:
-            obstacles = Obstacles.empty()
-        elif not isinstance(obstacles, Obstacles):
-            obstacles = Obstacles(points=np.asarray(obstacles, dtype=float).reshape(-1, 2))
+        obstacles = as_obstacles(obstacles)
         p = self.params
         target = predict_virtual(leader.pose.as_array(), leader_cmd, offset, p.dt, p.n_steps)
         self.critic.set_target(target)

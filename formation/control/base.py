@@ -11,9 +11,16 @@ from core.se2 import relative
 from core.types import Command, State
 from formation.dynamics import Reference, tracking_reference, virtual_velocity
 from formation.virtual import FormationOffset
-from planning.local.base import build_params, check_nonneg, check_positive
+from planning.local.base import Obstacles, build_params, check_nonneg, check_positive
 
-__all__ = ["FollowerBase", "FollowerResult", "build_params", "check_nonneg", "positive"]
+__all__ = [
+    "FollowerBase",
+    "FollowerResult",
+    "as_obstacles",
+    "build_params",
+    "check_nonneg",
+    "positive",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,6 +49,16 @@ class FollowerResult:
 
 
 positive = check_positive  # the formation parameter sets' name for the shared check
+
+
+def as_obstacles(obstacles) -> Obstacles:
+    """A :class:`planning.local.Obstacles` from ``None`` (none), an ``Obstacles`` (as is) or
+    ``(M, 2)`` world points, m (ValueError if malformed or not finite)."""
+    if obstacles is None:
+        return Obstacles.empty()
+    if isinstance(obstacles, Obstacles):
+        return obstacles
+    return Obstacles(points=np.asarray(obstacles, dtype=float).reshape(-1, 2))
 
 
 class FollowerBase:

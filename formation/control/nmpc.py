@@ -31,14 +31,20 @@ import numpy as np
 
 from core.kinematics import MECANUM, UNICYCLE, KinematicLimits, rollout
 from core.types import Command, State
-from formation.control.base import FollowerBase, FollowerResult, check_nonneg, positive
+from formation.control.base import (
+    FollowerBase,
+    FollowerResult,
+    as_obstacles,
+    check_nonneg,
+    positive,
+)
 from formation.control.lqr import LQRParams, gain_table
 from formation.control.lyapunov import LyapunovFollower, LyapunovParams
 from formation.dynamics import casadi_tracking_error_rates
 from formation.virtual import FormationOffset
-from planning.local.base import control_bounds, control_steps
-
-SOLVERS = ("fatrop", "ipopt")
+from planning.local.base import Obstacles, control_bounds, control_steps, controls_of
+from planning.local.critics import FAR, obstacle_matrix, sym_gaps
+from planning.local.nmpc import SOLVERS, nlpsol_options
 
 
 @dataclass(frozen=True)
@@ -173,12 +179,7 @@ def build_solver(limits: KinematicLimits, params: NMPCParams, dt: float):
             c, sn = ca.cos(th), ca.sin(th)
             px = ref_poses[0, k] - (c * e[0] - sn * e[1])
             py = ref_poses[1, k] - (sn * e[0] + c * e[1])
-            t = k * dt
-            gap = (
-                ca.sqrt((px - obs[:, 0] - t * obs[:, 2]) ** 2 + (py - obs[:, 1] - t * obs[:, 3]) ** 2 + 1e-12)
-                - obs[:, 4]
-                - params.robot_radius
-            )  # fmt: skip
+            gap = sym_gaps(px, py, obs, k * dt, params.robot_radius)
             opti.subject_to(gap + s >= params.clearance)
         du_ref = u - u_ref
         cost += ca.sum1(q * e**2) + ca.sum1(r * du_ref**2)
@@ -186,36 +187,13 @@ def build_solver(limits: KinematicLimits, params: NMPCParams, dt: float):
     e_n = xs[n][:3]
     cost += ca.bilin(p_term, e_n, e_n)
     opti.minimize(cost)
-    if params.solver == "fatrop":
-        opts = {
-            "expand": True,
-            "structure_detection": "auto",
-            "print_time": False,
-            "fatrop": {"print_level": 0, "max_iter": int(params.max_iter), "tol": params.tol},
-        }
-        opti.solver("fatrop", opts)
-    else:
-        opti.solver(
-            "ipopt",
-            {"expand": True, "print_time": False},
-            {"print_level": 0, "max_iter": int(params.max_iter), "sb": "yes", "tol": params.tol},
-        )
+    opti.solver(params.solver, nlpsol_options(params.solver, params.max_iter, params.tol))
     x_all, u_all = ca.horzcat(*xs), ca.horzcat(*us)
     return opti.to_function(
         "formation_nmpc",
         [e0, u_prev, ref_vel, ref_poses, obs, p_term, x_all, u_all],
         [x_all, u_all, opti.f],
     )
-
-
-def _obstacles(obstacles):
-    from planning.local.base import Obstacles
-
-    if obstacles is None:
-        return Obstacles.empty()
-    if isinstance(obstacles, Obstacles):
-        return obstacles
-    return Obstacles(points=np.asarray(obstacles, dtype=float).reshape(-1, 2))
 
 
 class NMPCFollower(FollowerBase):
@@ -261,7 +239,7 @@ class NMPCFollower(FollowerBase):
     ) -> FollowerResult:
         dt = self.check_inputs(follower, leader, leader_cmd, offset, dt)
         leader_cmd = self.filter_leader(leader_cmd, dt)
-        obs = _obstacles(obstacles)
+        obs = as_obstacles(obstacles)
         memory = (self._prev_leader_cmd, self._direction)
         acc = self.leader_acc(leader_cmd, dt)
         p = self.params
@@ -269,11 +247,7 @@ class NMPCFollower(FollowerBase):
         ref = self.reference(leader, leader_cmd, offset, acc, direction)
         e = self.errors_to(ref, follower)
         m = self.limits.n_controls
-        u_prev = (
-            np.array([follower.v, follower.omega])
-            if m == 2
-            else np.array([follower.v, follower.vy, follower.omega])
-        )
+        u_prev = controls_of(follower, self.model)
         ref_vel = np.array([ref.v, ref.vy, ref.omega])
         h = self.params.prediction_dt or dt
         ref_poses = self._ref_poses(leader, leader_cmd, offset, ref, h)
@@ -360,9 +334,6 @@ class NMPCFollower(FollowerBase):
         return out
 
     def _obs_matrix(self, obs, follower) -> np.ndarray:
-        from planning.local.base import Obstacles
-        from planning.local.critics import FAR, obstacle_matrix
-
         if obs.is_empty:  # padding rows only, far away (what obstacle_matrix would give)
             rows = np.zeros((self.params.k_points + self.params.k_discs, 5))
             rows[:, :2] = follower.pose.xy + FAR

@@ -63,6 +63,50 @@ from planning.local.stuck import StuckMonitor, StuckParams
 SOLVERS = ("fatrop", "ipopt")
 
 
+def nlpsol_options(
+    solver: str,
+    max_iter: int,
+    tol: float,
+    mu_init: float | None = None,
+    acceptable_tol: float | None = None,
+    equality=None,
+) -> dict:
+    """Options of a silent CasADi ``nlpsol`` (or ``Opti.solver``) for fatrop or ipopt.
+
+    Parameters
+    ----------
+    solver : str
+        ``"fatrop"`` (structure detection on) or ``"ipopt"``.
+    max_iter : int
+        Iteration cap.
+    tol : float
+        Convergence tolerance.
+    mu_init : float, optional
+        Initial barrier parameter.
+    acceptable_tol : float, optional
+        ipopt's acceptable tolerance (ignored by fatrop).
+    equality : list of bool, optional
+        Which constraint rows are equalities, for fatrop's structure detection of an ``nlpsol``
+        problem (``Opti`` finds them itself).
+    """
+    inner = {"print_level": 0, "max_iter": int(max_iter), "tol": float(tol)}
+    if mu_init is not None:
+        inner["mu_init"] = float(mu_init)
+    opts = {"expand": True, "print_time": False}
+    if solver == "fatrop":
+        opts["structure_detection"] = "auto"
+        if equality is not None:
+            opts["equality"] = list(equality)
+    elif solver == "ipopt":
+        inner["sb"] = "yes"
+        if acceptable_tol is not None:
+            inner["acceptable_tol"] = float(acceptable_tol)
+    else:
+        raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
+    opts[solver] = inner
+    return opts
+
+
 @dataclass(frozen=True)
 class NMPCParams:
     """NMPC settings. Cost weights have the meaning of :class:`ImprovedDWAParams`.
@@ -289,32 +333,9 @@ class NMPCController:
         f += p.slack_weight * ca.sum1(slack) + p.slack_weight_sq * ca.sumsqr(slack)
 
         nlp = {"x": ca.vertcat(*xs), "f": f, "g": ca.vertcat(*g), "p": params}
-        if p.solver == "fatrop":
-            opts = {
-                "structure_detection": "auto",
-                "equality": eq,
-                "expand": True,
-                "print_time": False,
-                "fatrop": {
-                    "print_level": 0,
-                    "max_iter": int(p.max_iter),
-                    "tol": p.tol,
-                    "mu_init": p.mu_init,
-                },
-            }
-        else:
-            opts = {
-                "expand": True,
-                "print_time": False,
-                "ipopt": {
-                    "print_level": 0,
-                    "sb": "yes",
-                    "max_iter": int(p.max_iter),
-                    "tol": p.tol,
-                    "acceptable_tol": 10 * p.tol,
-                    "mu_init": p.mu_init,
-                },
-            }
+        opts = nlpsol_options(
+            p.solver, p.max_iter, p.tol, mu_init=p.mu_init, acceptable_tol=10 * p.tol, equality=eq
+        )
         self._solvers[with_path] = ca.nlpsol("nmpc", p.solver, nlp, opts)
         self._lbx, self._ubx = np.array(lbx), np.array(ubx)
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
@@ -545,4 +566,4 @@ class NMPCController:
         )
 
 
-__all__ = ["SOLVERS", "NMPCController", "NMPCParams"]
+__all__ = ["SOLVERS", "NMPCController", "NMPCParams", "nlpsol_options"]
