@@ -737,6 +737,7 @@ E2 = Experiment(
     scenario="paper-150-dynamic",
     quick_scenario="demo",
     metrics=(
+        "reached",
         "collisions_dynamic",
         "collisions_static",
         "time_s",
@@ -747,6 +748,7 @@ E2 = Experiment(
         "solve_time_p50_ms",
     ),
     labels={
+        "reached": "goal reached",
         "collisions_dynamic": "disc collisions",
         "collisions_static": "wall collisions",
         "time_s": "time (s)",
@@ -800,7 +802,7 @@ E3 = Experiment(
     seeds=100,
     fixed={"output.animation": False},
     quick_seeds=1,
-    quick_fixed={"output.animation": False, "sim.max_time": 12.0},
+    quick_fixed={"output.animation": False, "sim.max_time": 8.0},
     metrics=(
         "monitors",
         "los_link_fraction",
@@ -909,7 +911,13 @@ def write_experiment_report(
             curves[m] = cs
         if any(curves.values()):
             plot_mean_curves(
-                curves, out / "smoothness_curve.png", "time (s)", "smoothness cost per step", 0.1
+                curves,
+                out / "smoothness_curve.png",
+                "time (s)",
+                "smoothness cost per step",
+                dt=0.1,
+                window=10,
+                logy=True,
             )
             notes.append("![per-step smoothness cost (mean, 25-75% band)](smoothness_curve.png)")
     return write_report(

@@ -360,6 +360,8 @@ def plot_mean_curves(
     xlabel: str,
     ylabel: str,
     dt: float = 1.0,
+    window: int = 1,
+    logy: bool = False,
 ) -> Path:
     """Mean curve per label with its 25-75 percentile band; curves of unequal length are padded.
 
@@ -373,11 +375,21 @@ def plot_mean_curves(
         Axis labels.
     dt : float
         x spacing of consecutive samples (e.g. the control period, s).
+    window : int
+        Moving-average window applied to each run's curve first, samples (1 = none).
+    logy : bool
+        Logarithmic y axis.
     """
+    if window < 1:
+        raise ConfigError(f"window must be >= 1, got {window}")
     fig, axes = _figure(1, width=6.0, height=3.6)
     ax = axes[0]
+    drawn = []
     for label, runs in curves.items():
         runs = [np.asarray(c, dtype=float) for c in runs if len(c)]
+        if window > 1:
+            k = np.ones(window) / window
+            runs = [np.convolve(c, k, mode="valid") if len(c) >= window else c for c in runs]
         if not runs:
             continue
         t = max(len(c) for c in runs)
@@ -390,10 +402,19 @@ def plot_mean_curves(
         with np.errstate(all="ignore"):
             mean = np.nanmean(arr[:, keep], axis=0)
             q25, q75 = np.nanpercentile(arr[:, keep], [25, 75], axis=0)
-        (line,) = ax.plot(x, mean, label=f"{label} (n={len(runs)})")
-        ax.fill_between(x, q25, q75, color=line.get_color(), alpha=0.2)
+        drawn.append((label, len(runs), x, mean, q25, q75))
+    positive = [np.nanmin(m[m > 0]) for *_, m, _, _ in drawn if np.any(m > 0)]
+    floor = min(positive) / 10.0 if (logy and positive) else None
+    for label, n, x, mean, q25, q75 in drawn:
+        (line,) = ax.plot(x, mean, label=f"{label} (n={n})")
+        lo = np.maximum(q25, floor) if floor is not None else q25
+        ax.fill_between(x, lo, q75, color=line.get_color(), alpha=0.15)
     ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
+    ax.set_ylabel(ylabel + (f" ({window}-sample mean)" if window > 1 else ""))
+    if logy:
+        ax.set_yscale("log")
+        if floor is not None:
+            ax.set_ylim(bottom=floor)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     path = Path(path)
