@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 
 
@@ -48,8 +49,8 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.duration is not None and not args.duration > 0:
         raise CliError(f"--duration must be > 0, got {args.duration}")
-    if not args.step > 0:
-        raise CliError(f"--step must be > 0, got {args.step}")
+    if not (math.isfinite(args.step) and args.step > 0):
+        raise CliError(f"--step must be a finite number > 0 (s), got {args.step}")
     tic = time.perf_counter()
     ds = load_mrclam(args.mrclam)
     load_s = time.perf_counter() - tic

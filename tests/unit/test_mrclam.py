@@ -235,3 +235,7 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
     (folder / "Robot3_Odometry.dat").write_text("x")  # robots 3-5 are expected by default
     assert main(["ekf", "--mrclam", str(folder)]) == 2
     assert "Robot3" in capsys.readouterr().err
+    for opt, value in (("--step", "inf"), ("--step", "0"), ("--duration", "nan")):
+        assert main(["ekf", "--mrclam", str(folder), opt, value]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and opt in err, err
