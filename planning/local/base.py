@@ -141,6 +141,24 @@ class Obstacles:
         return pts, discs
 
 
+def _project(pts: np.ndarray, xy) -> tuple[float, float, np.ndarray, np.ndarray]:
+    """Nearest point of the polyline ``pts`` (``K >= 2``) to ``xy``.
+
+    Returns its arc length from the start (m), its distance to ``xy`` (m), the segment lengths
+    ``(K-1,)`` and the cumulative arc lengths ``(K,)`` of the vertices.
+    """
+    p = np.asarray(xy, dtype=float)[:2]
+    a, b = pts[:-1], pts[1:]
+    ab = b - a
+    seg_len = np.hypot(ab[:, 0], ab[:, 1])
+    t = np.clip(np.sum((p - a) * ab, axis=1) / np.maximum(seg_len**2, 1e-18), 0.0, 1.0)
+    proj = a + t[:, None] * ab
+    d2 = np.sum((proj - p) ** 2, axis=1)
+    i = int(np.argmin(d2))
+    cum = np.concatenate([[0.0], np.cumsum(seg_len)])
+    return float(cum[i] + t[i] * seg_len[i]), float(np.sqrt(d2[i])), seg_len, cum
+
+
 @dataclass(frozen=True, eq=False)
 class Reference:
     """Where the controller should go.
@@ -197,20 +215,13 @@ class Reference:
         pts = self.polyline()
         if pts.shape[0] == 1:
             return pts[0].copy()
-        p = np.asarray(xy, dtype=float)[:2]
-        a, b = pts[:-1], pts[1:]
-        ab = b - a
-        seg_len = np.hypot(ab[:, 0], ab[:, 1])
-        t = np.clip(np.sum((p - a) * ab, axis=1) / np.maximum(seg_len**2, 1e-18), 0.0, 1.0)
-        proj = a + t[:, None] * ab
-        i = int(np.argmin(np.sum((proj - p) ** 2, axis=1)))
-        cum = np.concatenate([[0.0], np.cumsum(seg_len)])
-        s = cum[i] + t[i] * seg_len[i] + max(float(lookahead), 0.0)
+        s0, _, seg_len, cum = _project(pts, xy)
+        s = s0 + max(float(lookahead), 0.0)
         if s >= cum[-1]:
             return pts[-1].copy()
         j = int(np.searchsorted(cum, s, side="right") - 1)
         f = (s - cum[j]) / max(seg_len[j], 1e-18)
-        return a[j] + f * ab[j]
+        return pts[j] + f * (pts[j + 1] - pts[j])
 
     def local_path(self, xy, ahead: float, n: int, behind: float = 0.5) -> np.ndarray:
         """``n`` points evenly spaced along the polyline from ``behind`` metres before the
@@ -219,15 +230,7 @@ class Reference:
         pts = self.polyline()
         if pts.shape[0] == 1:
             return np.repeat(pts, max(int(n), 2), axis=0)
-        p = np.asarray(xy, dtype=float)[:2]
-        a, b = pts[:-1], pts[1:]
-        ab = b - a
-        seg_len = np.hypot(ab[:, 0], ab[:, 1])
-        t = np.clip(np.sum((p - a) * ab, axis=1) / np.maximum(seg_len**2, 1e-18), 0.0, 1.0)
-        proj = a + t[:, None] * ab
-        i = int(np.argmin(np.sum((proj - p) ** 2, axis=1)))
-        cum = np.concatenate([[0.0], np.cumsum(seg_len)])
-        s0 = cum[i] + t[i] * seg_len[i]
+        s0, _, _, cum = _project(pts, xy)
         s = np.clip(np.linspace(s0 - behind, s0 + ahead, max(int(n), 2)), 0.0, cum[-1])
         return np.column_stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])])
 
@@ -238,15 +241,8 @@ class Reference:
         p = np.asarray(xy, dtype=float)[:2]
         if pts.shape[0] == 1:
             return float(np.hypot(*(pts[0] - p)))
-        a, b = pts[:-1], pts[1:]
-        ab = b - a
-        seg_len = np.hypot(ab[:, 0], ab[:, 1])
-        t = np.clip(np.sum((p - a) * ab, axis=1) / np.maximum(seg_len**2, 1e-18), 0.0, 1.0)
-        proj = a + t[:, None] * ab
-        d = np.hypot(*(proj - p).T)
-        i = int(np.argmin(d))
-        tail = float(np.sum(seg_len[i + 1 :]))
-        return float(d[i] + (1.0 - t[i]) * seg_len[i] + tail)
+        s0, d, _, cum = _project(pts, p)
+        return float(d + (cum[-1] - s0))
 
 
 @dataclass(frozen=True, eq=False)
