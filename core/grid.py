@@ -59,6 +59,7 @@ class OccupancyGrid:
         return cls(np.full(other.shape, UNKNOWN, np.int8), other.resolution, other.origin)
 
     def copy(self) -> OccupancyGrid:
+        """A grid with its own copy of the data."""
         return OccupancyGrid(self.data.copy(), self.resolution, self.origin)
 
     def with_data(self, data) -> OccupancyGrid:
@@ -68,22 +69,27 @@ class OccupancyGrid:
     # -- geometry -------------------------------------------------------------------------------
     @property
     def shape(self) -> tuple[int, int]:
+        """``(rows, cols)``."""
         return self.data.shape  # type: ignore[return-value]
 
     @property
     def rows(self) -> int:
+        """Number of rows (y direction)."""
         return self.data.shape[0]
 
     @property
     def cols(self) -> int:
+        """Number of columns (x direction)."""
         return self.data.shape[1]
 
     @property
     def width_m(self) -> float:
+        """Extent along x, m."""
         return self.cols * self.resolution
 
     @property
     def height_m(self) -> float:
+        """Extent along y, m."""
         return self.rows * self.resolution
 
     def world_to_cell(self, xy) -> np.ndarray:
@@ -125,14 +131,17 @@ class OccupancyGrid:
     # -- cell classes ---------------------------------------------------------------------------
     @property
     def occupied_mask(self) -> np.ndarray:
+        """``(H, W)`` bool: cells with value >= 50."""
         return self.data >= 50
 
     @property
     def free_mask(self) -> np.ndarray:
+        """``(H, W)`` bool: known cells with value < 50."""
         return (self.data >= 0) & (self.data < 50)
 
     @property
     def unknown_mask(self) -> np.ndarray:
+        """``(H, W)`` bool: unknown cells (negative values)."""
         return self.data < 0
 
     def value_at(self, rc) -> np.ndarray:

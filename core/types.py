@@ -43,11 +43,13 @@ class Pose2D:
 
     @classmethod
     def from_array(cls, a) -> Pose2D:
+        """Pose from ``[x, y, theta]`` (m, m, rad)."""
         a = np.asarray(a, dtype=float).ravel()
         return cls(a[0], a[1], a[2])
 
     @property
     def xy(self) -> np.ndarray:
+        """``[x, y]``, m."""
         return np.array([self.x, self.y])
 
 
@@ -78,6 +80,7 @@ class Command:
 
     @classmethod
     def stop(cls) -> Command:
+        """The zero command."""
         return cls(0.0, 0.0, 0.0)
 
 
@@ -107,6 +110,7 @@ class State:
 
     @property
     def command(self) -> Command:
+        """The current velocities as a :class:`Command`."""
         return Command(self.v, self.omega, self.vy)
 
     def as_array(self) -> np.ndarray:

@@ -51,6 +51,7 @@ class CoverageResult:
     area_seen_m2: float
 
     def summary(self) -> dict:
+        """JSON-ready scalars (fraction, counts, area in m^2)."""
         return {
             "coverage": self.fraction,
             "reachable_free_cells": self.n_reachable,

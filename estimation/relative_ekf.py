@@ -188,6 +188,7 @@ class UpdateResult:
 
     @property
     def accepted(self) -> bool:
+        """The measurement was applied to the state."""
         return self.status == "accepted"
 
 

@@ -205,10 +205,12 @@ class Track:
 
     @property
     def position(self) -> np.ndarray:
+        """``[x, y]`` estimate, m."""
         return np.asarray(self.kf.x[:2]).ravel().copy()
 
     @property
     def velocity(self) -> np.ndarray:
+        """``[vx, vy]`` estimate, m/s."""
         return np.asarray(self.kf.x[2:4]).ravel().copy()
 
 
@@ -347,6 +349,7 @@ class MovingDisc:
     t1: float = np.inf
 
     def position(self, t: float) -> np.ndarray | None:
+        """Centre ``(2,)`` at time ``t`` (s), m; ``None`` outside ``[t0, t1]`` (the disc is absent)."""
         if t < self.t0 or t > self.t1:
             return None
         return np.asarray(self.start, dtype=float) + (t - self.t0) * np.asarray(self.velocity)
@@ -403,6 +406,7 @@ class TrackingScene:
         return np.logical_or.reduce(masks)
 
     def target_in_view(self, c: np.ndarray, vis: np.ndarray) -> bool:
+        """Whether the cell holding ``c`` (m) is in the visibility mask ``vis``."""
         rc = self.grid.world_to_cell(c)
         return bool(self.grid.in_bounds(rc) and vis[rc[0], rc[1]])
 
@@ -459,6 +463,7 @@ class TrackingReport:
     steps: int
 
     def summary(self) -> dict:
+        """JSON-ready scores."""
         return {
             "rmse_m": self.rmse_m,
             "id_switches": self.id_switches,

@@ -72,6 +72,7 @@ def time_calls(fn, repeats: int, warmup: int = 1) -> np.ndarray:
 
 
 def report(name: str, results: list[dict]) -> dict:
+    """The JSON report of benchmark ``name``: environment and ``results`` rows."""
     return {
         "benchmark": name,
         "results": results,

@@ -22,6 +22,7 @@ class CliError(ChainscoutError):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``chainscout`` parser with every sub-command of :mod:`simulation.commands`."""
     from simulation import commands
 
     parser = argparse.ArgumentParser(
@@ -38,6 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``chainscout`` with ``argv``; returns the exit code (2 on bad input)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

@@ -78,6 +78,7 @@ class MrclamDataset:
     skipped: dict = field(default_factory=dict)
 
     def total_skipped(self) -> int:
+        """Rows skipped over all files."""
         return int(sum(sum(d.values()) for d in self.skipped.values()))
 
 
@@ -278,6 +279,7 @@ class PairResult:
     run_time_s: float
 
     def as_dict(self) -> dict:
+        """The fields as a JSON-ready dict."""
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
