@@ -145,6 +145,16 @@ def _run_scen(grid, map_path: FsPath, scen_path: FsPath, args) -> int:
                 f"{scen_path}:{q.line}: scenario is for a {q.width}x{q.height} map, "
                 f"but {map_path.name} is {grid.cols}x{grid.rows}"
             )
+        for name, v, size in (
+            ("start_x", q.start_x, q.width),
+            ("start_y", q.start_y, q.height),
+            ("goal_x", q.goal_x, q.width),
+            ("goal_y", q.goal_y, q.height),
+        ):
+            if not 0 <= v < size:
+                raise ValueError(
+                    f"{scen_path}:{q.line}: {name} {v} is outside the {q.width}x{q.height} map"
+                )
     warm_up()
     times = np.empty(len(queries))
     mismatches: list[dict] = []

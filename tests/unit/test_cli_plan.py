@@ -74,6 +74,11 @@ def test_scen_mismatch_is_reported(tmp_path, capsys):
     assert out["queries"] == 2 and out["mismatches"] == 1
     assert out["mismatched_rows"][0]["line"] == 2
     assert out["max_abs_error"] == pytest.approx(47.24264069 - 1.0, abs=1e-6)
+    f[8], f[6] = "47.24264069", "65"  # goal x one past the last column of the 65x81 map
+    lines[1] = "\t".join(f)
+    bad.write_text("\n".join(lines) + "\n")
+    line = _err(capsys, ["plan", "--map", str(mp), "--scen", str(bad), "--json"])
+    assert "bad.scen:2: goal_x 65 is outside the 65x81 map" in line
 
 
 def test_yaml_query_in_metres_with_png(tmp_path, capsys):
