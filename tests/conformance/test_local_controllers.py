@@ -273,3 +273,29 @@ def test_boxed_in_stops_safely(controllers, name, model):
     assert m["collisions"] == 0 and m["min_clearance"] > 0
     assert np.hypot(*m["final_pose"][:2]) < 0.4
     assert not m["reached"]
+
+
+@names
+@params
+def test_bad_inputs_and_goal_at_the_robot(controllers, name, model):
+    c = controllers(name, model)
+    c.reset()
+    ref = Reference(goal=[2.0, 0.0])
+    with pytest.raises(ValueError, match="State"):
+        c.command((0.0, 0.0, 0.0), ref, Obstacles.empty())  # not a State
+    with pytest.raises(ValueError, match="Reference and an Obstacles"):
+        c.command(State(Pose2D(0, 0, 0)), [2.0, 0.0], Obstacles.empty())
+    with pytest.raises(ValueError, match="points must be finite"):
+        Obstacles(points=[[1.0, np.nan]])
+    with pytest.raises(ValueError, match="v_max"):
+        KinematicLimits(model=model, v_max=-1.0)
+    # empty obstacle arrays: plain free space
+    res = c.command(State(Pose2D(0, 0, 0)), ref, Obstacles(points=np.empty((0, 2))))
+    assert res.status == "ok" and res.command.v > 0
+    # goal at the robot: brake at the acceleration limit, report it
+    s = State(Pose2D(1.0, 1.0, 0.0), v=0.35, omega=0.5)
+    res = c.command(s, Reference(goal=[1.0, 1.0]), Obstacles(points=[[2.0, 2.0]]))
+    assert res.status == "goal-reached"
+    assert res.command.v == pytest.approx(0.35 - c.limits.a_max * c.dt)
+    assert res.command.omega == pytest.approx(0.5 - c.limits.alpha_max * c.dt)
+    c.reset()

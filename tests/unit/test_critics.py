@@ -268,3 +268,16 @@ def test_numpy_and_casadi_agree(critic, lim):
             f(ctx.poses[i], ctx.controls[i], ctx.prev_controls[i], ctx.goal, rows, ctx.path)
         )
         assert got == pytest.approx(expected[i], abs=1e-9, rel=1e-9)
+
+
+def test_agreement_cases_cover_every_critic():
+    import inspect
+
+    import planning.local.critics as mod
+
+    concrete = {
+        c
+        for _, c in inspect.getmembers(mod, inspect.isclass)
+        if issubclass(c, Critic) and not inspect.isabstract(c)
+    }
+    assert concrete and concrete == {type(c) for c in ALL_CRITICS}

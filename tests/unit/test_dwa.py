@@ -227,3 +227,26 @@ def test_benchmark_quick_run():
     assert by[("pythonrobotics-demo", "step_ms_median")]["value"] > 0
     assert by[("mppi-size", "samples")]["value"] == 2000
     assert by[("smoothness-course", "collisions")]["value"] == 0
+
+
+@pytest.mark.parametrize("name", ["dwa-classic", "dwa"])
+def test_same_inputs_same_commands(name):
+    obs = Obstacles(points=[[2.0, 0.3], [2.0, 0.6]], centers=[[1.5, -0.6]], radii=[0.2],
+                    velocities=[[0.0, 0.3]])  # fmt: skip
+
+    def run(c):
+        pose, u, out = np.zeros(3), np.zeros(3), []
+        for _ in range(8):
+            res = c.command(State(Pose2D.from_array(pose), v=u[0], omega=u[2]),
+                            Reference(goal=[4.0, 0.0]), obs)  # fmt: skip
+            u = res.command.as_array()
+            out.append(u)
+            pose = step(pose, u, c.dt)
+        return np.array(out)
+
+    c = make_controller(name, LIM)
+    first = run(c)
+    assert np.abs(first[:, 0]).max() > 0.3  # it moved
+    c.reset()
+    np.testing.assert_array_equal(run(c), first)
+    np.testing.assert_array_equal(run(make_controller(name, LIM)), first)

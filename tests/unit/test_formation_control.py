@@ -194,3 +194,28 @@ def test_nmpc_falls_back_when_the_solver_cannot_be_built(monkeypatch):
     assert res.status == "fallback_lyapunov"
     assert "fatrop" in res.info["solver_status"]
     assert res.command.v > 0
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_same_inputs_same_commands(name):
+    from core.kinematics import step
+
+    def run(ctrl):
+        ctrl.reset()
+        fol, lead, out = State(Pose2D(-1.5, 0.5, 0.3)), State(Pose2D(0, 0, 0), 0.5, 0.1), []
+        for _ in range(8):
+            res = ctrl.command(fol, lead, Command(0.5, 0.1), OFF, 0.1, obstacles=[[-0.6, 0.1]])
+            c = res.command
+            fol = State(Pose2D.from_array(step(fol.pose.as_array(), c.as_array(), 0.1)),
+                        c.v, c.omega, c.vy)  # fmt: skip
+            lead = State(
+                Pose2D.from_array(step(lead.pose.as_array(), [0.5, 0, 0.1], 0.1)), 0.5, 0.1
+            )
+            out.append(c.as_array())
+        return np.array(out)
+
+    ctrl = make_follower(name, UNI)
+    first = run(ctrl)
+    assert np.abs(first).max() > 0.1
+    np.testing.assert_array_equal(run(ctrl), first)  # after reset(): warm start forgotten
+    np.testing.assert_array_equal(run(make_follower(name, UNI)), first)

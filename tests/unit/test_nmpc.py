@@ -149,3 +149,51 @@ def test_custom_critics_compose():
     assert res.status == "ok"
     assert set(res.cost_terms) == {"goal", "smoothness"}
     assert res.command.omega > 0  # turns towards a goal on the left
+
+
+def _closed_loop_commands(ctrl, steps, path=None):
+    pose, u, out = np.zeros(3), np.zeros(3), []
+    ctrl.reset()
+    for _ in range(steps):
+        res = ctrl.command(State(Pose2D.from_array(pose), v=u[0], omega=u[2]),
+                           Reference(goal=[4.0, 0.0], path=path), DISCS)  # fmt: skip
+        u = res.command.as_array()
+        out.append(u)
+        pose = step(pose, u, ctrl.dt)
+    return np.array(out)
+
+
+def test_problem_built_once_per_variant_and_runs_are_reproducible(monkeypatch):
+    import casadi
+
+    c = NMPCController(NMPCParams(limits=LIM, horizon=10, stuck=None))
+    built = []
+    real = casadi.nlpsol
+    monkeypatch.setattr(casadi, "nlpsol", lambda *a, **k: built.append(a[1]) or real(*a, **k))
+    first = _closed_loop_commands(c, 6)
+    assert built == []  # the path-free problem was built in the constructor, never again
+    path = [[0.0, 0.0], [2.0, 1.0], [4.0, 0.0]]
+    with_path = _closed_loop_commands(c, 4, path)
+    _closed_loop_commands(c, 4, path)
+    assert built == ["fatrop"]  # the path variant: built on first use only
+    # same inputs -> the same commands, bit for bit: after reset() and in a fresh controller
+    np.testing.assert_array_equal(_closed_loop_commands(c, 6), first)
+    fresh = NMPCController(NMPCParams(limits=LIM, horizon=10, stuck=None))
+    np.testing.assert_array_equal(_closed_loop_commands(fresh, 4, path), with_path)
+
+
+def test_solver_exception_is_reported_not_raised():
+    c = NMPCController(NMPCParams(limits=LIM, horizon=10, stuck=None))
+
+    def broken(**kwargs):
+        raise RuntimeError("Error in Function::call for 'nmpc': NaN detected")
+
+    c._solvers[False] = broken
+    res = c.command(State(Pose2D(0, 0, 0), v=0.5), Reference(goal=[4, 1]), DISCS)
+    assert res.status == "fallback-dwa"
+    assert res.info["return_status"].startswith("exception: Error in Function::call")
+    assert res.command.v == pytest.approx(0.6)  # the DWA's step: accelerates within its window
+    # boxed in as well: the fallback's fallback is the braking stop
+    res = c.command(State(Pose2D(0, 0, 0), v=0.5), Reference(goal=[4, 1]),
+                    Obstacles(points=[[0.1, 0.0]]))  # fmt: skip
+    assert res.status == "safe-stop" and res.command.v == pytest.approx(0.4)
