@@ -82,6 +82,9 @@ class ChainParams:
         Clearance the line of sight keeps from known obstacles, m.
     horizon_steps : int
         Predicted steps checked against the constraints.
+    unknown_blocks : bool
+        Unknown regions of the known map block the line of sight (conservative) or only known
+        obstacles do.
     """
 
     trigger: str = "entered"
@@ -95,6 +98,7 @@ class ChainParams:
     angle_margin: float = 0.05
     los_margin: float = 0.05
     horizon_steps: int = 10
+    unknown_blocks: bool = True
 
     def __post_init__(self):
         _need(

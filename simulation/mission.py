@@ -397,7 +397,7 @@ class Mission:
         )
         self.mapper = OccupancyMapper(grid)
         self.known = self.mapper.grid()
-        self._los = grid_line_of_sight(self.known, sc.chain.los_margin)
+        self._los = grid_line_of_sight(self.known, sc.chain.los_margin, sc.chain.unknown_blocks)
         self.planner = self._make_planner()
         self.local = [
             make_local_controller(
@@ -621,7 +621,7 @@ class Mission:
             self._pending_scans.clear()
             self.known = self.mapper.grid()
             self._known_dist = None
-            self._los = grid_line_of_sight(self.known, sc.chain.los_margin)
+            self._los = grid_line_of_sight(self.known, sc.chain.los_margin, sc.chain.unknown_blocks)
             self._replan_check = True
 
     def _track_targets(self) -> None:
@@ -657,14 +657,16 @@ class Mission:
                     self.track_false_ids.add(tr.id)
 
     def _for_map(self, s: LidarScan) -> LidarScan:
-        """Returns pushed half a cell on along their beams before mapping.
+        """Returns pushed on along their beams by three noise deviations before mapping.
 
         A simulated return lies exactly on the boundary of the wall cell it hit; with any range
         noise about half of them fall short, into the free cell in front, which the map would
-        then hold occupied (walls one cell thicker, corridors one cell narrower). Half a cell
-        puts them back inside the wall cell for noise below half a cell.
+        then hold occupied (walls one cell thicker, corridors one cell narrower). Three standard
+        deviations (at most half a cell) put them back inside the wall cell; more would carry
+        grazing beams past wall corners into free cells.
         """
-        r = np.where(s.hits, s.ranges + 0.5 * self.true_grid.resolution, s.ranges)
+        push = min(0.5 * self.true_grid.resolution, 3.0 * self.scenario.lidar.noise_std + 1e-3)
+        r = np.where(s.hits, s.ranges + push, s.ranges)
         return LidarScan(r, s.angles, s.hits, s.pose, s.max_range, s.time, s.labels)
 
     def _mappable(self, s: LidarScan, i: int) -> LidarScan:
@@ -780,16 +782,20 @@ class Mission:
         self._waiting = waiting
 
     def _waiting_robots(self) -> list[bool]:
-        """A moving robot whose moving follower fell more than ``control.max_gap`` behind waits
-        (brakes) so the convoy stays compact; a stretched convoy would break the chain when the
-        laggard becomes a monitor."""
+        """A moving robot whose moving follower fell more than ``control.max_gap`` behind, or out
+        of line of sight on the known map, waits (brakes) so the convoy stays compact and in
+        mutual view; otherwise the chain would break when the laggard becomes a monitor."""
         P = self._true_poses()
         gap = self.scenario.control.max_gap
         out = [False] * self.n
         for j in range(1, self.n):
             if self.chain.is_monitor(j) or self.chain.is_monitor(j - 1):
                 continue
-            out[j] = math.hypot(*(P[j, :2] - P[j - 1, :2])) > gap
+            # also wait while out of the known-map sight of the robot behind: it may stop and
+            # become a monitor at any moment, and then it must see this robot
+            out[j] = math.hypot(*(P[j, :2] - P[j - 1, :2])) > gap or not self._los(
+                P[j - 1, :2], P[j, :2]
+            )
         return out
 
     def _face_successor(self, i: int) -> Command:
