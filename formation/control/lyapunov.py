@@ -17,15 +17,17 @@ Lyapunov function ``V = (e_x^2 + e_y^2) / 2 + (1 - cos e_th) / k_y``. The ``omeg
     V' = e_x (v_r cos e_th - v) + e_y v_r sin e_th + sin e_th (omega_r - omega) / k_y
        = -k_x e_x^2 - (v_r k_th / k_y) sin^2 e_th  <=  0       whenever v_r >= 0.
 
-Convergence. Assume ``v_min <= v_r(t) <= v_max`` with ``v_min > 0`` and ``v_r, omega_r`` with
+Convergence. Assume ``r_lo <= v_r(t) <= r_hi`` with ``r_lo > 0`` and ``v_r, omega_r`` with
 bounded derivatives. (i) ``V`` is non-increasing and bounded below, so it has a limit and ``e`` stays
 bounded; if ``k_y V(0) < 2`` then ``1 - cos e_th < 2`` forever and ``e_th`` never reaches ``+-pi``.
 (ii) ``V''`` is bounded (bounded errors, references and their derivatives), so ``V'`` is uniformly
 continuous and Barbalat's lemma gives ``V' -> 0``: ``e_x -> 0`` and ``sin e_th -> 0``, i.e.
 ``e_th -> 0`` on the branch of (i). (iii) ``e_th''`` is bounded, so Barbalat again gives
-``e_th' = -v_r (k_y e_y + k_th sin e_th) -> 0``; with ``v_r >= v_min > 0`` and ``sin e_th -> 0``
-this forces ``e_y -> 0``. Hence ``e -> 0``; near 0 the linearisation (double pole pair of
-``s^2 + v_r k_th s + v_r^2 k_y`` and ``-k_x``) makes it locally exponential.
+``e_th' = -v_r (k_y e_y + k_th sin e_th) -> 0``; with ``v_r >= r_lo > 0`` and ``sin e_th -> 0``
+this forces ``e_y -> 0``. Hence ``e -> 0``. Near 0, for constant ``(v_r, omega_r)``, the linearised
+closed loop has the characteristic polynomial ``(s + k_x)(s^2 + v_r k_th s + v_r^2 k_y) +
+omega_r^2 (s + v_r k_th)``, Hurwitz for every ``v_r > 0`` (Routh), so convergence is locally
+exponential.
 
 Saturation. Clipping ``v`` into ``[v_lo, v_hi]`` keeps ``V' <= 0`` as long as the feed-forward
 ``v_r cos e_th`` lies in that box (the clipped value is then between the feed-forward and the law, so

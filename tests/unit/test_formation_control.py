@@ -219,3 +219,25 @@ def test_same_inputs_same_commands(name):
     assert np.abs(first).max() > 0.1
     np.testing.assert_array_equal(run(ctrl), first)  # after reset(): warm start forgotten
     np.testing.assert_array_equal(run(make_follower(name, UNI)), first)
+
+
+def test_kanayama_linearisation_matches_the_documented_polynomial():
+    from formation.control.lyapunov import LyapunovParams, kanayama
+    from formation.dynamics import Reference, tracking_error_rates
+
+    p = LyapunovParams()
+    for v_r, w_r in [(0.1, 0.0), (0.5, 0.0), (0.5, 1.0), (1.0, -1.5)]:
+        ref = Reference(np.zeros(3), v_r, 0.0, w_r)
+
+        def f(e, ref=ref, v_r=v_r, w_r=w_r):
+            v, w = kanayama(e, v_r, w_r, p)
+            return tracking_error_rates(e, [v, 0.0, w], ref)
+
+        h = 1e-6
+        jac = np.column_stack([(f(h * d) - f(-h * d)) / (2 * h) for d in np.eye(3)])
+        poly = np.polyadd(
+            np.polymul([1, p.k_x], [1, v_r * p.k_theta, v_r**2 * p.k_y]),
+            np.polymul([w_r**2], [1, v_r * p.k_theta]),
+        )
+        np.testing.assert_allclose(np.poly(jac), poly, atol=1e-6)
+        assert np.max(np.linalg.eigvals(jac).real) < -0.1
