@@ -46,11 +46,9 @@ class FollowerController(Protocol):
         :mod:`formation.critics`) keep clearance to them; the Lyapunov and LQR laws are pure
         tracking laws and ignore them.
         """
-        ...
 
     def reset(self) -> None:
         """Forget the memory of previous calls."""
-        ...
 
 
 def make_follower(name: str, limits: KinematicLimits, **overrides) -> FollowerController:

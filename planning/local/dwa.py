@@ -64,6 +64,20 @@ from planning.local.stuck import StuckMonitor, StuckParams
 _DEG = math.pi / 180.0
 
 
+CLEARANCE_METHODS = ("auto", "scan", "broadcast", "kdtree")
+
+
+def _check_common(params) -> None:
+    name = type(params).__name__
+    if params.stuck is not None and not isinstance(params.stuck, StuckParams):
+        raise ValueError(f"{name}.stuck must be a StuckParams or None, got {params.stuck!r}")
+    if params.clearance_method not in CLEARANCE_METHODS:
+        raise ValueError(
+            f"{name}.clearance_method must be one of {CLEARANCE_METHODS}, "
+            f"got {params.clearance_method!r}"
+        )
+
+
 @dataclass(frozen=True)
 class DWAParams:
     """Classic DWA (heading + clearance + velocity).
@@ -101,7 +115,8 @@ class DWAParams:
     stuck : StuckParams or None
         Progress watchdog and recovery (None disables).
     clearance_method : str
-        ``"auto" | "broadcast" | "kdtree"`` (see :func:`planning.local.critics.point_clearance_sq`).
+        ``"auto" | "scan" | "broadcast" | "kdtree"`` (see
+        :func:`planning.local.critics.point_clearance_sq`).
     """
 
     limits: KinematicLimits = field(default_factory=KinematicLimits)
@@ -130,6 +145,7 @@ class DWAParams:
         check_nonneg(self, "robot_radius", "lookahead", "stuck_flag_cons")
         if self.predict_time < self.dt:
             raise ValueError("DWAParams.predict_time must be >= dt")
+        _check_common(self)
 
     @property
     def n_steps(self) -> int:
@@ -216,7 +232,7 @@ class ImprovedDWAParams:
     stuck : StuckParams or None
         Progress watchdog and recovery (None disables).
     clearance_method : str
-        ``"auto" | "broadcast" | "kdtree"``.
+        ``"auto" | "scan" | "broadcast" | "kdtree"``.
     """
 
     limits: KinematicLimits = field(default_factory=KinematicLimits)
@@ -252,6 +268,7 @@ class ImprovedDWAParams:
                 raise ValueError(f"ImprovedDWAParams.{n} must be an int >= 1, got {v!r}")
         if self.predict_time < self.dt:
             raise ValueError("ImprovedDWAParams.predict_time must be >= dt")
+        _check_common(self)
 
     @property
     def n_steps(self) -> int:

@@ -186,6 +186,8 @@ class NMPCParams:
             raise ValueError("NMPCParams.limits must be a KinematicLimits")
         if self.solver not in SOLVERS:
             raise ValueError(f"NMPCParams.solver must be one of {SOLVERS}, got {self.solver!r}")
+        if self.stuck is not None and not isinstance(self.stuck, StuckParams):
+            raise ValueError(f"NMPCParams.stuck must be a StuckParams or None, got {self.stuck!r}")
         check_positive(self, "dt", "tol", "mu_init", "lam", "goal_tolerance")
         check_nonneg(self, "alpha", "beta", "gamma", "delta", "path_weight", "mu", "margin")
         check_nonneg(self, "slack_weight", "slack_weight_sq", "robot_radius", "lookahead")

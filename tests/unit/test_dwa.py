@@ -203,6 +203,10 @@ def test_bad_inputs_raise_clear_errors():
         DWAParams(predict_time=-1)
     with pytest.raises(ValueError, match="n_omega"):
         ImprovedDWAParams(n_omega=0)
+    with pytest.raises(ValueError, match="clearance_method"):
+        DWAParams(clearance_method="octree")
+    with pytest.raises(ValueError, match="stuck"):
+        ImprovedDWAParams(stuck=4.0)
     with pytest.raises(ValueError, match="gamma"):
         make_controller("dwa", gamma=-1.0)
     with pytest.raises(ValueError, match="unknown controller"):
