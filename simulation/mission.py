@@ -3,37 +3,43 @@
 ``Mission(scenario)`` is driven like a Gymnasium environment: ``reset(seed)`` builds the world and
 returns ``(observation, info)``, ``step()`` advances one fixed step and returns ``(info, done)``,
 ``run()`` steps to the end and returns the summary dict. One ``numpy.random.Generator`` is owned
-by the run and spawned into one child per component (map discs, LiDAR noise, odometry noise,
+by the run and spawned into one child per component (moving discs, LiDAR noise, odometry noise,
 detections), so the same seed gives the same run bit for bit.
+
+Set-up: the true map gets a one-cell wall ring (the LiDAR sees the area's edge); the team lines up
+in single file along the route from the start (tail at the start, leader in front).
 
 One tick (``sim.dt``)
 ---------------------
-1. Every ``lidar.every_steps``: each robot scans the TRUE world (walls, discs, teammates).
-2. Every ``mapping.every_steps``: the scans enter the shared log-odds map at the robots' poses.
-   Returns on teammates are not mapped (the team knows where its members are), so a standing
-   monitor never turns into a wall in the known map.
-3. The leader's exploratory A* decides on the known map (re-planning only when its planner asks).
-4. Every ``control.every_steps``, each moving robot gets a command (held in between):
+1. The leader's exploratory A* (or the frontier baseline) decides on the known map after each map
+   update; it re-plans only when it asks to.
+2. Every ``control.every_steps``, each robot gets a command (held in between):
 
-   * leader: the local controller (classic DWA, improved DWA or NMPC) tracks a look-ahead point
-     of the planned path;
-   * follower ``i`` follows robot ``i + 1`` in convoy. Its follower law (Lyapunov, LQR or NMPC)
-     tracks the virtual robot behind ``i + 1`` (Eq. 2), with the pose of ``i + 1`` taken from the
-     relative EKF (or the truth, ablation). The law's command is used as it is when its short
-     rollout keeps ``control.clearance`` from every perceived obstacle; otherwise the local
-     controller takes over with the virtual robot as its goal and the trail of robot ``i + 1`` as
-     its path, so the follower goes around obstacles the way its predecessor went.
-   * a last safety check brakes a command whose next step would touch a perceived obstacle or
-     teammate (the robot turns on the spot instead).
+   * a moving robot whose follower is more than ``control.max_gap`` behind, or out of its
+     known-map line of sight, waits (the convoy stays compact and in mutual view);
+   * leader: the local controller (classic DWA, improved DWA or NMPC) follows the planned path;
+   * follower ``i`` follows robot ``i + 1``. Its virtual robot (Eq. 2, ``d_LV = team.spacing``
+     straight behind) is placed on the trail of positions it has recorded of ``i + 1`` (from the
+     relative EKF, or the truth in the ablation), so corners are turned, not cut. The follower law
+     (Lyapunov, LQR or NMPC) tracks it; its command is used as it is when a short rollout keeps
+     ``control.clearance`` from every perceived obstacle and teammate, otherwise the local
+     controller drives to the virtual robot along that trail;
+   * a monitor stays where it stopped and turns on the spot to face the robot it watches;
+   * a last check turns a command whose next step would touch a perceived obstacle or teammate
+     into a turn on the spot.
 
-5. Kinematics move the robots; the world moves its discs; collisions are counted from the true
-   geometry (static, dynamic, robot-robot; each contact onset once).
+3. Kinematics move the robots; the discs move (a disc about to touch a robot turns back); collisions
+   are counted from the true geometry (static, dynamic, robot-robot; each contact onset once).
+4. Every ``lidar.every_steps`` each robot scans the TRUE world; every ``mapping.every_steps`` the
+   scans enter the shared log-odds map (teammates' returns removed, returns pushed three noise
+   deviations into the wall cell they hit). Monitors' detections are tracked.
+5. Each follower's relative EKF predicts from both robots' noisy wheel odometry and, every
+   ``control.detect_every`` scans, updates from LiDAR detections of its predecessor.
 6. The chain supervisor (:mod:`formation.chain`) turns robots into monitors.
-7. Each follower's relative EKF predicts from both robots' noisy wheel odometry and updates from
-   LiDAR detections of its predecessor.
 
-At the end the monitors' scans are fused into one point cloud, their coverage of the true free space
-is measured and the moving discs they saw are tracked.
+Done when every robot is a monitor (status: the leader's exploration status, or ``chain-limit``)
+or at ``sim.max_time`` (``timeout``). Then the monitors' coverage of the true free space is
+measured and their views are fused into one point cloud at the chain's estimated poses.
 """
 
 from __future__ import annotations
