@@ -266,6 +266,7 @@ def _main(args) -> int:
         "start": [float(v) for v in args.start],
         "status": run.status,
         "coverage": run.coverage[-1][1],
+        "distance_to_95pct_m": next((d for d, c in run.coverage if c >= 0.95), None),
         "reachable_cells": int(reach.sum()),
         "distance_m": run.distance,
         "steps": run.steps,
