@@ -29,7 +29,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from core.kinematics import MECANUM, UNICYCLE, KinematicLimits, rollout
+from core.kinematics import MECANUM, UNICYCLE, KinematicLimits
 from core.types import Command, State
 from formation.control.base import (
     FollowerBase,
@@ -40,8 +40,9 @@ from formation.control.base import (
 )
 from formation.control.lqr import LQRParams, gain_table
 from formation.control.lyapunov import LyapunovFollower, LyapunovParams
+from formation.critics import predict_virtual
 from formation.dynamics import casadi_tracking_error_rates
-from formation.virtual import FormationOffset
+from formation.virtual import FormationOffset, virtual_pose
 from planning.local.base import Obstacles, control_bounds, control_steps, controls_of
 from planning.local.critics import FAR, obstacle_matrix, sym_gaps
 from planning.local.nmpc import SOLVERS, nlpsol_options
@@ -323,14 +324,14 @@ class NMPCFollower(FollowerBase):
         reference heading turns with the leader's heading.
         """
         n = int(self.params.horizon)
-        ctrl = np.broadcast_to(leader_cmd.as_array(), (1, n, 3))
         lp = leader.pose.as_array()
-        poses = np.vstack([lp, rollout(lp, ctrl, dt, MECANUM)[0]])
-        a = offset.phi_lv + poses[:, 2]
+        ahead = predict_virtual(lp, leader_cmd, offset, dt, n)  # (n, 3), heading theta_L(t)
         out = np.empty((3, n + 1))
-        out[0] = poses[:, 0] + offset.d_lv * np.cos(a)
-        out[1] = poses[:, 1] + offset.d_lv * np.sin(a)
-        out[2] = ref.pose[2] + (poses[:, 2] - lp[2])
+        out[:2, 0] = virtual_pose(lp, offset.d_lv, offset.phi_lv)[:2]
+        out[:2, 1:] = ahead[:, :2].T
+        # the reference heading turns with the leader (only its sine and cosine are used)
+        out[2, 0] = ref.pose[2]
+        out[2, 1:] = ref.pose[2] + (ahead[:, 2] - lp[2])
         return out
 
     def _obs_matrix(self, obs, follower) -> np.ndarray:
