@@ -178,6 +178,15 @@ def _softmin_np(x: np.ndarray, beta: float, axis: int) -> np.ndarray:
     return np.squeeze(m, axis) - np.log(np.sum(np.exp(-beta * (x - m)), axis=axis)) / beta
 
 
+def _softmin_ca(x, beta: float):
+    """CasADi twin of :func:`_softmin_np` over a column vector (shifted by its minimum, so the
+    exponentials cannot overflow)."""
+    import casadi as ca
+
+    m = ca.mmin(x)
+    return m - ca.log(ca.sum1(ca.exp(-beta * (x - m)))) / beta
+
+
 # ------------------------------------------------------------------------------------------------
 # contexts
 # ------------------------------------------------------------------------------------------------
@@ -493,10 +502,7 @@ class GaussianClearanceCritic(Critic):
         import casadi as ca
 
         g = sym.gaps(t)
-        if self.softmin is None:
-            return ca.mmin(g)
-        m = ca.mmin(g)
-        return m - ca.log(ca.sum1(ca.exp(-self.softmin * (g - m)))) / self.softmin
+        return ca.mmin(g) if self.softmin is None else _softmin_ca(g, self.softmin)
 
     def _cost_ca(self, d):
         import casadi as ca
@@ -693,11 +699,7 @@ class PathDistanceCritic(Critic):
             s = ca.fmin(ca.fmax(ca.sum2(ap * ab) / l2, 0.0), 1.0)
             q = ap - ca.repmat(s, 1, 2) * ab
             d = ca.sqrt(ca.sum2(q**2) + self.smoothing**2 + _EPS2) - self.smoothing
-            if self.softmin is None:
-                total += ca.mmin(d)
-            else:
-                m = ca.mmin(d)
-                total += m - ca.log(ca.sum1(ca.exp(-self.softmin * (d - m)))) / self.softmin
+            total += ca.mmin(d) if self.softmin is None else _softmin_ca(d, self.softmin)
         return total / sym.horizon
 
 
