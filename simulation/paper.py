@@ -611,8 +611,9 @@ def greedy_chain_placement(
 
 
 def run_e3(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any]:
-    """One E3 run (a sweep runner): the team mission entering from ``params["entry"]`` (see
-    :data:`E3_ENTRIES`) on map ``seed``, then the greedy reference with the same monitor count.
+    """One E3 run (a sweep runner): the team mission entering from ``params["entry"]`` (or
+    ``params["method"]``; see :data:`E3_ENTRIES`) on map ``seed``, then the greedy reference with
+    the same monitor count.
 
     Returns
     -------
@@ -625,7 +626,8 @@ def run_e3(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
     from simulation.scenario import resolve_scenario, scenario_from_dict
     from simulation.sweep import apply_overrides
 
-    entry = params.get("entry", "sw-ne")
+    # the experiment varies ``method`` (its generic variant key); ``entry`` names it directly
+    entry = params.get("entry", params.get("method", "sw-ne"))
     sc = resolve_scenario(scenario)
     dotted = {k: v for k, v in params.items() if "." in k}
     if dotted:

@@ -66,6 +66,7 @@ def test_e3_quick_cli(tmp_path):
     assert sorted(r["variant.method"] for r in rows) == ["ne-sw", "nw-se", "se-nw", "sw-ne"]
     for r in rows:
         assert r["status"] != "error", r["error"]
+        assert r["entry"] == r["variant.method"]
         assert r["greedy_monitors"] <= r["monitors"]
         assert 0.0 <= r["coverage_fraction"] <= 1.0 and 0.0 <= r["greedy_coverage_fraction"] <= 1.0
         assert len(json.loads(r["greedy_positions"])) == r["greedy_monitors"]
