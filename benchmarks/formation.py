@@ -48,7 +48,10 @@ def run(args) -> list[dict]:
             out = run_formation(ctrls, topo, profile, duration, 0.1, e0)
             ms = out["step_s"] * 1e3  # (K, n_f)
             case = f"{name}/{model}/{n_f}-followers"
-            rows.append(result(case, "step_ms_median", float(np.median(ms)), "ms/follower/step"))
+            tgt = {"target": 2.0} if name == "mpc" else {}
+            rows.append(
+                result(case, "step_ms_median", float(np.median(ms)), "ms/follower/step", **tgt)
+            )
             cpu = out["cpu_s"] * 1e3
             rows.append(
                 result(case, "step_cpu_ms_median", float(np.median(cpu)), "ms/follower/step")

@@ -4,16 +4,24 @@ start, fatrop and ipopt on the same problem in the same run.
 Per solver (case ``fatrop`` / ``ipopt``): ``solve_ms_median`` and ``solve_ms_p99`` (wall time of
 the NLP call alone), ``success_rate`` (solves the solver reported converged and whose prediction
 is collision-free), ``iterations_mean``, ``fallbacks`` and the run's ``min_gap`` / ``progress``.
-The fatrop rows carry ipopt as peer (ratio = fatrop / ipopt).
+The fatrop rows carry ipopt as peer (ratio = fatrop / ipopt) and the targets (median <= 1.5 ms,
+p99 <= 10 ms, success >= 0.99); a ``machine`` row gives the 1-minute load average.
 """
 
 from __future__ import annotations
+
+import os
 
 import numpy as np
 
 OBSTACLES = np.array([[2.0, 0.1], [3.5, -0.5], [5.0, 0.4], [6.5, -0.3], [8.0, 0.2]])
 RADIUS = 0.3
 GOAL = (12.0, 0.0)
+
+
+def _target(solver: str, value: float) -> dict:
+    """The issue's targets are fatrop's; ipopt is the reference it is compared with."""
+    return {"target": value} if solver == "fatrop" else {}
 
 
 def add_arguments(parser) -> None:
@@ -62,7 +70,9 @@ def run(args) -> list[dict]:
 
     steps = 20 if getattr(args, "quick", False) else int(getattr(args, "steps", 100))
     data = {s: closed_loop(s, steps) for s in ("ipopt", "fatrop")}
-    rows = []
+    # wall times on a shared machine include preemption: report the load beside them
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    rows = [result("machine", "load_average_1min", load, "processes")]
     for s in ("fatrop", "ipopt"):
         d = data[s]
         ms = d["solve_s"] * 1e3
@@ -72,9 +82,25 @@ def run(args) -> list[dict]:
         pm = float(np.median(data["ipopt"]["solve_s"] * 1e3))
         pp = float(np.percentile(data["ipopt"]["solve_s"] * 1e3, 99))
         rows += [
-            result(s, "solve_ms_median", med, "ms", peer_value=pm if peer else None, **peer),
-            result(s, "solve_ms_p99", p99, "ms", peer_value=pp if peer else None, **peer),
-            result(s, "success_rate", float(ok), "fraction"),
+            result(
+                s,
+                "solve_ms_median",
+                med,
+                "ms",
+                peer_value=pm if peer else None,
+                **peer,
+                **_target(s, 1.5),
+            ),
+            result(
+                s,
+                "solve_ms_p99",
+                p99,
+                "ms",
+                peer_value=pp if peer else None,
+                **peer,
+                **_target(s, 10.0),
+            ),
+            result(s, "success_rate", float(ok), "fraction", **_target(s, 0.99)),
             result(s, "iterations_mean", float(np.mean(d["iters"])), "iterations"),
             result(s, "solves", int(len(ms)), "solves"),
             result(s, "fallbacks", int(sum(x != "ok" for x in d["status"])), "steps"),
