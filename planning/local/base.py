@@ -10,12 +10,16 @@ arrays) are programming errors and raise ``ValueError`` at construction of the v
 from __future__ import annotations
 
 import dataclasses
+import time
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from core.angles import angle_diff
 from core.errors import ConfigError
+from core.kinematics import rollout
 from core.types import Command, State
 
 # Status strings a controller may report in ControlResult.status.
@@ -384,3 +388,73 @@ def check_state(state: State) -> np.ndarray:
     if not np.all(np.isfinite(p)):
         raise ValueError(f"state pose must be finite, got {p!r}")
     return p
+
+
+class GuardedController(ABC):
+    """What the DWA and the NMPC share around their own step.
+
+    :meth:`command` checks the inputs, settles at the goal within ``params.goal_tolerance``
+    (``"goal-reached"``), and runs the stuck monitor ``self.stuck`` (``"stuck-recovery"``,
+    ``"replan-requested"``); otherwise it calls the subclass's :meth:`_plan_step`. Subclasses set
+    ``params`` (with ``goal_tolerance`` and ``robot_radius``), ``limits``, ``dt`` and ``stuck``.
+    """
+
+    @abstractmethod
+    def _plan_step(self, state, reference, obstacles, t0: float) -> ControlResult:
+        """The controller's own step (sampling or optimisation)."""
+
+    def _interrupted(self) -> None:  # noqa: B027 - optional hook, a no-op for the samplers
+        """Called when goal settling or a recovery takes over (e.g. to drop a warm start)."""
+
+    def command(self, state: State, reference: Reference, obstacles: Obstacles) -> ControlResult:
+        t0 = time.perf_counter()
+        pose = check_state(state)
+        if not isinstance(reference, Reference) or not isinstance(obstacles, Obstacles):
+            raise ValueError("command() needs a Reference and an Obstacles")
+        p = self.params
+        u_now = controls_of(state, self.limits.model)
+        if float(np.hypot(*(reference.goal - pose[:2]))) <= p.goal_tolerance:
+            if self.stuck is not None:
+                self.stuck.progress_made()
+            self._interrupted()
+            return self.settle_at_goal(pose, u_now, reference, t0)
+        if self.stuck is not None:
+            if not self.stuck.recovering and self.stuck.observe(reference.remaining(pose)):
+                status = self.stuck.start(pose, obstacles, p.robot_radius)
+                self._interrupted()
+                if status == STATUS_REPLAN:
+                    u = brake(u_now, self.limits, self.dt)
+                    return self._result(u, STATUS_REPLAN, {}, t0, 0, np.empty((0, 3)), {})
+            if self.stuck.recovering:
+                u = self.stuck.recovery_controls(
+                    pose, u_now, obstacles, self.limits, p.robot_radius
+                )
+                if u is not None:
+                    self._interrupted()
+                    traj = rollout(pose, u[None, None, :], self.dt, self.limits.model)[0]
+                    info = {"attempt": self.stuck.attempts}
+                    return self._result(u, STATUS_STUCK_RECOVERY, {}, t0, 0, traj, info)
+        return self._plan_step(state, reference, obstacles, t0)
+
+    def settle_at_goal(self, pose, u_now, reference, t0) -> ControlResult:
+        """Inside the goal tolerance: brake at the acceleration limits and, if the reference
+        asks for a heading, turn towards it; status ``"goal-reached"``."""
+        u = brake(u_now, self.limits, self.dt)
+        if reference.heading is not None:
+            err = float(angle_diff(reference.heading, pose[2]))
+            w_target = np.clip(2.0 * err, -self.limits.omega_max, self.limits.omega_max)
+            dw = self.limits.alpha_max * self.dt
+            u[-1] = u_now[-1] + np.clip(w_target - u_now[-1], -dw, dw)
+        traj = rollout(pose, u[None, None, :], self.dt, self.limits.model)[0]
+        return self._result(u, STATUS_GOAL_REACHED, {}, t0, 0, traj, {})
+
+    def _result(self, u, status, cost_terms, t0, iterations, traj, info) -> ControlResult:
+        return ControlResult(
+            command=command_of(u, self.limits.model),
+            status=status,
+            cost_terms=cost_terms,
+            solve_time_s=time.perf_counter() - t0,
+            iterations=int(iterations),
+            trajectory=np.asarray(traj),
+            info=info,
+        )

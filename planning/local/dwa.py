@@ -26,16 +26,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.angles import angle_diff
 from core.kinematics import UNICYCLE, KinematicLimits, rollout
 from core.types import State
 from planning.local.base import (
-    STATUS_GOAL_REACHED,
     STATUS_OK,
-    STATUS_REPLAN,
     STATUS_SAFE_STOP,
-    STATUS_STUCK_RECOVERY,
     ControlResult,
+    GuardedController,
     Obstacles,
     Reference,
     brake,
@@ -43,7 +40,6 @@ from planning.local.base import (
     check_nonneg,
     check_positive,
     check_state,
-    command_of,
     control_bounds,
     control_steps,
     controls_of,
@@ -313,7 +309,7 @@ def dynamic_window(u: np.ndarray, limits: KinematicLimits, dt: float) -> np.ndar
     return np.stack([lo, hi], axis=1)
 
 
-class _DynamicWindowController(ABC):
+class _DynamicWindowController(GuardedController, ABC):
     """Sampling machinery shared by :class:`ClassicDWA` and :class:`ImprovedDWA`."""
 
     name = "dwa"
@@ -340,33 +336,7 @@ class _DynamicWindowController(ABC):
         if self.stuck is not None:
             self.stuck.reset()
 
-    def command(self, state: State, reference: Reference, obstacles: Obstacles) -> ControlResult:
-        t0 = time.perf_counter()
-        pose = check_state(state)
-        if not isinstance(reference, Reference) or not isinstance(obstacles, Obstacles):
-            raise ValueError("command() needs a Reference and an Obstacles")
-        u_now = controls_of(state, self.limits.model)
-        p = self.params
-        dist_goal = float(np.hypot(*(reference.goal - pose[:2])))
-        if dist_goal <= p.goal_tolerance:
-            if self.stuck is not None:
-                self.stuck.progress_made()
-            return self.settle_at_goal(pose, u_now, reference, t0)
-
-        if self.stuck is not None:
-            if not self.stuck.recovering and self.stuck.observe(reference.remaining(pose)):
-                status = self.stuck.start(pose, obstacles, p.robot_radius)
-                if status == STATUS_REPLAN:
-                    u = brake(u_now, self.limits, self.dt)
-                    return self._result(u, STATUS_REPLAN, {}, t0, 0, np.empty((0, 3)), {})
-            if self.stuck.recovering:
-                u = self.stuck.recovery_controls(
-                    pose, u_now, obstacles, self.limits, p.robot_radius
-                )
-                if u is not None:
-                    traj = rollout(pose, u[None, None, :], self.dt, self.limits.model)[0]
-                    info = {"attempt": self.stuck.attempts}
-                    return self._result(u, STATUS_STUCK_RECOVERY, {}, t0, 0, traj, info)
+    def _plan_step(self, state, reference, obstacles, t0):
         return self.evaluate(state, reference, obstacles, t0=t0)
 
     def evaluate(
@@ -416,29 +386,6 @@ class _DynamicWindowController(ABC):
             return None
         ahead = self.limits.v_max * self.params.predict_time + self.params.lookahead
         return reference.local_path(pose, ahead, int(np.ceil((ahead + 0.5) / 0.25)) + 1)
-
-    def settle_at_goal(self, pose, u_now, reference, t0) -> ControlResult:
-        """Inside the goal tolerance: brake at the acceleration limits and, if the reference
-        asks for a heading, turn towards it; status ``"goal-reached"``."""
-        u = brake(u_now, self.limits, self.dt)
-        if reference.heading is not None:
-            err = float(angle_diff(reference.heading, pose[2]))
-            w_target = np.clip(2.0 * err, -self.limits.omega_max, self.limits.omega_max)
-            dw = self.limits.alpha_max * self.dt
-            u[-1] = u_now[-1] + np.clip(w_target - u_now[-1], -dw, dw)
-        traj = rollout(pose, u[None, None, :], self.dt, self.limits.model)[0]
-        return self._result(u, STATUS_GOAL_REACHED, {}, t0, 0, traj, {})
-
-    def _result(self, u, status, cost_terms, t0, iterations, traj, info) -> ControlResult:
-        return ControlResult(
-            command=command_of(u, self.limits.model),
-            status=status,
-            cost_terms=cost_terms,
-            solve_time_s=time.perf_counter() - t0,
-            iterations=int(iterations),
-            trajectory=np.asarray(traj),
-            info=info,
-        )
 
 
 class ClassicDWA(_DynamicWindowController):

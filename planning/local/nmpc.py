@@ -33,17 +33,13 @@ from core.types import State
 from planning.local.base import (
     STATUS_FALLBACK_DWA,
     STATUS_OK,
-    STATUS_REPLAN,
     STATUS_SAFE_STOP,
-    STATUS_STUCK_RECOVERY,
-    ControlResult,
+    GuardedController,
     Obstacles,
     Reference,
-    brake,
     check_nonneg,
     check_positive,
     check_state,
-    command_of,
     control_bounds,
     control_steps,
     controls_of,
@@ -222,7 +218,7 @@ class NMPCParams:
         )
 
 
-class NMPCController:
+class NMPCController(GuardedController):
     """CasADi NMPC local controller (see the module docstring).
 
     Parameters
@@ -350,34 +346,10 @@ class NMPCController:
         if self.stuck is not None:
             self.stuck.reset()
 
-    def command(self, state: State, reference: Reference, obstacles: Obstacles) -> ControlResult:
-        t0 = time.perf_counter()
-        pose = check_state(state)
-        if not isinstance(reference, Reference) or not isinstance(obstacles, Obstacles):
-            raise ValueError("command() needs a Reference and an Obstacles")
-        p = self.params
-        u_now = controls_of(state, self.limits.model)
-        if float(np.hypot(*(reference.goal - pose[:2]))) <= p.goal_tolerance:
-            if self.stuck is not None:
-                self.stuck.progress_made()
-            self._warm = None
-            return self.fallback.settle_at_goal(pose, u_now, reference, t0)
-        if self.stuck is not None:
-            if not self.stuck.recovering and self.stuck.observe(reference.remaining(pose)):
-                status = self.stuck.start(pose, obstacles, p.robot_radius)
-                self._warm = None
-                if status == STATUS_REPLAN:
-                    u = brake(u_now, self.limits, self.dt)
-                    return self._result(u, STATUS_REPLAN, {}, t0, 0, np.empty((0, 3)), {})
-            if self.stuck.recovering:
-                u = self.stuck.recovery_controls(
-                    pose, u_now, obstacles, self.limits, p.robot_radius
-                )
-                if u is not None:
-                    self._warm = None
-                    traj = rollout(pose, u[None, None, :], self.dt, self.limits.model)[0]
-                    info = {"attempt": self.stuck.attempts}
-                    return self._result(u, STATUS_STUCK_RECOVERY, {}, t0, 0, traj, info)
+    def _interrupted(self) -> None:
+        self._warm = None  # goal settling or a recovery moved the robot off the last plan
+
+    def _plan_step(self, state, reference, obstacles, t0):
         return self.solve(state, reference, obstacles, t0=t0)
 
     def solve(self, state: State, reference: Reference, obstacles: Obstacles, t0=None):
@@ -555,17 +527,6 @@ class NMPCController:
                 radii=obstacles.radii[idx],
             )
         return obstacle_matrix(sel, p.k_points, p.k_discs, pose)
-
-    def _result(self, u, status, cost_terms, t0, iterations, traj, info) -> ControlResult:
-        return ControlResult(
-            command=command_of(u, self.limits.model),
-            status=status,
-            cost_terms=cost_terms,
-            solve_time_s=time.perf_counter() - t0,
-            iterations=int(iterations),
-            trajectory=np.asarray(traj),
-            info=info,
-        )
 
 
 __all__ = ["SOLVERS", "NMPCController", "NMPCParams", "nlpsol_options"]
