@@ -77,6 +77,7 @@ PATH_WINDOW = 2.5  # m of the planned path handed to a local controller
 TRAIL_KEEP = 400  # breadcrumbs kept per follower (40 m)
 OBSTACLE_VOXEL = 0.05  # m, one obstacle point per square of this size for the controllers
 TRACK_MATCH = 1.0  # m, a confirmed track this close to a true disc counts as tracking it
+TRAIL_LOOKAHEAD = 0.3  # m, carrot distance when a follower pursues its predecessor's trail
 SAFETY_MARGIN = 0.03  # m added to the robot radius by the local controllers
 
 
@@ -278,6 +279,27 @@ def trail_virtual(trail: np.ndarray, spacing: float) -> tuple[np.ndarray, int]:
     return np.array([p[0], p[1], math.atan2(d[1], d[0])]), k
 
 
+def pursue(pose, path: np.ndarray, limits, lookahead: float) -> Command:
+    """Pure pursuit of the point ``lookahead`` metres along ``path`` (m), within ``limits``.
+
+    The body turns toward the carrot at up to ``omega_max`` and moves forward in proportion to
+    how well it is facing it (a mecanum base also slides toward it)."""
+    p = np.asarray(pose, dtype=float)
+    pts = np.asarray(path, dtype=float).reshape(-1, 2)
+    d = np.hypot(*(pts - p[:2]).T)
+    ahead = pts[d >= lookahead]
+    c = ahead[0] if len(ahead) else pts[-1]
+    dx, dy = c - p[:2]
+    err = wrap_angle(math.atan2(dy, dx) - p[2])
+    dist = math.hypot(dx, dy)
+    w = float(np.clip(2.0 * err, -limits.omega_max, limits.omega_max))
+    v = float(np.clip(min(limits.v_max, dist) * max(math.cos(err), 0.0) ** 2, 0.0, limits.v_max))
+    vy = 0.0
+    if limits.model == "mecanum":
+        vy = float(np.clip(dist * math.sin(err), -limits.vy_max, limits.vy_max))
+    return Command(v, w, vy)
+
+
 def path_window(path: np.ndarray, xy, length: float = PATH_WINDOW) -> np.ndarray:
     """The part of a polyline from the vertex nearest to ``xy`` onwards, cut after ``length``
     metres: the local controllers only need what lies within their horizon, and scoring against
@@ -463,7 +485,7 @@ class Mission:
         self.detections_used = 0
         self._contacts: set[tuple] = set()
         self.collisions = {"static": 0, "dynamic": 0, "robot": 0}
-        self.mode_counts = {"follower-law": 0, "local": 0, "brake": 0, "wait": 0}
+        self.mode_counts = {"follower-law": 0, "local": 0, "trail": 0, "brake": 0, "wait": 0}
         self._waiting = [False] * self.n
         self.times: list[float] = []
         self.states: list[np.ndarray] = []
@@ -875,8 +897,16 @@ class Mission:
         k_me = int(np.argmin(np.hypot(*(upto - me).T)))
         seg = path_window(upto[k_me:], me)
         ref = Reference(goal=virt[:2], path=seg if len(seg) >= 2 else None)
-        self.mode_counts["local"] += 1
-        return self.local[i].command(state, ref, obs).command
+        res = self.local[i].command(state, ref, obs)
+        self.local_status[res.status] = self.local_status.get(res.status, 0) + 1
+        if res.status in ("ok", "goal-reached") and abs(res.command.v) >= 0.02:
+            self.mode_counts["local"] += 1
+            return res.command
+        # The local controller is stuck (local minimum, recovery, no admissible sample) while
+        # the predecessor went on: drive along its trail, which a robot of the same size has just
+        # travelled; the final one-step check still stops any step into a perceived obstacle.
+        self.mode_counts["trail"] += 1
+        return pursue(state.pose.as_array(), seg, self.limits, TRAIL_LOOKAHEAD)
 
     def _rollout_clear(self, i: int, cmd: Command, obs) -> bool:
         sc = self.scenario
