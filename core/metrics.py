@@ -83,6 +83,8 @@ def trajectory_metrics(
         raise ValueError("trajectory_metrics needs at least one sample")
     if n > 1 and np.any(np.diff(t) <= 0):
         raise ValueError("times must be strictly increasing")
+    if not (np.isfinite(goal_tolerance) and goal_tolerance >= 0):
+        raise ValueError(f"goal_tolerance must be >= 0, got {goal_tolerance!r}")
 
     du = np.diff(u, axis=0)
     smooth = float(np.sum(du**2))
@@ -117,6 +119,8 @@ def trajectory_metrics(
     if collisions is None:
         out["collisions"] = int(np.sum(c < 0.0)) if c is not None else 0
     elif np.ndim(collisions) == 0:
+        if int(collisions) != collisions or collisions < 0:
+            raise ValueError(f"collisions must be a count >= 0 or (T,) flags, got {collisions!r}")
         out["collisions"] = int(collisions)
     else:
         col = np.asarray(collisions, dtype=bool).ravel()

@@ -62,5 +62,9 @@ def test_bad_inputs():
         trajectory_metrics(t, bad, u)
     with pytest.raises(ValueError, match="clearances"):
         trajectory_metrics(t, p, u, clearances=[1, 2])
+    with pytest.raises(ValueError, match="goal_tolerance"):
+        trajectory_metrics(t, p, u, goal=[1, 0], goal_tolerance=-0.1)
+    with pytest.raises(ValueError, match="collisions"):
+        trajectory_metrics(t, p, u, collisions=-2)
     with pytest.raises(ValueError, match="at least one"):
         trajectory_metrics([], np.empty((0, 3)), np.empty((0, 3)))
