@@ -129,7 +129,9 @@ def run_closed_loop(
         (K, 3)`` (paper errors), ``V (K,)``, ``commands (K, 3)`` ``[v, vy, omega]``, ``status``
         (list of str), ``leader (K, 3)``, ``follower (K, 3)`` poses, ``solve_time_s (K,)``.
     """
-    positive(type("Run", (), {"duration": duration, "dt": dt})(), "duration", "dt")
+    for name, value in (("duration", duration), ("dt", dt)):
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"run_closed_loop: {name} must be > 0, got {value!r}")
     if noise is not None and rng is None:
         raise ValueError("rng is required with a noise model")
     controller.reset()
