@@ -124,9 +124,10 @@ class NMPCParams:
         if self.solver not in SOLVERS:
             raise ValueError(f"NMPCParams.solver must be one of {SOLVERS}, got {self.solver!r}")
         check_nonneg(self, "clearance", "robot_radius", "restart_margin", "prediction_dt")
-        for n in ("k_points", "k_discs"):
-            if getattr(self, n) < 0:
-                raise ValueError(f"NMPCParams.{n} must be >= 0, got {getattr(self, n)!r}")
+        for n in ("k_points", "k_discs", "max_iter"):
+            v, lo = getattr(self, n), 1 if n == "max_iter" else 0
+            if int(v) != v or v < lo:
+                raise ValueError(f"NMPCParams.{n} must be an integer >= {lo}, got {v!r}")
         if self.k_points + self.k_discs < 1:
             raise ValueError("NMPCParams.k_points + k_discs must be >= 1")
 

@@ -76,6 +76,10 @@ def test_make_follower_rejects_unknown_names_and_fields():
         make_follower("mpc", UNI, solver="snopt")
     with pytest.raises(ValueError, match="n_speeds"):
         make_follower("lqr", UNI, n_speeds=3)
+    with pytest.raises(ValueError, match="k_points must be an integer >= 0"):
+        make_follower("mpc", UNI, k_points=2.5)
+    with pytest.raises(ValueError, match="leader_filter_tau must be >= 0"):
+        make_follower("lqr", UNI, leader_filter_tau=-0.1)
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)
