@@ -1076,6 +1076,22 @@ class Mission:
         if dets:
             res = loc.update_detections(dets, time=self.t)
             self.detections_used += len(res)
+        # The predecessor's own detection of robot i (it reports it over the chain's link) makes
+        # the relative heading observable; associated and gated the same way.
+        s2 = self.scans[i + 1]
+        f = loc.filters.get(i + 1)
+        if s2 is None or f is None or not f.initialised:
+            return
+        back = detect_robots(s2, self._detector, grid=self.known, distance_field=self._known_dist)
+        if not back:
+            return
+        from estimation.detection import associate
+        from estimation.relative_ekf import TARGET
+
+        zhat, S, _ = f.predicted_measurement(TARGET)
+        for k, _nid in associate(back, {i + 1: (zhat, S)}, loc.params.gate_probability):
+            r = loc.update(i + 1, back[k].z, TARGET, self.t, back[k].cov)
+            self.detections_used += int(r.accepted)
 
     # -- chain ---------------------------------------------------------------------------------
     def _predictions(self) -> list[np.ndarray]:
