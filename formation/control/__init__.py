@@ -9,7 +9,9 @@ Status values: ``"ok"``; ``"leader_slow"`` (virtual speed below ``v_eps``: later
 unicycle is not guaranteed while it lasts); ``"reversing"`` (reversed-frame law while the virtual
 robot moves backwards); ``"reverse_infeasible"`` (it moves backwards but the follower cannot
 reverse: the follower holds position and keeps its heading aligned); ``"fallback_lyapunov"`` (the
-NMPC did not return a usable solution; the Lyapunov law answered).
+NMPC did not return a usable solution and there are no obstacles; the Lyapunov law answered);
+``"fallback_dwa"`` (the same with obstacles; the improved DWA with the formation critic answered);
+``"safe_stop"`` (that DWA found no admissible motion either and brakes).
 """
 
 from __future__ import annotations

@@ -17,8 +17,10 @@ The follower position ``p_F,k = p_ref,k - R(theta_ref,k - e_theta,k) [e_x, e_y]`
 the predicted reference poses (leader rolled out at its current command), so obstacles and other
 robots (discs from :class:`planning.local.Obstacles`, moved at constant velocity) enter as soft
 constraints. Warm start: the previous solution shifted by one stage. fatrop by default, ipopt as
-the alternative; any solver failure or unusable output falls back to the Lyapunov law for this tick
-(status ``"fallback_lyapunov"``), never an exception into the loop.
+the alternative. Any solver failure or unusable output falls back for this tick, never with an
+exception into the loop: without obstacles to the Lyapunov law (status ``"fallback_lyapunov"``),
+with obstacles to the improved DWA with the formation critic (``"fallback_dwa"``), which brakes
+when it finds no admissible motion (``"safe_stop"``).
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ from formation.control.base import (
 )
 from formation.control.lqr import LQRParams, gain_table
 from formation.control.lyapunov import LyapunovFollower, LyapunovParams
-from formation.critics import predict_virtual
+from formation.critics import DWAFollower, predict_virtual
 from formation.dynamics import casadi_tracking_error_rates
 from formation.virtual import FormationOffset, virtual_pose
 from planning.local.base import Obstacles, control_bounds, control_steps, controls_of
@@ -225,6 +227,21 @@ class NMPCFollower(FollowerBase):
         self._warm = None
         if hasattr(self, "_fallback"):
             self._fallback.reset()
+        if getattr(self, "_dwa", None) is not None:
+            self._dwa.reset()
+
+    def _dwa_fallback(self):
+        """The obstacle-aware fallback (:class:`formation.critics.DWAFollower`), built on first
+        use with this follower's limits, radius and clearance."""
+        if getattr(self, "_dwa", None) is None:
+            from planning.local.dwa import ImprovedDWAParams
+
+            p = self.params
+            dwa = ImprovedDWAParams(
+                limits=self.limits, robot_radius=p.robot_radius, mu=p.clearance, stuck=None
+            )
+            self._dwa = DWAFollower(dwa)
+        return self._dwa
 
     def solver(self, dt: float):
         """The compiled CasADi solver function for prediction step ``dt`` (s)."""
@@ -305,11 +322,20 @@ class NMPCFollower(FollowerBase):
                 status = "reverse_infeasible"
         else:
             self._warm = None
-            # the fallback starts from this controller's memory, so a switch mid-run is smooth
-            self._fallback._prev_leader_cmd, self._fallback._direction = memory
-            fb = self._fallback.command(follower, leader, leader_cmd, offset, dt)
-            cmd, sat = fb.command, fb.info.get("saturated", False)
-            status = "fallback_lyapunov"
+            if obs.is_empty:
+                # nothing to avoid: the provably convergent law, started from this controller's
+                # memory so that a switch mid-run is smooth
+                self._fallback._prev_leader_cmd, self._fallback._direction = memory
+                fb = self._fallback.command(follower, leader, leader_cmd, offset, dt)
+                cmd, sat = fb.command, fb.info.get("saturated", False)
+                status = "fallback_lyapunov"
+            else:
+                # obstacles around: the improved DWA with the formation critic, which keeps
+                # clearance, and brakes ("safe_stop") when it finds no admissible motion
+                fb = self._dwa_fallback().command(follower, leader, leader_cmd, offset, dt, obs)
+                cmd, sat = fb.command, False
+                status = "fallback_dwa" if fb.status == "ok" else "safe_stop"
+                info["fallback_status"] = fb.info["dwa_status"]
         info.update(self.base_info(ref, leader, follower, offset))
         info.update(
             V=float(e @ p_term @ e), saturated=sat, law=self.name, solve_time_s=solve_time,

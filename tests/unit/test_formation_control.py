@@ -14,7 +14,10 @@ from formation.virtual import FormationOffset
 
 UNI = KinematicLimits("unicycle", v_max=1.0, v_min=-0.5, omega_max=1.5)
 MEC = KinematicLimits("mecanum", v_max=1.0, v_min=-1.0, vy_max=1.0, omega_max=1.5)
-STATUSES = {"ok", "leader_slow", "reversing", "reverse_infeasible", "fallback_lyapunov"}
+STATUSES = {
+    "ok", "leader_slow", "reversing", "reverse_infeasible", "fallback_lyapunov", "fallback_dwa",
+    "safe_stop",
+}  # fmt: skip
 OFF = FormationOffset(1.0, np.pi)
 
 
@@ -161,6 +164,28 @@ def test_nmpc_reports_solver_and_falls_back():
     assert res.status == "fallback_lyapunov"
     lyap = make_follower("lyapunov", UNI).command(follower, leader, Command(0.5, 0.0), OFF, 0.1)
     np.testing.assert_allclose(res.command.as_array(), lyap.command.as_array())
+
+
+def test_nmpc_falls_back_to_the_dwa_follower_near_obstacles():
+    from formation.critics import DWAFollower
+    from planning.local import Obstacles
+    from planning.local.dwa import ImprovedDWAParams
+
+    leader = State(Pose2D(0.0, 0.0, 0.0), 0.5, 0.0)
+    follower = State(Pose2D(-2.5, 0.4, 0.2), 0.4, 0.0)
+    obs = Obstacles(points=[[-1.6, 0.9], [-1.0, -0.6]])
+    starved = make_follower("mpc", UNI, max_iter=1)
+    res = starved.command(follower, leader, Command(0.5, 0.0), OFF, 0.1, obstacles=obs)
+    assert res.status == "fallback_dwa" and res.info["fallback_status"] == "ok"
+    dwa = DWAFollower(ImprovedDWAParams(limits=UNI, robot_radius=0.2, mu=0.3, stuck=None))
+    same = dwa.command(follower, leader, Command(0.5, 0.0), OFF, 0.1, obstacles=obs)
+    np.testing.assert_array_equal(res.command.as_array(), same.command.as_array())
+    # boxed in (a ring of points 0.3 m around it): nothing admissible, the follower brakes
+    ring = 0.3 * np.column_stack([np.cos(np.linspace(0, 6.2, 40)), np.sin(np.linspace(0, 6.2, 40))])
+    boxed = Obstacles(points=ring + follower.pose.xy)
+    res = starved.command(follower, leader, Command(0.5, 0.0), OFF, 0.1, obstacles=boxed)
+    assert res.status == "safe_stop" and res.info["fallback_status"] == "safe-stop"
+    assert res.command.v == pytest.approx(0.4 - UNI.a_max * 0.1)
 
 
 def test_nmpc_ipopt_agrees_with_fatrop():
