@@ -39,6 +39,12 @@ def test_numpy_and_casadi_forms_agree():
     f = ca.Function("f", [P, U], [critic.casadi(sym)])
     for i in range(n):
         assert float(f(poses[i], controls[i])) == pytest.approx(num[i], rel=1e-12, abs=1e-12)
+    # the same with the target as a parameter of a problem built once
+    critic.target_symbol = ca.SX.sym("target", t, 2)
+    g = ca.Function("g", [P, U, critic.target_symbol], [critic.casadi(sym)])
+    for i in range(n):
+        got = float(g(poses[i], controls[i], target[:, :2]))
+        assert got == pytest.approx(num[i], rel=1e-12, abs=1e-12)
 
 
 def test_cost_is_mean_distance_to_moving_virtual_robot():
