@@ -634,7 +634,7 @@ def run_e3(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
         sc = scenario_from_dict(apply_overrides(sc.to_dict(), dotted), source=sc.source)
     sc = e3_scenario(sc, seed, entry)
     t0 = time.perf_counter()
-    mission = Mission(sc)
+    mission = Mission(sc, record_frames=False)
     mission.reset(seed)
     summary = mission.run()
     mons = list(summary.get("monitors") or [])

@@ -665,6 +665,6 @@ def run_mission(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str
         raw["name"] = path.stem
     # source = the original file, so relative map paths and error messages still refer to it
     config = scenario_from_dict(apply_overrides(raw, params), source=str(path))
-    mission = Mission(config)
+    mission = Mission(config, record_frames=False)  # a sweep writes no animation
     mission.reset(seed)
     return mission.run()
