@@ -18,7 +18,7 @@ import json
 import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -842,15 +842,37 @@ def experiment(name: str) -> Experiment:
     return EXPERIMENTS[key]
 
 
-def experiment_jobs(exp: Experiment, seeds: int | None = None, quick: bool = False, **overrides):
-    """The sweep jobs of an experiment: ``method`` x seeds with its fixed settings."""
+def experiment_jobs(
+    exp: Experiment,
+    seeds: int | None = None,
+    quick: bool = False,
+    scenario: str | None = None,
+    **overrides,
+):
+    """The sweep jobs of an experiment: ``method`` x seeds with its fixed settings.
+
+    Parameters
+    ----------
+    exp : Experiment
+        The experiment.
+    seeds : int, optional
+        Number of seeds (default: the experiment's, or its quick count).
+    quick : bool
+        Tiny settings.
+    scenario : str, optional
+        Another scenario for experiments that run on one (E2, E3).
+    **overrides
+        Settings added to the fixed ones (dotted scenario keys for E2/E3, ``experiment astar``
+        options for E1).
+    """
     from simulation.sweep import expand_jobs
 
     n = seeds if seeds is not None else (exp.quick_seeds if quick else exp.seeds)
     fixed = {**exp.fixed, **(exp.quick_fixed if quick else {}), **overrides}
-    label = (exp.quick_scenario if quick else exp.scenario) or (
-        f"paper-{exp.name}" + ("-quick" if quick else "")
-    )
+    default = exp.quick_scenario if quick else exp.scenario
+    if scenario is not None and not default:
+        raise ConfigError(f"{exp.name} builds its own maps; it takes no scenario")
+    label = scenario or default or (f"paper-{exp.name}" + ("-quick" if quick else ""))
     return expand_jobs(label, n, {"method": list(exp.methods)}, runner=exp.runner, fixed=fixed)
 
 
@@ -863,15 +885,21 @@ def run_experiment(
     scheduler: str | None = None,
     progress: bool = True,
     command: str | None = None,
+    scenario: str | None = None,
+    overrides: Mapping[str, Any] | None = None,
 ) -> Path:
-    """Run (or resume) one experiment into ``out_dir`` and write its report; returns report.md."""
+    """Run (or resume) one experiment into ``out_dir`` and write its report; returns report.md.
+
+    ``scenario`` and ``overrides`` are passed to :func:`experiment_jobs`.
+    """
     from simulation.sweep import run_sweep
 
     exp = experiment(name)
-    jobs = experiment_jobs(exp, seeds, quick)
+    jobs = experiment_jobs(exp, seeds, quick, scenario, **dict(overrides or {}))
     spec = {
         "command": command,
         "experiment": exp.name,
+        "scenario": jobs[0].scenario,
         "quick": quick,
         "seeds": len({j.seed for j in jobs}),
         "fixed": dict(jobs[0].fixed),
@@ -882,6 +910,8 @@ def run_experiment(
     )
     ids = {j.run_id for j in jobs}
     rows = [r for r in out.rows if r["run_id"] in ids]
+    if scenario is not None:
+        exp = replace(exp, title=f"{exp.title.split(' (')[0]} (scenario {scenario})")
     return write_experiment_report(exp, rows, out_dir, command)
 
 

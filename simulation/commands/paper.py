@@ -23,14 +23,32 @@ def register(sub) -> None:
     p.add_argument("--quick", action="store_true", help="tiny settings (seconds; for tests)")
     p.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
     p.add_argument("--scheduler", metavar="ADDR", help="submit to a running Dask scheduler")
+    p.add_argument(
+        "--scenario", default=None, help="run E2/E3 on another scenario (built-in name or YAML)"
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a setting: a dotted scenario key for E2/E3 (sim.max_time=60), an "
+        "`experiment astar` option for E1 (rows=100)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from simulation.paper import experiment, run_experiment
+    from simulation.sweep import parse_value
 
     exp = experiment(args.experiment)
+    overrides = {}
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"--set expects KEY=VALUE, got {item!r}")
+        overrides[key.strip()] = parse_value(value.strip())
     if args.seeds is not None and args.seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
     parts = ["chainscout", "paper", exp.name, "--out", args.out]
@@ -38,6 +56,10 @@ def run(args: argparse.Namespace) -> int:
         parts += ["--seeds", str(args.seeds)]
     if args.quick:
         parts.append("--quick")
+    if args.scenario:
+        parts += ["--scenario", args.scenario]
+    for item in args.set:
+        parts += ["--set", item]
     report = run_experiment(
         exp.name,
         args.out,
@@ -47,6 +69,8 @@ def run(args: argparse.Namespace) -> int:
         scheduler=args.scheduler,
         progress=not args.no_progress,
         command=" ".join(shlex.quote(a) for a in parts),
+        scenario=args.scenario,
+        overrides=overrides,
     )
     print(report.read_text())
     return 0

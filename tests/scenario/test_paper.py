@@ -85,3 +85,9 @@ def test_experiment_jobs_and_bad_input():
     with pytest.raises(ValueError, match="sim.dt"):
         run_e2("demo", 0, {"method": "astar-only", "sim.dt": -1.0})
     assert main(["paper", "E9", "--out", "/tmp/never"]) == 2
+    other = experiment_jobs(experiment("E2"), seeds=1, scenario="demo", **{"dynamic.count": 3})
+    assert other[0].scenario == "demo"
+    assert dict(other[0].fixed) == {"sim.max_time": 120.0, "dynamic.count": 3}
+    with pytest.raises(ValueError, match="builds its own maps"):
+        experiment_jobs(experiment("E1"), seeds=1, scenario="demo")
+    assert main(["paper", "E2", "--set", "novalue", "--out", "/tmp/never"]) == 2
