@@ -45,7 +45,7 @@ from formation.control.lyapunov import LyapunovFollower, LyapunovParams
 from formation.critics import DWAFollower, predict_virtual
 from formation.dynamics import casadi_tracking_error_rates
 from formation.virtual import FormationOffset, virtual_pose
-from planning.local.base import Obstacles, control_bounds, control_steps, controls_of
+from planning.local.base import control_bounds, control_steps, controls_of
 from planning.local.critics import FAR, obstacle_matrix, sym_gaps
 from planning.local.nmpc import SOLVERS, nlpsol_options
 
@@ -270,7 +270,7 @@ class NMPCFollower(FollowerBase):
         ref_vel = np.array([ref.v, ref.vy, ref.omega])
         h = self.params.prediction_dt or dt
         ref_poses = self._ref_poses(leader, leader_cmd, offset, ref, h)
-        obs_rows = self._obs_matrix(obs, follower)
+        obs_rows = self._obs_matrix(obs, follower, ref_poses, h)
         tab = gain_table(self.model, self.limits.v_max, self.limits.omega_max, self._lqr_key, h)
         p_term = tab.cost_matrix(ref.v, ref.omega)
         args = (e, u_prev, ref_vel, ref_poses, obs_rows, p_term)
@@ -361,7 +361,10 @@ class NMPCFollower(FollowerBase):
         out[2, 1:] = ref.pose[2] + (ahead[:, 2] - lp[2])
         return out
 
-    def _obs_matrix(self, obs, follower) -> np.ndarray:
+    def _obs_matrix(self, obs, follower, ref_poses=None, h: float = 0.0) -> np.ndarray:
+        """Obstacle rows for the solver: the points and discs nearest to the follower and to the
+        predicted reference positions ``ref_poses`` (``(3, N+1)``, steps of ``h`` s), so that an
+        obstacle ahead is seen before it is the nearest one."""
         if obs.is_empty:  # padding rows only, far away (what obstacle_matrix would give)
             rows = np.zeros((self.params.k_points + self.params.k_discs, 5))
             rows[:, :2] = follower.pose.xy + FAR
@@ -369,13 +372,12 @@ class NMPCFollower(FollowerBase):
 
         p = self.params
         xy = follower.pose.xy
-        pts, discs = obs.nearest(xy, p.k_points, p.k_discs)
-        near = Obstacles(
-            points=pts,
-            centers=obs.centers[discs],
-            velocities=obs.velocities[discs],
-            radii=obs.radii[discs],
-        )
+        if ref_poses is None:
+            path, times = xy[None], np.zeros(1)
+        else:
+            path = np.vstack([xy, ref_poses[:2].T])
+            times = np.concatenate([[0.0], np.arange(ref_poses.shape[1]) * h])
+        near = obs.nearest_along(path, times, p.k_points, p.k_discs)
         return obstacle_matrix(near, p.k_points, p.k_discs, xy)
 
     def _initial_guess(self, e, u_prev, ref_vel, m, warm: bool = True):

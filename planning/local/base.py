@@ -122,27 +122,40 @@ class Obstacles:
         t = np.asarray(times, dtype=float).reshape(-1, 1, 1)
         return self.centers[None] + t * self.velocities[None]
 
-    def nearest(self, xy, k_points: int, k_discs: int) -> tuple[np.ndarray, np.ndarray]:
-        """The ``k_points`` static points and ``k_discs`` discs nearest to ``xy``.
+    def nearest_along(self, xy, times, k_points: int, k_discs: int) -> Obstacles:
+        """The obstacles that matter along a predicted path.
+
+        Parameters
+        ----------
+        xy : array_like
+            ``(T, 2)`` predicted positions, m.
+        times : array_like
+            ``(T,)`` times of those positions from now, s (discs are moved to them).
+        k_points, k_discs : int
+            How many static points / discs to keep.
 
         Returns
         -------
-        points : numpy.ndarray
-            ``(<=k_points, 2)`` nearest points, m, nearest first.
-        discs : numpy.ndarray
-            ``(<=k_discs,)`` indices into ``centers`` (distance to the disc surface), nearest first.
+        Obstacles
+            The ``k_points`` points nearest to any position (nearest first) and the ``k_discs``
+            discs whose surface comes nearest to the position of the same time.
         """
-        p = np.asarray(xy, dtype=float)[:2]
+        traj = np.asarray(xy, dtype=float).reshape(-1, 2)
         pts = self.points
         if pts.shape[0] > k_points:
-            d2 = np.sum((pts - p) ** 2, axis=1)
-            idx = np.argpartition(d2, k_points - 1)[:k_points] if k_points > 0 else []
-            pts = pts[idx]
-        if pts.shape[0]:
-            pts = pts[np.argsort(np.sum((pts - p) ** 2, axis=1))]
-        dd = np.hypot(*(self.centers - p).T) - self.radii if self.n_discs else np.empty(0)
-        discs = np.argsort(dd)[:k_discs]
-        return pts, discs
+            d2 = np.min(np.sum((pts[:, None, :] - traj[None]) ** 2, axis=-1), axis=1)
+            pts = pts[np.argsort(d2)[:k_points]]
+        if not self.n_discs:
+            return Obstacles(points=pts)
+        c = self.disc_centers_at(times)  # (T, K, 2)
+        dd = np.min(np.hypot(*(c - traj[:, None, :]).transpose(2, 0, 1)), axis=0)
+        idx = np.argsort(dd - self.radii)[:k_discs]
+        return Obstacles(
+            points=pts,
+            centers=self.centers[idx],
+            velocities=self.velocities[idx],
+            radii=self.radii[idx],
+        )
 
 
 def _project(pts: np.ndarray, xy) -> tuple[float, float, np.ndarray, np.ndarray]:

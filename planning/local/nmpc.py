@@ -510,22 +510,8 @@ class NMPCController(GuardedController):
         p = self.params
         stride = self._nz + self._nw
         traj = np.array([x0[k * stride : k * stride + 2] for k in range(self._N + 1)])
-        pts = obstacles.points
-        if pts.shape[0] > p.k_points:
-            d2 = np.min(np.sum((pts[:, None, :] - traj[None]) ** 2, axis=-1), axis=1)
-            pts = pts[np.argsort(d2)[: p.k_points]]
-        sel = Obstacles(points=pts)
-        if obstacles.n_discs:
-            t = (np.arange(self._N + 1)) * self.dt
-            c = obstacles.disc_centers_at(t)  # (T, K, 2)
-            dd = np.min(np.hypot(*(c - traj[:, None, :]).transpose(2, 0, 1)), axis=0)
-            idx = np.argsort(dd - obstacles.radii)[: p.k_discs]
-            sel = Obstacles(
-                points=pts,
-                centers=obstacles.centers[idx],
-                velocities=obstacles.velocities[idx],
-                radii=obstacles.radii[idx],
-            )
+        times = np.arange(self._N + 1) * self.dt
+        sel = obstacles.nearest_along(traj, times, p.k_points, p.k_discs)
         return obstacle_matrix(sel, p.k_points, p.k_discs, pose)
 
 

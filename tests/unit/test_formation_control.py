@@ -270,3 +270,22 @@ def test_kanayama_linearisation_matches_the_documented_polynomial():
         )
         np.testing.assert_allclose(np.poly(jac), poly, atol=1e-6)
         assert np.max(np.linalg.eigvals(jac).real) < -0.1
+
+
+def test_nmpc_obstacle_rows_include_what_lies_ahead_on_the_reference():
+    from planning.local import Obstacles
+
+    ctrl = make_follower("mpc", UNI)  # k_points = 6
+    leader = State(Pose2D(0.0, 0.0, 0.0), 0.5, 0.0)
+    follower = State(Pose2D(-1.0, 0.0, 0.0), 0.5, 0.0)
+    wall = np.column_stack([np.linspace(-1.3, -0.7, 20), np.full(20, 0.6)])  # beside it
+    ahead = np.array([[0.2, 0.05]])  # on the virtual robot's path, 1.2 m ahead
+    obs = Obstacles(points=np.vstack([wall, ahead]))
+    ref = ctrl.reference(leader, Command(0.5, 0.0), OFF, np.zeros(3), 1)
+    ref_poses = ctrl._ref_poses(leader, Command(0.5, 0.0), OFF, ref, 0.25)
+    rows = ctrl._obs_matrix(obs, follower, ref_poses, 0.25)
+    assert rows.shape == (9, 5)
+    assert np.any(np.all(np.isclose(rows[:6, :2], ahead), axis=1))
+    # judged from the follower's position alone, the six wall points would crowd it out
+    alone = ctrl._obs_matrix(obs, follower)
+    assert not np.any(np.all(np.isclose(alone[:6, :2], ahead), axis=1))
