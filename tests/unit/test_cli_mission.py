@@ -99,3 +99,12 @@ def test_run_unknown_scenario_is_one_line(capsys):
     assert main(["run", "no-such-thing"]) == 2
     err = capsys.readouterr().err
     assert "no-such-thing" in err and len(err.strip().splitlines()) == 1
+
+
+def test_bench_mission_quick(capsys):
+    assert main(["bench", "mission", "--quick", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)["results"]
+    assert [r["case"] for r in rows] == ["dwa", "dwa-classic", "mpc"]
+    for r in rows:
+        assert r["metric"] == "realtime_factor" and r["value"] > 0 and r["robots"] == 5
+        assert r["simulated_s"] == pytest.approx(3.0)
