@@ -196,7 +196,7 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
     from core.types import Pose2D, State
     from planning.local import Obstacles, Reference
     from simulation.lidar import STATIC_LABEL, Lidar, LidarParams
-    from simulation.mission import make_local_controller
+    from simulation.mission import SAFETY_MARGIN, make_local_controller
     from simulation.world import STATIC_ID, World
 
     method = params.get("method")
@@ -236,7 +236,9 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
         explorer = ExploratoryAStar(
             ExplorationParams(
                 scan_range=lp.max_range,
-                robot_radius=r + ex.inflation_margin,
+                # plan with the clearance the local controllers keep (as the static plan does),
+                # or the route leads into gaps the controller then refuses to enter
+                robot_radius=r + max(ex.inflation_margin, SAFETY_MARGIN + 0.02),
                 goal_tolerance=ex.goal_tolerance,
                 local_tolerance=ex.local_tolerance,
             )
