@@ -36,6 +36,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 
 from core.errors import GoalOccupied, NoPathFound, OutsideMap, StartOccupied
@@ -50,6 +51,73 @@ TIMEOUT = "timeout"
 STATUSES = (MOVING, REACHED, EXPLORED, UNREACHABLE, TIMEOUT)
 TERMINAL = frozenset({REACHED, EXPLORED, UNREACHABLE, TIMEOUT})
 SQRT2 = math.sqrt(2.0)
+_NO_CELLS = np.zeros((0, 2), dtype=np.int64)
+
+
+def _cells(a) -> np.ndarray:
+    """``(K, 2)`` int64 cell array (what the compiled kernels take)."""
+    if type(a) is np.ndarray and a.dtype == np.int64:
+        return a
+    return np.asarray(a, dtype=np.int64).reshape(-1, 2)
+
+
+@njit(cache=True)
+def _path_hits(pidx, fp, new):
+    """Path cells (``pidx >= 0``) within the footprint offsets ``fp`` of the ``new`` cells."""
+    h, w = pidx.shape
+    out = np.empty((new.shape[0] * fp.shape[0], 2), dtype=np.int64)
+    k = 0
+    for i in range(new.shape[0]):
+        for j in range(fp.shape[0]):
+            rr, cc = new[i, 0] + fp[j, 0], new[i, 1] + fp[j, 1]
+            if 0 <= rr < h and 0 <= cc < w and pidx[rr, cc] >= 0:
+                out[k, 0], out[k, 1] = rr, cc
+                k += 1
+    return out[:k]
+
+
+@njit(cache=True)
+def _sync_cells(plan, known, infl, cells):
+    """``plan = OCCUPIED if infl else known`` at ``cells`` (the cached planning grid)."""
+    for i in range(cells.shape[0]):
+        r, c = cells[i, 0], cells[i, 1]
+        plan[r, c] = 100 if infl[r, c] else known[r, c]
+
+
+@njit(cache=True)
+def _apply_update(occ, infl, plan, known, pidx, fp, free, unk, new, check):
+    """Apply one map update to the raw/inflated obstacle masks and the cached planning grid.
+
+    ``free``/``unk``/``new``: ``(K, 2)`` cells that turned free / unknown / occupied. With
+    ``check``, a former obstacle among ``free``/``unk`` stops the kernel before any change and
+    ``(False, empty)`` is returned: removing obstacles re-inflates a box (done by the caller).
+    Otherwise returns ``(True, hits)``, ``hits`` being the cells that turned blocked AND lie on
+    the current path (``pidx >= 0``). One compiled pass instead of a dozen small numpy calls per
+    update.
+    """
+    hits = np.empty((new.shape[0] * fp.shape[0], 2), dtype=np.int64)
+    if check:
+        for cells in (free, unk):
+            for i in range(cells.shape[0]):
+                if occ[cells[i, 0], cells[i, 1]]:
+                    return False, hits[:0]
+    _sync_cells(plan, known, infl, free)
+    _sync_cells(plan, known, infl, unk)
+    h, w = occ.shape
+    k = 0
+    for i in range(new.shape[0]):
+        r, c = new[i, 0], new[i, 1]
+        occ[r, c] = True
+        for j in range(fp.shape[0]):
+            rr, cc = r + fp[j, 0], c + fp[j, 1]
+            if rr < 0 or rr >= h or cc < 0 or cc >= w or infl[rr, cc]:
+                continue
+            infl[rr, cc] = True
+            plan[rr, cc] = 100
+            if pidx[rr, cc] >= 0:
+                hits[k, 0], hits[k, 1] = rr, cc
+                k += 1
+    return True, hits[:k]
 
 
 @dataclass(frozen=True)
@@ -243,8 +311,15 @@ class GridExplorer(abc.ABC):
         self.replans = 0
         self._occ_raw: np.ndarray | None = None
         self._infl: np.ndarray | None = None
+        self._plan: np.ndarray | None = None
+        self._pending: list = []
         self._trail: list[tuple[int, int]] = []
         self._exploring = False
+        self._pidx: np.ndarray | None = None
+        self._path_lifted = False
+        self._goal_key = None
+        self._goal_key_cell = None
+        self.extensions = 0
 
     # -- map preparation --------------------------------------------------------------------------
     def _setup(self, known: OccupancyGrid) -> None:
@@ -260,6 +335,10 @@ class GridExplorer(abc.ABC):
         self._failed = np.zeros(known.shape, dtype=bool)
         self._retired = np.zeros(known.shape, dtype=bool)
         self._blocked_unknown = np.zeros(known.shape, dtype=bool)
+        # path index of each cell (-1 off the path): map changes are checked against the path by
+        # lookup instead of rescanning the path every step
+        self._pidx = np.full(known.shape, -1, dtype=np.int32)
+        self._path = None
         self._occ_raw = None
 
     def _stamp(self, mask: np.ndarray, cells: np.ndarray, offsets: np.ndarray) -> None:
@@ -279,10 +358,13 @@ class GridExplorer(abc.ABC):
         return ndimage.binary_dilation(occ, structure=st)
 
     def _full_inflation(self, known: OccupancyGrid) -> None:
+        self._pending.clear()  # the known map already holds them
         self._occ_raw = known.occupied_mask | self._blocked_unknown
         self._infl = self._dilate(self._occ_raw)
+        # the planning grid (known map, inflated cells occupied), kept current with the updates
+        self._plan = np.where(self._infl, np.int8(OCCUPIED), known.data)
 
-    def _clear_cells(self, gone: np.ndarray) -> None:
+    def _clear_cells(self, gone: np.ndarray, known: OccupancyGrid) -> None:
         """Obstacle cells that are no longer occupied: re-inflate only the box around them."""
         self._occ_raw[gone[:, 0], gone[:, 1]] = False
         self._occ_raw[self._blocked_unknown] = True
@@ -294,44 +376,76 @@ class GridExplorer(abc.ABC):
         pr0, pc0 = max(r0 - c, 0), max(c0 - c, 0)
         pr1, pc1 = min(r1 + c, h), min(c1 + c, w)
         sub = self._dilate(self._occ_raw[pr0:pr1, pc0:pc1])
-        self._infl[r0:r1, c0:c1] = sub[r0 - pr0 : r1 - pr0, c0 - pc0 : c1 - pc0]
+        box = sub[r0 - pr0 : r1 - pr0, c0 - pc0 : c1 - pc0]
+        self._infl[r0:r1, c0:c1] = box
+        if self._plan is not None:
+            self._plan[r0:r1, c0:c1] = np.where(box, OCCUPIED, known.data[r0:r1, c0:c1])
 
-    def _update_inflation(self, known: OccupancyGrid, update=None) -> bool:
-        """Keep the inflated obstacle mask current, incrementally when ``update`` is given.
+    def _apply(self, known, free, unk, new):
+        args = (self._occ_raw, self._infl, self._plan, known.data, self._pidx, self._fp)
+        done, hits = _apply_update(*args, free, unk, new, True)
+        if not done:
+            for gone in (free, unk):
+                was = self._occ_raw[gone[:, 0], gone[:, 1]]
+                if was.any():
+                    self._clear_cells(gone[was], known)
+            done, hits = _apply_update(*args, free, unk, new, False)
+        return hits
 
-        Returns False when nothing that could block a path changed.
+    def _update_inflation(self, known: OccupancyGrid, update=None):
+        """Take in the map change of this step.
+
+        With ``update`` the change is only queued (applied by :meth:`_sync` when a check or a
+        search needs the inflated map), and the new obstacles are looked up against the path:
+        returns ``(changed, hits)`` with the path cells within the robot footprint of a new
+        obstacle. Without it the whole grid is diffed now and ``hits`` is ``None`` (check the
+        whole path).
         """
-        if self._occ_raw is None:
+        if self._occ_raw is None or (self._plan is None and update is not None):
             self._full_inflation(known)
-            return True
-        changed = False
-        if update is not None:
-            ups = update if isinstance(update, (list, tuple)) else (update,)
-            if len(ups) == 1:
-                new = ups[0].newly_occupied
-            else:
-                new = np.concatenate([np.asarray(u.newly_occupied).reshape(-1, 2) for u in ups])
-            for u in ups:
-                for gone in (u.newly_free, u.newly_unknown):
-                    if len(gone):
-                        was = self._occ_raw[gone[:, 0], gone[:, 1]]
-                        if was.any():
-                            self._clear_cells(gone[was])
-            if len(new) and len(ups) > 1:
-                # a later scan of the same step may have cleared an earlier one's obstacle
-                raw = known.data[new[:, 0], new[:, 1]]
-                new = new[raw >= 50]
-        else:
+            return True, None
+        if update is None:
+            self._sync(known)
             occ = known.occupied_mask | self._blocked_unknown
             gone = np.argwhere(self._occ_raw & ~occ)
             if len(gone):
-                self._clear_cells(gone)
+                self._clear_cells(gone, known)
             new = np.argwhere(occ & ~self._occ_raw)
-        if len(new):
             self._occ_raw[new[:, 0], new[:, 1]] = True
             self._stamp(self._infl, new, self._fp)
-            changed = True
-        return changed
+            self._plan = None  # rebuilt when a search needs it
+            return len(new) > 0, None
+        if isinstance(update, (list, tuple)):
+            self._pending.extend(update)
+            new = np.concatenate([_cells(u.newly_occupied) for u in update])
+        else:
+            self._pending.append(update)
+            new = _cells(update.newly_occupied)
+        if not len(new):
+            return False, _NO_CELLS
+        return True, _path_hits(self._pidx, self._fp, new)
+
+    def _sync(self, known: OccupancyGrid) -> None:
+        """Apply the queued map updates to the inflated mask and the planning grid, in order.
+
+        Cells take their class from the current ``known`` map, which already holds every queued
+        update, so replaying them late gives the same masks as applying each on arrival.
+        """
+        if not self._pending:
+            return
+        for u in self._pending:
+            self._apply(
+                known, _cells(u.newly_free), _cells(u.newly_unknown), _cells(u.newly_occupied)
+            )
+        self._pending.clear()
+
+    def inflated(self, known: OccupancyGrid) -> np.ndarray:
+        """Current inflated obstacle mask (bool, map shape), with all updates applied."""
+        if self._infl is None:
+            self._setup(known)
+            self._full_inflation(known)
+        self._sync(known)
+        return self._infl
 
     def _blocked(self, known: OccupancyGrid, cells: np.ndarray, cur) -> np.ndarray:
         """Which ``cells`` are blocked for planning (inflated obstacles), bool per cell.
@@ -339,6 +453,7 @@ class GridExplorer(abc.ABC):
         Cells in the robot's own footprint that the known map holds free are not blocked, so a robot
         that a newly seen wall has put inside the inflated band can drive out of it.
         """
+        self._sync(known)
         b = self._infl[cells[:, 0], cells[:, 1]]
         if b.any():
             near = np.abs(cells - np.asarray(cur)).max(axis=1) <= self._fp_r
@@ -355,8 +470,10 @@ class GridExplorer(abc.ABC):
         if self._infl is None:
             self._setup(known)
             self._full_inflation(known)
-        data = known.data.copy()
-        data[self._infl] = OCCUPIED
+        self._sync(known)
+        if self._plan is None:
+            self._plan = np.where(self._infl, np.int8(OCCUPIED), known.data)
+        data = self._plan.copy()
         if robot_cell is not None and self._infl[robot_cell]:
             near = np.asarray(robot_cell)[None, :] + self._fp
             h, w = known.shape
@@ -402,10 +519,15 @@ class GridExplorer(abc.ABC):
             raise StartOccupied(f"robot cell {cur} is occupied in the known map")
         goal_cell = None
         if goal is not None:
-            gx, gy = float(goal[0]), float(goal[1])
-            goal_cell = _cell_of(known, gx, gy) if math.isfinite(gx + gy) else None
-            if goal_cell is None:
-                raise OutsideMap(f"goal ({gx:.3f}, {gy:.3f}) m is outside the map")
+            gx, gy = goal.tolist() if isinstance(goal, np.ndarray) else goal
+            gx, gy = float(gx), float(gy)
+            if self._goal_key == (gx, gy):
+                goal_cell = self._goal_key_cell
+            else:
+                goal_cell = _cell_of(known, gx, gy) if math.isfinite(gx + gy) else None
+                if goal_cell is None:
+                    raise OutsideMap(f"goal ({gx:.3f}, {gy:.3f}) m is outside the map")
+                self._goal_key, self._goal_key_cell = (gx, gy), goal_cell
             if math.hypot(pose.x - gx, pose.y - gy) <= self.params.goal_tolerance or (
                 cur == goal_cell
             ):
@@ -413,9 +535,9 @@ class GridExplorer(abc.ABC):
         self._decisions += 1
         if self._decisions > self.params.max_decisions:
             return self._finish(TIMEOUT, t0, f"more than {self.params.max_decisions} steps")
-        changed = self._update_inflation(known, update)
+        changed, nb = self._update_inflation(known, update)
         self._trail.append(cur)
-        reason = self._needs_replan(known, cur, goal_cell, changed)
+        reason = self._needs_replan(known, cur, goal_cell, changed, nb)
         if not reason:
             return self._decision(MOVING, False, t0)
         if goal_cell is None or self._exploring:
@@ -462,7 +584,7 @@ class GridExplorer(abc.ABC):
             return UNREACHABLE, "no progress towards the goal"
         return EXPLORED, "no reachable local goal makes progress"
 
-    def _needs_replan(self, known, cur, goal_cell, changed: bool = True) -> str:
+    def _needs_replan(self, known, cur, goal_cell, changed: bool = True, nb=None) -> str:
         if self._path is None:
             return "no path"
         if goal_cell != self._goal:
@@ -473,8 +595,16 @@ class GridExplorer(abc.ABC):
         self._index = idx
         if idx >= len(self._path) - 1 or cur == self._local:
             return "local goal reached"
-        if changed and self._blocked(known, self._path.cells[idx + 1 :], cur).any():
-            return "path cut by the map"
+        if changed:
+            if nb is None or self._path_lifted:
+                ahead = self._path.cells[idx + 1 :]
+            elif len(nb):
+                # only the cells that just turned blocked can cut the rest of the path
+                ahead = nb[self._pidx[nb[:, 0], nb[:, 1]] > idx]
+            else:
+                ahead = nb
+            if len(ahead) and self._blocked(known, ahead, cur).any():
+                return "path cut by the map"
         return self._extra_replan_reason(known, cur)
 
     def _extra_replan_reason(self, known, cur) -> str:
@@ -482,7 +612,7 @@ class GridExplorer(abc.ABC):
 
     def _track(self, cur) -> int:
         """Index of ``cur`` on the path at or after the last index, -1 if the robot left it."""
-        j = self._path_index.get(cur, -1)
+        j = int(self._pidx[cur])
         if j >= self._index:
             return j
         cells = self._path.cells
@@ -491,8 +621,16 @@ class GridExplorer(abc.ABC):
         return j if d[j] <= 1 else -1
 
     def _set_path(self, known, path: Path, local) -> None:
+        if self._path is not None:
+            old = self._path.cells
+            self._pidx[old[:, 0], old[:, 1]] = -1
         self._path = path
-        self._path_index = {(int(r), int(c)): i for i, (r, c) in enumerate(path.cells.tolist())}
+        cells = path.cells
+        self._pidx[cells[:, 0], cells[:, 1]] = np.arange(len(cells), dtype=np.int32)
+        # a path through inflated cells lifted around the robot is re-checked in full (the lift
+        # moves with the robot)
+        self._path_lifted = bool(self._infl[cells[:, 0], cells[:, 1]].any())
+        self._local_xy = path.points[-1]
         self._index = 0
         self._local = (int(local[0]), int(local[1]))
 
@@ -549,7 +687,7 @@ class GridExplorer(abc.ABC):
         return self._decision(status, False, t0, reason)
 
     def _decision(self, status, replanned, t0, reason="") -> Decision:
-        xy = None if self._path is None else self._path.points[-1]
+        xy = None if self._path is None else self._local_xy
         return Decision(
             status,
             self._local,
@@ -656,14 +794,27 @@ class ExploratoryAStar(GridExplorer):
             self._route_goal = goal_cell
             self.searches += 1
             j = 0
+        return self._route_prefix(known, cur, j)
+
+    def _route_bad(self, known, cells, cur, lim: float) -> np.ndarray:
+        """Indices of ``cells`` not known free, blocked, or farther than ``lim`` cells."""
+        raw = known.data[cells[:, 0], cells[:, 1]]
+        ok = (raw >= 0) & (raw < 50) & ~self._blocked(known, cells, cur)
+        d = cells - np.asarray(cur)
+        ok &= (d * d).sum(axis=1) <= lim * lim
+        return np.flatnonzero(~ok)
+
+    def _route_prefix(self, known, cur, j: int):
+        """Local goal and path along the kept route from its index ``j`` (the robot's cell)."""
         route = self._route
         cells = route.cells[j:]
-        raw = known.data[cells[:, 0], cells[:, 1]]
-        res = known.resolution
-        ok = (raw >= 0) & (raw < 50) & ~self._blocked(known, cells, cur)
-        ok &= np.hypot(*(cells - np.asarray(cur)).T) * res <= p.scan_range
-        # the usable prefix: known free all the way and inside the scan range
-        bad = np.flatnonzero(~ok)
+        lim = self.params.scan_range / known.resolution
+        # the usable prefix: known free all the way and inside the scan range; it nearly always
+        # ends within a few range lengths of route cells, so look there first
+        n = int(4 * lim) + 2
+        bad = self._route_bad(known, cells[:n], cur, lim)
+        if not bad.size and len(cells) > n:
+            bad = self._route_bad(known, cells, cur, lim)
         k = max((int(bad[0]) - 1) if bad.size else len(cells) - 1, 0)
         prefix = make_path(known, cells[: k + 1], route.expanded, route.time_s)
         return (int(cells[k, 0]), int(cells[k, 1])), prefix

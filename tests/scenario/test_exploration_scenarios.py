@@ -223,7 +223,9 @@ def test_incremental_inflation_matches_full_diff():
         known = mapper.grid()
         a = inc.step(known, world.pose(0), gm.goal_xy, update=ups)
         b = full.step(known, world.pose(0), gm.goal_xy)
-        np.testing.assert_array_equal(inc._infl, full._infl)
+        np.testing.assert_array_equal(inc.inflated(known), full.inflated(known))
+        # the planning grid kept current from the updates equals one built from scratch
+        np.testing.assert_array_equal(inc.planning_grid(known).data, full.planning_grid(known).data)
         assert a.status == b.status and a.local_goal == b.local_goal
         if a.done:
             break
