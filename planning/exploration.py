@@ -144,6 +144,14 @@ class ExplorationParams:
         Candidates inside the scan range need at least this many frontier cells within
         ``gain_radius`` (>= 1; the default 8 at 0.1 m/cell is about explore_lite's 0.75 m minimum
         frontier size); smaller specks are visited only when nothing bigger is left.
+    min_frontier : float or None
+        Frontier length below which a patch is a sliver, m (>= 0; ``None``: one and a half robot
+        diameters, ``3 robot_radius``, so a point robot visits every frontier cell). With no patch
+        of ``min_gain`` cells left, the robot still visits patches with at least
+        ``ceil(min_frontier / resolution)`` frontier cells within ``gain_radius`` (one cell at
+        least); once only slivers are left (cracks the robot cannot pass, grazing-angle specks
+        behind walls) the status is ``explored``. Being in metres, the rule is the same at any
+        map resolution.
     retire_radius : float
         On reaching a local goal, frontier cells within this distance and in line of sight stay
         frontier only if they cannot be resolved from there: they are retired, m (>= 0; capped at
@@ -170,6 +178,7 @@ class ExplorationParams:
     unknown_cost: float = 1.0
     gain_radius: float = 0.5
     min_gain: int = 8
+    min_frontier: float | None = None
     retire_radius: float = 4.0
     gain_weight: float = 0.5
     heading_weight: float = 1.0
@@ -201,6 +210,12 @@ class ExplorationParams:
         if self.unknown not in ("free", "penalised"):
             raise ValueError(
                 f"ExplorationParams.unknown must be 'free' or 'penalised', got {self.unknown!r}"
+            )
+        if self.min_frontier is not None and not (
+            math.isfinite(self.min_frontier) and self.min_frontier >= 0
+        ):
+            raise ValueError(
+                f"ExplorationParams.min_frontier must be >= 0 m or None, got {self.min_frontier!r}"
             )
         if int(self.min_gain) != self.min_gain or self.min_gain < 1:
             raise ValueError(
@@ -856,8 +871,11 @@ class ExploratoryAStar(GridExplorer):
             open_ = np.isfinite(ctg) & ~self._failed
             far = open_ & (gain >= p.min_gain)
             if not far.any():
-                # completeness: any frontier left, however small, is worth the trip now
-                far = open_ & (gain >= 1)
+                # completeness, down to slivers: a patch with less frontier than min_frontier
+                # (about the robot's width) is a crack or a grazing-angle speck, not a way on
+                width = 3 * p.robot_radius if p.min_frontier is None else p.min_frontier
+                trip = max(math.ceil(width / known.resolution - 1e-9), 1)
+                far = open_ & (gain >= trip)
             if not far.any():
                 return EXPLORED
             j = int(np.argmin(np.where(far, ctg, np.inf)))

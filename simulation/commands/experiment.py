@@ -152,7 +152,7 @@ def _closed_loop(gm, method: str, args):
     from estimation.mapping import OccupancyMapper
     from planning.exploration import ExplorationParams, ExploratoryAStar
     from planning.frontier import FrontierExplorer
-    from simulation.commands.explore import RunParams, run_exploration
+    from simulation.exploration_run import RunParams, run_exploration
     from simulation.lidar import Lidar, LidarParams
     from simulation.world import World
 

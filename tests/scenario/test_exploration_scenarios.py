@@ -17,7 +17,7 @@ from planning.astar import astar
 from planning.exploration import ExplorationParams, ExploratoryAStar
 from planning.frontier import FrontierExplorer
 from simulation.cli import main
-from simulation.commands.explore import RunParams, explore_map, reachable_area, run_exploration
+from simulation.exploration_run import RunParams, explore_map, reachable_area, run_exploration
 from simulation.lidar import Lidar, LidarParams
 from simulation.world import World
 from tests.conftest import data_path
@@ -144,6 +144,19 @@ def test_willow_garage_goal_unknown_covers_95_percent():
     assert run.status == "explored"
     assert run.true_occupied_entries == 0
     assert run.coverage[-1][1] >= 0.95
+    # it stops soon after 99 %: slivers the robot cannot pass are not worth a trip
+    d99 = next(d for d, c in run.coverage if c >= 0.99)
+    assert run.distance <= 1.3 * d99
+
+
+def test_turtlebot3_world_goal_unknown_covers_95_percent():
+    # the TurtleBot3 arena at 0.05 m/cell with its 3.5 m LDS range
+    grid = load_map(data_path("ros-maps", "turtlebot3_world", "map.yaml"))
+    run, reach = explore_map(grid, (-2.0, -0.5), robot_radius=0.2, lidar_range=3.5)
+    assert run.status == "explored"
+    assert run.true_occupied_entries == 0
+    assert run.coverage[-1][1] >= 0.95
+    assert run.distance < 30.0
 
 
 def test_cli_explore_writes_figures_and_map(tmp_path, capsys):

@@ -183,3 +183,19 @@ def test_helpers():
     d[1, 1] = OCCUPIED
     f = frontier_mask(_grid(d))
     assert f.sum() == 3 and not f[1, 1]
+
+
+def test_slivers_narrower_than_min_frontier_end_exploration():
+    d = np.full((64, 64), OCCUPIED, np.int8)
+    d[2:62, 2:62] = FREE
+    d[40, 61] = UNKNOWN  # a one-cell crack in the far wall: 3 frontier cells, 5 m away
+    pose = _pose((30, 10))
+    done = ExploratoryAStar(_params(min_frontier=0.4)).step(_grid(d), pose, None)
+    assert done.status == EXPLORED
+    go = ExploratoryAStar(_params(min_frontier=0.3)).step(_grid(d), pose, None)
+    assert go.status == MOVING
+    assert max(abs(go.local_goal[0] - 40), abs(go.local_goal[1] - 60)) <= 5  # within gain_radius
+    # None means 1.5 robot diameters: 0.6 m for a 0.2 m radius
+    assert ExploratoryAStar(_params(robot_radius=0.2)).step(_grid(d), pose, None).done
+    with pytest.raises(ValueError, match="min_frontier"):
+        ExplorationParams(min_frontier=-0.1)
