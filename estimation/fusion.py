@@ -9,9 +9,11 @@ Registration
 1. Pairwise point-to-point ICP (Open3D) between overlapping views, initialised from the relative
    pose of the estimates and run coarse-to-fine over ``FusionParams.icp_distances``. Planar scans
    have no usable surface normals, hence point-to-point. Every ICP result is projected to SE(2).
-   A pair is accepted when its fitness reaches ``min_fitness`` and its correction of the initial
-   relative pose stays within ``max_correction_m`` / ``max_correction_rad``; a loop pair must
-   also agree with the chain of odometry registrations between its views (``loop_gate_sigma``).
+   A pair is accepted when its fitness reaches ``min_fitness``, its inlier RMSE stays below
+   ``max_inlier_rmse``, it has at least ``min_correspondences`` inlier matches (sparse planar
+   views can "fit" on a handful of points), and its correction of the initial relative pose stays
+   within ``max_correction_m`` / ``max_correction_rad``; a loop pair must also agree with the
+   chain of odometry registrations between its views (``loop_gate_sigma``).
 2. A pose graph over all views (Open3D ``PoseGraph`` + ``global_optimization``,
    Levenberg-Marquardt): consecutive views give odometry edges, other overlapping pairs give loop
    edges. Edge information matrices
@@ -23,9 +25,14 @@ Registration
    is solved again. (Open3D's own line process is not used: it weighs edges against the initial
    estimate, whose errors are the pose noise itself, and would switch good edges off.)
 3. The gauge: an extra anchor node fixed at the world origin is linked to every view by a prior
-   edge carrying the view's estimated pose with information ``diag(1/prior_sigma**2)``. The scans
-   fix the views' relative geometry; the priors fix where the whole set sits in the world (their
-   least-squares average) and hold views whose registrations all failed at their estimates.
+   edge carrying the view's estimated pose with the information of its covariance
+   (``View.covariance``, else ``diag(prior_sigma**2)``). The scans fix the views' relative
+   geometry; the priors fix where the whole set sits in the world (their weighted least-squares
+   average) and hold views whose registrations all failed at their estimates.
+4. The acceptance guard (pose graph only): a view whose correction has a squared Mahalanobis norm under its prior
+   covariance above ``max_correction_chi2`` (99 % of chi-square with 3 degrees of freedom by
+   default) is not moved: registration cannot justify a correction its own estimate rules out.
+   Such views keep their estimated poses and are reported in ``FusionResult.rejected``.
 
 All registration happens in the scan plane (z = 0); sensor heights only lift the output cloud.
 Results are projected back to ``(x, y, yaw)``. Algorithms here do no I/O; :func:`write_cloud`,
@@ -77,6 +84,16 @@ class FusionParams:
     min_fitness : float
         Smallest fraction of a view's points with a correspondence (at the finest distance) for
         a pairwise registration to be accepted, in [0, 1].
+    max_inlier_rmse : float  # m
+        Largest RMS distance of the inlier correspondences (within ``fitness_distance``) for a
+        pairwise registration to be accepted; uniform residuals over the whole inlier distance
+        would give ``fitness_distance / sqrt(3)``.
+    min_correspondences : int
+        Fewest inlier correspondences a pairwise registration needs to be accepted.
+    max_correction_chi2 : float
+        Largest squared Mahalanobis norm of a view's correction under its prior covariance; above
+        it the view keeps its estimated pose (11.34 is the 99 % point of chi-square with 3
+        degrees of freedom).
     fitness_distance : float  # m
         Correspondence distance at which fitness and inlier RMSE are measured: scan noise plus
         the spacing of neighbouring beams' end points at typical range.
@@ -137,6 +154,9 @@ class FusionParams:
     icp_method: str = "point_to_point"
     normal_radius: float = 0.3
     min_fitness: float = 0.3
+    max_inlier_rmse: float = 0.08
+    min_correspondences: int = 30
+    max_correction_chi2: float = 11.34
     fitness_distance: float = 0.15
     max_correction_m: float = 1.0
     max_correction_rad: float = 0.35
@@ -175,6 +195,8 @@ class FusionParams:
             "radius_m": self.radius_m,
             "normal_radius": self.normal_radius,
             "fitness_distance": self.fitness_distance,
+            "max_inlier_rmse": self.max_inlier_rmse,
+            "max_correction_chi2": self.max_correction_chi2,
         }
         for name, v in pos.items():
             if not (np.isfinite(v) and v > 0):
@@ -191,6 +213,7 @@ class FusionParams:
             "outlier_neighbors",
             "radius_min_points",
             "threads",
+            "min_correspondences",
         ):
             v = getattr(self, name)
             if int(v) != v or v < 1:
@@ -232,12 +255,16 @@ class View:
         Height of the scan plane above the floor, m (lifts the output cloud).
     name : str
         Label used in reports.
+    covariance : numpy.ndarray or None
+        ``(3, 3)`` covariance of ``pose`` (m², rad²); ``None`` takes the fusion parameters'
+        ``prior_sigma_xy`` / ``prior_sigma_theta``.
     """
 
     points: np.ndarray
     pose: np.ndarray
     sensor_height: float = 0.0
     name: str = ""
+    covariance: np.ndarray | None = None
 
     def __post_init__(self):
         p = np.asarray(self.points, dtype=float)
@@ -250,6 +277,14 @@ class View:
             raise FusionInputError(f"View {self.name!r}: pose must be 3 finite numbers, got {q}")
         if not np.isfinite(self.sensor_height):
             raise FusionInputError(f"View {self.name!r}: sensor_height must be finite")
+        if self.covariance is not None:
+            c = np.asarray(self.covariance, dtype=float)
+            if c.shape != (3, 3) or not np.all(np.isfinite(c)):
+                raise FusionInputError(f"View {self.name!r}: covariance must be a finite (3, 3)")
+            c = 0.5 * (c + c.T)
+            if np.linalg.eigvalsh(c)[0] <= 0:
+                raise FusionInputError(f"View {self.name!r}: covariance must be positive definite")
+            object.__setattr__(self, "covariance", c)
         object.__setattr__(self, "points", p)
         object.__setattr__(self, "pose", q)
         object.__setattr__(self, "sensor_height", float(self.sensor_height))
@@ -324,6 +359,9 @@ class FusionResult:
         ``"no pair registered"``.
     timings : dict
         Wall times of the stages, s.
+    rejected : dict
+        ``{view index: reason}`` of views whose registered correction the acceptance guard
+        refused (they keep their estimated poses).
     """
 
     poses_initial: np.ndarray
@@ -336,6 +374,7 @@ class FusionResult:
     view_points: list = field(repr=False)
     status: str = "registered"
     timings: dict = field(default_factory=dict)
+    rejected: dict = field(default_factory=dict)
 
     @property
     def corrections(self) -> np.ndarray:
@@ -359,6 +398,7 @@ class FusionResult:
             "views": int(len(self.poses)),
             "views_used": int(self.used.sum()),
             "skipped": {str(k): v for k, v in self.skipped.items()},
+            "corrections_rejected": {str(k): v for k, v in self.rejected.items()},
             "points": int(len(self.cloud)),
             "pairs_attempted": len(self.pairs),
             "pairs_accepted": len(acc),
@@ -467,10 +507,12 @@ def fuse_views(views: Sequence[View], params: FusionParams | None = None) -> Fus
         )
     idx = np.flatnonzero(used)
 
+    default = np.diag([params.prior_sigma_xy**2] * 2 + [params.prior_sigma_theta**2])
+    covs = np.array([default if v.covariance is None else v.covariance for v in views])
     threads = o3d.utility.get_max_threads()
     o3d.utility.set_max_threads(params.threads)
     try:
-        return _fuse(views, init, used, skipped, pts, idx, params, t0)
+        return _fuse(views, init, covs, used, skipped, pts, idx, params, t0)
     finally:
         o3d.utility.set_max_threads(threads)
 
@@ -482,7 +524,9 @@ def fuse_scans(scans, sensor_height: float = 0.0, params: FusionParams | None = 
     return fuse_views(views, params)
 
 
-def _fuse(views, init, used, skipped, pts, idx, params: FusionParams, t0: float) -> FusionResult:
+def _fuse(
+    views, init, covs, used, skipped, pts, idx, params: FusionParams, t0: float
+) -> FusionResult:
     import open3d as o3d
 
     heights = np.array([views[k].sensor_height for k in idx])
@@ -491,6 +535,7 @@ def _fuse(views, init, used, skipped, pts, idx, params: FusionParams, t0: float)
         timings = {"prepare": time.perf_counter() - t0}
         poses = init.copy()
         pairs: list[PairResult] = []
+        rejected: dict[int, str] = {}
         if not params.register:
             status = "registration disabled"
         elif len(idx) == 1:
@@ -503,7 +548,7 @@ def _fuse(views, init, used, skipped, pts, idx, params: FusionParams, t0: float)
             if not edges:
                 status = "no pair registered"
             elif params.use_pose_graph:
-                poses[idx], keep = _optimise_graph(init[idx], edges, params)
+                poses[idx], keep = _optimise_graph(init[idx], edges, params, covs[idx])
                 dropped = {edges[i][5] for i in range(len(edges)) if i not in set(keep)}
                 pairs = [
                     replace(p, accepted=False, reason="contradicted by the pose graph solution")
@@ -516,6 +561,11 @@ def _fuse(views, init, used, skipped, pts, idx, params: FusionParams, t0: float)
                 poses[idx] = _chain(init[idx], edges)
                 status = "registered"
             timings["pose_graph"] = time.perf_counter() - t1
+            if params.use_pose_graph:
+                # (the plain ICP chain has no world anchor: its poses are relative to the first
+                # view, so their differences from the priors are not corrections to judge)
+                rejected = _guard_corrections(init, poses, covs, idx, params)
+                poses[list(rejected)] = init[list(rejected)]
             pairs = [
                 PairResult(
                     int(idx[p.source]),
@@ -545,7 +595,24 @@ def _fuse(views, init, used, skipped, pts, idx, params: FusionParams, t0: float)
         view_points=pts,
         status=status,
         timings=timings,
+        rejected=rejected,
     )
+
+
+def _guard_corrections(init, poses, covs, idx, params: FusionParams) -> dict[int, str]:
+    """Views whose correction ``poses - init`` has a squared Mahalanobis norm under their prior
+    covariance above ``max_correction_chi2``: ``{view index: reason}``."""
+    out: dict[int, str] = {}
+    for k in idx:
+        d = poses[k] - init[k]
+        d[2] = wrap_angle(d[2])
+        m2 = float(d @ np.linalg.solve(covs[k], d))
+        if m2 > params.max_correction_chi2:
+            out[int(k)] = (
+                f"correction ({d[0]:.2f} m, {d[1]:.2f} m, {d[2]:.3f} rad) has Mahalanobis^2 "
+                f"{m2:.1f} > {params.max_correction_chi2} under the pose's prior covariance"
+            )
+    return out
 
 
 def _cloud(points2: np.ndarray, z: float, voxel: float | None):
@@ -683,8 +750,13 @@ def _register_pairs(down, poses: np.ndarray, params: FusionParams):
         dxy = float(np.hypot(*(rel[:2] - rel0[:2])))
         dth = abs(wrap_angle(rel[2] - rel0[2]))
         reason = ""
+        n_inl = int(round(fitness * len(xy[s])))
         if fitness < params.min_fitness:
             reason = f"fitness {fitness:.2f} < {params.min_fitness}"
+        elif rmse > params.max_inlier_rmse:
+            reason = f"inlier RMSE {rmse:.3f} m > {params.max_inlier_rmse}"
+        elif n_inl < params.min_correspondences:
+            reason = f"{n_inl} correspondences < {params.min_correspondences}"
         elif dxy > params.max_correction_m:
             reason = f"translation correction {dxy:.2f} m > {params.max_correction_m}"
         elif dth > params.max_correction_rad:
@@ -765,7 +837,7 @@ def _loop_check(s, t, rel, rel0, odo, params: FusionParams) -> str:
     return ""
 
 
-def _optimise_graph(poses: np.ndarray, edges, params: FusionParams, rounds: int = 10):
+def _optimise_graph(poses: np.ndarray, edges, params: FusionParams, covs=None, rounds: int = 10):
     """Solve the pose graph; while the worst registration edge contradicts the solution (planar
     chi-square above ``max_edge_chi2``), drop it and solve again (one edge per round, so a wrong
     edge cannot take good ones down with it).
@@ -773,7 +845,7 @@ def _optimise_graph(poses: np.ndarray, edges, params: FusionParams, rounds: int 
     Returns the optimised poses and the indices (into ``edges``) of the edges kept.
     """
     keep = list(range(len(edges)))
-    out = _solve_graph(poses, edges, params)
+    out = _solve_graph(poses, edges, params, covs)
     for _ in range(rounds):
         worst, worst_chi2 = None, params.max_edge_chi2
         for i in keep:
@@ -788,11 +860,11 @@ def _optimise_graph(poses: np.ndarray, edges, params: FusionParams, rounds: int 
         if worst is None:
             break
         keep.remove(worst)
-        out = _solve_graph(poses, [edges[i] for i in keep], params)
+        out = _solve_graph(poses, [edges[i] for i in keep], params, covs)
     return out, keep
 
 
-def _solve_graph(poses: np.ndarray, edges, params: FusionParams) -> np.ndarray:
+def _solve_graph(poses: np.ndarray, edges, params: FusionParams, covs=None) -> np.ndarray:
     import open3d as o3d
 
     reg = o3d.pipelines.registration
@@ -802,12 +874,19 @@ def _solve_graph(poses: np.ndarray, edges, params: FusionParams) -> np.ndarray:
         graph.nodes.append(reg.PoseGraphNode(se2_to_matrix(p)))
     anchor = n
     graph.nodes.append(reg.PoseGraphNode(np.eye(4)))
-    prior = _planar_info(
-        params.prior_sigma_xy, params.prior_sigma_theta, 1.0 / params.pair_sigma_xy**2
-    )
+    tz = 1.0 / params.pair_sigma_xy**2
+    prior = _planar_info(params.prior_sigma_xy, params.prior_sigma_theta, tz)
     for k, p in enumerate(poses):
+        info = prior
+        if covs is not None:
+            # the prior's translation residual is not in the world frame for every solver
+            # convention, so the position part is taken isotropic (mean of its two variances)
+            c = covs[k]
+            info = _planar_info(
+                float(np.sqrt(0.5 * (c[0, 0] + c[1, 1]))), float(np.sqrt(c[2, 2])), tz
+            )
         # edge convention: node_target^-1 * node_source == transformation
-        graph.edges.append(reg.PoseGraphEdge(k, anchor, se2_to_matrix(p), prior, uncertain=False))
+        graph.edges.append(reg.PoseGraphEdge(k, anchor, se2_to_matrix(p), info, uncertain=False))
     for s, t, T, info, _loop, _ in edges:
         # Open3D's line process judges "uncertain" edges against the initial estimate, whose
         # errors (the pose noise) exceed any good edge's scale, so it would switch off good
