@@ -43,6 +43,7 @@ REASON_VIEW = "leaving-view"
 REASON_EXPLORATION = "exploration-ended"
 REASON_CHAIN_LIMIT = "chain-limit"
 REASON_SETTLED = "settled"
+REASON_BLOCKED = "blocked"
 
 LineOfSight = Callable[[np.ndarray, np.ndarray], bool]
 """``los(a_xy, b_xy) -> bool``: True when the segment a-b is unobstructed (with margin)."""
@@ -241,7 +242,8 @@ class ChainEvent:
     robot : int
         Robot index (0 = tail).
     reason : str
-        ``tail-trigger``, ``leaving-view``, ``exploration-ended``, ``chain-limit`` or ``settled``.
+        ``tail-trigger``, ``leaving-view``, ``exploration-ended``, ``chain-limit``, ``settled`` or
+        ``blocked`` (the convoy made no progress and the rearmost mover stopped where it stood).
     pose : tuple of float
         Pose where it stopped ``(x, y, theta)``, m and rad.
     """
@@ -387,6 +389,16 @@ class ChainSupervisor:
             reason = REASON_CHAIN_LIMIT if k == lead else REASON_VIEW
             out.append(self._stop(k, time_s, reason, P[k]))
         return out
+
+    def stop_blocked(self, time_s: float, poses) -> ChainEvent | None:
+        """The convoy is deadlocked: the rearmost robot still moving stops where it stands and
+        becomes a monitor (its link held at the last tick, as the supervisor would otherwise have
+        stopped it). Returns the event, or ``None`` when everyone already stands."""
+        k = self.lowest_moving
+        if k is None:
+            return None
+        P = np.asarray(poses, dtype=float).reshape(self.n, 3)
+        return self._stop(k, time_s, REASON_BLOCKED, P[k])
 
     def stop_all(self, time_s: float, poses, reason: str = REASON_SETTLED) -> list[ChainEvent]:
         """Turn every robot still moving into a monitor (end of the mission)."""

@@ -20,6 +20,9 @@ dynamic:
   radius: 0.2
   speed: 0.3
 exploration:
+  # plan with the clearance the map was generated for (0.2 m, one cell): at the bare radius
+  # (under a cell) paths run along walls in cells the robots cannot stand in
+  inflation_margin: 0.05
   mode: goal-known
 control:
   every_steps: 2
@@ -30,6 +33,8 @@ chain:
   entered_distance: 1.5
   theta_view: 2.0
   d_robot: 5.0
+  # the known map at 0.2 m/cell can miss a wall corner the link grazes; keep most of a cell
+  los_margin: 0.15
 sim:
   max_time: 240.0
 output:

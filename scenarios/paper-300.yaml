@@ -14,6 +14,9 @@ lidar:
 mapping:
   every_steps: 2
 exploration:
+  # plan for the body the local controllers protect (radius + 0.03 m) plus half a cell of
+  # inflation discretisation: paths hugging walls at the bare radius jam the convoy
+  inflation_margin: 0.08
   mode: goal-known
 chain:
   trigger: entered

@@ -79,6 +79,7 @@ OBSTACLE_VOXEL = 0.05  # m, one obstacle point per square of this size for the c
 TRACK_MATCH = 1.0  # m, a confirmed track this close to a true disc counts as tracking it
 TRAIL_LOOKAHEAD = 0.3  # m, carrot distance when a follower pursues its predecessor's trail
 SAFETY_MARGIN = 0.03  # m added to the robot radius by the local controllers
+SURVEY_SIGMA = (0.01, 0.005)  # m, rad: std of the surveyed tail pose (the chain's world anchor)
 
 
 @dataclass(frozen=True, eq=False)
@@ -474,6 +475,8 @@ class Mission:
         self.leader_done_status: str | None = None
         self.leader_done_time: float | None = None
         self._stopped_at: float | None = None
+        self._stall_ref = poses[:, :2].copy()
+        self._stall_t = 0.0
         self.decision = None
         self.leader_path = None
         self.replans = 0
@@ -497,6 +500,7 @@ class Mission:
         self.clearance_min = np.full(self.n, np.inf)
         self.clear_log: list[np.ndarray] = []
         self.disc_yields = 0
+        self.stalls = 0
         self.frames: list[Frame] = []
         self.monitor_scans: dict[int, list[LidarScan]] = {i: [] for i in range(self.n)}
         self.planning_time = 0.0
@@ -802,8 +806,17 @@ class Mission:
                     ref = Reference(goal=seg[-1], path=seg if len(seg) >= 2 else None)
                     res = self.local[i].command(state, ref, obs)
                     self.local_status[res.status] = self.local_status.get(res.status, 0) + 1
-                    cmd = res.command
-                    self.mode_counts["local"] += 1
+                    if res.status in ("ok", "goal-reached"):
+                        cmd = res.command
+                        self.mode_counts["local"] += 1
+                    else:
+                        # No admissible sample (e.g. the body already inside the controller's
+                        # protected radius next to a wall corner) or a stuck recovery: pursue the
+                        # planned path, which keeps the planner's clearance; the final one-step
+                        # check below still refuses any step into a perceived obstacle, so the
+                        # robot turns on the spot until a step leads away from it.
+                        self.mode_counts["trail"] += 1
+                        cmd = pursue(state.pose.as_array(), seg, self.limits, TRAIL_LOOKAHEAD)
             else:
                 cmd = self._follow(i, state, obs, Reference)
             self.cmds[i] = self._brake(i, cmd, obs)
@@ -1121,12 +1134,41 @@ class Mission:
             self.world.set_state(ev.robot, State(s.pose, 0.0, 0.0, 0.0))
             if self.scans[ev.robot] is not None:
                 self.monitor_scans[ev.robot].append(self.scans[ev.robot])
+        self._check_stall(P)
         if leader_done and not self.chain.all_stopped:
             if self.t - self.leader_done_time >= self.scenario.sim.settle_time:
                 for ev in self.chain.stop_all(self.t, P):
                     self.world.set_state(ev.robot, State(self.world.pose(ev.robot)))
                     if self.scans[ev.robot] is not None:
                         self.monitor_scans[ev.robot].append(self.scans[ev.robot])
+
+    def _check_stall(self, P: np.ndarray) -> None:
+        """Deadlock detection. Followers wait for each other and brake rather than touch; in a
+        tight spot the convoy can hold itself still for good (the leader waiting for a follower
+        that cannot pass a corner). When no moving robot has got ``sim.stall_distance`` from where
+        it stood ``sim.stall_time`` ago, the rearmost mover stops and becomes a monitor (its link
+        holds: the supervisor checks it every tick), which frees the robots ahead of it from
+        waiting for it; repeated, the mission ends in ``chain-limit`` instead of a timeout."""
+        sim = self.scenario.sim
+        moving = [i for i in range(self.n) if not self.chain.is_monitor(i)]
+        if not moving:
+            return
+        d = np.hypot(*(P[moving, :2] - self._stall_ref[moving]).T)
+        if np.any(d >= sim.stall_distance):
+            self._stall_ref = P[:, :2].copy()
+            self._stall_t = self.t
+            return
+        if self.t - self._stall_t < sim.stall_time:
+            return
+        ev = self.chain.stop_blocked(self.t, P)
+        self.stalls += 1
+        self._stall_ref = P[:, :2].copy()
+        self._stall_t = self.t
+        if ev is not None:
+            self.cmds[ev.robot] = Command.stop()
+            self.world.set_state(ev.robot, State(self.world.pose(ev.robot)))
+            if self.scans[ev.robot] is not None:
+                self.monitor_scans[ev.robot].append(self.scans[ev.robot])
 
     # -- records -------------------------------------------------------------------------------
     def _record(self) -> None:
@@ -1238,18 +1280,36 @@ class Mission:
             bar.close()
         return self.summary()
 
-    def chain_pose_estimates(self) -> np.ndarray:
+    def chain_pose_estimates(self, with_covariance: bool = False):
         """World poses of the robots as the chain knows them: the tail's true pose (the entrance
         is surveyed) composed link by link with the relative EKF estimates (truth in the
-        ablation)."""
+        ablation).
+
+        With ``with_covariance``, also their ``(n, 3, 3)`` covariances, propagated link by link
+        to first order (``J_a C_i J_a^T + J_b R_i J_b^T`` of the composition, ``R_i`` the EKF's
+        covariance of the link; ``SURVEY_SIGMA`` for the tail and the truth links)."""
         P = self._true_poses()
         est = P.copy()
+        sxy, sth = SURVEY_SIGMA
+        survey = np.diag([sxy**2, sxy**2, sth**2])
+        cov = np.repeat(survey[None], self.n, axis=0)
         for i in range(self.n - 1):
             loc = self.ekf[i]
             e = loc.estimates().get(i + 1) if loc is not None else None
             rel = np.asarray(e.pose) if e is not None else relative(P[i], P[i + 1])
+            R = np.asarray(e.cov) if e is not None else survey
             est[i + 1] = compose(est[i], rel)
-        return est
+            c, s_ = math.cos(est[i, 2]), math.sin(est[i, 2])
+            Ja = np.array(
+                [
+                    [1.0, 0.0, -s_ * rel[0] - c * rel[1]],
+                    [0.0, 1.0, c * rel[0] - s_ * rel[1]],
+                    [0.0, 0.0, 1.0],
+                ]
+            )
+            Jb = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+            cov[i + 1] = Ja @ cov[i] @ Ja.T + Jb @ R @ Jb.T
+        return (est, cov) if with_covariance else est
 
     def finish(self) -> dict:
         """End-of-mission products, computed once: the monitors' coverage of the true free space,
@@ -1275,11 +1335,19 @@ class Mission:
             )
             out["coverage"] = cov
             out["coverage_mask"] = cov.seen
-        est = self.chain_pose_estimates()
+        est, est_cov = self.chain_pose_estimates(with_covariance=True)
         views = []
         for i in mons:
             s = self._mappable(self.lidar.scan(self.world, i, self._rng_lidar, self.t), i)
-            views.append(View(s.points_sensor(), est[i], sensor_height=0.2, name=f"robot {i}"))
+            views.append(
+                View(
+                    s.points_sensor(),
+                    est[i],
+                    sensor_height=0.2,
+                    name=f"robot {i}",
+                    covariance=est_cov[i],
+                )
+            )
         if len(views) >= 1:
             try:
                 res = fuse_views(views)
@@ -1295,6 +1363,7 @@ class Mission:
                     "points": int(len(res.cloud)),
                     "pose_error_before_m": float(np.median(before)),
                     "pose_error_after_m": float(np.median(after)),
+                    "corrections_rejected": len(res.rejected),
                 }
         self._final = out
         self._wall += _time.perf_counter() - t0
@@ -1378,6 +1447,7 @@ class Mission:
             "follower_status": dict(self.follower_status),
             "replans": self.replans,
             "disc_yields": self.disc_yields,
+            "stalls": self.stalls,
             "planning_time_s": self.planning_time,
             "control_time_s": self.control_time,
             "robots": robots,

@@ -354,18 +354,27 @@ class SimConfig:
     settle_time : float
         After the leader stops, time the remaining followers get to close up before they
         stop, s.
+    stall_time : float
+        When no moving robot has got ``stall_distance`` away from where it stood this long ago,
+        the convoy is deadlocked: its rearmost mover stops and becomes a monitor, s.
+    stall_distance : float
+        Displacement that counts as progress, m.
     """
 
     dt: float = 0.1
     max_time: float = 120.0
     seed: int = 0
     settle_time: float = 3.0
+    stall_time: float = 15.0
+    stall_distance: float = 0.2
 
     def __post_init__(self):
         _need(0 < self.dt <= 1.0, "sim.dt", f"must be in (0, 1] s, got {self.dt}")
         _pos("sim.max_time", self.max_time)
         _need(self.seed >= 0, "sim.seed", f"must be >= 0, got {self.seed}")
         _pos("sim.settle_time", self.settle_time, zero_ok=True)
+        _pos("sim.stall_time", self.stall_time)
+        _pos("sim.stall_distance", self.stall_distance)
 
 
 @dataclass(frozen=True)

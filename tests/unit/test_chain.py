@@ -9,6 +9,7 @@ from core.errors import ConfigError
 from formation.chain import (
     MONITOR,
     MOVING,
+    REASON_BLOCKED,
     REASON_CHAIN_LIMIT,
     REASON_EXPLORATION,
     REASON_TRIGGER,
@@ -175,3 +176,13 @@ def test_supervisor_stops_before_line_of_sight_breaks():
 def test_supervisor_rejects_bad_team():
     with pytest.raises(ValueError, match="n_robots"):
         ChainSupervisor(0, ChainParams())
+
+
+def test_stop_blocked_stops_the_rearmost_mover_one_at_a_time():
+    sup = ChainSupervisor(3, ChainParams())
+    poses = np.array([[0.0, 0.0, 0.0], [0.7, 0.0, 0.0], [1.4, 0.0, 0.0]])
+    order = []
+    while (ev := sup.stop_blocked(5.0, poses)) is not None:
+        order.append(ev.robot)
+        assert ev.reason == REASON_BLOCKED and ev.pose == tuple(poses[ev.robot])
+    assert order == [0, 1, 2] and sup.all_stopped
