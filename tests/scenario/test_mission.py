@@ -111,3 +111,20 @@ def test_mecanum_team_reaches_goal_without_collisions():
     assert s["coverage_fraction"] >= OPEN_COVERAGE_MIN
     # the final chain holds: every monitor sees its successor once all stand
     assert all(m.link_log[-1])
+
+
+def test_a_stalled_convoy_deploys_instead_of_timing_out():
+    # progress measured against an unreachable 50 m: every 1.5 s counts as a stall, and each
+    # stall turns the rearmost mover into a monitor, tail first, until the chain stands
+    sc = open_room(
+        dynamic={"count": 0},
+        chain={"entered_distance": 30.0},
+        sim={"stall_time": 1.5, "stall_distance": 50.0},
+    )
+    m, s = run(sc, localisation="truth", record_frames=False)
+    assert s["status"] == "chain-limit"
+    assert [e["reason"] for e in s["chain_events"]] == ["blocked"] * 3
+    assert [e["robot"] for e in s["chain_events"]] == [0, 1, 2]
+    assert s["stalls"] == 3
+    assert s["sim_time_s"] == pytest.approx(4.5, abs=0.15)
+    assert s["collisions"] == 0
