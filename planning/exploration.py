@@ -374,6 +374,7 @@ class GridExplorer(abc.ABC):
 
     def _full_inflation(self, known: OccupancyGrid) -> None:
         self._pending.clear()  # the known map already holds them
+        self._new_obstacles(None)
         self._occ_raw = known.occupied_mask | self._blocked_unknown
         self._infl = self._dilate(self._occ_raw)
         # the planning grid (known map, inflated cells occupied), kept current with the updates
@@ -405,7 +406,13 @@ class GridExplorer(abc.ABC):
                 if was.any():
                     self._clear_cells(gone[was], known)
             done, hits = _apply_update(*args, free, unk, new, False)
+        if len(new):
+            self._new_obstacles(new)
         return hits
+
+    def _new_obstacles(self, new: np.ndarray) -> None:
+        """Hook: obstacle cells ``new`` were just added to the inflated map (None: many)."""
+        return None
 
     def _update_inflation(self, known: OccupancyGrid, update=None):
         """Take in the map change of this step.
@@ -428,6 +435,8 @@ class GridExplorer(abc.ABC):
             new = np.argwhere(occ & ~self._occ_raw)
             self._occ_raw[new[:, 0], new[:, 1]] = True
             self._stamp(self._infl, new, self._fp)
+            if len(new):
+                self._new_obstacles(new)
             self._plan = None  # rebuilt when a search needs it
             return len(new) > 0, None
         if isinstance(update, (list, tuple)):
@@ -441,18 +450,26 @@ class GridExplorer(abc.ABC):
         return True, _path_hits(self._pidx, self._fp, new)
 
     def _sync(self, known: OccupancyGrid) -> None:
-        """Apply the queued map updates to the inflated mask and the planning grid, in order.
+        """Apply the queued map updates to the inflated mask and the planning grid, as one batch.
 
-        Cells take their class from the current ``known`` map, which already holds every queued
-        update, so replaying them late gives the same masks as applying each on arrival.
+        Concatenating them is exact: cells take their class from the current ``known`` map, which
+        holds every queued update, and new obstacles are filtered by it, so a cell freed and
+        re-occupied (or the reverse) within the batch ends as the map has it.
         """
-        if not self._pending:
+        ups = self._pending
+        if not ups:
             return
-        for u in self._pending:
-            self._apply(
-                known, _cells(u.newly_free), _cells(u.newly_unknown), _cells(u.newly_occupied)
-            )
-        self._pending.clear()
+        if len(ups) == 1:
+            u = ups[0]
+            free, unk, new = u.newly_free, u.newly_unknown, u.newly_occupied
+        else:
+            free = np.concatenate([u.newly_free for u in ups])
+            unk = np.concatenate([u.newly_unknown for u in ups])
+            new = np.concatenate([u.newly_occupied for u in ups])
+            if len(new):
+                new = new[known.data[new[:, 0], new[:, 1]] >= 50]
+        ups.clear()
+        self._apply(known, _cells(free), _cells(unk), _cells(new))
 
     def inflated(self, known: OccupancyGrid) -> np.ndarray:
         """Current inflated obstacle mask (bool, map shape), with all updates applied."""
@@ -781,17 +798,44 @@ class ExploratoryAStar(GridExplorer):
         super().reset()
         self._route: Path | None = None
         self._route_goal = None
+        self._ridx: np.ndarray | None = None
+        self._route_hits: list | None = []
         self.searches = 0
+
+    def _new_obstacles(self, new) -> None:
+        # remember which cells of the kept route new obstacles touched (None: unknown, check all)
+        if new is None or self._ridx is None:
+            self._route_hits = None
+        elif self._route_hits is not None and self._route is not None:
+            h = _path_hits(self._ridx, self._fp, _cells(new))
+            if len(h):
+                self._route_hits.append(h)
+
+    def _set_route(self, known, route: Path) -> None:
+        if self._ridx is None or self._ridx.shape != known.shape:
+            self._ridx = np.full(known.shape, -1, dtype=np.int32)
+        elif self._route is not None:
+            old = self._route.cells
+            self._ridx[old[:, 0], old[:, 1]] = -1
+        self._route = route
+        self._ridx[route.cells[:, 0], route.cells[:, 1]] = np.arange(len(route.cells))
+        self._route_hits = []
 
     def _route_from(self, known, cur, goal_cell):
         """Index of ``cur`` on the kept route if the rest of it is still open, else -1."""
         r = self._route
-        if r is None or self._route_goal != goal_cell:
+        if r is None or self._route_goal != goal_cell or self._ridx.shape != known.shape:
             return -1
-        hit = np.flatnonzero((r.cells[:, 0] == cur[0]) & (r.cells[:, 1] == cur[1]))
-        if not hit.size:
+        j = int(self._ridx[cur])
+        if j < 0:
             return -1
-        j = int(hit[-1])
+        self._sync(known)
+        if self._route_hits:
+            # usually a new obstacle on the rest of the route settles it without a full check
+            h = np.concatenate(self._route_hits)
+            h = h[self._ridx[h[:, 0], h[:, 1]] >= j]
+            if len(h) and self._blocked(known, h, cur).any():
+                return -1
         if self._blocked(known, r.cells[j:], cur).any():
             return -1
         return j
@@ -803,9 +847,8 @@ class ExploratoryAStar(GridExplorer):
         j = self._route_from(known, cur, goal_cell)
         if j < 0:
             grid = self.planning_grid(known, cur)
-            self._route = astar(
-                grid, cur, goal_cell, unknown=p.unknown, unknown_cost=p.unknown_cost
-            )
+            route = astar(grid, cur, goal_cell, unknown=p.unknown, unknown_cost=p.unknown_cost)
+            self._set_route(known, route)
             self._route_goal = goal_cell
             self.searches += 1
             j = 0
@@ -897,6 +940,19 @@ class ExploratoryAStar(GridExplorer):
         return cnt[r0 - pr0 : r1 - pr0, c0 - pc0 : c1 - pc0]
 
 
+def warm_up() -> None:
+    """Load (or compile, once per machine) the compiled kernels so later steps time only the work."""
+    from planning.astar import warm_up as astar_warm_up
+
+    astar_warm_up()
+    occ = np.zeros((3, 3), dtype=bool)
+    plan = np.zeros((3, 3), dtype=np.int8)
+    pidx = np.full((3, 3), -1, dtype=np.int32)
+    one = np.zeros((1, 2), dtype=np.int64)
+    _apply_update(occ, occ.copy(), plan, plan.copy(), pidx, one, one, one, one, True)
+    _path_hits(pidx, one, one)
+
+
 def is_terminal(status: str) -> bool:
     """True for ``reached``, ``explored``, ``unreachable`` and ``timeout``."""
     return status in TERMINAL
@@ -919,4 +975,5 @@ __all__ = [
     "frontier_mask",
     "is_terminal",
     "make_path",
+    "warm_up",
 ]

@@ -49,6 +49,7 @@ def run_astar_experiment(args) -> dict:
     from core.errors import ConfigError
     from core.generators import random_block_map
     from planning.astar import astar
+    from planning.exploration import warm_up
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     bad = [m for m in methods if m not in METHODS]
@@ -57,6 +58,7 @@ def run_astar_experiment(args) -> dict:
     if args.maps < 1:
         raise ConfigError(f"--maps must be >= 1, got {args.maps}")
     rows: list[dict] = []
+    warm_up()  # load the compiled kernels once, outside every timed step
     t_all = time.perf_counter()
     for i in range(args.maps):
         seed = args.seed + i
