@@ -55,6 +55,7 @@ from core.se2 import compose, inverse, relative, transform_points
 
 OUTLIER_METHODS = ("statistical", "radius", "none")
 ICP_METHODS = ("point_to_point", "point_to_line")
+GAUGES = ("priors", "best-view")
 
 
 class FusionInputError(ChainscoutError, ValueError):
@@ -143,6 +144,14 @@ class FusionParams:
     use_pose_graph : bool
         False keeps only the pairwise ICP of consecutive views chained from the first view (the
         plain ICP chain, for comparison).
+    gauge : str
+        Where each connected set of registered views sits in the world: ``"priors"``, the
+        weighted average of the views' independent priors (the anchor edges alone), or
+        ``"best-view"``, the view with the smallest prior covariance of each set keeps its
+        estimate and the others are placed relative to it by the registrations. Use
+        ``best-view`` when the estimates are correlated, as poses chained link by link are: their
+        average then double-counts the same errors and carries no more absolute information than
+        the best-known view.
     threads : int
         Open3D worker threads during the call (restored afterwards). With 1 the result is
         bit-for-bit reproducible; parallel reductions reorder floating-point sums.
@@ -177,6 +186,7 @@ class FusionParams:
     edge_prune_threshold: float = 0.25
     register: bool = True
     use_pose_graph: bool = True
+    gauge: str = "priors"
     threads: int = 1
 
     def __post_init__(self):
@@ -230,6 +240,8 @@ class FusionParams:
                 f"FusionParams.edge_prune_threshold must be in [0, 1), "
                 f"got {self.edge_prune_threshold}"
             )
+        if self.gauge not in GAUGES:
+            raise ConfigError(f"FusionParams.gauge must be one of {GAUGES}, got {self.gauge!r}")
         if self.icp_method not in ICP_METHODS:
             raise ConfigError(
                 f"FusionParams.icp_method must be one of {ICP_METHODS}, got {self.icp_method!r}"
@@ -549,6 +561,10 @@ def _fuse(
                 status = "no pair registered"
             elif params.use_pose_graph:
                 poses[idx], keep = _optimise_graph(init[idx], edges, params, covs[idx])
+                if params.gauge == "best-view":
+                    poses[idx] = _best_view_gauge(
+                        init[idx], poses[idx], covs[idx], [edges[i] for i in keep]
+                    )
                 dropped = {edges[i][5] for i in range(len(edges)) if i not in set(keep)}
                 pairs = [
                     replace(p, accepted=False, reason="contradicted by the pose graph solution")
@@ -597,6 +613,32 @@ def _fuse(
         timings=timings,
         rejected=rejected,
     )
+
+
+def _best_view_gauge(init, solved, covs, edges) -> np.ndarray:
+    """Move each connected set of views (by registration edges) rigidly so that its view with
+    the smallest prior covariance (trace) is back at its estimate."""
+    n = len(init)
+    parent = list(range(n))
+
+    def root(a):
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for e in edges:
+        parent[root(e[0])] = root(e[1])
+    out = solved.copy()
+    comps: dict[int, list[int]] = {}
+    for k in range(n):
+        comps.setdefault(root(k), []).append(k)
+    for members in comps.values():
+        b = min(members, key=lambda k: float(np.trace(covs[k])))
+        T = compose(init[b], inverse(solved[b]))
+        for k in members:
+            out[k] = compose(T, solved[k])
+    return out
 
 
 def _guard_corrections(init, poses, covs, idx, params: FusionParams) -> dict[int, str]:

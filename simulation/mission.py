@@ -1318,7 +1318,7 @@ class Mission:
         if getattr(self, "_final", None) is not None:
             return self._final
         from estimation.coverage import coverage
-        from estimation.fusion import FusionInputError, View, fuse_views
+        from estimation.fusion import FusionInputError, FusionParams, View, fuse_views
 
         t0 = _time.perf_counter()
         sc = self.scenario
@@ -1350,7 +1350,9 @@ class Mission:
             )
         if len(views) >= 1:
             try:
-                res = fuse_views(views)
+                # the chain's estimates are composed link by link, hence correlated: each
+                # registered set of views keeps its best-known view where the chain put it
+                res = fuse_views(views, FusionParams(gauge="best-view"))
             except FusionInputError as e:
                 out["fusion_error"] = str(e)
             else:

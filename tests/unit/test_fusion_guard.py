@@ -105,3 +105,17 @@ def test_bad_covariance_is_a_clear_error():
         View(np.zeros((20, 2)), np.zeros(3), covariance=np.eye(2))
     with pytest.raises(FusionInputError, match="positive definite"):
         View(np.zeros((20, 2)), np.zeros(3), covariance=-np.eye(3))
+
+
+def test_best_view_gauge_keeps_the_best_known_view(room):
+    truth, pts, noisy = room
+    est = noisy.copy()
+    est[2] = truth[2]
+    covs = [None, None, np.diag([1e-4, 1e-4, 2.5e-5]), None, None, None]
+    views = [View(p, q, covariance=c) for p, q, c in zip(pts, est, covs, strict=True)]
+    res = fuse_views(views, _params(gauge="best-view"))
+    assert np.allclose(res.poses[2], truth[2], atol=1e-9)
+    world_err = np.hypot(*(res.poses[:, :2] - truth[:, :2]).T)
+    assert np.median(world_err) < 0.05
+    with pytest.raises(ConfigError, match="gauge"):
+        FusionParams(gauge="mean")
