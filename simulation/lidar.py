@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.raycast import cast_rays
+from core.raycast import cast_rays, ray_circle_ranges
 from core.types import LidarScan
 
 STATIC_LABEL = -1
@@ -65,45 +65,6 @@ class LidarParams:
         if n == 1:
             return np.zeros(1)
         return np.linspace(-self.fov / 2, self.fov / 2, n)
-
-
-def ray_circle_ranges(origin_xy, dirs, centres, radii, max_range):
-    """First intersection of rays with circles.
-
-    Parameters
-    ----------
-    origin_xy : array_like
-        Ray start ``(2,)``, m.
-    dirs : numpy.ndarray
-        ``(B, 2)`` unit directions.
-    centres, radii : numpy.ndarray
-        ``(K, 2)`` circle centres and ``(K,)`` radii, m.
-    max_range : float
-        Longest range, m.
-
-    Returns
-    -------
-    ranges : numpy.ndarray
-        ``(B,)`` distance to the nearest circle (``inf`` if none within ``max_range``); 0 when the
-        start lies inside a circle.
-    index : numpy.ndarray
-        ``(B,)`` index of that circle, ``-1`` for none.
-    """
-    b_n = dirs.shape[0]
-    if centres.shape[0] == 0:
-        return np.full(b_n, np.inf), np.full(b_n, -1, dtype=np.int64)
-    f = np.asarray(origin_xy, dtype=float)[None, :] - centres  # (K, 2)
-    b = dirs @ f.T  # (B, K): u . f
-    c = np.einsum("kj,kj->k", f, f) - radii**2  # (K,)
-    disc = b * b - c[None, :]
-    sq = np.sqrt(np.maximum(disc, 0.0))
-    t_near = -b - sq
-    t_far = -b + sq
-    t = np.where(t_near >= 0, t_near, np.where(t_far >= 0, 0.0, np.inf))
-    t = np.where((disc >= 0) & (t <= max_range), t, np.inf)
-    idx = np.argmin(t, axis=1)
-    rng = t[np.arange(b_n), idx]
-    return rng, np.where(np.isfinite(rng), idx, -1)
 
 
 class Lidar:
