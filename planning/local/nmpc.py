@@ -4,12 +4,14 @@ The optimal control problem over ``N`` steps of ``dt``:
 
 * state per stage ``z_k = [x, y, theta, u_(k-1)]`` (pose plus the control in force, so the
   acceleration bounds and the smoothness term stay inside one stage), control per stage
-  ``w_k = [u_k, s_k]`` with a clearance slack ``s_k >= 0``;
+  ``w_k = [u_k, s_k]`` with the clearance slack ``s_k >= 0`` of pose ``k`` (none at stage 0,
+  whose pose is fixed; stage ``N-1`` also carries ``s_N``);
 * dynamics ``z_(k+1) = [casadi_step(pose_k, u_k), u_k]`` (:func:`core.kinematics.casadi_step`);
 * velocity bounds as variable bounds, acceleration bounds ``|u_k - u_(k-1)| <= a dt`` (the
   dynamic window as constraints);
-* soft clearance ``gap_j(pose_(k+1)) + s_k >= margin`` to the ``k_points`` nearest LiDAR
-  points and ``k_discs`` nearest moving discs (constant-velocity prediction), slack penalised
+* soft clearance ``gap_j(pose_k) + s_k >= margin`` (k = 1..N) to the ``k_points`` nearest
+  LiDAR points and ``k_discs`` nearest moving discs (constant-velocity prediction), on the
+  stage's own state (pose ``N`` through the dynamics of stage ``N-1``), slack penalised
   linearly and quadratically, so the problem is never infeasible;
 * cost: the improved DWA's critics in their smooth, stage-wise form
   (:meth:`ImprovedDWAParams.critics` with ``smooth=True``) plus the slack penalty.
@@ -66,6 +68,7 @@ def nlpsol_options(
     mu_init: float | None = None,
     acceptable_tol: float | None = None,
     equality=None,
+    bound_push: float | None = None,
 ) -> dict:
     """Options of a silent CasADi ``nlpsol`` (or ``Opti.solver``) for fatrop or ipopt.
 
@@ -84,10 +87,15 @@ def nlpsol_options(
     equality : list of bool, optional
         Which constraint rows are equalities, for fatrop's structure detection of an ``nlpsol``
         problem (``Opti`` finds them itself).
+    bound_push : float, optional
+        How far the initial point is moved inside its bounds, absolute and relative to the bound
+        interval (``bound_push`` and ``bound_frac`` of both solvers).
     """
     inner = {"print_level": 0, "max_iter": int(max_iter), "tol": float(tol)}
     if mu_init is not None:
         inner["mu_init"] = float(mu_init)
+    if bound_push is not None:
+        inner["bound_push"] = inner["bound_frac"] = float(bound_push)
     opts = {"expand": True, "print_time": False}
     if solver == "fatrop":
         opts["structure_detection"] = "auto"
@@ -123,6 +131,11 @@ class NMPCParams:
         Solver tolerance.
     mu_init : float
         Initial barrier parameter (small: the warm start is already close), fatrop and ipopt.
+    bound_push : float
+        Distance the initial guess is pushed inside its bounds (``bound_push`` = ``bound_frac``),
+        fatrop and ipopt. Small for the same reason: the solvers' default (0.01) moves a warm
+        start whose slacks and speeds sit on their bounds away from the solution, which costs
+        about one iteration per solve.
     k_points, k_discs : int
         Nearest LiDAR points / moving discs given to the clearance constraints.
     path_points : int
@@ -156,7 +169,8 @@ class NMPCParams:
     solver: str = "fatrop"
     max_iter: int = 50
     tol: float = 1e-4
-    mu_init: float = 1e-3
+    mu_init: float = 1e-4
+    bound_push: float = 1e-6
     k_points: int = 8
     k_discs: int = 3
     path_points: int = 8
@@ -184,7 +198,7 @@ class NMPCParams:
             raise ValueError(f"NMPCParams.solver must be one of {SOLVERS}, got {self.solver!r}")
         if self.stuck is not None and not isinstance(self.stuck, StuckParams):
             raise ValueError(f"NMPCParams.stuck must be a StuckParams or None, got {self.stuck!r}")
-        check_positive(self, "dt", "tol", "mu_init", "lam", "goal_tolerance")
+        check_positive(self, "dt", "tol", "mu_init", "bound_push", "lam", "goal_tolerance")
         check_nonneg(self, "alpha", "beta", "gamma", "delta", "path_weight", "mu", "margin")
         check_nonneg(self, "slack_weight", "slack_weight_sq", "robot_radius", "lookahead")
         for n, lo in (("horizon", 1), ("max_iter", 1), ("k_points", 0), ("k_discs", 0)):
@@ -265,7 +279,7 @@ class NMPCController(GuardedController):
         p = self.params
         lim = self.limits
         m = lim.n_controls
-        nz, nw, N = 3 + m, m + 1, int(p.horizon)
+        nz, N = 3 + m, int(p.horizon)
         K = p.k_points + p.k_discs
         P = p.path_points
 
@@ -275,18 +289,31 @@ class NMPCController(GuardedController):
         path = ca.SX.sym("path", P, 2)
         params = ca.vertcat(z_init, goal, ca.vec(obs), ca.vec(path))
 
+        # Slack of pose k (k >= 1) lives in stage k's controls, so that pose's clearance is a
+        # constraint on the stage's own state z_k (a 2-D Hessian block, not one through the
+        # dynamics' trigonometry); the last pose has no stage of its own and is reached through
+        # the dynamics from stage N-1, which carries its slack as well. Stage 0 has no slack.
+        n_s = [0] + [1] * (N - 1)
+        n_s[N - 1] += 1
         Z = [ca.SX.sym(f"z{k}", nz) for k in range(N + 1)]
-        W = [ca.SX.sym(f"w{k}", nw) for k in range(N)]
+        W = [ca.SX.sym(f"w{k}", m + n_s[k]) for k in range(N)]
         xs, lbx, ubx = [], [], []
         u_lo, u_hi = (b.tolist() for b in control_bounds(lim))
         du = control_steps(lim, self.dt)
+        z_idx, u_idx, s_idx = [], [], []
+        off = 0
         for k in range(N):
             xs += [Z[k], W[k]]
-            lbx += [-np.inf] * nz + u_lo + [0.0]
-            ubx += [np.inf] * nz + u_hi + [np.inf]
+            lbx += [-np.inf] * nz + u_lo + [0.0] * n_s[k]
+            ubx += [np.inf] * nz + u_hi + [np.inf] * n_s[k]
+            z_idx.append(np.arange(off, off + nz))
+            u_idx.append(np.arange(off + nz, off + nz + m))
+            s_idx.extend(range(off + nz + m, off + nz + m + n_s[k]))
+            off += nz + m + n_s[k]
         xs.append(Z[N])
         lbx += [-np.inf] * nz
         ubx += [np.inf] * nz
+        z_idx.append(np.arange(off, off + nz))
 
         g, lbg, ubg, eq = [], [], [], []
 
@@ -297,15 +324,24 @@ class NMPCController(GuardedController):
             ubg.extend(np.broadcast_to(hi, (n,)).tolist())
             eq.extend([is_eq] * n)
 
+        def clear(xy, k, s):  # soft clearance of pose k (k = 1..N)
+            gaps = sym_gaps(xy[0], xy[1], obs, k * self.dt, p.robot_radius)
+            add(gaps + s, p.margin, np.inf, False)
+
+        slacks = []
         for k in range(N):
-            zk, uk, sk = Z[k], W[k][:m], W[k][m]
+            zk, uk = Z[k], W[k][:m]
             nxt = casadi_step(zk[:3], uk, self.dt, lim.model)
             add(Z[k + 1] - ca.vertcat(nxt, uk), 0.0, 0.0, True)
             if k == 0:
                 add(Z[0] - z_init, 0.0, 0.0, True)
             add(uk - zk[3:], -du, du, False)
-            gaps = sym_gaps(nxt[0], nxt[1], obs, (k + 1) * self.dt, p.robot_radius)
-            add(gaps + sk, p.margin, np.inf, False)
+            if k >= 1:
+                clear(zk, k, W[k][m])
+                slacks.append(W[k][m])
+            if k == N - 1:
+                clear(nxt, N, W[k][-1])
+                slacks.append(W[k][-1])
 
         poses = ca.horzcat(*[Z[k][:3] for k in range(1, N + 1)]).T
         controls = ca.horzcat(*[W[k][:m] for k in range(N)]).T
@@ -327,17 +363,35 @@ class NMPCController(GuardedController):
                 continue
             term = c.casadi(sym)
             f += term
-        slack = ca.vertcat(*[W[k][m] for k in range(N)])
+        slack = ca.vertcat(*slacks)
         f += p.slack_weight * ca.sum1(slack) + p.slack_weight_sq * ca.sumsqr(slack)
 
         nlp = {"x": ca.vertcat(*xs), "f": f, "g": ca.vertcat(*g), "p": params}
         opts = nlpsol_options(
-            p.solver, p.max_iter, p.tol, mu_init=p.mu_init, acceptable_tol=10 * p.tol, equality=eq
+            p.solver,
+            p.max_iter,
+            p.tol,
+            mu_init=p.mu_init,
+            acceptable_tol=10 * p.tol,
+            equality=eq,
+            bound_push=p.bound_push,
         )
         self._solvers[with_path] = ca.nlpsol("nmpc", p.solver, nlp, opts)
         self._lbx, self._ubx = np.array(lbx), np.array(ubx)
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
-        self._nz, self._nw, self._N, self._m = nz, nw, N, m
+        self._nz, self._N, self._m = nz, N, m
+        # positions in the decision vector: states (N+1, nz), controls (N, m), slacks (N,)
+        self._z_idx, self._u_idx = np.array(z_idx), np.array(u_idx)
+        self._s_idx = np.array(s_idx)
+        self._n_x = len(lbx)
+        # the bounds never change: convert them to DM once (a numpy -> DM conversion costs about
+        # as much as two fatrop iterations' linear algebra on this problem size)
+        self._bounds = {
+            "lbx": ca.DM(self._lbx),
+            "ubx": ca.DM(self._ubx),
+            "lbg": ca.DM(self._lbg),
+            "ubg": ca.DM(self._ubg),
+        }
 
     # -- protocol ----------------------------------------------------------------------------------
     def reset(self) -> None:
@@ -358,7 +412,7 @@ class NMPCController(GuardedController):
         p = self.params
         pose = check_state(state)
         u_now = controls_of(state, self.limits.model)
-        N, m, nz, nw = self._N, self._m, self._nz, self._nw
+        N = self._N
         carrot = reference.carrot(pose, p.lookahead)
 
         x0 = self._initial_guess(pose, u_now, state, reference, obstacles)
@@ -380,9 +434,9 @@ class NMPCController(GuardedController):
         solver = self._solvers[has_path]
         t_s = time.perf_counter()
         try:
-            sol = solver(x0=x0, p=pv, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg, ubg=self._ubg)
+            sol = solver(x0=x0, p=pv, **self._bounds)
             stats = solver.stats()
-            x = np.asarray(sol["x"]).ravel()
+            x = np.array(sol["x"].nonzeros())
             success = bool(stats.get("success", False)) and bool(np.all(np.isfinite(x)))
             iters = int(stats.get("iter_count", 0))
             ret = str(stats.get("return_status", ""))
@@ -398,15 +452,14 @@ class NMPCController(GuardedController):
             "seed": self._seed,
         }
         if success:
-            stride = nz + nw
-            U = np.array([x[k * stride + nz : k * stride + nz + m] for k in range(N)])
-            U = np.clip(U, self._lbx[nz : nz + m], self._ubx[nz : nz + m])
+            U = x[self._u_idx]
+            U = np.clip(U, self._lbx[self._u_idx[0]], self._ubx[self._u_idx[0]])
             # the first control must respect the window from the *measured* state
             du = control_steps(self.limits, self.dt)
             U[0] = np.clip(U[0], u_now - du, u_now + du)
             poses = rollout(pose, U[None], self.dt, self.limits.model)
             gaps = clearance(poses, obstacles, self.dt, p.robot_radius)
-            slack = np.array([x[k * stride + nz + m] for k in range(N)])
+            slack = x[self._s_idx]
             info["max_slack"] = float(np.max(slack))
             info["min_gap"] = float(np.min(gaps))
             if np.all(gaps > 0.0):
@@ -448,15 +501,12 @@ class NMPCController(GuardedController):
         """Shifted previous solution, or the improved DWA's best constant command, whichever
         the NMPC's own (smooth) critics score lower: the sampled seed lets the optimiser leave
         a local minimum (e.g. stalled in front of an obstacle) that the warm start would keep."""
-        N, m, nz, nw = self._N, self._m, self._nz, self._nw
-        stride = nz + nw
+        N = self._N
         candidates, names = [], []
         self._dwa_step = None
         if self._warm is not None:
-            w = self._warm
-            Ws = [w[k * stride + nz : (k + 1) * stride] for k in range(N)]
-            Ws = Ws[1:] + [Ws[-1]]
-            candidates.append(np.array([wk[:m] for wk in Ws]))
+            U_prev = self._warm[self._u_idx]
+            candidates.append(np.concatenate([U_prev[1:], U_prev[-1:]]))
             names.append("warm")
         if self._warm is None or self.params.seed_with_dwa:
             fb = self._dwa_step = self.fallback.evaluate(state, reference, obstacles)
@@ -474,15 +524,9 @@ class NMPCController(GuardedController):
             self._seed = names[k]
         # states consistent with the guessed controls (a feasible dynamics start)
         poses = rollout(pose, U[None], self.dt, self.limits.model)[0]
-        out = np.empty(N * stride + nz)
-        prev = u_now
-        for k in range(N):
-            pk = pose if k == 0 else poses[k - 1]
-            out[k * stride : k * stride + nz] = np.concatenate([pk, prev])
-            out[k * stride + nz : k * stride + nz + m] = U[k]
-            out[k * stride + nz + m] = 0.0
-            prev = U[k]
-        out[N * stride :] = np.concatenate([poses[-1], U[-1]])
+        out = np.zeros(self._n_x)  # slacks start at 0
+        out[self._z_idx] = np.hstack([np.vstack([pose, poses]), np.vstack([u_now, U])])
+        out[self._u_idx] = U
         return out
 
     def _seed_costs(self, pose, u_now, candidates, reference, obstacles) -> np.ndarray:
@@ -508,8 +552,7 @@ class NMPCController(GuardedController):
     def _obstacle_rows(self, pose, x0, obstacles: Obstacles) -> np.ndarray:
         """Nearest points to the guessed trajectory and nearest discs, packed for the NLP."""
         p = self.params
-        stride = self._nz + self._nw
-        traj = np.array([x0[k * stride : k * stride + 2] for k in range(self._N + 1)])
+        traj = x0[self._z_idx[:, :2]]
         times = np.arange(self._N + 1) * self.dt
         sel = obstacles.nearest_along(traj, times, p.k_points, p.k_discs)
         return obstacle_matrix(sel, p.k_points, p.k_discs, pose)

@@ -72,10 +72,12 @@ def test_warm_start_is_the_shifted_previous_solution():
                v=r0.command.v, omega=r0.command.omega)  # fmt: skip
     guess = c._initial_guess(s1.pose.as_array(), np.array([s1.v, s1.omega]), s1,
                              Reference(goal=[4, 0]), DISCS)  # fmt: skip
-    stride, m = 5 + 3, 2
-    shifted_u = [prev[(k + 1) * stride + 5 : (k + 1) * stride + 5 + m] for k in range(9)]
-    got_u = [guess[k * stride + 5 : k * stride + 5 + m] for k in range(9)]
-    assert np.allclose(got_u, shifted_u)
+    ui = c._u_idx  # (N, 2) positions of the controls in the decision vector
+    assert np.allclose(guess[ui[:9]], prev[ui[1:]])
+    assert np.allclose(guess[ui[9]], prev[ui[9]])  # the last control is repeated
+    assert np.all(guess[c._s_idx] == 0.0)  # slacks start at zero
+    # states consistent with the guessed controls: z_0 is the measured pose and control
+    assert np.allclose(guess[c._z_idx[0]], [*s1.pose.as_array(), s1.v, s1.omega])
     r1 = c.command(s1, Reference(goal=[4, 0]), DISCS)
     assert r1.info["seed"] == "warm" and r1.status == "ok"
 
@@ -197,3 +199,15 @@ def test_solver_exception_is_reported_not_raised():
     res = c.command(State(Pose2D(0, 0, 0), v=0.5), Reference(goal=[4, 1]),
                     Obstacles(points=[[0.1, 0.0]]))  # fmt: skip
     assert res.status == "safe-stop" and res.command.v == pytest.approx(0.4)
+
+
+@pytest.mark.parametrize("horizon", [1, 2, 10])
+def test_decision_vector_layout_and_one_slack_per_pose(horizon):
+    c = NMPCController(NMPCParams(limits=LIM, horizon=horizon, stuck=None))
+    idx = np.concatenate([c._z_idx.ravel(), c._u_idx.ravel(), c._s_idx])
+    assert np.array_equal(np.sort(idx), np.arange(c._n_x))  # a partition of the vector
+    assert c._z_idx.shape == (horizon + 1, 5) and c._u_idx.shape == (horizon, 2)
+    assert len(c._s_idx) == horizon  # one clearance slack per predicted pose
+    assert np.all(c._lbx[c._s_idx] == 0.0) and np.all(np.isinf(c._ubx[c._s_idx]))
+    res = c.command(State(Pose2D(0, 0, 0), v=0.3), Reference(goal=[4.0, 0.0]), DISCS)
+    assert res.status == "ok" and res.info["max_slack"] < 1e-3
