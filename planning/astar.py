@@ -17,7 +17,10 @@ optimal lengths as plain A* while pushing only jump points on the heap. Every ot
 plain A* over all eight neighbours.
 
 The search reuses preallocated work arrays between calls (stamped with a generation counter so
-nothing is cleared per query); the compiled kernel holds the GIL, so calls never overlap.
+nothing is cleared per query); the compiled kernel holds the GIL, so calls never overlap. Nothing
+derived from a grid is kept between calls: passability is rebuilt by the compiled call (well under
+a microsecond on small maps, cheaper than checking the cells for changes), so grids edited in place
+are always searched as they are now.
 """
 
 from __future__ import annotations
@@ -44,7 +47,7 @@ __all__ = ["UNKNOWN_POLICIES", "astar", "astar_world", "cost_to_go", "octile_dis
 # ------------------------------------------------------------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _heap_push(hf, hg, hn, size, f, g, n):
     """Sift ``(f, g, n)`` up from slot ``size``; ties on f go to the larger g (deeper node)."""
     i = size
@@ -62,7 +65,7 @@ def _heap_push(hf, hg, hn, size, f, g, n):
     hn[i] = n
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _heap_pop(hf, hg, hn, size):
     """Remove the root of a heap of ``size`` entries (``size`` > 0); return the new size."""
     size -= 1
@@ -95,7 +98,7 @@ def _heap_pop(hf, hg, hn, size):
     return size
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _heap_compact(hf, hg, hn, size, g, closed, gen):
     """Drop stale entries (closed nodes, superseded costs) and rebuild the heap; return its size."""
     k = 0
@@ -263,9 +266,10 @@ def _search(
     return False, expanded
 
 
-@njit(cache=True)
-def _build_passable(occ, rows, cols, lo, out):
-    """Passability (1/0) of every cell in a grid padded by one blocked cell on each side."""
+@njit(cache=True, error_model="numpy")
+def _build_passable(occ, lo, out):
+    """Passability (1/0) of every cell of the 2-D ``occ``, padded by one blocked cell each side."""
+    rows, cols = occ.shape
     w = cols + 2
     out[:w] = 0
     out[(rows + 1) * w :] = 0
@@ -273,13 +277,12 @@ def _build_passable(occ, rows, cols, lo, out):
         base = (r + 1) * w
         out[base] = 0
         out[base + w - 1] = 0
-        o = r * cols
         for c in range(cols):
-            v = occ[o + c]
+            v = occ[r, c]
             out[base + 1 + c] = 1 if (lo <= v and v < 50) else 0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _scan(pas, i, d, s, goal):
     """Straight jump from padded index ``i`` by step ``d`` (sides at +-``s``); -1 if it dies."""
     while True:
@@ -292,7 +295,7 @@ def _scan(pas, i, d, s, goal):
             return i
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _scan_diag(pas, i, dv, dh, goal, w):
     """Diagonal jump by ``dv + dh`` (``dv`` = +-w rows, ``dh`` = +-1 cols); -1 if it dies."""
     d = dv + dh
@@ -306,7 +309,7 @@ def _scan_diag(pas, i, dv, dh, goal, w):
             return i
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _relax_jump(m, n, r, c, gn, w, gr, gc, g, parent, seen, closed, hf, hg, hn, size, gen):
     if m < 0 or closed[m] == gen:
         return size
@@ -328,7 +331,7 @@ def _relax_jump(m, n, r, c, gn, w, gr, gc, g, parent, seen, closed, hf, hg, hn, 
     return size + 1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _jps(pas, w, start, goal, g, parent, seen, closed, hf, hg, hn, gen):
     """Jump point search on padded passability ``pas`` (row stride ``w``); ``(found, expanded)``."""
     dsq = 0.41421356237309515
@@ -418,11 +421,11 @@ def _jps(pas, w, start, goal, g, parent, seen, closed, hf, hg, hn, gen):
     return False, expanded
 
 
-@njit(cache=True)
-def _trace_jumps(parent, goal, w, out):
-    """Fill ``out[:K]`` with the cells (unpadded, start first) through the jump points to ``goal``.
+@njit(cache=True, error_model="numpy")
+def _trace_jumps(parent, goal, w):
+    """Cells ``(K, 2)`` (unpadded, start first) through the jump points to ``goal``.
 
-    Returns ``K``, the number of straight steps and the number of diagonal steps.
+    Returns the cells, the number of straight steps and the number of diagonal steps.
     """
     k = 1
     n = goal
@@ -438,6 +441,7 @@ def _trace_jumps(parent, goal, w, out):
         else:
             n_straight += max(ar, ac)
         n = p
+    out = np.empty((k, 2), np.int64)
     i = k - 1
     n = goal
     r = n // w
@@ -457,17 +461,29 @@ def _trace_jumps(parent, goal, w, out):
             out[i, 0] = r - 1
             out[i, 1] = c - 1
         n = p
-    return k, n_straight, n_diag
+    return out, n_straight, n_diag
 
 
-@njit(cache=True)
-def _jps_query(occ, rows, cols, lo, start, goal, res, ox, oy, pas, fbuf, ibuf, cells, pts, gen):
-    """Passability, search, path and cell centres (grid yaw 0) in one compiled call.
+@njit(cache=True, error_model="numpy")
+def _jps_query(occ, lo, start, goal, res, ox, oy, pas, fbuf, ibuf, gen):
+    """Endpoint check, passability, search, path and cell centres (grid yaw 0) in one call.
 
-    ``start``/``goal`` are unpadded flat indices; ``fbuf``/``ibuf`` hold the work arrays laid out
-    as in :class:`_Workspace`. Fills ``cells[:K]`` and ``pts[:K]``; returns ``(found, expanded,
-    K, n_straight, n_diag)``.
+    ``occ`` is the 2-D grid, ``start``/``goal`` are unpadded flat indices already in bounds;
+    ``fbuf``/``ibuf`` hold the work arrays laid out as in :class:`_Workspace`. Returns
+    ``(status, expanded, length_cells, cells, points)``: status 1 found, 0 not connected, -1 start
+    or -2 goal not traversable (nothing searched).
     """
+    cols = occ.shape[1]
+    sr = start // cols
+    sc = start - sr * cols
+    gr = goal // cols
+    gc = goal - gr * cols
+    v = occ[sr, sc]
+    if not (lo <= v and v < 50):
+        return -1, 0, 0.0, np.empty((0, 2), np.int64), np.empty((0, 2), np.float64)
+    v = occ[gr, gc]
+    if not (lo <= v and v < 50):
+        return -2, 0, 0.0, np.empty((0, 2), np.int64), np.empty((0, 2), np.float64)
     n = pas.shape[0]
     cap = 2 * n + 8
     g = fbuf[:n]
@@ -477,18 +493,20 @@ def _jps_query(occ, rows, cols, lo, start, goal, res, ox, oy, pas, fbuf, ibuf, c
     seen = ibuf[n : 2 * n]
     closed = ibuf[2 * n : 3 * n]
     hn = ibuf[3 * n :]
-    _build_passable(occ, rows, cols, lo, pas)
+    _build_passable(occ, lo, pas)
     w = cols + 2
-    sp = (start // cols + 1) * w + start % cols + 1
-    gp = (goal // cols + 1) * w + goal % cols + 1
+    sp = (sr + 1) * w + sc + 1
+    gp = (gr + 1) * w + gc + 1
     found, expanded = _jps(pas, w, sp, gp, g, parent, seen, closed, hf, hg, hn, gen)
     if not found:
-        return False, expanded, 0, 0, 0
-    k, n_straight, n_diag = _trace_jumps(parent, gp, w, cells)
+        return 0, expanded, 0.0, np.empty((0, 2), np.int64), np.empty((0, 2), np.float64)
+    cells, n_straight, n_diag = _trace_jumps(parent, gp, w)
+    k = cells.shape[0]
+    pts = np.empty((k, 2), np.float64)
     for i in range(k):
         pts[i, 0] = (cells[i, 1] + 0.5) * res + ox
         pts[i, 1] = (cells[i, 0] + 0.5) * res + oy
-    return True, expanded, k, n_straight, n_diag
+    return 1, expanded, n_straight + 1.4142135623730951 * n_diag, cells, pts
 
 
 @njit(cache=True)
@@ -537,8 +555,7 @@ class _Workspace:
     """Per-size work arrays, valid across calls thanks to generation stamps."""
 
     __slots__ = (
-        "n", "fbuf", "ibuf", "g", "parent", "seen", "closed", "hn", "hf", "hg", "pas",
-        "cells", "points", "gen",
+        "n", "fbuf", "ibuf", "g", "parent", "seen", "closed", "hn", "hf", "hg", "pas", "gen",
     )  # fmt: skip
 
     def __init__(self, n: int):
@@ -557,8 +574,6 @@ class _Workspace:
         self.closed = self.ibuf[2 * n : 3 * n]
         self.hn = self.ibuf[3 * n :]
         self.pas = np.empty(n, np.uint8)
-        self.cells = np.empty((n, 2), np.int64)
-        self.points = np.empty((n, 2), np.float64)
         self.gen = 0
 
     def next_gen(self) -> int:
@@ -733,6 +748,64 @@ def astar(
         Typed failures; ``ValueError`` for malformed arguments.
     """
     t0 = time.perf_counter()
+    data = grid.data
+    rows, cols = data.shape
+    # Fast path for the common query (uniform costs, plain int cells inside the map): everything
+    # the compiled call checks itself (endpoint traversability) is not re-checked here, and any
+    # other argument form goes through the full validation below, which raises the typed errors.
+    if (
+        cost_map is None
+        and (unknown == "blocked" or unknown == "free")
+        and (method == "auto" or method == "jps")
+        and type(unknown_cost) is float
+        and 0.0 <= unknown_cost < math.inf
+        and type(start) is tuple
+        and type(goal) is tuple
+        and len(start) == 2
+        and len(goal) == 2
+    ):
+        sr, sc = start
+        gr, gc = goal
+        if (
+            type(sr) is int
+            and type(sc) is int
+            and type(gr) is int
+            and type(gc) is int
+            and 0 <= sr < rows
+            and 0 <= sc < cols
+            and 0 <= gr < rows
+            and 0 <= gc < cols
+            and (sr != gr or sc != gc)
+        ):
+            s = sr * cols + sc
+            gl = gr * cols + gc
+            lo = 0 if unknown == "blocked" else -128
+            ox, oy, yaw = grid.origin
+            res = grid.resolution
+            n = (rows + 2) * (cols + 2)
+            ws = _WORKSPACES.get(n) or _workspace(n)
+            status, expanded, length, cells, points = _jps_query(
+                data, lo, s, gl, res, ox, oy, ws.pas, ws.fbuf, ws.ibuf, ws.next_gen()
+            )
+            if status == 1:
+                if yaw != 0.0:
+                    points = grid.cell_to_world(cells)
+                return Path(cells, points, length, length * res, expanded, time.perf_counter() - t0)
+            if status == 0:
+                raise _not_connected(s, gl, cols)
+            # an endpoint is not traversable: the full path below raises the matching error
+    return _astar_checked(grid, start, goal, unknown, unknown_cost, cost_map, method, t0)
+
+
+def _not_connected(s: int, gl: int, cols: int) -> NoPathFound:
+    return NoPathFound(
+        f"no path from (row={s // cols}, col={s % cols}) to "
+        f"(row={gl // cols}, col={gl % cols}): they are not connected"
+    )
+
+
+def _astar_checked(grid, start, goal, unknown, unknown_cost, cost_map, method, t0) -> Path:
+    """:func:`astar` with every argument validated (any argument form, any cost model)."""
     policy = _policy(unknown, unknown_cost)
     cm, has_cm = _cost_array(grid, cost_map)
     uniform = not has_cm and (policy != 2 or unknown_cost == 0.0)
@@ -746,33 +819,28 @@ def astar(
     if s == gl:
         cells = np.array([[s // cols, s % cols]], dtype=np.int64)
         return Path(cells, grid.cell_to_world(cells), 0.0, 0.0, 1, time.perf_counter() - t0)
-    points = None
     if uniform and method != "astar":
         ws = _workspace((rows + 2) * (cols + 2))
         ox, oy, yaw = grid.origin
-        found, expanded, k, n_straight, n_diag = _jps_query(
-            grid.data.reshape(-1), rows, cols, 0 if policy == 0 else -128, s, gl,
-            grid.resolution, ox, oy, ws.pas, ws.fbuf, ws.ibuf, ws.cells, ws.points, ws.next_gen(),
+        status, expanded, length, cells, points = _jps_query(
+            grid.data, 0 if policy == 0 else -128, s, gl, grid.resolution, ox, oy,
+            ws.pas, ws.fbuf, ws.ibuf, ws.next_gen(),
         )  # fmt: skip
-        cells = ws.cells[:k].copy()
-        if yaw == 0.0:
-            points = ws.points[:k].copy()
+        if status != 1:
+            raise _not_connected(s, gl, cols)
+        if yaw != 0.0:
+            points = grid.cell_to_world(cells)
     else:
         found, expanded, ws = _run(grid, s, gl, policy, unknown_cost, cm, has_cm, math.inf)
-    if not found:
-        raise NoPathFound(
-            f"no path from (row={s // cols}, col={s % cols}) to "
-            f"(row={gl // cols}, col={gl % cols}): they are not connected"
-        )
-    if not (uniform and method != "astar"):
+        if not found:
+            raise _not_connected(s, gl, cols)
         cells, n_straight, n_diag = _trace(ws.parent, gl, cols)
-    if points is None:
         points = _centres(grid, cells)
-    length = n_straight + SQRT2 * n_diag
+        length = float(n_straight + SQRT2 * n_diag)
     return Path(
         cells,
         points,
-        float(length),
+        length,
         float(length * grid.resolution),
         int(expanded),
         time.perf_counter() - t0,
