@@ -25,6 +25,7 @@ are always searched as they are now.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -38,6 +39,9 @@ from core.types import Path
 SQRT2 = math.sqrt(2.0)
 UNKNOWN_POLICIES = ("blocked", "free", "penalised")
 _POLICY_CODE = {"blocked": 0, "free": 1, "penalised": 2}
+_UNIFORM_LO = {"blocked": 0, "free": -128}  # lowest traversable cell value per uniform policy
+_INF = math.inf
+_clock = time.perf_counter
 
 __all__ = ["UNKNOWN_POLICIES", "astar", "astar_world", "cost_to_go", "octile_distance", "warm_up"]
 
@@ -291,7 +295,8 @@ def _scan(pas, i, d, s, goal):
             return -1
         if i == goal:
             return i
-        if (pas[i - s] != 0 and pas[i - s - d] == 0) or (pas[i + s] != 0 and pas[i + s - d] == 0):
+        # pas holds 0/1, so "open side, blocked behind it" is a > b; | avoids unpredictable branches
+        if (pas[i - s] > pas[i - s - d]) | (pas[i + s] > pas[i + s - d]):
             return i
 
 
@@ -300,7 +305,7 @@ def _scan_diag(pas, i, dv, dh, goal, w):
     """Diagonal jump by ``dv + dh`` (``dv`` = +-w rows, ``dh`` = +-1 cols); -1 if it dies."""
     d = dv + dh
     while True:
-        if pas[i + dv] == 0 or pas[i + dh] == 0 or pas[i + d] == 0:
+        if (pas[i + dv] & pas[i + dh] & pas[i + d]) == 0:
             return -1
         i += d
         if i == goal:
@@ -405,7 +410,7 @@ def _jps(pas, w, start, goal, g, parent, seen, closed, hf, hg, hn, gen):
                 m, n, r, c, gn, w, gr, gc, g, parent, seen, closed, hf, hg, hn, size, gen
             )
             for side in (-s, s):
-                if pas[n + side] != 0 and pas[n + side - d] == 0:
+                if pas[n + side] > pas[n + side - d]:
                     if dv != 0:
                         m = _scan(pas, n, side, w, goal)
                         m2 = _scan_diag(pas, n, dv, side, goal, w)
@@ -586,6 +591,33 @@ class _Workspace:
 
 
 _WORKSPACES: dict[int, _Workspace] = {}
+
+# Path is a frozen dataclass whose generated __init__ only stores its six fields, one guarded
+# attribute write each; filling the instance dict directly gives the same object in half the time
+# (a measurable share of a small query). Used only while Path keeps exactly that shape.
+_PATH_FIELDS = ("cells", "points", "length_cells", "length_m", "expanded", "time_s")
+_DIRECT_PATH = (
+    tuple(f.name for f in dataclasses.fields(Path)) == _PATH_FIELDS
+    and not hasattr(Path, "__post_init__")
+    and "__slots__" not in Path.__dict__
+)
+
+
+def _make_path(cells, points, length_cells, length_m, expanded, time_s) -> Path:
+    if not _DIRECT_PATH:
+        return Path(cells, points, length_cells, length_m, expanded, time_s)
+    p = object.__new__(Path)
+    p.__dict__.update(
+        cells=cells,
+        points=points,
+        length_cells=length_cells,
+        length_m=length_m,
+        expanded=expanded,
+        time_s=time_s,
+    )
+    return p
+
+
 _EMPTY_COST = np.zeros(1, np.float64)
 
 
@@ -747,18 +779,19 @@ def astar(
     OutsideMap, StartOccupied, GoalOccupied, NoPathFound
         Typed failures; ``ValueError`` for malformed arguments.
     """
-    t0 = time.perf_counter()
+    t0 = _clock()
     data = grid.data
     rows, cols = data.shape
     # Fast path for the common query (uniform costs, plain int cells inside the map): everything
     # the compiled call checks itself (endpoint traversability) is not re-checked here, and any
     # other argument form goes through the full validation below, which raises the typed errors.
+    lo = _UNIFORM_LO.get(unknown) if type(unknown) is str else None
     if (
-        cost_map is None
-        and (unknown == "blocked" or unknown == "free")
+        lo is not None
+        and cost_map is None
         and (method == "auto" or method == "jps")
         and type(unknown_cost) is float
-        and 0.0 <= unknown_cost < math.inf
+        and 0.0 <= unknown_cost < _INF
         and type(start) is tuple
         and type(goal) is tuple
         and len(start) == 2
@@ -779,7 +812,6 @@ def astar(
         ):
             s = sr * cols + sc
             gl = gr * cols + gc
-            lo = 0 if unknown == "blocked" else -128
             ox, oy, yaw = grid.origin
             res = grid.resolution
             n = (rows + 2) * (cols + 2)
@@ -790,7 +822,7 @@ def astar(
             if status == 1:
                 if yaw != 0.0:
                     points = grid.cell_to_world(cells)
-                return Path(cells, points, length, length * res, expanded, time.perf_counter() - t0)
+                return _make_path(cells, points, length, length * res, expanded, _clock() - t0)
             if status == 0:
                 raise _not_connected(s, gl, cols)
             # an endpoint is not traversable: the full path below raises the matching error

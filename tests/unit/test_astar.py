@@ -139,6 +139,33 @@ def test_typed_errors():
         astar(_grid([".#.", ".#.", ".#."]), (0, 0), (0, 2))
 
 
+def test_call_forms_and_edits_in_place_give_the_same_results():
+    # int tuples take the short call path; lists, numpy cells and method="astar" the validated one
+    grid = _grid(["....#...", ".##.#.#.", "....#.#.", "##....#.", "......#."], resolution=0.25)
+    ref = astar(grid, (0, 0), (4, 7), method="astar")
+    first = astar(grid, (0, 0), (4, 7))
+    for s, g in [((0, 0), (4, 7)), ([0, 0], [4, 7]), (np.array([0, 0]), (np.int64(4), 7))]:
+        p = astar(grid, s, g)
+        np.testing.assert_array_equal(p.cells, first.cells)
+        assert p.expanded == first.expanded
+        assert p.length_cells == pytest.approx(ref.length_cells, abs=1e-12)
+        assert p.length_m == pytest.approx(0.25 * ref.length_cells, abs=1e-12)
+        np.testing.assert_allclose(p.points, grid.cell_to_world(p.cells), atol=1e-12)
+        assert p.cells.dtype == np.int64 and p.points.dtype == np.float64
+    # a start occupied and a goal outside: the start is reported first, as for any call form
+    with pytest.raises(StartOccupied):
+        astar(grid, (0, 4), (9, 9))
+    # editing the cells in place is seen by the next call
+    grid.data[3, 5] = OCCUPIED
+    grid.data[4, 5] = OCCUPIED
+    with pytest.raises(NoPathFound):
+        astar(grid, (0, 0), (4, 7))
+    grid.data[3, 5] = FREE
+    assert astar(grid, (0, 0), (4, 7)).length_cells == pytest.approx(
+        astar(grid, (0, 0), (4, 7), method="astar").length_cells, abs=1e-12
+    )
+
+
 def test_method_selection():
     grid = OccupancyGrid(np.zeros((6, 6), np.int8))
     jps = astar(grid, (0, 0), (5, 3))
