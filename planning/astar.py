@@ -270,7 +270,7 @@ def _search(
     return False, expanded
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _build_passable(occ, lo, out):
     """Passability (1/0) of every cell of the 2-D ``occ``, padded by one blocked cell each side."""
     rows, cols = occ.shape
@@ -336,7 +336,7 @@ def _relax_jump(m, n, r, c, gn, w, gr, gc, g, parent, seen, closed, hf, hg, hn, 
     return size + 1
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _jps(pas, w, start, goal, g, parent, seen, closed, hf, hg, hn, gen):
     """Jump point search on padded passability ``pas`` (row stride ``w``); ``(found, expanded)``."""
     dsq = 0.41421356237309515
@@ -426,7 +426,7 @@ def _jps(pas, w, start, goal, g, parent, seen, closed, hf, hg, hn, gen):
     return False, expanded
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _trace_jumps(parent, goal, w):
     """Cells ``(K, 2)`` (unpadded, start first) through the jump points to ``goal``.
 
