@@ -639,6 +639,22 @@ class GridExplorer(abc.ABC):
                 return "path cut by the map"
         return self._extra_replan_reason(known, cur)
 
+    def _corners_blocked(self, known, c: np.ndarray, cur) -> bool:
+        """True when a diagonal step of the cell sequence ``c`` now cuts a blocked corner.
+
+        A diagonal move needs both orthogonal neighbours passable (the planner's rule); a wall
+        seen after planning can block one of them while leaving every path cell free.
+        """
+        if len(c) < 2:
+            return False
+        d = np.diff(c, axis=0)
+        diag = (d[:, 0] != 0) & (d[:, 1] != 0)
+        if not diag.any():
+            return False
+        a, dd = c[:-1][diag], d[diag]
+        corners = np.concatenate([a + dd * (1, 0), a + dd * (0, 1)])
+        return bool(self._blocked(known, corners, cur).any())
+
     def _extra_replan_reason(self, known, cur) -> str:
         return ""
 
@@ -836,7 +852,9 @@ class ExploratoryAStar(GridExplorer):
             h = h[self._ridx[h[:, 0], h[:, 1]] >= j]
             if len(h) and self._blocked(known, h, cur).any():
                 return -1
-        if self._blocked(known, r.cells[j:], cur).any():
+        if self._blocked(known, r.cells[j:], cur).any() or self._corners_blocked(
+            known, r.cells[j:], cur
+        ):
             return -1
         return j
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from core.errors import OutsideMap, StartOccupied
-from core.generators import random_block_map
+from core.generators import paper_map_300, random_block_map
 from core.grid import OccupancyGrid
 from core.mapio import load_map, save_ros_map
 from core.types import Pose2D, State
@@ -245,3 +245,28 @@ def test_incremental_inflation_matches_full_diff():
         k = min(a.index + 1, len(a.path) - 1)
         world.set_pose(0, Pose2D(*a.path.points[k]))
     assert a.status == "reached"
+
+
+def test_kept_route_is_dropped_when_a_new_wall_blocks_a_diagonal_corner():
+    # Seeded 300x300 map 26: a wall seen after planning blocked both orthogonal neighbours of a
+    # diagonal step of the kept route; the robot then cut the corner into a true obstacle.
+    gm = paper_map_300(26)
+    world = World(gm.grid, [State(Pose2D(gm.start_xy[0], gm.start_xy[1], 0.0))], 0.0)
+    run = run_exploration(
+        world,
+        Lidar(LidarParams(range_max=8.0, n_beams=360)),
+        OccupancyMapper(world.grid),
+        ExploratoryAStar(ExplorationParams(scan_range=8.0, robot_radius=0.0)),
+        np.random.default_rng(26),
+        gm.goal_xy,
+        RunParams(goal_mode="known"),
+    )
+    assert run.status == "reached"
+    assert run.true_occupied_entries == 0
+    cells = world.grid.world_to_cell(run.trajectory)
+    steps = np.diff(cells, axis=0)
+    diag = (steps[:, 0] != 0) & (steps[:, 1] != 0)
+    a, d = cells[:-1][diag], steps[diag]
+    # no diagonal step of the driven trajectory passes a corner that is occupied in the truth
+    assert not world.occupied[a[:, 0] + d[:, 0], a[:, 1]].any()
+    assert not world.occupied[a[:, 0], a[:, 1] + d[:, 1]].any()
