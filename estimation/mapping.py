@@ -41,6 +41,11 @@ class MappingParams:
     clear_no_return : bool
         Beams without a return clear cells up to their range (True) or are ignored (False, for
         sensors whose dropouts would otherwise erase walls).
+    hit_offset : float
+        Distance a return is carried on along its beam before its cell is marked occupied, m
+        (>= 0). A return on a wall surface with range noise falls short of the wall cell about
+        half the time, which thickens walls by a cell and closes narrow passages;
+        :meth:`for_range_noise` picks a value from the noise.
     """
 
     l_occ: float = 0.85
@@ -51,6 +56,21 @@ class MappingParams:
     free_threshold: float = -0.3
     nan_policy: str = "mask"
     clear_no_return: bool = True
+    hit_offset: float = 0.0
+
+    @classmethod
+    def for_range_noise(cls, range_std: float, resolution: float, **kw) -> MappingParams:
+        """Parameters whose :attr:`hit_offset` is three range deviations, at most half a cell.
+
+        Three deviations put nearly every noisy wall return back inside its wall cell; more than
+        half a cell would carry beams that graze a corner past it into free space.
+        """
+        if not (math.isfinite(range_std) and range_std >= 0):
+            raise ValueError(f"range_std must be finite and >= 0, got {range_std!r}")
+        if not (math.isfinite(resolution) and resolution > 0):
+            raise ValueError(f"resolution must be finite and > 0, got {resolution!r}")
+        off = min(0.5 * resolution, 3.0 * range_std + 1e-3) if range_std > 0 else 0.0
+        return cls(hit_offset=off, **kw)
 
     def __post_init__(self):
         for name in ("l_occ", "l_free", "l_min", "l_max", "occ_threshold", "free_threshold"):
@@ -68,6 +88,10 @@ class MappingParams:
             raise ValueError("MappingParams.occ_threshold must lie in (0, l_max)")
         if self.nan_policy not in NAN_POLICIES:
             raise ValueError(f"MappingParams.nan_policy must be one of {NAN_POLICIES}")
+        if not (math.isfinite(self.hit_offset) and self.hit_offset >= 0):
+            raise ValueError(
+                f"MappingParams.hit_offset must be finite and >= 0, got {self.hit_offset}"
+            )
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,9 +159,9 @@ class OccupancyMapper:
         ang = np.asarray(scan.angles, dtype=float) + pose.theta
         h, w = self.shape
         free_idx = ray_cells(self._no_walls, self.resolution, self.origin, pose.xy, ang, lens)
-        end = pose.xy + (r[hits] + 1e-6 * self.resolution)[:, None] * np.column_stack(
-            [np.cos(ang[hits]), np.sin(ang[hits])]
-        )
+        end = pose.xy + (r[hits] + p.hit_offset + 1e-6 * self.resolution)[
+            :, None
+        ] * np.column_stack([np.cos(ang[hits]), np.sin(ang[hits])])
         g = to_grid_units(end, self.origin, self.resolution)
         col, row = np.floor(g[:, 0]).astype(np.int64), np.floor(g[:, 1]).astype(np.int64)
         inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)

@@ -197,7 +197,7 @@ def explore_map(
 ):
     """Goal-unknown exploration of ``grid`` from ``start_xy``; returns ``(RunResult, reachable)``."""
     from core.types import Pose2D, State
-    from estimation.mapping import OccupancyMapper
+    from estimation.mapping import MappingParams, OccupancyMapper
     from planning.exploration import ExplorationParams, ExploratoryAStar
     from simulation.lidar import Lidar, LidarParams
     from simulation.world import World
@@ -206,7 +206,9 @@ def explore_map(
     world = World(grid, [State(Pose2D(start[0], start[1], 0.0))], robot_radius)
     reach = reachable_area(world.grid, start, robot_radius)
     lidar = Lidar(LidarParams(range_max=lidar_range, n_beams=beams))
-    mapper = OccupancyMapper(world.grid)
+    mapper = OccupancyMapper(
+        world.grid, MappingParams.for_range_noise(lidar.params.noise_std, world.grid.resolution)
+    )
     planner = ExploratoryAStar(ExplorationParams(scan_range=lidar_range, robot_radius=robot_radius))
     run = run_exploration(
         world,

@@ -388,7 +388,7 @@ class Mission:
     # ------------------------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> tuple[dict, dict]:
         """Build the world and every component. Returns ``(observation, info)``."""
-        from estimation.mapping import OccupancyMapper
+        from estimation.mapping import MappingParams, OccupancyMapper
         from formation.control import make_follower
         from formation.virtual import FormationOffset
         from simulation.lidar import Lidar, LidarParams
@@ -424,7 +424,10 @@ class Mission:
                 dropout_prob=sc.lidar.dropout,
             )
         )
-        self.mapper = OccupancyMapper(grid)
+        # noisy wall returns are carried into their wall cell (walls stay their true thickness)
+        self.mapper = OccupancyMapper(
+            grid, MappingParams.for_range_noise(sc.lidar.noise_std, grid.resolution)
+        )
         self.known = self.mapper.grid()
         self._los = grid_line_of_sight(self.known, sc.chain.los_margin, sc.chain.unknown_blocks)
         self.planner = self._make_planner()
@@ -643,7 +646,7 @@ class Mission:
                 s = self.lidar.scan(self.world, i, self._rng_lidar, self.t)
                 self.scans[i] = s
                 self.scans_static[i] = self._mappable(s, i)
-                self._pending_scans.append(self._for_map(self.scans_static[i]))
+                self._pending_scans.append(self.scans_static[i])
                 if self.chain.is_monitor(i):
                     self.monitor_scans[i].append(s)
             self._track_targets()
@@ -687,19 +690,6 @@ class Mission:
                     self.track_true_ids.add(tr.id)
                 else:
                     self.track_false_ids.add(tr.id)
-
-    def _for_map(self, s: LidarScan) -> LidarScan:
-        """Returns pushed on along their beams by three noise deviations before mapping.
-
-        A simulated return lies exactly on the boundary of the wall cell it hit; with any range
-        noise about half of them fall short, into the free cell in front, which the map would
-        then hold occupied (walls one cell thicker, corridors one cell narrower). Three standard
-        deviations (at most half a cell) put them back inside the wall cell; more would carry
-        grazing beams past wall corners into free cells.
-        """
-        push = min(0.5 * self.true_grid.resolution, 3.0 * self.scenario.lidar.noise_std + 1e-3)
-        r = np.where(s.hits, s.ranges + push, s.ranges)
-        return LidarScan(r, s.angles, s.hits, s.pose, s.max_range, s.time, s.labels)
 
     def _mappable(self, s: LidarScan, i: int) -> LidarScan:
         """The scan without returns on teammates (their positions are known to the team)."""

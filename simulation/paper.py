@@ -228,10 +228,12 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
     static_ref = Reference(goal=w.goal, path=w.plan.points)
     mapper = explorer = None
     if guidance == "exploratory":
-        from estimation.mapping import OccupancyMapper
+        from estimation.mapping import MappingParams, OccupancyMapper
         from planning.exploration import ExplorationParams, ExploratoryAStar
 
-        mapper = OccupancyMapper(w.grid)
+        mapper = OccupancyMapper(
+            w.grid, MappingParams.for_range_noise(lp.noise_std, w.grid.resolution)
+        )
         ex = sc.exploration
         explorer = ExploratoryAStar(
             ExplorationParams(

@@ -87,3 +87,29 @@ def test_no_return_beams_clear_only_when_asked():
 def test_bad_params(kw):
     with pytest.raises(ValueError):
         MappingParams(**kw)
+
+
+def test_hit_offset_keeps_noisy_walls_their_true_thickness():
+    # a noisy LiDAR (1 cm) facing a one-cell wall from 1 m: without the offset about half the
+    # returns fall short into the free cell in front, which then reads occupied
+    grid = _corridor()
+    w = World(grid, [State(Pose2D(2.0, 1.0))], 0.0)
+    lidar = Lidar(LidarParams(range_max=4.0, fov=0.6, n_beams=31, noise_std=0.01))
+    plain = OccupancyMapper(grid)
+    pushed = OccupancyMapper(grid, MappingParams.for_range_noise(0.01, grid.resolution))
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        s = lidar.scan(w, 0, rng)
+        plain.update(s)
+        pushed.update(s)
+    seen = slice(7, 14)  # rows the beams reach at the wall
+    assert plain.grid().occupied_mask[seen, 29].sum() >= 4  # wall thickened to two cells
+    assert pushed.grid().occupied_mask[seen, 29].sum() == 0
+    assert pushed.grid().occupied_mask[seen, 30].all()
+    assert MappingParams.for_range_noise(0.01, 0.1).hit_offset == pytest.approx(0.031)
+    assert MappingParams.for_range_noise(0.5, 0.1).hit_offset == pytest.approx(0.05)  # half a cell
+    assert MappingParams.for_range_noise(0.0, 0.1).hit_offset == 0.0
+    with pytest.raises(ValueError, match="hit_offset"):
+        MappingParams(hit_offset=-0.1)
+    with pytest.raises(ValueError, match="range_std"):
+        MappingParams.for_range_noise(float("nan"), 0.1)
