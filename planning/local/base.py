@@ -251,6 +251,15 @@ class Reference:
         s = np.clip(np.linspace(s0 - behind, s0 + ahead, max(int(n), 2)), 0.0, cum[-1])
         return np.column_stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])])
 
+    def nearest(self, xy) -> tuple[np.ndarray, float]:
+        """Nearest point ``(2,)`` of the polyline to ``xy`` and its distance, m."""
+        pts = self.polyline()
+        p = np.asarray(xy, dtype=float)[:2]
+        if pts.shape[0] == 1:
+            return pts[0].copy(), float(np.hypot(*(pts[0] - p)))
+        s0, d, _, cum = _project(pts, p)
+        return np.array([np.interp(s0, cum, pts[:, 0]), np.interp(s0, cum, pts[:, 1])]), d
+
     def remaining(self, xy) -> float:
         """Distance left along the polyline from the projection of ``xy`` to the goal, plus the
         distance of ``xy`` to the polyline, m (the progress measure of stuck detection)."""
@@ -432,8 +441,12 @@ class GuardedController(ABC):
             self._interrupted()
             return self.settle_at_goal(pose, u_now, reference, t0)
         if self.stuck is not None:
+            goal = (float(reference.goal[0]), float(reference.goal[1]))
+            if goal != getattr(self, "_stuck_goal", goal):
+                self.stuck.new_goal()
+            self._stuck_goal = goal
             if not self.stuck.recovering and self.stuck.observe(reference.remaining(pose)):
-                status = self.stuck.start(pose, obstacles, p.robot_radius)
+                status = self.stuck.start(pose, obstacles, p.robot_radius, reference)
                 self._interrupted()
                 if status == STATUS_REPLAN:
                     u = brake(u_now, self.limits, self.dt)

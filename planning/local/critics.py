@@ -248,6 +248,12 @@ class CriticContext:
         )
 
     @cached_property
+    def start_gap(self) -> float:
+        """Gap at the current pose, discs where they are now, m (negative when overlapping)."""
+        g = clearance(self.start[None, None, :], self.obstacles, 0.0, self.robot_radius, "scan")
+        return float(g[0, 0])
+
+    @cached_property
     def prev_controls(self) -> np.ndarray:
         """``(N, T, m)`` control in force before each step (step 0: ``u_current``)."""
         u0 = np.broadcast_to(self.u_current, (self.n, 1, self.controls.shape[2]))

@@ -53,6 +53,7 @@ from planning.local.critics import (
     PathDistanceCritic,
     SmoothnessCritic,
     SpeedCritic,
+    clearance,
     total_cost,
 )
 from planning.local.stuck import StuckMonitor, StuckParams
@@ -309,6 +310,9 @@ def dynamic_window(u: np.ndarray, limits: KinematicLimits, dt: float) -> np.ndar
     return np.stack([lo, hi], axis=1)
 
 
+FLOOR_SLACK = 0.005  # m a trajectory may dip below the gap floor (point-sampled walls scallop)
+
+
 class _DynamicWindowController(GuardedController, ABC):
     """Sampling machinery shared by :class:`ClassicDWA` and :class:`ImprovedDWA`."""
 
@@ -320,19 +324,40 @@ class _DynamicWindowController(GuardedController, ABC):
         self.dt = float(params.dt)
         self.critics = list(critics)
         self.stuck = StuckMonitor(params.stuck, self.dt) if params.stuck is not None else None
+        self._floor_level = 0.0
 
     @abstractmethod
     def _samples(self, u: np.ndarray) -> np.ndarray:
         """``(N, m)`` constant-command samples of the dynamic window around ``u``."""
 
     def _admissible(self, ctx: CriticContext) -> np.ndarray:
-        return np.all(ctx.gaps > 0.0, axis=1)
+        return np.all(ctx.gaps > self._gap_floor(ctx), axis=1)
+
+    def _gap_floor(self, ctx: CriticContext) -> float:
+        """Smallest admissible gap along a trajectory, m.
+
+        0 normally. A robot already inside its protected radius (range noise, a wall seen late)
+        would have no admissible motion and brake for ever; there the floor is the deepest gap
+        it has been at since it entered (it rises as the robot moves out, so it cannot creep
+        further in), less :data:`FLOOR_SLACK`.
+        """
+        o = ctx.obstacles
+        g0 = ctx.start_gap if (o.n_points or o.n_discs) else np.inf
+        if g0 > 0.0:
+            self._floor_level = 0.0
+            return 0.0
+        if self._floor_level >= 0.0 or g0 < self._floor_level - FLOOR_SLACK:
+            self._floor_level = g0  # just entered, or a newly seen obstacle is closer
+        else:
+            self._floor_level = max(self._floor_level, g0)
+        return self._floor_level - FLOOR_SLACK
 
     def _postprocess(self, u_best, u_now, status):
         return u_best, status
 
     # -- protocol --------------------------------------------------------------------------------
     def reset(self) -> None:
+        self._floor_level = 0.0
         if self.stuck is not None:
             self.stuck.reset()
 
@@ -368,6 +393,15 @@ class _DynamicWindowController(GuardedController, ABC):
         total, terms = total_cost(self.critics, ctx)
         ok = self._admissible(ctx) & np.isfinite(total)
         info = {"n_samples": int(samples.shape[0]), "n_admissible": int(ok.sum()), "carrot": carrot}
+        if not ok.any() and obstacles.n_discs:
+            i = self._evade(ctx, total)
+            if i is not None:
+                info["evade"] = True
+                info["min_gap"] = float(np.min(ctx.gaps[i]))
+                cost_terms = {k: float(v[i]) for k, v in terms.items()}
+                return self._result(
+                    samples[i].copy(), STATUS_OK, cost_terms, t0, samples.shape[0], poses[i], info
+                )
         if not ok.any():
             u = brake(u_now, self.limits, self.dt)
             traj = rollout(pose, u[None, None, :], self.dt, self.limits.model)[0]
@@ -380,6 +414,30 @@ class _DynamicWindowController(GuardedController, ABC):
         return self._result(u_best, status, cost_terms, t0, samples.shape[0], poses[i], info)
 
     # -- helpers ---------------------------------------------------------------------------------
+    def _evade(self, ctx: CriticContext, total: np.ndarray) -> int | None:
+        """The sample to take when every one meets a moving disc within the horizon: among the
+        samples clear of the static obstacles, the one whose first contact comes latest (then
+        the cheapest). Braking in place would wait for a disc that does not give way. None when
+        no sample is clear of the static obstacles (the caller brakes)."""
+        static = Obstacles(points=ctx.obstacles.points)
+        if static.n_points:
+            s_gap = clearance(
+                ctx.poses, static, self.dt, self.params.robot_radius, self.params.clearance_method
+            )
+            free = np.all(s_gap > 0.0, axis=1)
+        else:
+            free = np.ones(ctx.n, dtype=bool)
+        if not free.any():
+            return None
+        hit = ctx.gaps <= 0.0
+        first = np.where(hit.any(axis=1), np.argmax(hit, axis=1), hit.shape[1])
+        first = np.where(free, first, -1)
+        late = first == first.max()
+        cost = np.where(late & np.isfinite(total), total, np.inf)
+        if not np.isfinite(cost).any():
+            cost = np.where(late, 0.0, np.inf)
+        return int(np.argmin(cost))
+
     def path_window(self, reference: Reference, pose) -> np.ndarray | None:
         """The stretch of the reference path the horizon can reach, 0.25 m spacing."""
         if reference.path is None:
@@ -463,15 +521,18 @@ class ImprovedDWA(_DynamicWindowController):
         return np.stack([g.ravel() for g in grids], axis=1)
 
     def _admissible(self, ctx):
-        ok = np.all(ctx.gaps > 0.0, axis=1)
+        floor = self._gap_floor(ctx)
+        ok = np.all(ctx.gaps > floor, axis=1)
         if self.params.braking:
             u = ctx.controls[:, 0, :-1]  # linear channels
             speed = np.sqrt(np.sum(u * u, axis=1))
             gap = np.maximum(np.min(ctx.gaps, axis=1), 0.0)
             # Eq. 18; slowing down is always allowed (otherwise a fast robot near a wall
-            # would have no admissible sample at all)
+            # would have no admissible sample at all). Inside the margin (floor < 0) the
+            # admissible motions never close in on anything, so there is nothing to brake for
             slowest = speed <= np.min(speed) + 1e-12
-            ok &= (speed <= np.sqrt(2.0 * gap * self.limits.a_max)) | slowest
+            if floor >= 0.0:
+                ok &= (speed <= np.sqrt(2.0 * gap * self.limits.a_max)) | slowest
         return ok
 
 

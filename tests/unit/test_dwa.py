@@ -254,3 +254,86 @@ def test_same_inputs_same_commands(name):
     c.reset()
     np.testing.assert_array_equal(run(c), first)
     np.testing.assert_array_equal(run(make_controller(name, LIM)), first)
+
+
+def test_recovery_rejoins_the_path_when_pressed_off_it():
+    # a robot 0.2 m right of its path, facing up, stuck: the recovery turns to face the nearest
+    # path point (to its left), drives there and hands back within 2 cm of the path
+    m = StuckMonitor(StuckParams(rejoin_distance=0.05), dt=0.1)
+    ref = Reference(goal=[0.0, 3.0], path=[[0.0, 0.0], [0.0, 3.0]])
+    pose, u = np.array([0.2, 1.0, math.pi / 2]), np.zeros(2)
+    assert m.start(pose, Obstacles.empty(), 0.15, ref) == "stuck-recovery"
+    steps = 0
+    while (out := m.recovery_controls(pose, u, Obstacles.empty(), LIM, 0.15)) is not None:
+        u = out
+        pose = step(pose, [u[0], 0.0, u[1]], 0.1)
+        steps += 1
+        assert steps < 200
+    assert abs(pose[0]) < 0.03 and abs(pose[1] - 1.0) < 0.03
+    # a wall between the robot and its path: it stops instead of driving into it
+    wall = Obstacles(points=np.column_stack([np.full(41, 0.1), np.linspace(0.0, 2.0, 41)]))
+    m.reset()
+    pose, u = np.array([0.4, 1.0, math.pi]), np.zeros(2)
+    m.start(pose, wall, 0.15, ref)
+    for _ in range(100):
+        out = m.recovery_controls(pose, u, wall, LIM, 0.15)
+        if out is None:
+            break
+        u = out
+        pose = step(pose, [u[0], 0.0, u[1]], 0.1)
+        assert np.min(np.hypot(*(wall.points - pose[:2]).T)) > 0.15
+    assert pose[0] > 0.25
+
+
+def test_goal_change_restarts_the_progress_window():
+    # a new local goal every 2 s farther than the last: the distance left never shrinks over the
+    # 4 s window, yet the robot advances, so it is not stuck
+    c = ImprovedDWA(ImprovedDWAParams(limits=LIM, robot_radius=0.2))
+    pose, u = np.zeros(3), np.zeros(3)
+    for k in range(120):
+        goal = [2.0 + 1.5 * (k // 20), 0.0]
+        res = c.command(State(Pose2D.from_array(pose), v=u[0], omega=u[2]), Reference(goal=goal),
+                        Obstacles.empty())  # fmt: skip
+        assert res.status == "ok", (k, res.status)
+        u = res.command.as_array()
+        pose = step(pose, u, 0.1)
+    assert pose[0] > 5.0
+
+
+def test_disc_in_a_corridor_is_evaded_not_waited_for():
+    # corridor walls 0.25 m either side, a disc coming head-on at 0.3 m/s, 0.7 m away: every
+    # sample meets it within the horizon; braking in place would wait for it
+    xs = np.linspace(-3.0, 3.0, 121)
+    walls = np.vstack([np.column_stack([xs, np.full_like(xs, 0.25)]),
+                       np.column_stack([xs, np.full_like(xs, -0.25)])])  # fmt: skip
+    obs = Obstacles(points=walls, centers=[[0.7, 0.0]], velocities=[[-0.3, 0.0]], radii=[0.2])
+    for c in (
+        ClassicDWA(DWAParams(limits=LIM, robot_radius=0.15, stuck=None)),
+        ImprovedDWA(ImprovedDWAParams(limits=LIM, robot_radius=0.15, stuck=None)),
+    ):
+        res = c.command(State(Pose2D(0, 0, 0), v=0.0), Reference(goal=[3.0, 0.0]), obs)
+        assert res.status == "ok" and res.info["evade"]
+        assert res.command.v < 0.0  # backs away from the disc
+    # without the disc the corridor is free: no evasion
+    res = c.command(State(Pose2D(0, 0, 0)), Reference(goal=[3.0, 0.0]), Obstacles(points=walls))
+    assert res.status == "ok" and "evade" not in res.info and res.command.v > 0
+
+
+def test_robot_inside_its_margin_moves_out_instead_of_stopping():
+    # a wall 0.17 m from the centre of a robot protected to 0.2 m (noise, a late wall): motions
+    # that keep the gap from shrinking stay admissible, so it drives on along the wall
+    wall = Obstacles(points=np.column_stack([np.linspace(-2, 4, 241), np.full(241, 0.17)]))
+    for c in (
+        ClassicDWA(DWAParams(limits=LIM, robot_radius=0.2, stuck=None)),
+        ImprovedDWA(ImprovedDWAParams(limits=LIM, robot_radius=0.2, stuck=None)),
+    ):
+        pose, u = np.zeros(3), np.zeros(3)
+        gap0 = 0.17 - 0.2
+        for _ in range(40):
+            res = c.command(State(Pose2D.from_array(pose), v=u[0], omega=u[2]),
+                            Reference(goal=[3.0, 0.0]), wall)  # fmt: skip
+            assert res.status == "ok"
+            u = res.command.as_array()
+            pose = step(pose, u, 0.1)
+            assert 0.17 - pose[1] - 0.2 >= gap0 - 1e-6  # never closer to the wall
+        assert pose[0] > 0.5
