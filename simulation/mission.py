@@ -555,7 +555,11 @@ class Mission:
         sc = self.scenario
         params = ExplorationParams(
             scan_range=sc.lidar.max_range,
-            robot_radius=sc.team.radius + sc.exploration.inflation_margin,
+            # inflation measures between cell centres, clearance is to wall surfaces: half a
+            # cell more, or diagonal steps pass wall corners closer than the radius
+            robot_radius=sc.team.radius
+            + sc.exploration.inflation_margin
+            + 0.5 * self.true_grid.resolution,
             goal_tolerance=sc.exploration.goal_tolerance,
             local_tolerance=sc.exploration.local_tolerance,
         )

@@ -239,8 +239,12 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
             ExplorationParams(
                 scan_range=lp.max_range,
                 # plan with the clearance the local controllers keep (as the static plan does),
-                # or the route leads into gaps the controller then refuses to enter
-                robot_radius=r + max(ex.inflation_margin, SAFETY_MARGIN + 0.02),
+                # or the route leads into gaps the controller then refuses to enter. Inflation
+                # measures between cell centres, the clearance to wall surfaces: half a cell more
+                # (without it a diagonal step passes a wall corner 0.14 m away at 0.2 m/cell)
+                robot_radius=r
+                + max(ex.inflation_margin, SAFETY_MARGIN + 0.02)
+                + 0.5 * w.grid.resolution,
                 goal_tolerance=ex.goal_tolerance,
                 local_tolerance=ex.local_tolerance,
             )
