@@ -34,6 +34,7 @@ _NOT_METRICS = frozenset(
         "version_chainscout",
         "version_numpy",
         "version_casadi",
+        "code_revision",
     }
 )
 

@@ -55,6 +55,7 @@ META_COLUMNS = (
     "version_chainscout",
     "version_numpy",
     "version_casadi",
+    "code_revision",
 )
 # Columns that measure the machine, not the run (left out when runs are compared): wall-clock
 # timings of any kind and the versions.
@@ -285,7 +286,35 @@ def versions() -> dict[str, str]:
             out[f"version_{name}"] = metadata.version(name)
         except metadata.PackageNotFoundError:
             out[f"version_{name}"] = ""
+    out["code_revision"] = code_revision()
     return out
+
+
+def code_revision() -> str:
+    """Git commit of the source tree (``+dirty`` with uncommitted changes), or ``""`` outside a
+    git checkout: rows of a resumed sweep say which code produced them."""
+    import subprocess
+
+    if not (REPO / ".git").exists():
+        return ""
+    try:
+        head = subprocess.run(
+            ["git", "-C", str(REPO), "rev-parse", "--short=12", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(REPO), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return head + ("+dirty" if dirty else "")
 
 
 def resolve_runner(spec: str) -> Callable[[str, int, dict[str, Any]], Mapping[str, Any]]:
@@ -608,7 +637,9 @@ def comparable(rows: Iterable[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
         out[str(r["run_id"])] = {
             k: (None if isinstance(v, float) and math.isnan(v) else v)
             for k, v in r.items()
-            if not is_timing_column(k) and not str(k).startswith("version_")
+            if not is_timing_column(k)
+            and not str(k).startswith("version_")
+            and k != "code_revision"
         }
     return out
 

@@ -129,6 +129,9 @@ def test_sequential_sweep_records_failures_and_skips_done(tmp_path):
     ok = [r for r in rows if r["status"] != "error"]
     assert all(isinstance(r["value"], float) and r["robots.1.path_length_m"] >= 0 for r in ok)
     assert all(r["version_numpy"] == np.__version__ for r in rows)
+    rev = rows[0]["code_revision"]  # the checkout's commit, or "" outside git
+    assert all(r["code_revision"] == rev for r in rows)
+    assert rev == "" or len(rev.split("+")[0]) == 12
     assert all(r["variant.fail_odd"] in (True, False) for r in rows)
     again = run_sweep(jobs, tmp_path, progress=False)
     assert (again.n_run, again.n_skipped) == (0, 8)
