@@ -8,8 +8,11 @@ better) and pick the cheapest admissible one (Eq. 19). A sample is inadmissible 
 touches an obstacle within the horizon (hard cut-off) or, for the improved DWA, if it is faster
 than it could brake within the smallest gap along its trajectory (Eq. 18, read as
 ``|v| <= sqrt(2 * gap * a_max)``; the yaw-rate half of Eq. 18 is dropped because turning in place
-sweeps nothing for a disc robot). No admissible sample -> brake at the acceleration limit,
-status ``"safe-stop"``.
+sweeps nothing for a disc robot). A robot already inside its protected radius keeps the motions
+that take it no deeper (see :meth:`_DynamicWindowController._gap_floor`). When every sample
+meets a moving disc, the one clear of static obstacles whose first contact comes latest is taken
+(``info["evade"]``): braking in place would wait for a disc that does not give way. No
+admissible sample otherwise -> brake at the acceleration limit, status ``"safe-stop"``.
 
 Differences from PythonRobotics' ``dynamic_window_approach.py``: the rollout is the project's
 Euler step (position from the heading *before* the step; PythonRobotics turns first), and
