@@ -43,9 +43,9 @@ class MappingParams:
         sensors whose dropouts would otherwise erase walls).
     hit_offset : float
         Distance a return is carried on along its beam before its cell is marked occupied, m
-        (>= 0). A return on a wall surface with range noise falls short of the wall cell about
-        half the time, which thickens walls by a cell and closes narrow passages;
-        :meth:`for_range_noise` picks a value from the noise.
+        (>= 0), stopping early at a cell already held occupied. A return on a wall surface with
+        range noise falls short of the wall cell about half the time, which thickens walls by a
+        cell and closes narrow passages; :meth:`for_range_noise` picks a value from the noise.
     """
 
     l_occ: float = 0.85
@@ -141,6 +141,28 @@ class OccupancyMapper:
         out[lo < p.free_threshold] = FREE
         return out
 
+    def _hit_points(self, xy: np.ndarray, r: np.ndarray, ang: np.ndarray) -> np.ndarray:
+        """Grid-unit points ``(K, 2)`` of the cells the returns mark.
+
+        A return is carried on by ``hit_offset`` along its beam, but stops at the first cell on
+        the way the map already holds occupied: a return near a wall corner would otherwise be
+        carried through the wall cell into the free cell beside it.
+        """
+        d = np.column_stack([np.cos(ang), np.sin(ang)])
+        base = r + 1e-6 * self.resolution
+        off = self.params.hit_offset
+        if off <= 0 or r.size == 0:
+            return to_grid_units(xy + base[:, None] * d, self.origin, self.resolution)
+        f = np.linspace(0.0, 1.0, 5)  # steps of at most an eighth of a cell
+        pts = xy + (base[:, None] + off * f[None, :])[..., None] * d[:, None, :]
+        g = to_grid_units(pts.reshape(-1, 2), self.origin, self.resolution).reshape(pts.shape)
+        h, w = self.shape
+        col = np.clip(np.floor(g[..., 0]).astype(np.int64), 0, w - 1)
+        row = np.clip(np.floor(g[..., 1]).astype(np.int64), 0, h - 1)
+        occ = self.log_odds[row, col] > self.params.occ_threshold
+        k = np.where(occ.any(axis=1), np.argmax(occ, axis=1), f.size - 1)
+        return g[np.arange(g.shape[0]), k]
+
     def update(self, scan: LidarScan) -> MapUpdate:
         """Insert one scan at ``scan.pose``. Returns the cells whose class changed."""
         p = self.params
@@ -159,10 +181,7 @@ class OccupancyMapper:
         ang = np.asarray(scan.angles, dtype=float) + pose.theta
         h, w = self.shape
         free_idx = ray_cells(self._no_walls, self.resolution, self.origin, pose.xy, ang, lens)
-        end = pose.xy + (r[hits] + p.hit_offset + 1e-6 * self.resolution)[
-            :, None
-        ] * np.column_stack([np.cos(ang[hits]), np.sin(ang[hits])])
-        g = to_grid_units(end, self.origin, self.resolution)
+        g = self._hit_points(pose.xy, r[hits], ang[hits])
         col, row = np.floor(g[:, 0]).astype(np.int64), np.floor(g[:, 1]).astype(np.int64)
         inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
         # a return exactly at a cell corner may come from either side cell: mark none of them
