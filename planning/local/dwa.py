@@ -9,7 +9,7 @@ touches an obstacle within the horizon (hard cut-off) or, for the improved DWA, 
 than it could brake within the smallest gap along its trajectory (Eq. 18, read as
 ``|v| <= sqrt(2 * gap * a_max)``; the yaw-rate half of Eq. 18 is dropped because turning in place
 sweeps nothing for a disc robot). A robot already inside its protected radius keeps the motions
-that take it no deeper (see :meth:`_DynamicWindowController._gap_floor`). When every sample
+that take it no deeper (see :meth:`_DynamicWindowController._clear`). When every sample
 meets a moving disc, the one clear of static obstacles whose first contact comes latest is taken
 (``info["evade"]``): braking in place would wait for a disc that does not give way. No
 admissible sample otherwise -> brake at the acceleration limit, status ``"safe-stop"``.
@@ -334,26 +334,42 @@ class _DynamicWindowController(GuardedController, ABC):
         """``(N, m)`` constant-command samples of the dynamic window around ``u``."""
 
     def _admissible(self, ctx: CriticContext) -> np.ndarray:
-        return np.all(ctx.gaps > self._gap_floor(ctx), axis=1)
+        return self._clear(ctx)[0]
 
-    def _gap_floor(self, ctx: CriticContext) -> float:
-        """Smallest admissible gap along a trajectory, m.
+    def _clear(self, ctx: CriticContext) -> tuple[np.ndarray, bool]:
+        """Samples whose trajectories keep clear, and whether the robot is inside its margin.
 
-        0 normally. A robot already inside its protected radius (range noise, a wall seen late)
-        would have no admissible motion and brake for ever; there the floor is the deepest gap
-        it has been at since it entered (it rises as the robot moves out, so it cannot creep
-        further in), less :data:`FLOOR_SLACK`.
+        Normally every gap must stay positive. A robot already inside its protected radius
+        (range noise, a wall seen late, a disc that came at it) would have no admissible motion
+        and brake for ever; there static points and discs are judged apart: the static gaps
+        may not drop below the deepest static gap since the robot entered (the level rises as
+        it moves out, so it cannot creep in), the disc gaps not below the current disc gap,
+        each less :data:`FLOOR_SLACK`. Other obstacles keep the floor 0.
         """
-        o = ctx.obstacles
-        g0 = ctx.start_gap if (o.n_points or o.n_discs) else np.inf
-        if g0 > 0.0:
+        if ctx.start_gap > 0.0:
             self._floor_level = 0.0
-            return 0.0
-        if self._floor_level >= 0.0 or g0 < self._floor_level - FLOOR_SLACK:
-            self._floor_level = g0  # just entered, or a newly seen obstacle is closer
-        else:
-            self._floor_level = max(self._floor_level, g0)
-        return self._floor_level - FLOOR_SLACK
+            return np.all(ctx.gaps > 0.0, axis=1), False
+        o, r, m = ctx.obstacles, self.params.robot_radius, self.params.clearance_method
+        start = ctx.start[None, None, :]
+        ok = np.ones(ctx.n, dtype=bool)
+        if o.n_points:
+            pts = Obstacles(points=o.points)
+            s0 = float(clearance(start, pts, 0.0, r, "scan")[0, 0])
+            if s0 > 0.0:
+                self._floor_level, floor = 0.0, 0.0
+            else:
+                if self._floor_level >= 0.0 or s0 < self._floor_level - FLOOR_SLACK:
+                    self._floor_level = s0  # just entered, or a newly seen point is closer
+                else:
+                    self._floor_level = max(self._floor_level, s0)
+                floor = self._floor_level - FLOOR_SLACK
+            ok &= np.all(clearance(ctx.poses, pts, self.dt, r, m) > floor, axis=1)
+        if o.n_discs:
+            discs = Obstacles(centers=o.centers, velocities=o.velocities, radii=o.radii)
+            d0 = float(clearance(start, discs, 0.0, r, "scan")[0, 0])
+            floor = 0.0 if d0 > 0.0 else d0 - FLOOR_SLACK
+            ok &= np.all(clearance(ctx.poses, discs, self.dt, r, m) > floor, axis=1)
+        return ok, True
 
     def _postprocess(self, u_best, u_now, status):
         return u_best, status
@@ -524,8 +540,7 @@ class ImprovedDWA(_DynamicWindowController):
         return np.stack([g.ravel() for g in grids], axis=1)
 
     def _admissible(self, ctx):
-        floor = self._gap_floor(ctx)
-        ok = np.all(ctx.gaps > floor, axis=1)
+        ok, inside = self._clear(ctx)
         if self.params.braking:
             u = ctx.controls[:, 0, :-1]  # linear channels
             speed = np.sqrt(np.sum(u * u, axis=1))
@@ -534,7 +549,7 @@ class ImprovedDWA(_DynamicWindowController):
             # would have no admissible sample at all). Inside the margin (floor < 0) the
             # admissible motions never close in on anything, so there is nothing to brake for
             slowest = speed <= np.min(speed) + 1e-12
-            if floor >= 0.0:
+            if not inside:
                 ok &= (speed <= np.sqrt(2.0 * gap * self.limits.a_max)) | slowest
         return ok
 

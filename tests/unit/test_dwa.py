@@ -337,3 +337,19 @@ def test_robot_inside_its_margin_moves_out_instead_of_stopping():
             pose = step(pose, u, 0.1)
             assert 0.17 - pose[1] - 0.2 >= gap0 - 1e-6  # never closer to the wall
         assert pose[0] > 0.5
+
+
+def test_disc_inside_the_margin_does_not_open_the_walls():
+    # a disc has come within the margin (gap -0.1 m): the floor for discs drops, the one for
+    # the wall 0.01 m outside the margin stays at 0, so no motion may approach the wall
+    wall = np.column_stack([np.linspace(-2, 4, 241), np.full(241, 0.21)])
+    obs = Obstacles(points=wall, centers=[[-0.45, 0.0]], velocities=[[0.0, 0.0]], radii=[0.35])
+    for c in (
+        ClassicDWA(DWAParams(limits=LIM, robot_radius=0.2, stuck=None)),
+        ImprovedDWA(ImprovedDWAParams(limits=LIM, robot_radius=0.2, stuck=None)),
+    ):
+        res = c.command(State(Pose2D(0, 0, 0.3)), Reference(goal=[3.0, 1.0]), obs)
+        assert res.status == "ok"
+        traj = res.trajectory
+        wall_gap = np.min(np.hypot(traj[:, None, 0] - wall[:, 0], traj[:, None, 1] - wall[:, 1]))
+        assert wall_gap - 0.2 > 0.0
