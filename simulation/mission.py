@@ -334,10 +334,14 @@ def make_local_controller(
     r = robot_radius + SAFETY_MARGIN
     common = {"dt": dt, "robot_radius": r, "lookahead": 0.8, "goal_tolerance": goal_tolerance}
     tuned = {"mu": 0.05, "lam": 0.08, "gamma": 0.3}
+    # a robot found inside the margin may go at most half of it deeper while it moves on
+    escape = {"max_intrusion": 0.5 * SAFETY_MARGIN}
     if name == "dwa-classic":
-        return make_controller(name, limits, **common)
+        return make_controller(name, limits, **common, **escape)
     if name == "dwa":
-        return make_controller(name, limits, **common, **tuned, predict_time=1.5, n_v=7, n_omega=15)
+        return make_controller(
+            name, limits, **common, **tuned, **escape, predict_time=1.5, n_v=7, n_omega=15
+        )
     if name == "mpc":
         return make_controller(name, limits, **common, **tuned)
     raise ConfigError(f"control.local must be one of dwa, dwa-classic, mpc; got {name!r}")

@@ -117,6 +117,9 @@ class DWAParams:
     clearance_method : str
         ``"auto" | "scan" | "broadcast" | "kdtree"`` (see
         :func:`planning.local.critics.point_clearance_sq`).
+    max_intrusion : float
+        How far into ``robot_radius`` a robot that finds itself inside it may go while it moves
+        on, m (>= 0; keep it below the margin ``robot_radius`` adds to the body).
     """
 
     limits: KinematicLimits = field(default_factory=KinematicLimits)
@@ -134,6 +137,7 @@ class DWAParams:
     stuck_flag_cons: float = 0.001
     stuck: StuckParams | None = field(default_factory=StuckParams)
     clearance_method: str = "auto"
+    max_intrusion: float = 0.02
 
     def __post_init__(self):
         if not isinstance(self.limits, KinematicLimits):
@@ -142,7 +146,7 @@ class DWAParams:
             self, "dt", "predict_time", "v_resolution", "omega_resolution", "goal_tolerance"
         )
         check_nonneg(self, "heading_gain", "speed_gain", "obstacle_gain", "path_gain")
-        check_nonneg(self, "robot_radius", "lookahead", "stuck_flag_cons")
+        check_nonneg(self, "robot_radius", "lookahead", "stuck_flag_cons", "max_intrusion")
         if self.predict_time < self.dt:
             raise ValueError("DWAParams.predict_time must be >= dt")
         _check_common(self)
@@ -233,6 +237,9 @@ class ImprovedDWAParams:
         Progress watchdog and recovery (None disables).
     clearance_method : str
         ``"auto" | "scan" | "broadcast" | "kdtree"``.
+    max_intrusion : float
+        How far into ``robot_radius`` a robot that finds itself inside it may go while it moves
+        on, m (>= 0; keep it below the margin ``robot_radius`` adds to the body).
     """
 
     limits: KinematicLimits = field(default_factory=KinematicLimits)
@@ -255,13 +262,14 @@ class ImprovedDWAParams:
     lookahead: float = 1.5
     stuck: StuckParams | None = field(default_factory=StuckParams)
     clearance_method: str = "auto"
+    max_intrusion: float = 0.02
 
     def __post_init__(self):
         if not isinstance(self.limits, KinematicLimits):
             raise ValueError("ImprovedDWAParams.limits must be a KinematicLimits")
         check_positive(self, "dt", "predict_time", "lam", "goal_tolerance")
         check_nonneg(self, "alpha", "beta", "gamma", "delta", "path_weight", "mu", "robot_radius")
-        check_nonneg(self, "lookahead")
+        check_nonneg(self, "lookahead", "max_intrusion")
         for n in ("n_v", "n_vy", "n_omega"):
             v = getattr(self, n)
             if int(v) != v or v < 1:
@@ -327,7 +335,6 @@ class _DynamicWindowController(GuardedController, ABC):
         self.dt = float(params.dt)
         self.critics = list(critics)
         self.stuck = StuckMonitor(params.stuck, self.dt) if params.stuck is not None else None
-        self._floor_level = 0.0
 
     @abstractmethod
     def _samples(self, u: np.ndarray) -> np.ndarray:
@@ -341,13 +348,13 @@ class _DynamicWindowController(GuardedController, ABC):
 
         Normally every gap must stay positive. A robot already inside its protected radius
         (range noise, a wall seen late, a disc that came at it) would have no admissible motion
-        and brake for ever; there static points and discs are judged apart: the static gaps
-        may not drop below the deepest static gap since the robot entered (the level rises as
-        it moves out, so it cannot creep in), the disc gaps not below the current disc gap,
-        each less :data:`FLOOR_SLACK`. Other obstacles keep the floor 0.
+        and brake for ever; there static points and discs are judged apart. The static gaps may
+        drop :data:`FLOOR_SLACK` below the current one but never below ``-max_intrusion``
+        (deeper than that, only motions that take it no deeper); noisy scans would otherwise
+        walk the robot into a wall a few millimetres at a time. The disc gaps may not drop below
+        the current disc gap less the slack. Other obstacles keep the floor 0.
         """
         if ctx.start_gap > 0.0:
-            self._floor_level = 0.0
             return np.all(ctx.gaps > 0.0, axis=1), False
         o, r, m = ctx.obstacles, self.params.robot_radius, self.params.clearance_method
         start = ctx.start[None, None, :]
@@ -355,14 +362,13 @@ class _DynamicWindowController(GuardedController, ABC):
         if o.n_points:
             pts = Obstacles(points=o.points)
             s0 = float(clearance(start, pts, 0.0, r, "scan")[0, 0])
+            limit = -self.params.max_intrusion
             if s0 > 0.0:
-                self._floor_level, floor = 0.0, 0.0
+                floor = 0.0
+            elif s0 > limit:
+                floor = max(s0 - FLOOR_SLACK, limit)
             else:
-                if self._floor_level >= 0.0 or s0 < self._floor_level - FLOOR_SLACK:
-                    self._floor_level = s0  # just entered, or a newly seen point is closer
-                else:
-                    self._floor_level = max(self._floor_level, s0)
-                floor = self._floor_level - FLOOR_SLACK
+                floor = s0 - 1e-9
             ok &= np.all(clearance(ctx.poses, pts, self.dt, r, m) > floor, axis=1)
         if o.n_discs:
             discs = Obstacles(centers=o.centers, velocities=o.velocities, radii=o.radii)
@@ -376,7 +382,6 @@ class _DynamicWindowController(GuardedController, ABC):
 
     # -- protocol --------------------------------------------------------------------------------
     def reset(self) -> None:
-        self._floor_level = 0.0
         if self.stuck is not None:
             self.stuck.reset()
 

@@ -320,23 +320,39 @@ def test_disc_in_a_corridor_is_evaded_not_waited_for():
 
 
 def test_robot_inside_its_margin_moves_out_instead_of_stopping():
-    # a wall 0.17 m from the centre of a robot protected to 0.2 m (noise, a late wall): motions
-    # that keep the gap from shrinking stay admissible, so it drives on along the wall
-    wall = Obstacles(points=np.column_stack([np.linspace(-2, 4, 241), np.full(241, 0.17)]))
+    # a wall 0.185 m from the centre of a robot protected to 0.2 m (noise, a late wall): it may
+    # go on along the wall, never deeper than max_intrusion (0.02 m) into its radius
+    wall = Obstacles(points=np.column_stack([np.linspace(-2, 4, 241), np.full(241, 0.185)]))
     for c in (
         ClassicDWA(DWAParams(limits=LIM, robot_radius=0.2, stuck=None)),
         ImprovedDWA(ImprovedDWAParams(limits=LIM, robot_radius=0.2, stuck=None)),
     ):
         pose, u = np.zeros(3), np.zeros(3)
-        gap0 = 0.17 - 0.2
         for _ in range(40):
             res = c.command(State(Pose2D.from_array(pose), v=u[0], omega=u[2]),
                             Reference(goal=[3.0, 0.0]), wall)  # fmt: skip
             assert res.status == "ok"
             u = res.command.as_array()
             pose = step(pose, u, 0.1)
-            assert 0.17 - pose[1] - 0.2 >= gap0 - 1e-6  # never closer to the wall
+            assert 0.185 - pose[1] - 0.2 >= -0.02 - 1e-6
         assert pose[0] > 0.5
+    # deeper than that (0.05 m in): only motions that take it no deeper, and it does not brake
+    # for ever: it leaves the wall
+    wall = Obstacles(points=np.column_stack([np.linspace(-2, 4, 241), np.full(241, 0.15)]))
+    for c in (
+        ClassicDWA(DWAParams(limits=LIM, robot_radius=0.2, stuck=None)),
+        ImprovedDWA(ImprovedDWAParams(limits=LIM, robot_radius=0.2, stuck=None)),
+    ):
+        pose, u = np.zeros(3), np.zeros(3)
+        for _ in range(60):
+            res = c.command(State(Pose2D.from_array(pose), v=u[0], omega=u[2]),
+                            Reference(goal=[3.0, -1.0]), wall)  # fmt: skip
+            assert res.status == "ok"
+            u = res.command.as_array()
+            new = step(pose, u, 0.1)
+            assert new[1] <= pose[1] + 1e-6  # never towards the wall
+            pose = new
+        assert pose[1] < -0.1
 
 
 def test_disc_inside_the_margin_does_not_open_the_walls():
