@@ -196,7 +196,12 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
     from core.types import Pose2D, State
     from planning.local import Obstacles, Reference
     from simulation.lidar import STATIC_LABEL, Lidar, LidarParams
-    from simulation.mission import SAFETY_MARGIN, make_local_controller
+    from simulation.mission import (
+        OBSTACLE_VOXEL,
+        SAFETY_MARGIN,
+        crop_points,
+        make_local_controller,
+    )
     from simulation.world import STATIC_ID, World
 
     method = params.get("method")
@@ -260,6 +265,7 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
     planner_errors = 0
     statuses: dict[str, int] = {}
     scan = None
+    near = np.empty((0, 2))  # static returns around the robot, m
     for k in range(int(round(sc.sim.max_time / dt))):
         pose = world.pose(0)
         if float(np.hypot(*(pose.xy - w.goal))) <= sc.exploration.goal_tolerance:
@@ -268,6 +274,15 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
         if scan is None or k % lp.every_steps == 0:
             scan = lidar.scan(world, 0, rng, k * dt)
             static_hit = scan.hits & (scan.labels == STATIC_LABEL)
+            # the walls do not move: the returns seen around the robot stay valid (a local
+            # point map), which keeps the controller from going blind when a disc right at the
+            # robot shadows the current scan
+            near = crop_points(
+                np.vstack([near, _static_points(scan, static_hit)]),
+                pose.xy,
+                2.0 * limits.v_max + r + 1.5,
+                OBSTACLE_VOXEL,
+            )
         if explorer is not None and k % sc.mapping.every_steps == 0:
             # the discs are tracked, not mapped: their returns only clear the cells in front
             mapper.update(_static_only(scan, static_hit))
@@ -296,7 +311,7 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
             vels = np.array([d.velocity for d in world.disc_states]).reshape(-1, 2)
             radii = np.array([d.radius for d in world.discs])
             obs = Obstacles(
-                points=_near_points(scan, static_hit, limits.v_max, r),
+                points=near,
                 centers=centres,
                 velocities=vels,
                 radii=radii,
@@ -376,13 +391,12 @@ def _static_only(scan, hits: np.ndarray):
     )
 
 
-def _near_points(scan, static_hit: np.ndarray, v_max: float, radius: float) -> np.ndarray:
-    """Static LiDAR returns within reach of the controller's horizon (the rest cannot matter)."""
-    keep = static_hit & (scan.ranges <= 2.0 * v_max + radius + 1.0)
-    if not keep.any():
+def _static_points(scan, static_hit: np.ndarray) -> np.ndarray:
+    """World ``(K, 2)`` points of the static returns of ``scan``, m."""
+    if not static_hit.any():
         return np.empty((0, 2))
-    ang = scan.angles[keep] + scan.pose.theta
-    rng = scan.ranges[keep]
+    ang = scan.angles[static_hit] + scan.pose.theta
+    rng = scan.ranges[static_hit]
     return scan.pose.xy + rng[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
 
 
@@ -741,7 +755,7 @@ E2 = Experiment(
     runner="simulation.paper:run_e2",
     methods=tuple(E2_METHODS),
     seeds=100,
-    fixed={"sim.max_time": 120.0},
+    fixed={"sim.max_time": 240.0},
     quick_seeds=2,
     quick_fixed={"sim.max_time": 12.0},
     scenario="paper-150-dynamic",
