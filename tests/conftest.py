@@ -27,3 +27,25 @@ def data_path(*parts: str) -> Path:
 def shared_data():
     """Callable fixture: ``shared_data("movingai", "den312d")`` -> Path, skipping when absent."""
     return data_path
+
+
+def run_notebook(name: str, timeout: int = 120) -> tuple[str, int]:
+    """Execute ``notebooks/NAME`` headless on its small settings (``FULL = False`` must be in a
+    code cell); returns the text of its outputs and the number of images. A cell error fails."""
+    import nbformat
+    from nbclient import NotebookClient
+
+    nb = nbformat.read(REPO / "notebooks" / name, as_version=4)
+    assert any("FULL = False" in c.source for c in nb.cells if c.cell_type == "code")
+    client = NotebookClient(
+        nb, kernel_name="python3", timeout=timeout, resources={"metadata": {"path": str(REPO)}}
+    )
+    client.execute()
+    text, images = "", 0
+    for cell in nb.cells:
+        for out in cell.get("outputs", []):
+            assert out.get("output_type") != "error", out
+            data = out.get("data", {})
+            text += data.get("text/markdown", "") + data.get("text/plain", "") + out.get("text", "")
+            images += "image/png" in data
+    return text, images
