@@ -441,8 +441,8 @@ class _DynamicWindowController(GuardedController, ABC):
     def _evade(self, ctx: CriticContext, total: np.ndarray) -> int | None:
         """The sample to take when every one meets a moving disc within the horizon: among the
         samples clear of the static obstacles, the one whose first contact comes latest (then
-        the cheapest). Braking in place would wait for a disc that does not give way. None when
-        no sample is clear of the static obstacles (the caller brakes)."""
+        the one that stays farthest away). Braking in place would wait for a disc that does not
+        give way. None when no sample is clear of the static obstacles (the caller brakes)."""
         static = Obstacles(points=ctx.obstacles.points)
         if static.n_points:
             s_gap = clearance(
@@ -457,10 +457,10 @@ class _DynamicWindowController(GuardedController, ABC):
         first = np.where(hit.any(axis=1), np.argmax(hit, axis=1), hit.shape[1])
         first = np.where(free, first, -1)
         late = first == first.max()
-        cost = np.where(late & np.isfinite(total), total, np.inf)
-        if not np.isfinite(cost).any():
-            cost = np.where(late, 0.0, np.inf)
-        return int(np.argmin(cost))
+        # contact times tie at the step resolution: among the latest, keep the farthest away
+        # over the horizon (backing or turning away), not the cheapest towards the goal
+        room = np.where(late, np.sum(np.minimum(ctx.gaps, 1.0), axis=1), -np.inf)
+        return int(np.argmax(room))
 
     def path_window(self, reference: Reference, pose) -> np.ndarray | None:
         """The stretch of the reference path the horizon can reach, 0.25 m spacing."""
