@@ -87,7 +87,7 @@ def test_experiment_jobs_and_bad_input():
     assert main(["paper", "E9", "--out", "/tmp/never"]) == 2
     other = experiment_jobs(experiment("E2"), seeds=1, scenario="demo", **{"dynamic.count": 3})
     assert other[0].scenario == "demo"
-    assert dict(other[0].fixed) == {"sim.max_time": 120.0, "dynamic.count": 3}
+    assert dict(other[0].fixed) == {"sim.max_time": 240.0, "dynamic.count": 3}
     with pytest.raises(ValueError, match="builds its own maps"):
         experiment_jobs(experiment("E1"), seeds=1, scenario="demo")
     assert main(["paper", "E2", "--set", "novalue", "--out", "/tmp/never"]) == 2

@@ -202,7 +202,9 @@ def test_resume_after_interrupted_pool_sweep_has_no_duplicates_and_no_gaps(tmp_p
     """Ctrl-C (SIGINT to the process group) of a 2-worker sweep; SIGKILL of a mission sweep is
     in test_sweep_mission."""
     workers, sig = 2, signal.SIGINT
-    seeds = 16
+    # 40 x 0.15 s on 2 workers: 3 s of work, so the interrupt after 3 rows lands mid-sweep even
+    # when a loaded machine is slow to notice the rows
+    seeds = 40
     table = tmp_path / RESULTS_FILE
     rc = _kill_after_rows(_sweep_cmd(tmp_path, seeds, workers), table, 3, sig)
     assert rc != 0  # killed (-9) or interrupted (130)
