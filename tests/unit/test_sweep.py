@@ -181,6 +181,9 @@ def _kill_after_rows(cmd, table: Path, n_rows: int, sig: int) -> int:
         cwd=REPO,
         env=env,
         start_new_session=True,
+        # a terminal's Ctrl-C: a parent started in the background (e.g. `make test &`) passes
+        # SIGINT on ignored, and Python then never raises KeyboardInterrupt
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )
