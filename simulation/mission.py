@@ -804,12 +804,14 @@ class Mission:
                     ref = Reference(goal=seg[-1], path=seg if len(seg) >= 2 else None)
                     res = self.local[i].command(state, ref, obs)
                     self.local_status[res.status] = self.local_status.get(res.status, 0) + 1
-                    if res.status in ("ok", "goal-reached"):
+                    if res.status in ("ok", "goal-reached", "stuck-recovery"):
+                        # a recovery turns in place or rejoins the path with its own clearance
+                        # check, slowly; pursuing the path at speed instead cut wall corners
                         cmd = res.command
                         self.mode_counts["local"] += 1
                     else:
                         # No admissible sample (e.g. the body already inside the controller's
-                        # protected radius next to a wall corner) or a stuck recovery: pursue the
+                        # protected radius next to a wall corner) or a replan request: pursue the
                         # planned path, which keeps the planner's clearance; the final one-step
                         # check below still refuses any step into a perceived obstacle, so the
                         # robot turns on the spot until a step leads away from it.
