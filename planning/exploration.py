@@ -280,6 +280,21 @@ def make_path(grid: OccupancyGrid, cells: np.ndarray, expanded: int = 0, t: floa
     )
 
 
+def inflation_radius(clearance_m: float, resolution: float) -> float:
+    """The :attr:`ExplorationParams.robot_radius` that keeps ``clearance_m`` (m) between every
+    path cell centre and the wall *surfaces*.
+
+    Inflation compares cell-centre distances; a wall cell's surface lies up to half a cell nearer
+    than its centre, so without the half cell a diagonal step passes a wall corner at
+    ``0.71 * resolution`` from the corner cell's centre line (0.14 m at 0.2 m/cell).
+    """
+    if not (math.isfinite(clearance_m) and clearance_m >= 0):
+        raise ValueError(f"clearance_m must be finite and >= 0, got {clearance_m!r}")
+    if not (math.isfinite(resolution) and resolution > 0):
+        raise ValueError(f"resolution must be finite and > 0, got {resolution!r}")
+    return clearance_m + 0.5 * resolution
+
+
 def footprint_offsets(radius_cells: float) -> np.ndarray:
     """``(K, 2)`` cell offsets whose centres lie within ``radius_cells`` of the origin cell centre."""
     r = int(math.floor(radius_cells + 1e-9))

@@ -553,17 +553,15 @@ class Mission:
         return out
 
     def _make_planner(self):
-        from planning.exploration import ExplorationParams, ExploratoryAStar
+        from planning.exploration import ExplorationParams, ExploratoryAStar, inflation_radius
         from planning.frontier import FrontierExplorer
 
         sc = self.scenario
         params = ExplorationParams(
             scan_range=sc.lidar.max_range,
-            # inflation measures between cell centres, clearance is to wall surfaces: half a
-            # cell more, or diagonal steps pass wall corners closer than the radius
-            robot_radius=sc.team.radius
-            + sc.exploration.inflation_margin
-            + 0.5 * self.true_grid.resolution,
+            robot_radius=inflation_radius(
+                sc.team.radius + sc.exploration.inflation_margin, self.true_grid.resolution
+            ),
             goal_tolerance=sc.exploration.goal_tolerance,
             local_tolerance=sc.exploration.local_tolerance,
         )

@@ -234,7 +234,7 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
     mapper = explorer = None
     if guidance == "exploratory":
         from estimation.mapping import MappingParams, OccupancyMapper
-        from planning.exploration import ExplorationParams, ExploratoryAStar
+        from planning.exploration import ExplorationParams, ExploratoryAStar, inflation_radius
 
         mapper = OccupancyMapper(
             w.grid, MappingParams.for_range_noise(lp.noise_std, w.grid.resolution)
@@ -244,12 +244,10 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
             ExplorationParams(
                 scan_range=lp.max_range,
                 # plan with the clearance the local controllers keep (as the static plan does),
-                # or the route leads into gaps the controller then refuses to enter. Inflation
-                # measures between cell centres, the clearance to wall surfaces: half a cell more
-                # (without it a diagonal step passes a wall corner 0.14 m away at 0.2 m/cell)
-                robot_radius=r
-                + max(ex.inflation_margin, SAFETY_MARGIN + 0.02)
-                + 0.5 * w.grid.resolution,
+                # or the route leads into gaps the controller then refuses to enter
+                robot_radius=inflation_radius(
+                    r + max(ex.inflation_margin, SAFETY_MARGIN + 0.02), w.grid.resolution
+                ),
                 goal_tolerance=ex.goal_tolerance,
                 local_tolerance=ex.local_tolerance,
             )

@@ -21,6 +21,7 @@ from planning.exploration import (
     follow_path,
     footprint_offsets,
     frontier_mask,
+    inflation_radius,
     make_path,
 )
 from planning.frontier import FrontierCost, FrontierExplorer
@@ -199,3 +200,31 @@ def test_slivers_narrower_than_min_frontier_end_exploration():
     assert ExploratoryAStar(_params(robot_radius=0.2)).step(_grid(d), pose, None).done
     with pytest.raises(ValueError, match="min_frontier"):
         ExplorationParams(min_frontier=-0.1)
+
+
+def test_inflation_radius_keeps_the_clearance_to_wall_surfaces():
+    # 0.2 m cells, a block of walls: with the half cell every cell the planner may use keeps the
+    # 0.2 m asked for from the wall squares; without it the cells diagonal to the block's
+    # corners stay usable 0.14 m from the corner
+    res = 0.2
+    d = np.zeros((30, 30), np.int8)
+    d[10:20, 10:20] = OCCUPIED
+    grid = OccupancyGrid(d, res)
+    walls = np.argwhere(d == OCCUPIED)
+
+    def surface_gap(cells):
+        p = (cells[:, None, :] + 0.5) * res  # centres, (row, col) order in metres
+        lo, hi = walls[None] * res, (walls[None] + 1) * res
+        gap = np.maximum(np.maximum(lo - p, p - hi), 0.0)
+        return float(np.min(np.hypot(gap[..., 0], gap[..., 1])))
+
+    gaps = {}
+    for name, radius in (("centres", 0.2), ("surfaces", inflation_radius(0.2, res))):
+        pl = ExploratoryAStar(_params(robot_radius=radius, scan_range=20.0))
+        assert pl.step(grid, Pose2D(1.1, 3.1, 0.0), (5.1, 4.9)).path is not None
+        gaps[name] = surface_gap(np.argwhere(~pl.inflated(grid)))
+    assert gaps["surfaces"] >= 0.2 - 1e-9
+    assert gaps["centres"] == pytest.approx(0.1 * math.sqrt(2.0))
+    assert inflation_radius(0.2, 0.2) == pytest.approx(0.3)
+    with pytest.raises(ValueError, match="resolution"):
+        inflation_radius(0.2, 0.0)
