@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from core.validation import check_positive
+
 UNICYCLE = "unicycle"
 MECANUM = "mecanum"
 MODELS = (UNICYCLE, MECANUM)
@@ -53,10 +55,7 @@ class KinematicLimits:
     def __post_init__(self):
         if self.model not in MODELS:
             raise ValueError(f"KinematicLimits.model must be one of {MODELS}, got {self.model!r}")
-        for name in ("v_max", "omega_max", "a_max", "alpha_max"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"KinematicLimits.{name} must be > 0, got {v!r}")
+        check_positive(self, "v_max", "omega_max", "a_max", "alpha_max")
         if not (np.isfinite(self.v_min) and self.v_min <= self.v_max):
             raise ValueError(f"KinematicLimits.v_min must be <= v_max, got {self.v_min!r}")
         if not (np.isfinite(self.vy_max) and self.vy_max >= 0):

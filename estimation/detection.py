@@ -26,6 +26,7 @@ from scipy.stats import chi2
 from core.errors import ConfigError
 from core.raycast import ray_circle_ranges
 from core.types import LidarScan, Pose2D
+from core.validation import check_nonneg, check_positive
 
 
 @dataclass(frozen=True)
@@ -68,21 +69,17 @@ class DetectorParams:
     bearing_sigma_floor: float = 0.005
 
     def __post_init__(self):
-        for name in (
+        check_positive(
+            self,
             "robot_radius",
             "jump_threshold",
             "scan_range_sigma",
             "max_fit_rms",
             "range_sigma_floor",
             "bearing_sigma_floor",
-        ):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ConfigError(f"DetectorParams.{name} must be finite and > 0, got {v!r}")
-        for name in ("radius_margin", "map_clearance"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v >= 0):
-                raise ConfigError(f"DetectorParams.{name} must be finite and >= 0, got {v!r}")
+            error=ConfigError,
+        )
+        check_nonneg(self, "radius_margin", "map_clearance", error=ConfigError)
         if not (isinstance(self.min_points, int) and self.min_points >= 3):
             raise ConfigError(
                 f"DetectorParams.min_points must be an int >= 3, got {self.min_points!r}"

@@ -52,6 +52,7 @@ from scipy.spatial import cKDTree
 from core.angles import wrap_angle
 from core.errors import ChainscoutError, ConfigError
 from core.se2 import compose, inverse, relative, transform_points
+from core.validation import check_count
 
 OUTLIER_METHODS = ("statistical", "radius", "none")
 ICP_METHODS = ("point_to_point", "point_to_line")
@@ -217,17 +218,12 @@ class FusionParams:
         if any(b > a for a, b in zip(d, d[1:], strict=False)):
             raise ConfigError(f"FusionParams.icp_distances must not increase, got {d!r}")
         object.__setattr__(self, "icp_distances", d)
-        for name in (
-            "icp_max_iterations",
-            "min_points",
-            "outlier_neighbors",
-            "radius_min_points",
-            "threads",
-            "min_correspondences",
-        ):
-            v = getattr(self, name)
-            if int(v) != v or v < 1:
-                raise ConfigError(f"FusionParams.{name} must be an integer >= 1, got {v!r}")
+        check_count(
+            self,
+            *("icp_max_iterations", "min_points", "outlier_neighbors", "radius_min_points"),
+            *("threads", "min_correspondences"),
+            error=ConfigError,
+        )
         if int(self.max_pairs_per_view) != self.max_pairs_per_view or self.max_pairs_per_view < 0:
             raise ConfigError(
                 f"FusionParams.max_pairs_per_view must be an integer >= 0, "

@@ -51,6 +51,7 @@ from scipy.stats import chi2
 
 from core.angles import wrap_angle
 from core.errors import ConfigError
+from core.validation import check_nonneg, check_positive
 
 #: Measurement kinds.
 OBSERVER = "observer"  # i detects j
@@ -118,24 +119,21 @@ class RelativeEKFParams:
     time_tolerance: float = 1e-6
 
     def __post_init__(self):
-        for name in ("alpha1", "alpha2", "alpha3", "alpha4", "q_trans", "q_rot", "time_tolerance"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v >= 0):
-                raise ConfigError(f"RelativeEKFParams.{name} must be finite and >= 0, got {v!r}")
+        check_nonneg(
+            self,
+            *("alpha1", "alpha2", "alpha3", "alpha4", "q_trans", "q_rot", "time_tolerance"),
+            error=ConfigError,
+        )
         if not (isinstance(self.reinit_after, int) and self.reinit_after >= 0):
             raise ConfigError(
                 f"RelativeEKFParams.reinit_after must be an int >= 0, got {self.reinit_after!r}"
             )
-        for name in (
-            "range_sigma",
-            "bearing_sigma",
-            "heading_sigma",
-            "init_heading_sigma",
-            "reinit_heading_sigma",
-        ):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ConfigError(f"RelativeEKFParams.{name} must be finite and > 0, got {v!r}")
+        check_positive(
+            self,
+            *("range_sigma", "bearing_sigma", "heading_sigma"),
+            *("init_heading_sigma", "reinit_heading_sigma"),
+            error=ConfigError,
+        )
         g = self.gate_probability
         if not (np.isfinite(g) and 0 < g <= 1):
             raise ConfigError(f"RelativeEKFParams.gate_probability must be in (0, 1], got {g!r}")

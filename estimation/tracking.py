@@ -33,6 +33,7 @@ from scipy.spatial import cKDTree
 from core.errors import ConfigError
 from core.grid import OccupancyGrid
 from core.raycast import cast_rays, ray_circle_ranges, visible_cells
+from core.validation import check_count, check_nonneg, check_positive
 
 
 @dataclass(frozen=True)
@@ -83,25 +84,16 @@ class TrackerParams:
     max_unobserved_s: float = 5.0
 
     def __post_init__(self):
-        for name in (
-            "static_distance",
-            "cluster_radius",
-            "merge_distance",
-            "accel_sigma",
-            "meas_sigma",
-            "init_speed_sigma",
-            "gate_chi2",
-            "max_unobserved_s",
-        ):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ConfigError(f"TrackerParams.{name} must be > 0, got {v!r}")
-        if not (np.isfinite(self.target_radius) and self.target_radius >= 0):
-            raise ConfigError(f"TrackerParams.target_radius must be >= 0, got {self.target_radius}")
-        for name in ("min_cluster_points", "confirm_m", "confirm_n", "max_misses"):
-            v = getattr(self, name)
-            if int(v) != v or v < 1:
-                raise ConfigError(f"TrackerParams.{name} must be an integer >= 1, got {v!r}")
+        check_positive(
+            self,
+            *("static_distance", "cluster_radius", "merge_distance", "accel_sigma"),
+            *("meas_sigma", "init_speed_sigma", "gate_chi2", "max_unobserved_s"),
+            error=ConfigError,
+        )
+        check_nonneg(self, "target_radius", error=ConfigError)
+        check_count(
+            self, "min_cluster_points", "confirm_m", "confirm_n", "max_misses", error=ConfigError
+        )
         if self.confirm_m > self.confirm_n:
             raise ConfigError(
                 f"TrackerParams.confirm_m ({self.confirm_m}) must be <= confirm_n "

@@ -42,6 +42,7 @@ from scipy import ndimage
 from core.errors import GoalOccupied, NoPathFound, OutsideMap, StartOccupied
 from core.grid import FREE, OCCUPIED, OccupancyGrid
 from core.types import Path, Pose2D
+from core.validation import check_nonneg, check_positive
 
 MOVING = "moving"
 REACHED = "reached"
@@ -188,25 +189,13 @@ class ExplorationParams:
     max_decisions: int = 200_000
 
     def __post_init__(self):
-        for name in ("scan_range", "gain_radius"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"ExplorationParams.{name} must be > 0, got {v!r}")
-        for name in (
-            "robot_radius",
-            "goal_tolerance",
-            "local_tolerance",
-            "unknown_cost",
-            "gain_weight",
-            "heading_weight",
-            "visited_radius",
-            "visited_penalty",
-            "failed_radius",
+        check_positive(self, "scan_range", "gain_radius")
+        check_nonneg(
+            self,
+            *("robot_radius", "goal_tolerance", "local_tolerance", "unknown_cost", "gain_weight"),
+            *("heading_weight", "visited_radius", "visited_penalty", "failed_radius"),
             "retire_radius",
-        ):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"ExplorationParams.{name} must be >= 0, got {v!r}")
+        )
         if self.unknown not in ("free", "penalised"):
             raise ValueError(
                 f"ExplorationParams.unknown must be 'free' or 'penalised', got {self.unknown!r}"

@@ -15,12 +15,12 @@ robot takes it; until then it explores, and the goal is ``unreachable`` once no 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
 
+from core.validation import check_nonneg
 from planning.exploration import EXPLORED, ExplorationParams, GridExplorer, frontier_mask
 
 
@@ -33,10 +33,7 @@ class FrontierCost:
     gain_scale: float = 1.0
 
     def __post_init__(self):
-        for name in ("potential_scale", "gain_scale"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"FrontierCost.{name} must be >= 0, got {v!r}")
+        check_nonneg(self, "potential_scale", "gain_scale")
 
 
 class FrontierExplorer(GridExplorer):

@@ -21,6 +21,7 @@ from core.angles import angle_diff
 from core.errors import ConfigError
 from core.kinematics import rollout
 from core.types import Command, State
+from core.validation import check_nonneg, check_positive  # noqa: F401 - re-exported
 
 # Status strings a controller may report in ControlResult.status.
 STATUS_OK = "ok"
@@ -374,22 +375,6 @@ def brake(u, limits, dt: float) -> np.ndarray:
     u = np.asarray(u, dtype=float)
     step = control_steps(limits, dt)
     return u - np.clip(u, -step, step)
-
-
-def check_positive(obj, *names: str) -> None:
-    """Raise ValueError naming the first field of ``obj`` that is not finite and > 0."""
-    for n in names:
-        v = getattr(obj, n)
-        if not (np.isfinite(v) and v > 0):
-            raise ValueError(f"{type(obj).__name__}.{n} must be > 0, got {v!r}")
-
-
-def check_nonneg(obj, *names: str) -> None:
-    """Raise ValueError naming the first field of ``obj`` that is not finite and >= 0."""
-    for n in names:
-        v = getattr(obj, n)
-        if not (np.isfinite(v) and v >= 0):
-            raise ValueError(f"{type(obj).__name__}.{n} must be >= 0, got {v!r}")
 
 
 def build_params(cls, overrides: dict):

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.kinematics import KinematicLimits, rollout
+from core.validation import check_nonneg, check_positive
 from planning.local.base import (
     STATUS_REPLAN,
     STATUS_STUCK_RECOVERY,
@@ -64,16 +65,8 @@ class StuckParams:
     rejoin_distance: float = 0.05
 
     def __post_init__(self):
-        for name in ("window_s", "min_progress", "rotate_s", "backoff_speed"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"StuckParams.{name} must be > 0, got {v!r}")
-        if not (np.isfinite(self.backoff_s) and self.backoff_s >= 0):
-            raise ValueError(f"StuckParams.backoff_s must be >= 0, got {self.backoff_s!r}")
-        if not (np.isfinite(self.rejoin_distance) and self.rejoin_distance >= 0):
-            raise ValueError(
-                f"StuckParams.rejoin_distance must be >= 0, got {self.rejoin_distance!r}"
-            )
+        check_positive(self, "window_s", "min_progress", "rotate_s", "backoff_speed")
+        check_nonneg(self, "backoff_s", "rejoin_distance")
         if int(self.max_attempts) != self.max_attempts or self.max_attempts < 0:
             raise ValueError(f"StuckParams.max_attempts must be an int >= 0: {self.max_attempts}")
 
