@@ -28,9 +28,9 @@ def run(args) -> list[dict]:
     import numpy as np
     import pyastar2d
 
-    from core.generators import paper_map_150, paper_map_300
-    from planning.astar import astar, warm_up
-    from simulation.benchmarking import result, time_calls
+    from chainscout.core.generators import paper_map_150, paper_map_300
+    from chainscout.planning.astar import astar, warm_up
+    from chainscout.simulation.benchmarking import result, time_calls
 
     quick = getattr(args, "quick", False)
     seeds = 2 if quick else max(1, int(getattr(args, "seeds", 8)))
@@ -101,15 +101,11 @@ def run(args) -> list[dict]:
             queries.append((m.grid, weights_of(m.grid), m.start_cell, m.goal_cell, None))
         case_rows(case, queries)
 
-    import os
-    from pathlib import Path
+    from chainscout.simulation.scenario import data_dir
 
-    from simulation.benchmarking import BENCH_DIR
-
-    root = os.environ.get("CHAINSCOUT_DATA", BENCH_DIR.parent.parent / "shared" / "data")
-    data = Path(root) / "movingai"
+    data = data_dir() / "movingai"
     if data.is_dir():
-        from core.mapio import load_movingai_map, load_movingai_scen
+        from chainscout.core.mapio import load_movingai_map, load_movingai_scen
 
         for folder in sorted(p for p in data.iterdir() if p.is_dir()):
             maps = sorted(folder.glob("*.map"))

@@ -152,8 +152,8 @@ PILLAR_R = 0.35
 
 def _course_path(points: np.ndarray) -> np.ndarray:
     """A* waypoints through the pillar course on a 0.1 m grid inflated by 0.6 m."""
-    from core.grid import OccupancyGrid
-    from planning.astar import astar_world
+    from chainscout.core.grid import OccupancyGrid
+    from chainscout.planning.astar import astar_world
 
     res, origin, rows, cols = 0.1, (-1.0, -3.0, 0.0), 60, 120
     occ = np.zeros((rows, cols), dtype=bool)
@@ -164,11 +164,11 @@ def _course_path(points: np.ndarray) -> np.ndarray:
 
 
 def _smoothness_course(quick: bool) -> list[dict]:
-    from core.kinematics import KinematicLimits, step
-    from core.metrics import trajectory_metrics
-    from core.types import Pose2D, State
-    from planning.local import Obstacles, Reference, make_controller
-    from simulation.benchmarking import result
+    from chainscout.core.kinematics import KinematicLimits, step
+    from chainscout.core.metrics import trajectory_metrics
+    from chainscout.core.types import Pose2D, State
+    from chainscout.planning.local import Obstacles, Reference, make_controller
+    from chainscout.simulation.benchmarking import result
 
     lim = KinematicLimits(v_max=1.0, v_min=-0.3, omega_max=1.5, a_max=1.0, alpha_max=3.0)
     a = np.linspace(0, 2 * np.pi, 36, endpoint=False)
@@ -214,9 +214,9 @@ def _smoothness_course(quick: bool) -> list[dict]:
 
 
 def _demo(quick: bool):
-    from core.kinematics import step
-    from core.types import Pose2D, State
-    from planning.local import ClassicDWA, DWAParams, Obstacles, Reference
+    from chainscout.core.kinematics import step
+    from chainscout.core.types import Pose2D, State
+    from chainscout.planning.local import ClassicDWA, DWAParams, Obstacles, Reference
 
     ctrl = ClassicDWA(DWAParams.pythonrobotics())
     obs = Obstacles(points=DEMO_OBSTACLES)
@@ -244,10 +244,10 @@ def _demo(quick: bool):
 
 
 def run(args) -> list[dict]:
-    from core.kinematics import KinematicLimits, rollout
-    from planning.local import DWAParams, Obstacles
-    from planning.local.critics import CriticContext, total_cost
-    from simulation.benchmarking import result
+    from chainscout.core.kinematics import KinematicLimits, rollout
+    from chainscout.planning.local import DWAParams, Obstacles
+    from chainscout.planning.local.critics import CriticContext, total_cost
+    from chainscout.simulation.benchmarking import result
 
     quick = bool(getattr(args, "quick", False))
     times, states, n_samples, reached, min_dist, steps = _demo(quick)
@@ -307,7 +307,7 @@ def run(args) -> list[dict]:
     rows += _smoothness_course(quick)
 
     reps = 5 if quick else int(getattr(args, "repeats", 30))
-    from simulation.benchmarking import time_calls
+    from chainscout.simulation.benchmarking import time_calls
 
     bt = time_calls(batch, reps, warmup=2)
     rows.append(

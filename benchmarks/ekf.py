@@ -27,7 +27,7 @@ MIN_SEPARATION = 0.4
 def sim_params():
     """Noise of the simulated pairs (filter and truth alike): odometry good to ~3 cm per metre and
     ~0.07 rad per radian, detections 5 cm / 0.02 rad; no gating, so NIS is not truncated."""
-    from estimation.relative_ekf import RelativeEKFParams
+    from chainscout.estimation.relative_ekf import RelativeEKFParams
 
     return RelativeEKFParams(
         alpha1=0.001,
@@ -93,8 +93,8 @@ def simulate_pair(
         ``(step, kind, z)``, ``world_extra``, ``truth_extra``, ``odometry_extra`` lists for the
         extra followers.
     """
-    from core.se2 import compose, relative
-    from estimation.relative_ekf import OBSERVER, TARGET, increment, measurement_model
+    from chainscout.core.se2 import compose, relative
+    from chainscout.estimation.relative_ekf import OBSERVER, TARGET, increment, measurement_model
 
     t = dt * np.arange(steps)
     ci = commands(t, 0.0)
@@ -150,7 +150,7 @@ def run_filter(sim: dict, params, lean: bool = True, prior_sigma=(0.05, 0.05)):
     dict
         ``x`` ``(T, 3)``, ``P`` ``(T, 3, 3)``, ``nis`` list of ``(step, value)``, ``filter``.
     """
-    from estimation.relative_ekf import LeanRelativeEKF, RelativeEKF
+    from chainscout.estimation.relative_ekf import LeanRelativeEKF, RelativeEKF
 
     truth, odo, dt = sim["truth"], sim["odometry"], sim["dt"]
     cls = LeanRelativeEKF if lean else RelativeEKF
@@ -175,7 +175,7 @@ def run_filter(sim: dict, params, lean: bool = True, prior_sigma=(0.05, 0.05)):
 
 def nees(truth: np.ndarray, x: np.ndarray, P: np.ndarray) -> np.ndarray:
     """NEES per step ``(T,)`` with the heading error wrapped."""
-    from core.angles import wrap_angle
+    from chainscout.core.angles import wrap_angle
 
     e = np.column_stack([truth[:, :2] - x[:, :2], wrap_angle(truth[:, 2] - x[:, 2])])
     return np.einsum("ti,ti->t", e, np.linalg.solve(P, e[:, :, None])[:, :, 0])
@@ -198,9 +198,9 @@ def monte_carlo(
     """
     from scipy.stats import chi2
 
-    from core.angles import wrap_angle
-    from core.se2 import relative
-    from estimation.datasets.mrclam import dead_reckon
+    from chainscout.core.angles import wrap_angle
+    from chainscout.core.se2 import relative
+    from chainscout.estimation.datasets.mrclam import dead_reckon
 
     rng = np.random.default_rng(seed)
     all_nees, all_nis = [], []
@@ -249,8 +249,8 @@ def monte_carlo(
 
 
 def run(args) -> list[dict]:
-    from estimation.relative_ekf import LeanRelativeEKF, RelativeEKF, RelativeEKFParams
-    from simulation.benchmarking import result, time_calls
+    from chainscout.estimation.relative_ekf import LeanRelativeEKF, RelativeEKF, RelativeEKFParams
+    from chainscout.simulation.benchmarking import result, time_calls
 
     quick = bool(getattr(args, "quick", False))
     seed = int(getattr(args, "seed", 0))

@@ -17,11 +17,11 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> list[dict]:
-    from core.kinematics import KinematicLimits
-    from formation.control import CONTROLLERS, make_follower
-    from formation.control.evaluation import LeaderProfile, run_formation
-    from formation.topology import convoy
-    from simulation.benchmarking import result
+    from chainscout.core.kinematics import KinematicLimits
+    from chainscout.formation.control import CONTROLLERS, make_follower
+    from chainscout.formation.control.evaluation import LeaderProfile, run_formation
+    from chainscout.formation.topology import convoy
+    from chainscout.simulation.benchmarking import result
 
     quick = getattr(args, "quick", False)
     n_f = int(getattr(args, "followers", 4))

@@ -13,7 +13,7 @@ def add_arguments(parser) -> None:
 def run(args) -> list[dict]:
     import numpy as np
 
-    from estimation.fusion import (
+    from chainscout.estimation.fusion import (
         FusionParams,
         View,
         demo_room,
@@ -22,7 +22,7 @@ def run(args) -> list[dict]:
         pose_errors,
         simulated_points,
     )
-    from simulation.benchmarking import result, time_calls
+    from chainscout.simulation.benchmarking import result, time_calls
 
     k, n, reps = args.views, args.points, args.repeats
     if args.quick:

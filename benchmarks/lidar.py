@@ -44,12 +44,12 @@ def _stepping_scan(occ, res, x, y, theta, angles, max_range):
 def run(args) -> list[dict]:
     import numpy as np
 
-    from core.generators import paper_map_300
-    from core.types import Pose2D, State
-    from estimation.mapping import OccupancyMapper
-    from simulation.benchmarking import result, time_calls
-    from simulation.lidar import Lidar, LidarParams
-    from simulation.world import World
+    from chainscout.core.generators import paper_map_300
+    from chainscout.core.types import Pose2D, State
+    from chainscout.estimation.mapping import OccupancyMapper
+    from chainscout.simulation.benchmarking import result, time_calls
+    from chainscout.simulation.lidar import Lidar, LidarParams
+    from chainscout.simulation.world import World
 
     quick = getattr(args, "quick", False)
     n_maps = 1 if quick else max(1, int(args.maps))

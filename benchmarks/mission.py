@@ -20,8 +20,8 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> list[dict]:
-    from simulation.benchmarking import result
-    from simulation.mission import Mission
+    from chainscout.simulation.benchmarking import result
+    from chainscout.simulation.mission import Mission
 
     rows = []
     for controller, sim_s in CASES:

@@ -31,9 +31,9 @@ def add_arguments(parser) -> None:
 
 def closed_loop(solver: str, steps: int) -> dict:
     """Run the benchmark loop with one solver; returns raw per-step data."""
-    from core.kinematics import KinematicLimits, step
-    from core.types import Pose2D, State
-    from planning.local import NMPCController, NMPCParams, Obstacles, Reference
+    from chainscout.core.kinematics import KinematicLimits, step
+    from chainscout.core.types import Pose2D, State
+    from chainscout.planning.local import NMPCController, NMPCParams, Obstacles, Reference
 
     lim = KinematicLimits(model="unicycle", v_max=1.0, v_min=0.0, omega_max=1.5, a_max=1.0)
     ctrl = NMPCController(
@@ -66,7 +66,7 @@ def closed_loop(solver: str, steps: int) -> dict:
 
 
 def run(args) -> list[dict]:
-    from simulation.benchmarking import result
+    from chainscout.simulation.benchmarking import result
 
     steps = 20 if getattr(args, "quick", False) else int(getattr(args, "steps", 100))
     data = {s: closed_loop(s, steps) for s in ("ipopt", "fatrop")}

@@ -3,8 +3,8 @@
 ``core`` imports nothing else of the project.
 """
 
-from core.angles import angle_diff, wrap_angle
-from core.errors import (
+from chainscout.core.angles import angle_diff, wrap_angle
+from chainscout.core.errors import (
     ChainscoutError,
     ConfigError,
     DatasetFormatError,
@@ -16,8 +16,8 @@ from core.errors import (
     SolverFailed,
     StartOccupied,
 )
-from core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
-from core.types import Command, LidarScan, Path, Pose2D, State
+from chainscout.core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from chainscout.core.types import Command, LidarScan, Path, Pose2D, State
 
 __all__ = [
     "FREE",

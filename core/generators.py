@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from core.grid import OccupancyGrid
+from chainscout.core.grid import OccupancyGrid
 
 __all__ = ["GeneratedMap", "paper_map_150", "paper_map_300", "random_block_map"]
 

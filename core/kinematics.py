@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from core.validation import check_positive
+from chainscout.core.validation import check_positive
 
 UNICYCLE = "unicycle"
 MECANUM = "mecanum"
@@ -165,7 +165,7 @@ def rollout(pose, controls, dt: float, model: str = UNICYCLE) -> np.ndarray:
 def step(pose, command, dt: float, model: str = UNICYCLE) -> np.ndarray:
     """Advance one pose ``[x, y, theta]`` by one command ``[v, vy, omega]`` (``vy`` ignored for a
     unicycle). Heading is wrapped."""
-    from core.angles import wrap_angle
+    from chainscout.core.angles import wrap_angle
 
     p = np.asarray(pose, dtype=float)
     v, vy, w = (float(c) for c in command)

@@ -14,8 +14,8 @@ from pathlib import Path as FsPath
 import numpy as np
 import yaml
 
-from core.errors import MapFormatError
-from core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from chainscout.core.errors import MapFormatError
+from chainscout.core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
 # ------------------------------------------------------------------------------------------------
 # PGM (P2 ascii, P5 binary), 8 or 16 bit

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.angles import wrap_angle
+from chainscout.core.angles import wrap_angle
 
 
 def compose(a, b):

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.angles import wrap_angle
+from chainscout.core.angles import wrap_angle
 
 
 def _finite(name: str, *values: float) -> None:

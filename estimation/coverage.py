@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
-from core.errors import OutsideMap
-from core.grid import OccupancyGrid
-from core.raycast import visible_cells
+from chainscout.core.errors import OutsideMap
+from chainscout.core.grid import OccupancyGrid
+from chainscout.core.raycast import visible_cells
 
 
 @dataclass(frozen=True, eq=False)

@@ -23,10 +23,10 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.stats import chi2
 
-from core.errors import ConfigError
-from core.raycast import ray_circle_ranges
-from core.types import LidarScan, Pose2D
-from core.validation import check_nonneg, check_positive
+from chainscout.core.errors import ConfigError
+from chainscout.core.raycast import ray_circle_ranges
+from chainscout.core.types import LidarScan, Pose2D
+from chainscout.core.validation import check_nonneg, check_positive
 
 
 @dataclass(frozen=True)
@@ -300,7 +300,7 @@ def associate(detections, predictions: dict, gate_probability: float = 0.997) ->
     list of (int, object)
         ``(detection index, neighbour id)`` pairs, each side used at most once.
     """
-    from core.angles import wrap_angle
+    from chainscout.core.angles import wrap_angle
 
     ids = list(predictions)
     if not detections or not ids:

@@ -49,10 +49,10 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from core.angles import wrap_angle
-from core.errors import ChainscoutError, ConfigError
-from core.se2 import compose, inverse, relative, transform_points
-from core.validation import check_count
+from chainscout.core.angles import wrap_angle
+from chainscout.core.errors import ChainscoutError, ConfigError
+from chainscout.core.se2 import compose, inverse, relative, transform_points
+from chainscout.core.validation import check_count
 
 OUTLIER_METHODS = ("statistical", "radius", "none")
 ICP_METHODS = ("point_to_point", "point_to_line")
@@ -1231,7 +1231,7 @@ def simulated_points(
         Standard deviation of Gaussian range noise, m.
     rng : numpy.random.Generator
     """
-    from core.raycast import cast_rays
+    from chainscout.core.raycast import cast_rays
 
     out = []
     for q in np.asarray(poses, dtype=float).reshape(-1, 3):

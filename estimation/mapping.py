@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
-from core.raycast import ray_cells, to_grid_units
-from core.types import LidarScan
+from chainscout.core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from chainscout.core.raycast import ray_cells, to_grid_units
+from chainscout.core.types import LidarScan
 
 NAN_POLICIES = ("mask", "raise")
 

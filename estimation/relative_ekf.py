@@ -49,9 +49,9 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 from scipy.stats import chi2
 
-from core.angles import wrap_angle
-from core.errors import ConfigError
-from core.validation import check_nonneg, check_positive
+from chainscout.core.angles import wrap_angle
+from chainscout.core.errors import ConfigError
+from chainscout.core.validation import check_nonneg, check_positive
 
 #: Measurement kinds.
 OBSERVER = "observer"  # i detects j
@@ -782,7 +782,7 @@ class RelativeLocalizer:
         (``pose=...``) or a labelled :meth:`update`. Returns ``{nid: UpdateResult}`` for the
         neighbours that received a detection.
         """
-        from estimation.detection import associate
+        from chainscout.estimation.detection import associate
 
         preds = {}
         for nid, f in self.filters.items():

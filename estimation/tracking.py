@@ -30,10 +30,10 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from core.errors import ConfigError
-from core.grid import OccupancyGrid
-from core.raycast import cast_rays, ray_circle_ranges, visible_cells
-from core.validation import check_count, check_nonneg, check_positive
+from chainscout.core.errors import ConfigError
+from chainscout.core.grid import OccupancyGrid
+from chainscout.core.raycast import cast_rays, ray_circle_ranges, visible_cells
+from chainscout.core.validation import check_count, check_nonneg, check_positive
 
 
 @dataclass(frozen=True)

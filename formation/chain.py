@@ -30,8 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.angles import wrap_angle
-from core.errors import ConfigError
+from chainscout.core.angles import wrap_angle
+from chainscout.core.errors import ConfigError
 
 MOVING = "moving"
 MONITOR = "monitor"
@@ -445,7 +445,7 @@ def grid_line_of_sight(grid, margin_m: float, unknown_blocks: bool = True) -> Li
     """
     from scipy import ndimage
 
-    from core.raycast import line_of_sight
+    from chainscout.core.raycast import line_of_sight
 
     occ = grid.occupied_mask
     if unknown_blocks:

@@ -14,11 +14,11 @@ import time
 
 import numpy as np
 
-from core.kinematics import MECANUM, rollout
-from core.types import Command, State
-from formation.control.base import FollowerBase, FollowerResult, as_obstacles
-from formation.virtual import FormationOffset, virtual_pose
-from planning.local.critics import Critic
+from chainscout.core.kinematics import MECANUM, rollout
+from chainscout.core.types import Command, State
+from chainscout.formation.control.base import FollowerBase, FollowerResult, as_obstacles
+from chainscout.formation.virtual import FormationOffset, virtual_pose
+from chainscout.planning.local.critics import Critic
 
 _EPS2 = 1e-12  # under the square root: smooth at 0, as the other critics
 
@@ -115,7 +115,7 @@ class DWAFollower(FollowerBase):
     name = "dwa"
 
     def __init__(self, dwa_params=None, formation_weight: float = 2.0):
-        from planning.local.dwa import ImprovedDWA, ImprovedDWAParams
+        from chainscout.planning.local.dwa import ImprovedDWA, ImprovedDWAParams
 
         p = ImprovedDWAParams(stuck=None) if dwa_params is None else dwa_params
         self.critic = FormationCritic(formation_weight)
@@ -137,7 +137,7 @@ class DWAFollower(FollowerBase):
         dt: float,
         obstacles=None,
     ) -> FollowerResult:
-        from planning.local.base import Reference
+        from chainscout.planning.local.base import Reference
 
         t0 = time.perf_counter()
         dt = self.check_inputs(follower, leader, leader_cmd, offset, dt)

@@ -33,9 +33,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.angles import wrap_angle
-from core.kinematics import MECANUM, MODELS, UNICYCLE
-from formation.virtual import FormationOffset, virtual_pose_of
+from chainscout.core.angles import wrap_angle
+from chainscout.core.kinematics import MECANUM, MODELS, UNICYCLE
+from chainscout.formation.virtual import FormationOffset, virtual_pose_of
 
 
 def _model(model: str) -> str:
@@ -138,7 +138,7 @@ def paper_eq7_rates(leader_pose, follower_pose, follower_cmd, leader_cmd, offset
 
 def follower_errors_from(leader_pose, follower_pose, offset: FormationOffset) -> np.ndarray:
     """Follower-frame errors ``[e_x, e_y, e_theta]`` of the virtual robot of ``leader_pose``."""
-    from formation.virtual import follower_errors
+    from chainscout.formation.virtual import follower_errors
 
     return follower_errors(virtual_pose_of(leader_pose, offset), follower_pose)
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from formation.virtual import FormationOffset
+from chainscout.formation.virtual import FormationOffset
 
 TOPOLOGIES = ("convoy", "line", "wedge")
 
@@ -72,7 +72,7 @@ def make_topology(kind: str, n_robots: int, spacing: float = 1.0, **kwargs):
 
 def target_poses(poses, topology) -> np.ndarray:
     """Virtual-robot pose ``(n-1, 3)`` of every follower given all robots' poses ``(n, 3)``."""
-    from formation.virtual import virtual_pose_of
+    from chainscout.formation.virtual import virtual_pose_of
 
     p = np.asarray(poses, dtype=float)
     if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] != len(topology) + 1:

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.angles import wrap_angle
+from chainscout.core.angles import wrap_angle
 
 
 @dataclass(frozen=True)

@@ -32,9 +32,9 @@ import time
 import numpy as np
 from numba import njit
 
-from core.errors import GoalOccupied, NoPathFound, OutsideMap, StartOccupied
-from core.grid import OccupancyGrid
-from core.types import Path
+from chainscout.core.errors import GoalOccupied, NoPathFound, OutsideMap, StartOccupied
+from chainscout.core.grid import OccupancyGrid
+from chainscout.core.types import Path
 
 SQRT2 = math.sqrt(2.0)
 UNKNOWN_POLICIES = ("blocked", "free", "penalised")

@@ -39,10 +39,10 @@ import numpy as np
 from numba import njit
 from scipy import ndimage
 
-from core.errors import GoalOccupied, NoPathFound, OutsideMap, StartOccupied
-from core.grid import FREE, OCCUPIED, OccupancyGrid
-from core.types import Path, Pose2D
-from core.validation import check_nonneg, check_positive
+from chainscout.core.errors import GoalOccupied, NoPathFound, OutsideMap, StartOccupied
+from chainscout.core.grid import FREE, OCCUPIED, OccupancyGrid
+from chainscout.core.types import Path, Pose2D
+from chainscout.core.validation import check_nonneg, check_positive
 
 MOVING = "moving"
 REACHED = "reached"
@@ -699,7 +699,7 @@ class GridExplorer(abc.ABC):
         """
         if cell is None:
             return
-        from core.raycast import visible_cells
+        from chainscout.core.raycast import visible_cells
 
         p = self.params
         res = known.resolution
@@ -863,7 +863,7 @@ class ExploratoryAStar(GridExplorer):
         return j
 
     def _plan_known_goal(self, known, cur, goal_cell):
-        from planning.astar import astar
+        from chainscout.planning.astar import astar
 
         p = self.params
         j = self._route_from(known, cur, goal_cell)
@@ -900,7 +900,7 @@ class ExploratoryAStar(GridExplorer):
         return (int(cells[k, 0]), int(cells[k, 1])), prefix
 
     def _select(self, known, cur):
-        from planning.astar import astar, cost_to_go
+        from chainscout.planning.astar import astar, cost_to_go
 
         p = self.params
         grid = self.planning_grid(known, cur)
@@ -964,7 +964,7 @@ class ExploratoryAStar(GridExplorer):
 
 def warm_up() -> None:
     """Load (or compile, once per machine) the compiled kernels so later steps time only the work."""
-    from planning.astar import warm_up as astar_warm_up
+    from chainscout.planning.astar import warm_up as astar_warm_up
 
     astar_warm_up()
     occ = np.zeros((3, 3), dtype=bool)

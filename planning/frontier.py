@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from core.validation import check_nonneg
-from planning.exploration import EXPLORED, ExplorationParams, GridExplorer, frontier_mask
+from chainscout.core.validation import check_nonneg
+from chainscout.planning.exploration import EXPLORED, ExplorationParams, GridExplorer, frontier_mask
 
 
 @dataclass(frozen=True)
@@ -44,14 +44,14 @@ class FrontierExplorer(GridExplorer):
         super().__init__(params)
 
     def _plan_known_goal(self, known, cur, goal_cell):
-        from planning.astar import astar
+        from chainscout.planning.astar import astar
 
         grid = self.planning_grid(known, cur)
         # a known-free path to the goal, or else keep exploring (the caller does that on error)
         return goal_cell, astar(grid, cur, goal_cell, unknown="blocked")
 
     def _select(self, known, cur, grid=None):
-        from planning.astar import astar
+        from chainscout.planning.astar import astar
 
         grid = grid if grid is not None else self.planning_grid(known, cur)
         # reachable = 4-connected to the robot through free cells (the same relation as

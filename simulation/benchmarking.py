@@ -1,38 +1,37 @@
 """Benchmark support: discovery, result rows, timing, and the one JSON shape every benchmark prints.
 
-Benchmarks are the files ``benchmarks/NAME.py`` of a checkout. Each defines ``run(args) ->
-list[dict]`` (rows made with :func:`result`) and optionally ``add_arguments(parser)``. They are
-loaded by path (the name ``benchmarks`` is taken by another distribution on PyPI).
+Benchmarks are the modules ``chainscout.benchmarks.NAME`` (the repository's ``benchmarks/``
+folder, shipped in the wheel). Each defines ``run(args) -> list[dict]`` (rows made with
+:func:`result`) and optionally ``add_arguments(parser)``.
 """
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
+import importlib.resources
 import json
 import platform
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-BENCH_DIR = Path(__file__).resolve().parents[1] / "benchmarks"
+BENCH_PACKAGE = "chainscout.benchmarks"
 
 
 def benchmark_names() -> list[str]:
-    """Names of the benchmarks found in ``benchmarks/`` (empty outside a checkout)."""
-    if not BENCH_DIR.is_dir():
-        return []
-    return sorted(p.stem for p in BENCH_DIR.glob("*.py") if not p.stem.startswith("_"))
+    """Names of the installed benchmarks (modules of :mod:`chainscout.benchmarks`)."""
+    root = importlib.resources.files(BENCH_PACKAGE)
+    return sorted(
+        e.name[:-3] for e in root.iterdir() if e.name.endswith(".py") and not e.name.startswith("_")
+    )
 
 
 def load_benchmark(name: str):
-    """Import ``benchmarks/NAME.py`` as module ``chainscout_bench_NAME``."""
-    path = BENCH_DIR / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"chainscout_bench_{name}", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    """Import the benchmark module ``chainscout.benchmarks.NAME``."""
+    if name not in benchmark_names():
+        raise ValueError(f"unknown benchmark {name!r}; known: {', '.join(benchmark_names())}")
+    return importlib.import_module(f"{BENCH_PACKAGE}.{name}")
 
 
 def result(case, metric, value, unit, peer=None, peer_value=None, **extra) -> dict:

@@ -12,7 +12,7 @@ import importlib
 import pkgutil
 import sys
 
-from core.errors import ChainscoutError
+from chainscout.core.errors import ChainscoutError
 
 EXIT_BAD_INPUT = 2
 
@@ -23,7 +23,7 @@ class CliError(ChainscoutError):
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``chainscout`` parser with every sub-command of :mod:`simulation.commands`."""
-    from simulation import commands
+    from chainscout.simulation import commands
 
     parser = argparse.ArgumentParser(
         prog="chainscout",
@@ -33,7 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
     for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
         if info.name.startswith("_"):
             continue
-        mod = importlib.import_module(f"simulation.commands.{info.name}")
+        mod = importlib.import_module(f"chainscout.simulation.commands.{info.name}")
         mod.register(sub)
     return parser
 

@@ -94,9 +94,9 @@ def run_exploration(
     advance ``cells_per_step`` cells along its path. Entering a cell that is occupied in the TRUE
     map is counted in ``true_occupied_entries`` (it must stay 0).
     """
-    from core.raycast import line_of_sight
-    from core.types import Pose2D
-    from planning.exploration import follow_path
+    from chainscout.core.raycast import line_of_sight
+    from chainscout.core.types import Pose2D
+    from chainscout.planning.exploration import follow_path
 
     p = params or RunParams()
     if p.goal_mode != "none" and goal_xy is None:
@@ -169,7 +169,7 @@ def reachable_area(true_grid, start_xy, robot_radius: float) -> np.ndarray:
     """
     from scipy import ndimage
 
-    from core.errors import StartOccupied
+    from chainscout.core.errors import StartOccupied
 
     solid = true_grid.occupied_mask | true_grid.unknown_mask
     g = true_grid.with_data(np.where(solid, 100, 0))
@@ -196,11 +196,11 @@ def explore_map(
     seed=0,
 ):
     """Goal-unknown exploration of ``grid`` from ``start_xy``; returns ``(RunResult, reachable)``."""
-    from core.types import Pose2D, State
-    from estimation.mapping import MappingParams, OccupancyMapper
-    from planning.exploration import ExplorationParams, ExploratoryAStar
-    from simulation.lidar import Lidar, LidarParams
-    from simulation.world import World
+    from chainscout.core.types import Pose2D, State
+    from chainscout.estimation.mapping import MappingParams, OccupancyMapper
+    from chainscout.planning.exploration import ExplorationParams, ExploratoryAStar
+    from chainscout.simulation.lidar import Lidar, LidarParams
+    from chainscout.simulation.world import World
 
     start = np.asarray(start_xy, dtype=float).reshape(2)
     world = World(grid, [State(Pose2D(start[0], start[1], 0.0))], robot_radius)

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.raycast import cast_rays, ray_circle_ranges
-from core.types import LidarScan
+from chainscout.core.raycast import cast_rays, ray_circle_ranges
+from chainscout.core.types import LidarScan
 
 STATIC_LABEL = -1
 NO_RETURN_LABEL = -2

@@ -51,16 +51,16 @@ from pathlib import Path
 
 import numpy as np
 
-from core.angles import wrap_angle
-from core.errors import ConfigError, PlanningError
-from core.grid import OccupancyGrid
-from core.kinematics import rollout
-from core.kinematics import step as kin_step
-from core.se2 import compose, relative
-from core.types import Command, LidarScan, Pose2D, State
-from formation.chain import MONITOR, ChainSupervisor, grid_line_of_sight
-from simulation.render import Frame
-from simulation.scenario import Scenario, map_file_path, resolve_scenario
+from chainscout.core.angles import wrap_angle
+from chainscout.core.errors import ConfigError, PlanningError
+from chainscout.core.grid import OccupancyGrid
+from chainscout.core.kinematics import rollout
+from chainscout.core.kinematics import step as kin_step
+from chainscout.core.se2 import compose, relative
+from chainscout.core.types import Command, LidarScan, Pose2D, State
+from chainscout.formation.chain import MONITOR, ChainSupervisor, grid_line_of_sight
+from chainscout.simulation.render import Frame
+from chainscout.simulation.scenario import Scenario, map_file_path, resolve_scenario
 
 STATUS_REACHED = "reached"
 STATUS_EXPLORED = "explored"
@@ -97,13 +97,13 @@ def build_true_map(sc: Scenario) -> tuple[OccupancyGrid, np.ndarray, np.ndarray 
     m = sc.map
     r = sc.team.radius
     if m.kind == "file":
-        from core.mapio import load_map
+        from chainscout.core.mapio import load_map
 
         grid = load_map(map_file_path(sc))
         start = np.asarray(m.start, dtype=float)
         goal = None if m.goal is None else np.asarray(m.goal, dtype=float)
     else:
-        from core.generators import paper_map_150, paper_map_300, random_block_map
+        from chainscout.core.generators import paper_map_150, paper_map_300, random_block_map
 
         kw = {"resolution": m.resolution, "robot_radius": r + SAFETY_MARGIN + 0.02}
         if m.kind == "paper-300":
@@ -188,7 +188,7 @@ def place_convoy(grid: OccupancyGrid, start_xy, goal_xy, n: int, spacing: float,
 
     Returns ``(n, 3)`` poses with index 0 the tail and ``n - 1`` the leader.
     """
-    from planning.astar import astar, cost_to_go
+    from chainscout.planning.astar import astar, cost_to_go
 
     clear = clearance_with_border(grid)
     safe = grid.with_data(np.where(clear > radius + SAFETY_MARGIN + 0.02, 0, 100).astype(np.int8))
@@ -329,7 +329,7 @@ def make_local_controller(
     the 0.3-1 m corridors of the 45 % maps). ``goal_tolerance`` (m) must put the robot inside
     the cell of its local goal, which is how the exploration planner recognises arrival.
     """
-    from planning.local.dwa import make_controller
+    from chainscout.planning.local.dwa import make_controller
 
     r = robot_radius + SAFETY_MARGIN
     common = {"dt": dt, "robot_radius": r, "lookahead": 0.8, "goal_tolerance": goal_tolerance}
@@ -392,11 +392,11 @@ class Mission:
     # ------------------------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> tuple[dict, dict]:
         """Build the world and every component. Returns ``(observation, info)``."""
-        from estimation.mapping import MappingParams, OccupancyMapper
-        from formation.control import make_follower
-        from formation.virtual import FormationOffset
-        from simulation.lidar import Lidar, LidarParams
-        from simulation.world import DiscParams, World
+        from chainscout.estimation.mapping import MappingParams, OccupancyMapper
+        from chainscout.formation.control import make_follower
+        from chainscout.formation.virtual import FormationOffset
+        from chainscout.simulation.lidar import Lidar, LidarParams
+        from chainscout.simulation.world import DiscParams, World
 
         if seed is not None:
             self.scenario = self.scenario.with_overrides(sim={"seed": seed})
@@ -454,7 +454,7 @@ class Mission:
         self.track_true_ids: set[int] = set()
         self.track_false_ids: set[int] = set()
         if sc.dynamic.count:
-            from estimation.tracking import MultiTargetTracker, TrackerParams
+            from chainscout.estimation.tracking import MultiTargetTracker, TrackerParams
 
             self.tracker = MultiTargetTracker(
                 TrackerParams(target_radius=sc.dynamic.radius), dt=self.dt * sc.lidar.every_steps
@@ -553,8 +553,12 @@ class Mission:
         return out
 
     def _make_planner(self):
-        from planning.exploration import ExplorationParams, ExploratoryAStar, inflation_radius
-        from planning.frontier import FrontierExplorer
+        from chainscout.planning.exploration import (
+            ExplorationParams,
+            ExploratoryAStar,
+            inflation_radius,
+        )
+        from chainscout.planning.frontier import FrontierExplorer
 
         sc = self.scenario
         params = ExplorationParams(
@@ -570,7 +574,7 @@ class Mission:
         return ExploratoryAStar(params)
 
     def _make_estimators(self):
-        from estimation.relative_ekf import RelativeLocalizer
+        from chainscout.estimation.relative_ekf import RelativeLocalizer
 
         self.ekf = [None] * self.n
         if self.scenario.control.localisation != "ekf":
@@ -671,7 +675,7 @@ class Mission:
         mons = self.chain.monitors
         if self.tracker is None or not mons:
             return
-        from estimation.tracking import detect, fuse_detections
+        from chainscout.estimation.tracking import detect, fuse_detections
 
         if self._known_dist is None:
             self._known_dist = self.known.distance_to_obstacles()
@@ -715,7 +719,7 @@ class Mission:
     # -- leader --------------------------------------------------------------------------------
     def _decide_leader(self) -> None:
         """Step the leader's planner after each map update (it re-plans only when needed)."""
-        from core.errors import PlanningError
+        from chainscout.core.errors import PlanningError
 
         lead = self.n - 1
         if self.chain.is_monitor(lead) or self.leader_done_status is not None:
@@ -753,7 +757,7 @@ class Mission:
 
     # -- control -------------------------------------------------------------------------------
     def _obstacles(self, i: int):
-        from planning.local import Obstacles
+        from chainscout.planning.local import Obstacles
 
         P = self._true_states()
         others = [j for j in range(self.n) if j != i]
@@ -778,7 +782,7 @@ class Mission:
         return Obstacles(points=pts, centers=centres, velocities=vel, radii=radii)
 
     def _control(self) -> None:
-        from planning.local import Reference
+        from chainscout.planning.local import Reference
 
         lead = self.n - 1
         waiting = self._waiting_robots()
@@ -854,7 +858,7 @@ class Mission:
 
     def _stop_command(self, i: int) -> Command:
         """Brake at the acceleration limit (and stop turning)."""
-        from planning.local.base import brake, command_of, controls_of
+        from chainscout.planning.local.base import brake, command_of, controls_of
 
         u = controls_of(self.world.robots[i], self.limits.model)
         return command_of(brake(u, self.limits, self.dt), self.limits.model)
@@ -1009,7 +1013,7 @@ class Mission:
                     del tr[0]
 
     def _count_collisions(self) -> None:
-        from simulation.world import STATIC_ID
+        from chainscout.simulation.world import STATIC_ID
 
         now = set()
         for i in range(self.n):
@@ -1071,7 +1075,7 @@ class Mission:
     def _detect_update(self, i: int, loc) -> None:
         """Update robot ``i``'s filter from the robots its latest scan detects (associated and
         gated by the filter bank)."""
-        from estimation.detection import DetectorParams, detect_robots
+        from chainscout.estimation.detection import DetectorParams, detect_robots
 
         s = self.scans[i]
         if s is None:
@@ -1096,8 +1100,8 @@ class Mission:
         back = detect_robots(s2, self._detector, grid=self.known, distance_field=self._known_dist)
         if not back:
             return
-        from estimation.detection import associate
-        from estimation.relative_ekf import TARGET
+        from chainscout.estimation.detection import associate
+        from chainscout.estimation.relative_ekf import TARGET
 
         zhat, S, _ = f.predicted_measurement(TARGET)
         for k, _nid in associate(back, {i + 1: (zhat, S)}, loc.params.gate_probability):
@@ -1208,7 +1212,7 @@ class Mission:
             )
 
     def _true_los(self, a, b) -> bool:
-        from core.raycast import line_of_sight
+        from chainscout.core.raycast import line_of_sight
 
         return bool(
             line_of_sight(
@@ -1315,8 +1319,8 @@ class Mission:
         registration), and the pose error of those estimates before and after registration."""
         if getattr(self, "_final", None) is not None:
             return self._final
-        from estimation.coverage import coverage
-        from estimation.fusion import FusionInputError, FusionParams, View, fuse_views
+        from chainscout.estimation.coverage import coverage
+        from chainscout.estimation.fusion import FusionInputError, FusionParams, View, fuse_views
 
         t0 = _time.perf_counter()
         sc = self.scenario
@@ -1371,7 +1375,7 @@ class Mission:
 
     def summary(self) -> dict:
         """Every metric of the run (see the CLI docs); JSON-ready."""
-        from core.metrics import trajectory_metrics
+        from chainscout.core.metrics import trajectory_metrics
 
         fin = self.finish()
         S = np.array(self.states)
@@ -1459,8 +1463,8 @@ class Mission:
     def write_outputs(self, out_dir, animation: bool = True) -> dict[str, Path]:
         """Write ``summary.json``, ``trajectories.csv``, ``map.png``, ``cloud.ply`` and (unless
         ``animation`` is False or no frames were recorded) ``animation.gif`` into ``out_dir``."""
-        from simulation.outputs import write_summary, write_trajectories
-        from simulation.render import write_animation, write_map_png
+        from chainscout.simulation.outputs import write_summary, write_trajectories
+        from chainscout.simulation.render import write_animation, write_map_png
 
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
@@ -1489,7 +1493,7 @@ class Mission:
         )
         fused = fin.get("fusion")
         if fused is not None:
-            from estimation.fusion import write_cloud
+            from chainscout.estimation.fusion import write_cloud
 
             files["cloud"] = write_cloud(fused.cloud, out / "cloud.ply")
         if animation and self.frames:

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from core.errors import ConfigError
+from chainscout.core.errors import ConfigError
 
 # ------------------------------------------------------------------------------------------------
 # E2: one robot, moving discs, four ways to drive
@@ -65,7 +65,7 @@ def pure_pursuit(pose: np.ndarray, carrot: np.ndarray, u_prev: np.ndarray, limit
     numpy.ndarray
         ``[v, omega]``: curvature ``2 sin(alpha) / L`` at the top speed, slowed in sharp turns.
     """
-    from core.angles import angle_diff
+    from chainscout.core.angles import angle_diff
 
     d = carrot - pose[:2]
     dist = float(np.hypot(*d))
@@ -117,9 +117,9 @@ class E2World:
 def e2_world(scenario, seed: int) -> E2World:
     """Build the map (``map.seed = seed``, or the next seeds of stride :data:`MAP_SEED_STRIDE`
     when it has no passage for the robots), the static plan and the discs of one E2 run."""
-    from planning.astar import astar
-    from simulation.mission import SAFETY_MARGIN, build_true_map, clearance_with_border
-    from simulation.world import DiscParams, World
+    from chainscout.planning.astar import astar
+    from chainscout.simulation.mission import SAFETY_MARGIN, build_true_map, clearance_with_border
+    from chainscout.simulation.world import DiscParams, World
 
     last = None
     for k in range(MAP_SEED_TRIES):
@@ -158,8 +158,8 @@ def e2_world(scenario, seed: int) -> E2World:
 
 
 def _e2_scenario(scenario: str, params: Mapping[str, Any]):
-    from simulation.scenario import resolve_scenario, scenario_from_dict
-    from simulation.sweep import apply_overrides
+    from chainscout.simulation.scenario import resolve_scenario, scenario_from_dict
+    from chainscout.simulation.sweep import apply_overrides
 
     sc = resolve_scenario(scenario)
     dotted = {k: v for k, v in params.items() if "." in k}
@@ -190,19 +190,19 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
         (contact events) and walls, smoothness cost (``core.metrics``), clearance, solver time
         percentiles and the per-step smoothness curve.
     """
-    from core.errors import PlanningError
-    from core.kinematics import step as kin_step
-    from core.metrics import trajectory_metrics
-    from core.types import Pose2D, State
-    from planning.local import Obstacles, Reference
-    from simulation.lidar import STATIC_LABEL, Lidar, LidarParams
-    from simulation.mission import (
+    from chainscout.core.errors import PlanningError
+    from chainscout.core.kinematics import step as kin_step
+    from chainscout.core.metrics import trajectory_metrics
+    from chainscout.core.types import Pose2D, State
+    from chainscout.planning.local import Obstacles, Reference
+    from chainscout.simulation.lidar import STATIC_LABEL, Lidar, LidarParams
+    from chainscout.simulation.mission import (
         OBSTACLE_VOXEL,
         SAFETY_MARGIN,
         crop_points,
         make_local_controller,
     )
-    from simulation.world import STATIC_ID, World
+    from chainscout.simulation.world import STATIC_ID, World
 
     method = params.get("method")
     if method is not None and method not in E2_METHODS:
@@ -233,8 +233,12 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
     static_ref = Reference(goal=w.goal, path=w.plan.points)
     mapper = explorer = None
     if guidance == "exploratory":
-        from estimation.mapping import MappingParams, OccupancyMapper
-        from planning.exploration import ExplorationParams, ExploratoryAStar, inflation_radius
+        from chainscout.estimation.mapping import MappingParams, OccupancyMapper
+        from chainscout.planning.exploration import (
+            ExplorationParams,
+            ExploratoryAStar,
+            inflation_radius,
+        )
 
         mapper = OccupancyMapper(
             w.grid, MappingParams.for_range_noise(lp.noise_std, w.grid.resolution)
@@ -376,7 +380,7 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
 
 def _static_only(scan, hits: np.ndarray):
     """A copy of ``scan`` whose returns are only ``hits`` (others become free-space beams)."""
-    from core.types import LidarScan
+    from chainscout.core.types import LidarScan
 
     return LidarScan(
         ranges=scan.ranges,
@@ -402,7 +406,7 @@ def _local_reference(ref, xy: np.ndarray, v_max: float):
     """The reference path from the robot on, thinned (every 3rd point over the next few metres,
     every 20th beyond), so path-distance critics do not scan a long global path every step while
     the remaining length (the stuck monitor's progress measure) still shrinks as it advances."""
-    from planning.local import Reference
+    from chainscout.planning.local import Reference
 
     if ref.path is None or len(ref.path) < 12:
         return ref
@@ -446,7 +450,7 @@ def run_e1(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
     """
     import argparse
 
-    from simulation.commands.experiment import _astar_args, run_astar_experiment
+    from chainscout.simulation.commands.experiment import _astar_args, run_astar_experiment
 
     method = params.get("method")
     if method not in E1_METHODS:
@@ -511,7 +515,7 @@ def e3_scenario(scenario, seed: int, entry: str):
     passage joins the two corners) with start and goal near the corners of ``entry``."""
     from scipy import ndimage
 
-    from simulation.mission import build_true_map, clearance_with_border
+    from chainscout.simulation.mission import build_true_map, clearance_with_border
 
     if entry not in E3_ENTRIES:
         raise ConfigError(f"E3 entry must be one of {', '.join(E3_ENTRIES)}, got {entry!r}")
@@ -581,8 +585,8 @@ def greedy_chain_placement(
     numpy.ndarray
         ``(K, 2)`` positions, m, ``K <= n_monitors`` (fewer when the chain cannot be extended).
     """
-    from core.raycast import line_of_sight, visible_cells
-    from estimation.coverage import reachable_free
+    from chainscout.core.raycast import line_of_sight, visible_cells
+    from chainscout.estimation.coverage import reachable_free
 
     if n_monitors < 0:
         raise ConfigError(f"n_monitors must be >= 0, got {n_monitors}")
@@ -641,10 +645,10 @@ def run_e3(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
         Mission ``status``, monitors used, LOS-link fraction, explored fraction, final coverage of
         the monitors, the greedy placement's coverage and the ratio of the two.
     """
-    from estimation.coverage import coverage
-    from simulation.mission import Mission
-    from simulation.scenario import resolve_scenario, scenario_from_dict
-    from simulation.sweep import apply_overrides
+    from chainscout.estimation.coverage import coverage
+    from chainscout.simulation.mission import Mission
+    from chainscout.simulation.scenario import resolve_scenario, scenario_from_dict
+    from chainscout.simulation.sweep import apply_overrides
 
     # the experiment varies ``method`` (its generic variant key); ``entry`` names it directly
     entry = params.get("entry", params.get("method", "sw-ne"))
@@ -750,7 +754,7 @@ class Experiment:
 E2 = Experiment(
     name="E2",
     title="E2: exploratory A* + improved DWA vs A*-only, classic DWA and NMPC (paper-150-dynamic: 150x150, 45%, moving discs)",
-    runner="simulation.paper:run_e2",
+    runner="chainscout.simulation.paper:run_e2",
     methods=tuple(E2_METHODS),
     seeds=100,
     fixed={"sim.max_time": 240.0},
@@ -790,7 +794,7 @@ E2 = Experiment(
 E1 = Experiment(
     name="E1",
     title="E1: full-map A* vs exploratory A* (goal known / unknown) vs frontier (300x300, 25%)",
-    runner="simulation.paper:run_e1",
+    runner="chainscout.simulation.paper:run_e1",
     methods=E1_METHODS,
     seeds=100,
     fixed={},
@@ -819,7 +823,7 @@ E1 = Experiment(
 E3 = Experiment(
     name="E3",
     title="E3: chain deployment from four entry directions vs a greedy placement on the true map",
-    runner="simulation.paper:run_e3",
+    runner="chainscout.simulation.paper:run_e3",
     methods=tuple(E3_ENTRIES),
     seeds=100,
     fixed={"output.animation": False},
@@ -885,7 +889,7 @@ def experiment_jobs(
         Settings added to the fixed ones (dotted scenario keys for E2/E3, ``experiment astar``
         options for E1).
     """
-    from simulation.sweep import expand_jobs
+    from chainscout.simulation.sweep import expand_jobs
 
     n = seeds if seeds is not None else (exp.quick_seeds if quick else exp.seeds)
     fixed = {**exp.fixed, **(exp.quick_fixed if quick else {}), **overrides}
@@ -912,7 +916,7 @@ def run_experiment(
 
     ``scenario`` and ``overrides`` are passed to :func:`experiment_jobs`.
     """
-    from simulation.sweep import run_sweep
+    from chainscout.simulation.sweep import run_sweep
 
     exp = experiment(name)
     jobs = experiment_jobs(exp, seeds, quick, scenario, **dict(overrides or {}))
@@ -946,7 +950,7 @@ def write_experiment_report(
     exp: Experiment, rows: Sequence[Mapping[str, Any]], out_dir: str | Path, command: str | None
 ) -> Path:
     """Table, plots and the comparison with the paper's claim."""
-    from simulation.report import aggregate, plot_mean_curves, write_report
+    from chainscout.simulation.report import aggregate, plot_mean_curves, write_report
 
     out = Path(out_dir)
     notes = [f"**Claim.** {exp.claim}"] if exp.claim else []

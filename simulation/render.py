@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from simulation.outputs import atomic_write
+from chainscout.simulation.outputs import atomic_write
 
 ROBOT_COLOURS = np.array(
     [

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from core.errors import ConfigError
+from chainscout.core.errors import ConfigError
 
 REPORT_FILE = "report.md"
 AGGREGATE_FILE = "aggregate.json"
@@ -468,7 +468,7 @@ def write_report(
     Path
         The Markdown report.
     """
-    from simulation.sweep import SPEC_FILE, load_rows
+    from chainscout.simulation.sweep import SPEC_FILE, load_rows
 
     out = Path(out_dir)
     if rows is None:

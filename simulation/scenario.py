@@ -13,6 +13,7 @@ above real time. Commands are held between control ticks (zero-order hold).
 
 from __future__ import annotations
 
+import importlib.resources
 import os
 import types
 import typing
@@ -21,11 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from core.errors import ConfigError
-from formation.chain import ChainParams
+from chainscout.core.errors import ConfigError
+from chainscout.formation.chain import ChainParams
 
-SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
-REPO_DIR = Path(__file__).resolve().parents[1]
+SCENARIO_PACKAGE = "chainscout.scenarios"
+# the source checkout, when the package runs from one (editable install): its parent holds shared/
+_CHECKOUT = Path(__file__).resolve().parents[1]
 
 LOCAL_CONTROLLERS = ("dwa", "dwa-classic", "mpc")
 FOLLOWERS = ("lyapunov", "lqr", "mpc")
@@ -38,8 +40,20 @@ DYNAMIC_MODES = ("bounce", "waypoints")
 
 
 def data_dir() -> Path:
-    """The shared real-data folder: ``$CHAINSCOUT_DATA`` or ``../shared/data`` beside the repo."""
-    return Path(os.environ.get("CHAINSCOUT_DATA", REPO_DIR.parent / "shared" / "data"))
+    """The shared real-data folder.
+
+    ``$CHAINSCOUT_DATA`` when set; otherwise, by default, ``shared/data`` beside the source
+    checkout (when running from one), else ``../shared/data`` or ``shared/data`` from the current
+    folder, the first that exists (the checkout's when none does).
+    """
+    env = os.environ.get("CHAINSCOUT_DATA")
+    if env:
+        return Path(env)
+    candidates = []
+    if (_CHECKOUT / "pyproject.toml").is_file():
+        candidates.append(_CHECKOUT.parent / "shared" / "data")
+    candidates += [Path.cwd().parent / "shared" / "data", Path.cwd() / "shared" / "data"]
+    return next((c for c in candidates if c.is_dir()), candidates[0])
 
 
 def _need(cond: bool, name: str, msg: str) -> None:
@@ -168,7 +182,7 @@ class TeamConfig:
 
     def limits(self):
         """The :class:`core.kinematics.KinematicLimits` of one robot."""
-        from core.kinematics import KinematicLimits
+        from chainscout.core.kinematics import KinematicLimits
 
         return KinematicLimits(
             model=self.model,
@@ -577,10 +591,10 @@ def load_scenario(path) -> Scenario:
 
 
 def builtin_scenarios() -> dict[str, Path]:
-    """Built-in scenario names -> files in the repository's ``scenarios/`` folder."""
-    if not SCENARIO_DIR.is_dir():
-        return {}
-    return {p.stem: p for p in sorted(SCENARIO_DIR.glob("*.yaml"))}
+    """Built-in scenario names -> their YAML files (package data of :mod:`chainscout.scenarios`)."""
+    root = importlib.resources.files(SCENARIO_PACKAGE)
+    found = sorted((e.name, e) for e in root.iterdir() if e.name.endswith(".yaml"))
+    return {name[: -len(".yaml")]: Path(str(entry)) for name, entry in found}
 
 
 def resolve_scenario(name_or_path) -> Scenario:

@@ -33,11 +33,11 @@ from typing import Any
 
 import yaml
 
-from core.errors import ConfigError
+from chainscout.core.errors import ConfigError
 
 RESULTS_FILE = "results.csv"
 SPEC_FILE = "sweep.json"
-MISSION_RUNNER = "simulation.sweep:run_mission"
+MISSION_RUNNER = "chainscout.simulation.sweep:run_mission"
 REPO = Path(__file__).resolve().parents[1]
 # Lists of scalars longer than this are stored as one JSON cell instead of one column per item.
 MAX_LIST_COLUMNS = 16
@@ -678,8 +678,8 @@ def run_mission(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str
     dict
         The mission's summary (``Mission.run()``).
     """
-    from simulation.mission import Mission
-    from simulation.scenario import scenario_from_dict
+    from chainscout.simulation.mission import Mission
+    from chainscout.simulation.scenario import scenario_from_dict
 
     path = resolve_scenario_path(scenario)
     if path is None:

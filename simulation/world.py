@@ -11,9 +11,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.grid import OCCUPIED, OccupancyGrid
-from core.raycast import to_grid_units
-from core.types import Pose2D, State
+from chainscout.core.grid import OCCUPIED, OccupancyGrid
+from chainscout.core.raycast import to_grid_units
+from chainscout.core.types import Pose2D, State
 
 STATIC_ID = -1
 DISC_MODES = ("bounce", "waypoints")
@@ -127,7 +127,7 @@ class World:
     @classmethod
     def from_map_file(cls, path, robots, robot_radius=0.2, discs=()) -> World:
         """World from a ROS ``.yaml`` or MovingAI ``.map`` file (unknown cells become solid)."""
-        from core.mapio import load_map
+        from chainscout.core.mapio import load_map
 
         return cls(load_map(path), list(robots), robot_radius, list(discs))
 

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from core.errors import DatasetFormatError
-from core.types import LidarScan, Pose2D
+from chainscout.core.errors import DatasetFormatError
+from chainscout.core.types import LidarScan, Pose2D
 
 #: Ranges at or beyond this are max-range readings (no return), m. SICK LMS logs saturate near 81.9.
 DEFAULT_MAX_RANGE = 80.0

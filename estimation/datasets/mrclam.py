@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from core.errors import DatasetFormatError
-from estimation.relative_ekf import RelativeEKFParams
+from chainscout.core.errors import DatasetFormatError
+from chainscout.estimation.relative_ekf import RelativeEKFParams
 
 ROBOT_SUBJECTS = (1, 2, 3, 4, 5)
 
@@ -313,7 +313,7 @@ def hold_mean(samples: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 def groundtruth_at(groundtruth: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Vicon pose ``(T, 3)`` linearly interpolated at ``t``; heading interpolated unwrapped."""
-    from core.angles import wrap_angle
+    from chainscout.core.angles import wrap_angle
 
     g = groundtruth
     th = np.interp(t, g[:, 0], np.unwrap(g[:, 3]))
@@ -324,7 +324,7 @@ def groundtruth_at(groundtruth: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 def dead_reckon(start, v: np.ndarray, w: np.ndarray, dt: np.ndarray) -> np.ndarray:
     """World poses ``(T, 3)`` from ``start`` integrating ``(T-1)`` steps (midpoint model)."""
-    from core.angles import wrap_angle
+    from chainscout.core.angles import wrap_angle
 
     phi = w * dt
     th = start[2] + np.concatenate([[0.0], np.cumsum(phi)])
@@ -392,9 +392,9 @@ def run_pair(
 
     from scipy.stats import chi2
 
-    from core.angles import wrap_angle
-    from core.se2 import relative
-    from estimation.relative_ekf import OBSERVER, TARGET, LeanRelativeEKF, RelativeEKF
+    from chainscout.core.angles import wrap_angle
+    from chainscout.core.se2 import relative
+    from chainscout.estimation.relative_ekf import OBSERVER, TARGET, LeanRelativeEKF, RelativeEKF
 
     if i == j or i not in ds.robots or j not in ds.robots:
         raise ValueError(f"run_pair: need two different loaded robots, got {i} and {j}")

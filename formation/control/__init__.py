@@ -18,10 +18,10 @@ from __future__ import annotations
 
 from typing import Protocol, runtime_checkable
 
-from core.kinematics import KinematicLimits
-from core.types import Command, State
-from formation.control.base import FollowerResult
-from formation.virtual import FormationOffset
+from chainscout.core.kinematics import KinematicLimits
+from chainscout.core.types import Command, State
+from chainscout.formation.control.base import FollowerResult
+from chainscout.formation.virtual import FormationOffset
 
 CONTROLLERS = ("lyapunov", "lqr", "mpc")
 
@@ -66,23 +66,23 @@ def make_follower(name: str, limits: KinematicLimits, **overrides) -> FollowerCo
         Fields of the controller's parameter dataclass (``LyapunovParams``, ``LQRParams``,
         ``NMPCParams``); an unknown field raises :class:`core.errors.ConfigError`.
     """
-    from formation.control.base import build_params
+    from chainscout.formation.control.base import build_params
 
     if not isinstance(limits, KinematicLimits):
         raise TypeError(f"limits must be a KinematicLimits, got {type(limits).__name__}")
     if name == "lyapunov":
-        from formation.control.lyapunov import LyapunovFollower, LyapunovParams
+        from chainscout.formation.control.lyapunov import LyapunovFollower, LyapunovParams
 
         return LyapunovFollower(limits, build_params(LyapunovParams, overrides))
     if name == "lqr":
-        from formation.control.lqr import LQRFollower, LQRParams
+        from chainscout.formation.control.lqr import LQRFollower, LQRParams
 
         return LQRFollower(limits, build_params(LQRParams, overrides))
     if name == "mpc":
-        from formation.control.nmpc import NMPCFollower, NMPCParams
+        from chainscout.formation.control.nmpc import NMPCFollower, NMPCParams
 
         return NMPCFollower(limits, build_params(NMPCParams, overrides))
-    from core.errors import ConfigError
+    from chainscout.core.errors import ConfigError
 
     raise ConfigError(f"follower controller must be one of {CONTROLLERS}, got {name!r}")
 

@@ -6,12 +6,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.kinematics import MECANUM, KinematicLimits
-from core.se2 import relative
-from core.types import Command, State
-from formation.dynamics import Reference, tracking_reference, virtual_velocity
-from formation.virtual import FormationOffset
-from planning.local.base import Obstacles, build_params, check_nonneg, check_positive
+from chainscout.core.kinematics import MECANUM, KinematicLimits
+from chainscout.core.se2 import relative
+from chainscout.core.types import Command, State
+from chainscout.formation.dynamics import Reference, tracking_reference, virtual_velocity
+from chainscout.formation.virtual import FormationOffset
+from chainscout.planning.local.base import Obstacles, build_params, check_nonneg, check_positive
 
 __all__ = [
     "FollowerBase",

@@ -10,11 +10,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.kinematics import step
-from core.se2 import compose, relative
-from core.types import Command, Pose2D, State
-from formation.control.base import positive
-from formation.virtual import FormationOffset, follower_errors, virtual_pose_of
+from chainscout.core.kinematics import step
+from chainscout.core.se2 import compose, relative
+from chainscout.core.types import Command, Pose2D, State
+from chainscout.formation.control.base import positive
+from chainscout.formation.virtual import FormationOffset, follower_errors, virtual_pose_of
 
 PROFILES = ("straight", "circle", "s_curve", "reverse")
 

@@ -19,11 +19,11 @@ from functools import lru_cache
 
 import numpy as np
 
-from core.kinematics import MECANUM, UNICYCLE, KinematicLimits
-from core.types import Command, State
-from formation.control.base import FollowerBase, FollowerResult, check_nonneg, positive
-from formation.dynamics import linearise
-from formation.virtual import FormationOffset
+from chainscout.core.kinematics import MECANUM, UNICYCLE, KinematicLimits
+from chainscout.core.types import Command, State
+from chainscout.formation.control.base import FollowerBase, FollowerResult, check_nonneg, positive
+from chainscout.formation.dynamics import linearise
+from chainscout.formation.virtual import FormationOffset
 
 
 @dataclass(frozen=True)

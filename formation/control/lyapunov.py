@@ -58,10 +58,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.kinematics import MECANUM, KinematicLimits
-from core.types import Command, State
-from formation.control.base import FollowerBase, FollowerResult, check_nonneg, positive
-from formation.virtual import FormationOffset
+from chainscout.core.kinematics import MECANUM, KinematicLimits
+from chainscout.core.types import Command, State
+from chainscout.formation.control.base import FollowerBase, FollowerResult, check_nonneg, positive
+from chainscout.formation.virtual import FormationOffset
 
 
 @dataclass(frozen=True)

@@ -31,23 +31,23 @@ from functools import lru_cache
 
 import numpy as np
 
-from core.kinematics import MECANUM, UNICYCLE, KinematicLimits
-from core.types import Command, State
-from formation.control.base import (
+from chainscout.core.kinematics import MECANUM, UNICYCLE, KinematicLimits
+from chainscout.core.types import Command, State
+from chainscout.formation.control.base import (
     FollowerBase,
     FollowerResult,
     as_obstacles,
     check_nonneg,
     positive,
 )
-from formation.control.lqr import LQRParams, gain_table
-from formation.control.lyapunov import LyapunovFollower, LyapunovParams
-from formation.critics import DWAFollower, predict_virtual
-from formation.dynamics import casadi_tracking_error_rates
-from formation.virtual import FormationOffset, virtual_pose
-from planning.local.base import control_bounds, control_steps, controls_of
-from planning.local.critics import FAR, obstacle_matrix, sym_gaps
-from planning.local.nmpc import SOLVERS, nlpsol_options
+from chainscout.formation.control.lqr import LQRParams, gain_table
+from chainscout.formation.control.lyapunov import LyapunovFollower, LyapunovParams
+from chainscout.formation.critics import DWAFollower, predict_virtual
+from chainscout.formation.dynamics import casadi_tracking_error_rates
+from chainscout.formation.virtual import FormationOffset, virtual_pose
+from chainscout.planning.local.base import control_bounds, control_steps, controls_of
+from chainscout.planning.local.critics import FAR, obstacle_matrix, sym_gaps
+from chainscout.planning.local.nmpc import SOLVERS, nlpsol_options
 
 
 @dataclass(frozen=True)
@@ -234,7 +234,7 @@ class NMPCFollower(FollowerBase):
         """The obstacle-aware fallback (:class:`formation.critics.DWAFollower`), built on first
         use with this follower's limits, radius and clearance."""
         if getattr(self, "_dwa", None) is None:
-            from planning.local.dwa import ImprovedDWAParams
+            from chainscout.planning.local.dwa import ImprovedDWAParams
 
             p = self.params
             dwa = ImprovedDWAParams(

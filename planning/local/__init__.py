@@ -8,14 +8,14 @@ Usage::
     res.command, res.status, res.cost_terms
 """
 
-from planning.local.base import (
+from chainscout.planning.local.base import (
     STATUSES,
     ControlResult,
     LocalController,
     Obstacles,
     Reference,
 )
-from planning.local.critics import (
+from chainscout.planning.local.critics import (
     Critic,
     CriticContext,
     GaussianClearanceCritic,
@@ -27,7 +27,7 @@ from planning.local.critics import (
     SpeedCritic,
     SymContext,
 )
-from planning.local.dwa import (
+from chainscout.planning.local.dwa import (
     ClassicDWA,
     DWAParams,
     ImprovedDWA,
@@ -35,8 +35,8 @@ from planning.local.dwa import (
     dynamic_window,
     make_controller,
 )
-from planning.local.nmpc import NMPCController, NMPCParams
-from planning.local.stuck import StuckMonitor, StuckParams
+from chainscout.planning.local.nmpc import NMPCController, NMPCParams
+from chainscout.planning.local.stuck import StuckMonitor, StuckParams
 
 __all__ = [
     "STATUSES",

@@ -17,11 +17,11 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from core.angles import angle_diff
-from core.errors import ConfigError
-from core.kinematics import rollout
-from core.types import Command, State
-from core.validation import check_nonneg, check_positive  # noqa: F401 - re-exported
+from chainscout.core.angles import angle_diff
+from chainscout.core.errors import ConfigError
+from chainscout.core.kinematics import rollout
+from chainscout.core.types import Command, State
+from chainscout.core.validation import check_nonneg, check_positive  # noqa: F401 - re-exported
 
 # Status strings a controller may report in ControlResult.status.
 STATUS_OK = "ok"

@@ -42,9 +42,9 @@ from functools import cached_property
 import numpy as np
 from numba import njit
 
-from core.angles import angle_diff
-from core.kinematics import KinematicLimits
-from planning.local.base import Obstacles, control_steps
+from chainscout.core.angles import angle_diff
+from chainscout.core.kinematics import KinematicLimits
+from chainscout.planning.local.base import Obstacles, control_steps
 
 _EPS2 = 1e-12  # added under square roots: smooth at 0, < 1e-6 m error
 FAR = 1.0e3  # offset of padding obstacles, m (never the nearest)

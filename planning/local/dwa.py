@@ -29,9 +29,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.kinematics import UNICYCLE, KinematicLimits, rollout
-from core.types import State
-from planning.local.base import (
+from chainscout.core.kinematics import UNICYCLE, KinematicLimits, rollout
+from chainscout.core.types import State
+from chainscout.planning.local.base import (
     STATUS_OK,
     STATUS_SAFE_STOP,
     ControlResult,
@@ -47,7 +47,7 @@ from planning.local.base import (
     control_steps,
     controls_of,
 )
-from planning.local.critics import (
+from chainscout.planning.local.critics import (
     CriticContext,
     GaussianClearanceCritic,
     GoalDistanceCritic,
@@ -59,7 +59,7 @@ from planning.local.critics import (
     clearance,
     total_cost,
 )
-from planning.local.stuck import StuckMonitor, StuckParams
+from chainscout.planning.local.stuck import StuckMonitor, StuckParams
 
 _DEG = math.pi / 180.0
 
@@ -581,7 +581,7 @@ def make_controller(name: str, limits: KinematicLimits | None = None, **override
     if name == "dwa":
         return ImprovedDWA(build_params(ImprovedDWAParams, kw))
     if name == "mpc":
-        from planning.local.nmpc import NMPCController, NMPCParams
+        from chainscout.planning.local.nmpc import NMPCController, NMPCParams
 
         return NMPCController(build_params(NMPCParams, kw))
     raise ValueError(f"unknown controller {name!r}; choose dwa-classic, dwa or mpc")

@@ -30,9 +30,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.kinematics import KinematicLimits, casadi_step, rollout
-from core.types import State
-from planning.local.base import (
+from chainscout.core.kinematics import KinematicLimits, casadi_step, rollout
+from chainscout.core.types import State
+from chainscout.planning.local.base import (
     STATUS_FALLBACK_DWA,
     STATUS_OK,
     STATUS_SAFE_STOP,
@@ -46,7 +46,7 @@ from planning.local.base import (
     control_steps,
     controls_of,
 )
-from planning.local.critics import (
+from chainscout.planning.local.critics import (
     CriticContext,
     PathDistanceCritic,
     SymContext,
@@ -55,8 +55,8 @@ from planning.local.critics import (
     sym_gaps,
     total_cost,
 )
-from planning.local.dwa import ImprovedDWA, ImprovedDWAParams
-from planning.local.stuck import StuckMonitor, StuckParams
+from chainscout.planning.local.dwa import ImprovedDWA, ImprovedDWAParams
+from chainscout.planning.local.stuck import StuckMonitor, StuckParams
 
 SOLVERS = ("fatrop", "ipopt")
 

@@ -21,16 +21,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.kinematics import KinematicLimits, rollout
-from core.validation import check_nonneg, check_positive
-from planning.local.base import (
+from chainscout.core.kinematics import KinematicLimits, rollout
+from chainscout.core.validation import check_nonneg, check_positive
+from chainscout.planning.local.base import (
     STATUS_REPLAN,
     STATUS_STUCK_RECOVERY,
     Obstacles,
     brake,
     control_steps,
 )
-from planning.local.critics import clearance
+from chainscout.planning.local.critics import clearance
 
 
 @dataclass(frozen=True)
@@ -183,7 +183,7 @@ class StuckMonitor:
     def _rejoin_controls(self, pose, u, obstacles, limits, robot_radius) -> np.ndarray | None:
         """Face the rejoin point, then drive to it while holding the speed stays collision-free
         until arrival; the recovery ends on arrival, when blocked or when time is up."""
-        from core.angles import angle_diff
+        from chainscout.core.angles import angle_diff
 
         rel = self._target - pose[:2]
         dist = float(np.hypot(*rel))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from simulation.benchmarking import benchmark_names, emit, load_benchmark
+from chainscout.simulation.benchmarking import benchmark_names, emit, load_benchmark
 
 
 def register(sub) -> None:

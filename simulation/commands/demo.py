@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from simulation.commands.run import add_mission_options
+from chainscout.simulation.commands.run import add_mission_options
 
 
 def register(sub) -> None:
@@ -14,7 +14,7 @@ def register(sub) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from simulation.commands.run import execute
-    from simulation.scenario import resolve_scenario
+    from chainscout.simulation.commands.run import execute
+    from chainscout.simulation.scenario import resolve_scenario
 
     return execute(resolve_scenario("demo"), args)

@@ -38,14 +38,14 @@ def register(sub) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from estimation.datasets.mrclam import (
+    from chainscout.estimation.datasets.mrclam import (
         MRCLAM_ODOMETRY_DELAY,
         MRCLAM_PARAMS,
         load_mrclam,
         robot_pairs,
         run_pair,
     )
-    from simulation.cli import CliError
+    from chainscout.simulation.cli import CliError
 
     if args.duration is not None and not args.duration > 0:
         raise CliError(f"--duration must be > 0, got {args.duration}")

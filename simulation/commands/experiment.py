@@ -46,10 +46,10 @@ def _astar_args(p) -> None:
 
 def run_astar_experiment(args) -> dict:
     """Run the section 3.1.1 comparison; returns the report (per-run rows and per-method summary)."""
-    from core.errors import ConfigError
-    from core.generators import random_block_map
-    from planning.astar import astar
-    from planning.exploration import warm_up
+    from chainscout.core.errors import ConfigError
+    from chainscout.core.generators import random_block_map
+    from chainscout.planning.astar import astar
+    from chainscout.planning.exploration import warm_up
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     bad = [m for m in methods if m not in METHODS]
@@ -150,13 +150,13 @@ def run_astar_experiment(args) -> dict:
 
 
 def _closed_loop(gm, method: str, args):
-    from core.types import Pose2D, State
-    from estimation.mapping import OccupancyMapper
-    from planning.exploration import ExplorationParams, ExploratoryAStar
-    from planning.frontier import FrontierExplorer
-    from simulation.exploration_run import RunParams, run_exploration
-    from simulation.lidar import Lidar, LidarParams
-    from simulation.world import World
+    from chainscout.core.types import Pose2D, State
+    from chainscout.estimation.mapping import OccupancyMapper
+    from chainscout.planning.exploration import ExplorationParams, ExploratoryAStar
+    from chainscout.planning.frontier import FrontierExplorer
+    from chainscout.simulation.exploration_run import RunParams, run_exploration
+    from chainscout.simulation.lidar import Lidar, LidarParams
+    from chainscout.simulation.world import World
 
     s = gm.start_xy
     world = World(gm.grid, [State(Pose2D(s[0], s[1], 0.0))], args.robot_radius)

@@ -11,7 +11,7 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
-from simulation.exploration_run import (  # noqa: F401  (re-exported)
+from chainscout.simulation.exploration_run import (  # noqa: F401  (re-exported)
     GOAL_MODES,
     RunParams,
     RunResult,
@@ -44,7 +44,7 @@ def register(sub) -> None:
 
 
 def _main(args) -> int:
-    from core.mapio import load_map
+    from chainscout.core.mapio import load_map
 
     grid = load_map(args.map)
     t0 = time.perf_counter()
@@ -94,7 +94,7 @@ def write_outputs(out: FsPath, run: RunResult, true_grid) -> dict:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from core.mapio import save_ros_map
+    from chainscout.core.mapio import save_ros_map
 
     out.mkdir(parents=True, exist_ok=True)
     cov = np.array(run.coverage)

@@ -53,8 +53,8 @@ def _finite_or_none(v):
 def run(args) -> int:
     import numpy as np
 
-    from estimation.datasets.carmen import read_carmen, spread_indices
-    from estimation.fusion import FusionParams, registration_experiment, write_outputs
+    from chainscout.estimation.datasets.carmen import read_carmen, spread_indices
+    from chainscout.estimation.fusion import FusionParams, registration_experiment, write_outputs
 
     sxy, sth_deg = args.pose_noise
     if not (math.isfinite(sxy) and sxy >= 0 and math.isfinite(sth_deg) and sth_deg >= 0):

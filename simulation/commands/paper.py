@@ -39,8 +39,8 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from simulation.paper import experiment, run_experiment
-    from simulation.sweep import parse_value
+    from chainscout.simulation.paper import experiment, run_experiment
+    from chainscout.simulation.sweep import parse_value
 
     exp = experiment(args.experiment)
     overrides = {}

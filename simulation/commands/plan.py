@@ -54,7 +54,7 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from core.mapio import load_map
+    from chainscout.core.mapio import load_map
 
     map_path = FsPath(args.map)
     suffix = map_path.suffix.lower()
@@ -90,7 +90,7 @@ def _cell_arg(values, what: str) -> tuple[int, int]:
 
 
 def _run_query(grid, map_path: FsPath, suffix: str, args) -> int:
-    from planning.astar import astar, astar_world, warm_up
+    from chainscout.planning.astar import astar, astar_world, warm_up
 
     warm_up()
     kw = {"unknown": args.unknown}
@@ -132,9 +132,9 @@ def _run_query(grid, map_path: FsPath, suffix: str, args) -> int:
 def _run_scen(grid, map_path: FsPath, scen_path: FsPath, args) -> int:
     import numpy as np
 
-    from core.errors import PlanningError
-    from core.mapio import load_movingai_scen
-    from planning.astar import astar, warm_up
+    from chainscout.core.errors import PlanningError
+    from chainscout.core.mapio import load_movingai_scen
+    from chainscout.planning.astar import astar, warm_up
 
     queries = load_movingai_scen(scen_path)
     if not queries:

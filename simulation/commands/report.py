@@ -29,8 +29,8 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from simulation.report import write_report
-    from simulation.sweep import load_rows
+    from chainscout.simulation.report import write_report
+    from chainscout.simulation.sweep import load_rows
 
     rows = load_rows(args.dir)
     metrics = None

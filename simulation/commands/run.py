@@ -45,7 +45,7 @@ def register(sub) -> None:
 
 def execute(scenario, args: argparse.Namespace) -> int:
     """Run ``scenario`` with the CLI options, write the outputs, print the summary."""
-    from simulation.mission import Mission
+    from chainscout.simulation.mission import Mission
 
     if args.seed is not None and args.seed < 0:
         raise ValueError(f"--seed must be >= 0, got {args.seed}")
@@ -90,6 +90,6 @@ def format_summary(s: dict) -> str:
 
 
 def main(args: argparse.Namespace) -> int:
-    from simulation.scenario import resolve_scenario
+    from chainscout.simulation.scenario import resolve_scenario
 
     return execute(resolve_scenario(args.scenario), args)

@@ -13,7 +13,7 @@ def register(sub) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from simulation.scenario import builtin_scenarios, load_scenario
+    from chainscout.simulation.scenario import builtin_scenarios, load_scenario
 
     rows = []
     for name, path in builtin_scenarios().items():

@@ -46,7 +46,7 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from simulation.sweep import MISSION_RUNNER, expand_jobs, parse_vary, run_sweep
+    from chainscout.simulation.sweep import MISSION_RUNNER, expand_jobs, parse_vary, run_sweep
 
     if args.seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {args.seeds}")

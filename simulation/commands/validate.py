@@ -12,8 +12,8 @@ def register(sub) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from simulation.mission import build_true_map
-    from simulation.scenario import resolve_scenario
+    from chainscout.simulation.mission import build_true_map
+    from chainscout.simulation.scenario import resolve_scenario
 
     sc = resolve_scenario(args.file)
     grid, start, goal = build_true_map(sc)  # map files found, start free

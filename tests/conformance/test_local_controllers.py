@@ -9,10 +9,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from core.kinematics import KinematicLimits, step
-from core.metrics import trajectory_metrics
-from core.types import Pose2D, State
-from planning.local import (
+from chainscout.core.kinematics import KinematicLimits, step
+from chainscout.core.metrics import trajectory_metrics
+from chainscout.core.types import Pose2D, State
+from chainscout.planning.local import (
     ControlResult,
     LocalController,
     Obstacles,
@@ -224,9 +224,9 @@ def test_u_trap_with_waypoints(controllers, name, model):
 
 
 def astar_path(world: World, start, goal, inflate: float = 0.55) -> np.ndarray:
-    """Waypoints from planning.astar on a 0.1 m grid of the world's walls, inflated."""
-    from core.grid import OccupancyGrid
-    from planning.astar import astar_world
+    """Waypoints from chainscout.planning.astar on a 0.1 m grid of the world's walls, inflated."""
+    from chainscout.core.grid import OccupancyGrid
+    from chainscout.planning.astar import astar_world
 
     res, origin = 0.1, (-2.0, -4.0, 0.0)
     rows, cols = 80, 100

@@ -8,14 +8,14 @@ import math
 import numpy as np
 import pytest
 
-from core.angles import wrap_angle
-from core.grid import OccupancyGrid
-from core.se2 import relative
-from core.types import Pose2D
-from estimation.datasets.mrclam import dead_reckon
-from estimation.detection import DetectorParams, analytic_scan, associate, detect_robots
-from estimation.relative_ekf import TARGET, LeanRelativeEKF, RelativeLocalizer
-from simulation.benchmarking import load_benchmark
+from chainscout.core.angles import wrap_angle
+from chainscout.core.grid import OccupancyGrid
+from chainscout.core.se2 import relative
+from chainscout.core.types import Pose2D
+from chainscout.estimation.datasets.mrclam import dead_reckon
+from chainscout.estimation.detection import DetectorParams, analytic_scan, associate, detect_robots
+from chainscout.estimation.relative_ekf import TARGET, LeanRelativeEKF, RelativeLocalizer
+from chainscout.simulation.benchmarking import load_benchmark
 
 bench = load_benchmark("ekf")
 

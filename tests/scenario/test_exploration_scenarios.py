@@ -7,19 +7,24 @@ import json
 import numpy as np
 import pytest
 
-from core.errors import OutsideMap, StartOccupied
-from core.generators import paper_map_300, random_block_map
-from core.grid import OccupancyGrid
-from core.mapio import load_map, save_ros_map
-from core.types import Pose2D, State
-from estimation.mapping import OccupancyMapper
-from planning.astar import astar
-from planning.exploration import ExplorationParams, ExploratoryAStar
-from planning.frontier import FrontierExplorer
-from simulation.cli import main
-from simulation.exploration_run import RunParams, explore_map, reachable_area, run_exploration
-from simulation.lidar import Lidar, LidarParams
-from simulation.world import World
+from chainscout.core.errors import OutsideMap, StartOccupied
+from chainscout.core.generators import paper_map_300, random_block_map
+from chainscout.core.grid import OccupancyGrid
+from chainscout.core.mapio import load_map, save_ros_map
+from chainscout.core.types import Pose2D, State
+from chainscout.estimation.mapping import OccupancyMapper
+from chainscout.planning.astar import astar
+from chainscout.planning.exploration import ExplorationParams, ExploratoryAStar
+from chainscout.planning.frontier import FrontierExplorer
+from chainscout.simulation.cli import main
+from chainscout.simulation.exploration_run import (
+    RunParams,
+    explore_map,
+    reachable_area,
+    run_exploration,
+)
+from chainscout.simulation.lidar import Lidar, LidarParams
+from chainscout.simulation.world import World
 from tests.conftest import data_path
 
 RANGE = 3.0

@@ -8,15 +8,15 @@ Leader at 0.5 m/s on a straight line, a circle (radius 5 m) and an S-curve (yaw 
 import numpy as np
 import pytest
 
-from core.kinematics import KinematicLimits
-from formation.control import make_follower
-from formation.control.evaluation import (
+from chainscout.core.kinematics import KinematicLimits
+from chainscout.formation.control import make_follower
+from chainscout.formation.control.evaluation import (
     LeaderProfile,
     NoiseModel,
     run_closed_loop,
     settling_time,
 )
-from formation.virtual import FormationOffset
+from chainscout.formation.virtual import FormationOffset
 
 UNI = KinematicLimits("unicycle", v_max=1.0, v_min=-0.5, omega_max=1.5)
 MEC = KinematicLimits("mecanum", v_max=1.0, v_min=-1.0, vy_max=1.0, omega_max=1.5)
@@ -133,7 +133,7 @@ def test_noise_gives_bounded_steady_state_error(name, model):
 def test_nmpc_follower_keeps_clearance_around_an_obstacle(model):
     """An obstacle point sits on the virtual robot's path (line formation, 1 m to the left). The
     Lyapunov law drives through it; the NMPC keeps its soft clearance, then re-joins."""
-    from planning.local import Obstacles
+    from chainscout.planning.local import Obstacles
 
     off = FormationOffset(1.0, np.pi / 2)
     obstacle = np.array([[4.0, 1.0]])
@@ -152,7 +152,7 @@ def test_nmpc_follower_keeps_clearance_around_an_obstacle(model):
 
 def test_nmpc_follower_avoids_another_robot():
     """Another robot (a disc of radius 0.2 m) parked on the path counts as an obstacle."""
-    from planning.local import Obstacles
+    from chainscout.planning.local import Obstacles
 
     off = FormationOffset(1.0, np.pi / 2)
     other = Obstacles(centers=[[4.0, 1.1]], velocities=[[0.0, 0.0]], radii=[0.2])

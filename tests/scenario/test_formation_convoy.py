@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from core.kinematics import KinematicLimits
-from formation.control import make_follower
-from formation.control.evaluation import LeaderProfile, run_formation
-from formation.topology import convoy, line, wedge
+from chainscout.core.kinematics import KinematicLimits
+from chainscout.formation.control import make_follower
+from chainscout.formation.control.evaluation import LeaderProfile, run_formation
+from chainscout.formation.topology import convoy, line, wedge
 
 UNI = KinematicLimits("unicycle", v_max=1.0, v_min=-0.5, omega_max=1.5)
 MEC = KinematicLimits("mecanum", v_max=1.0, v_min=-1.0, vy_max=1.0, omega_max=1.5)

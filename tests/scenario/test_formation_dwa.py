@@ -2,12 +2,12 @@
 
 import numpy as np
 
-from core.kinematics import KinematicLimits
-from formation.control.evaluation import LeaderProfile, run_closed_loop
-from formation.critics import DWAFollower
-from formation.virtual import FormationOffset
-from planning.local import Obstacles
-from planning.local.dwa import ImprovedDWAParams
+from chainscout.core.kinematics import KinematicLimits
+from chainscout.formation.control.evaluation import LeaderProfile, run_closed_loop
+from chainscout.formation.critics import DWAFollower
+from chainscout.formation.virtual import FormationOffset
+from chainscout.planning.local import Obstacles
+from chainscout.planning.local.dwa import ImprovedDWAParams
 
 
 def test_dwa_follower_trades_formation_error_for_clearance():

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from simulation.mission import Mission
-from simulation.scenario import scenario_from_dict
+from chainscout.simulation.mission import Mission
+from chainscout.simulation.scenario import scenario_from_dict
 
 # Coverage measured on these worlds (seed 0): 0.988 (open room, goal reached) and 0.991
 # (short sight, chain limit); the bounds leave a margin for platform round-off in ray casting.

@@ -7,9 +7,9 @@ import math
 
 import pytest
 
-from simulation.cli import main
-from simulation.paper import experiment, experiment_jobs, run_e2
-from simulation.sweep import load_rows
+from chainscout.simulation.cli import main
+from chainscout.simulation.paper import experiment, experiment_jobs, run_e2
+from chainscout.simulation.sweep import load_rows
 
 
 def _by_method(rows):

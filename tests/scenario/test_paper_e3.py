@@ -7,13 +7,13 @@ import json
 import numpy as np
 import pytest
 
-from core.grid import OccupancyGrid
-from core.raycast import line_of_sight
-from estimation.coverage import coverage
-from simulation.cli import main
-from simulation.paper import e3_scenario, greedy_chain_placement
-from simulation.scenario import resolve_scenario
-from simulation.sweep import load_rows
+from chainscout.core.grid import OccupancyGrid
+from chainscout.core.raycast import line_of_sight
+from chainscout.estimation.coverage import coverage
+from chainscout.simulation.cli import main
+from chainscout.simulation.paper import e3_scenario, greedy_chain_placement
+from chainscout.simulation.scenario import resolve_scenario
+from chainscout.simulation.sweep import load_rows
 
 
 def _l_corridor() -> OccupancyGrid:

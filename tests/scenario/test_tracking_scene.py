@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation.tracking import evaluate_tracking, simulate_scene
+from chainscout.estimation.tracking import evaluate_tracking, simulate_scene
 
 
 def test_tracking_scene_metrics():

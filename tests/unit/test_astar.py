@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from core.errors import GoalOccupied, NoPathFound, OutsideMap, StartOccupied
-from core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
-from core.mapio import load_movingai_map, load_movingai_scen
-from planning.astar import astar, astar_world, cost_to_go, octile_distance
+from chainscout.core.errors import GoalOccupied, NoPathFound, OutsideMap, StartOccupied
+from chainscout.core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from chainscout.core.mapio import load_movingai_map, load_movingai_scen
+from chainscout.planning.astar import astar, astar_world, cost_to_go, octile_distance
 from tests.conftest import data_path
 
 SQ2 = math.sqrt(2.0)
@@ -277,7 +277,7 @@ def test_repeated_calls_do_not_leak_state():
 def test_heap_compaction_keeps_results_exact():
     # A heap of 40 slots on a 3 x 80 strip: every node is pushed at least once (240 pushes), so
     # the search only finishes if stale entries are compacted away, and must stay exact.
-    from planning.astar import _search, _Workspace
+    from chainscout.planning.astar import _search, _Workspace
 
     rng = np.random.default_rng(5)
     rows, cols = 3, 80

@@ -11,9 +11,9 @@ from hypothesis import strategies as st
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from core.errors import NoPathFound
-from core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
-from planning.astar import astar, cost_to_go
+from chainscout.core.errors import NoPathFound
+from chainscout.core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from chainscout.planning.astar import astar, cost_to_go
 
 SQ2 = math.sqrt(2.0)
 

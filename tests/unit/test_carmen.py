@@ -7,8 +7,8 @@ import gzip
 import numpy as np
 import pytest
 
-from core.errors import DatasetFormatError
-from estimation.datasets.carmen import beam_angles, read_carmen, spread_indices
+from chainscout.core.errors import DatasetFormatError
+from chainscout.estimation.datasets.carmen import beam_angles, read_carmen, spread_indices
 from tests.conftest import data_path
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.errors import ConfigError
-from formation.chain import (
+from chainscout.core.errors import ConfigError
+from chainscout.formation.chain import (
     MONITOR,
     MOVING,
     REASON_BLOCKED,

@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from simulation.cli import main
-from simulation.outputs import read_trajectories
+from chainscout.simulation.cli import main
+from chainscout.simulation.outputs import read_trajectories
 
 SUMMARY_KEYS = {
     "status",

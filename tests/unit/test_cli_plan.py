@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from core.grid import FREE, OCCUPIED, OccupancyGrid
-from core.mapio import save_ros_map
-from simulation.cli import main
+from chainscout.core.grid import FREE, OCCUPIED, OccupancyGrid
+from chainscout.core.mapio import save_ros_map
+from chainscout.simulation.cli import main
 from tests.conftest import data_path
 
 SQ2 = math.sqrt(2.0)

@@ -1,4 +1,4 @@
-"""core.angles: the one wrap helper and signed differences."""
+"""chainscout.core.angles: the one wrap helper and signed differences."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from core.angles import angle_diff, wrap_angle
+from chainscout.core.angles import angle_diff, wrap_angle
 
 
 @pytest.mark.parametrize(

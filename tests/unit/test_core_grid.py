@@ -1,4 +1,4 @@
-"""core.grid: cell classes, world <-> cell conversion, distances and inflation."""
+"""chainscout.core.grid: cell classes, world <-> cell conversion, distances and inflation."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from chainscout.core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
 
 def test_construction_and_masks():

@@ -1,4 +1,4 @@
-"""core.kinematics: limits, Euler steps, batched rollouts and their CasADi twins."""
+"""chainscout.core.kinematics: limits, Euler steps, batched rollouts and their CasADi twins."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from core.kinematics import (
+from chainscout.core.kinematics import (
     KinematicLimits,
     casadi_rollout,
     casadi_step,

@@ -1,4 +1,4 @@
-"""core.mapio: ROS map_server and MovingAI formats, real maps, and malformed files."""
+"""chainscout.core.mapio: ROS map_server and MovingAI formats, real maps, and malformed files."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from core.errors import MapFormatError
-from core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
-from core.mapio import (
+from chainscout.core.errors import MapFormatError
+from chainscout.core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from chainscout.core.mapio import (
     load_map,
     load_movingai_map,
     load_movingai_scen,

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from core.raycast import ray_circle_ranges
+from chainscout.core.raycast import ray_circle_ranges
 
 
 def test_ray_circle_ranges_known_values():

@@ -7,7 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from core.se2 import compose, inverse, inverse_transform_points, relative, transform_points
+from chainscout.core.se2 import (
+    compose,
+    inverse,
+    inverse_transform_points,
+    relative,
+    transform_points,
+)
 
 
 def _random_poses(rng, n):

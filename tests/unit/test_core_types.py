@@ -1,4 +1,4 @@
-"""core.types: validated value types."""
+"""chainscout.core.types: validated value types."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from core.types import Command, LidarScan, Path, Pose2D, State
+from chainscout.core.types import Command, LidarScan, Path, Pose2D, State
 
 
 def test_pose_wraps_and_converts():

@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import pytest
 
-from core.errors import ConfigError
-from core.validation import check_count, check_nonneg, check_positive
+from chainscout.core.errors import ConfigError
+from chainscout.core.validation import check_count, check_nonneg, check_positive
 
 
 @dataclass

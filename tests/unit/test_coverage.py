@@ -5,9 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.errors import OutsideMap
-from core.grid import OccupancyGrid
-from estimation.coverage import coverage, reachable_free, visibility_map, write_coverage_png
+from chainscout.core.errors import OutsideMap
+from chainscout.core.grid import OccupancyGrid
+from chainscout.estimation.coverage import (
+    coverage,
+    reachable_free,
+    visibility_map,
+    write_coverage_png,
+)
 
 
 def _two_rooms(door: bool = True):

@@ -8,8 +8,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from core.kinematics import KinematicLimits, rollout
-from planning.local import (
+from chainscout.core.kinematics import KinematicLimits, rollout
+from chainscout.planning.local import (
     Critic,
     CriticContext,
     GaussianClearanceCritic,
@@ -22,7 +22,12 @@ from planning.local import (
     SpeedCritic,
     SymContext,
 )
-from planning.local.critics import clearance, obstacle_matrix, point_clearance_sq, total_cost
+from chainscout.planning.local.critics import (
+    clearance,
+    obstacle_matrix,
+    point_clearance_sq,
+    total_cost,
+)
 
 LIM = KinematicLimits(v_max=1.0, omega_max=1.5, a_max=1.0, alpha_max=3.0)
 LIM_M = KinematicLimits(model="mecanum", v_max=1.0, vy_max=0.5, omega_max=1.5)
@@ -148,7 +153,7 @@ def test_clearance_methods_agree():
 
 
 def test_path_distance_scan_matches_broadcast():
-    from planning.local.critics import _seg_dist_sq_np, path_distance_sq
+    from chainscout.planning.local.critics import _seg_dist_sq_np, path_distance_sq
 
     rng = np.random.default_rng(3)
     xy = rng.uniform(-3, 3, (30, 8, 2))
@@ -273,7 +278,7 @@ def test_numpy_and_casadi_agree(critic, lim):
 def test_agreement_cases_cover_every_critic():
     import inspect
 
-    import planning.local.critics as mod
+    import chainscout.planning.local.critics as mod
 
     concrete = {
         c

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from core.errors import ConfigError
-from core.grid import OccupancyGrid
-from core.types import Pose2D
-from estimation.detection import (
+from chainscout.core.errors import ConfigError
+from chainscout.core.grid import OccupancyGrid
+from chainscout.core.types import Pose2D
+from chainscout.estimation.detection import (
     Detection,
     DetectorParams,
     analytic_scan,

@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from core.errors import ConfigError
-from core.kinematics import KinematicLimits, step
-from core.types import Pose2D, State
-from planning.local import (
+from chainscout.core.errors import ConfigError
+from chainscout.core.kinematics import KinematicLimits, step
+from chainscout.core.types import Pose2D, State
+from chainscout.planning.local import (
     ClassicDWA,
     DWAParams,
     ImprovedDWA,
@@ -22,7 +22,7 @@ from planning.local import (
     dynamic_window,
     make_controller,
 )
-from planning.local.stuck import StuckMonitor
+from chainscout.planning.local.stuck import StuckMonitor
 
 LIM = KinematicLimits(v_max=1.0, v_min=-0.3, omega_max=1.5, a_max=1.0, alpha_max=3.0)
 LIM_M = KinematicLimits(model="mecanum", v_max=1.0, v_min=-0.3, vy_max=0.5, omega_max=1.5)
@@ -223,7 +223,7 @@ def test_bad_inputs_raise_clear_errors():
 def test_benchmark_quick_run():
     import argparse
 
-    from simulation.benchmarking import load_benchmark
+    from chainscout.simulation.benchmarking import load_benchmark
 
     rows = load_benchmark("dwa").run(argparse.Namespace(quick=True, repeats=3))
     by = {(r["case"], r["metric"]): r for r in rows}

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from core.errors import OutsideMap, StartOccupied
-from core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
-from core.types import Pose2D
-from planning.exploration import (
+from chainscout.core.errors import OutsideMap, StartOccupied
+from chainscout.core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from chainscout.core.types import Pose2D
+from chainscout.planning.exploration import (
     EXPLORED,
     MOVING,
     REACHED,
@@ -24,7 +24,7 @@ from planning.exploration import (
     inflation_radius,
     make_path,
 )
-from planning.frontier import FrontierCost, FrontierExplorer
+from chainscout.planning.frontier import FrontierCost, FrontierExplorer
 
 RES = 0.1
 

@@ -4,13 +4,18 @@ import control
 import numpy as np
 import pytest
 
-from core.errors import ConfigError
-from core.kinematics import KinematicLimits
-from core.types import Command, Pose2D, State
-from formation.control import CONTROLLERS, FollowerController, FollowerResult, make_follower
-from formation.control.lqr import LQRFollower, design
-from formation.dynamics import linearise
-from formation.virtual import FormationOffset
+from chainscout.core.errors import ConfigError
+from chainscout.core.kinematics import KinematicLimits
+from chainscout.core.types import Command, Pose2D, State
+from chainscout.formation.control import (
+    CONTROLLERS,
+    FollowerController,
+    FollowerResult,
+    make_follower,
+)
+from chainscout.formation.control.lqr import LQRFollower, design
+from chainscout.formation.dynamics import linearise
+from chainscout.formation.virtual import FormationOffset
 
 UNI = KinematicLimits("unicycle", v_max=1.0, v_min=-0.5, omega_max=1.5)
 MEC = KinematicLimits("mecanum", v_max=1.0, v_min=-1.0, vy_max=1.0, omega_max=1.5)
@@ -167,9 +172,9 @@ def test_nmpc_reports_solver_and_falls_back():
 
 
 def test_nmpc_falls_back_to_the_dwa_follower_near_obstacles():
-    from formation.critics import DWAFollower
-    from planning.local import Obstacles
-    from planning.local.dwa import ImprovedDWAParams
+    from chainscout.formation.critics import DWAFollower
+    from chainscout.planning.local import Obstacles
+    from chainscout.planning.local.dwa import ImprovedDWAParams
 
     leader = State(Pose2D(0.0, 0.0, 0.0), 0.5, 0.0)
     follower = State(Pose2D(-2.5, 0.4, 0.2), 0.4, 0.0)
@@ -200,7 +205,7 @@ def test_nmpc_ipopt_agrees_with_fatrop():
 
 
 def test_zoh_matches_python_control_c2d():
-    from formation.control.lqr import zoh
+    from chainscout.formation.control.lqr import zoh
 
     a, b = linearise(0.6, -0.4, "unicycle")
     sysd = control.c2d(control.ss(a, b, np.eye(3), np.zeros((3, 2))), 0.1)
@@ -210,7 +215,7 @@ def test_zoh_matches_python_control_c2d():
 
 
 def test_nmpc_falls_back_when_the_solver_cannot_be_built(monkeypatch):
-    import formation.control.nmpc as nmpc
+    import chainscout.formation.control.nmpc as nmpc
 
     def broken(*args, **kwargs):
         raise RuntimeError("plugin 'fatrop' not found")
@@ -227,7 +232,7 @@ def test_nmpc_falls_back_when_the_solver_cannot_be_built(monkeypatch):
 
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_same_inputs_same_commands(name):
-    from core.kinematics import step
+    from chainscout.core.kinematics import step
 
     def run(ctrl):
         ctrl.reset()
@@ -251,8 +256,8 @@ def test_same_inputs_same_commands(name):
 
 
 def test_kanayama_linearisation_matches_the_documented_polynomial():
-    from formation.control.lyapunov import LyapunovParams, kanayama
-    from formation.dynamics import Reference, tracking_error_rates
+    from chainscout.formation.control.lyapunov import LyapunovParams, kanayama
+    from chainscout.formation.dynamics import Reference, tracking_error_rates
 
     p = LyapunovParams()
     for v_r, w_r in [(0.1, 0.0), (0.5, 0.0), (0.5, 1.0), (1.0, -1.5)]:
@@ -273,7 +278,7 @@ def test_kanayama_linearisation_matches_the_documented_polynomial():
 
 
 def test_nmpc_obstacle_rows_include_what_lies_ahead_on_the_reference():
-    from planning.local import Obstacles
+    from chainscout.planning.local import Obstacles
 
     ctrl = make_follower("mpc", UNI)  # k_points = 6
     leader = State(Pose2D(0.0, 0.0, 0.0), 0.5, 0.0)

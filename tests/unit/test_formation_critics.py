@@ -4,12 +4,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from core.kinematics import KinematicLimits, rollout
-from core.types import Command
-from formation.critics import FormationCritic, predict_virtual
-from formation.virtual import FormationOffset, virtual_pose
-from planning.local.base import Obstacles
-from planning.local.critics import Critic, CriticContext, SymContext
+from chainscout.core.kinematics import KinematicLimits, rollout
+from chainscout.core.types import Command
+from chainscout.formation.critics import FormationCritic, predict_virtual
+from chainscout.formation.virtual import FormationOffset, virtual_pose
+from chainscout.planning.local.base import Obstacles
+from chainscout.planning.local.critics import Critic, CriticContext, SymContext
 
 LIM = KinematicLimits()
 

@@ -4,9 +4,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from core.kinematics import step
-from core.se2 import relative
-from formation.dynamics import (
+from chainscout.core.kinematics import step
+from chainscout.core.se2 import relative
+from chainscout.formation.dynamics import (
     casadi_error_rates,
     derive_error_rates,
     error_rates,
@@ -17,7 +17,7 @@ from formation.dynamics import (
     tracking_reference,
     virtual_velocity,
 )
-from formation.virtual import FormationOffset
+from chainscout.formation.virtual import FormationOffset
 
 
 @pytest.mark.parametrize("model", ["unicycle", "mecanum"])

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from formation.topology import convoy, line, make_topology, target_poses, wedge
+from chainscout.formation.topology import convoy, line, make_topology, target_poses, wedge
 
 
 def test_convoy_is_single_file():

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from core.se2 import relative
-from formation.virtual import (
+from chainscout.core.se2 import relative
+from chainscout.formation.virtual import (
     FormationOffset,
     follower_errors,
     follower_errors_polar,

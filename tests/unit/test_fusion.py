@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from core.errors import ConfigError
-from estimation.fusion import (
+from chainscout.core.errors import ConfigError
+from chainscout.estimation.fusion import (
     FusionInputError,
     FusionParams,
     View,
@@ -59,7 +59,7 @@ def test_best_fit_se2_recovers_a_rigid_motion():
 def test_pose_errors_remove_the_gauge():
     ref = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.1], [2.0, 1.0, 0.2]])
     moved = np.array([[5.0, 5.0, 1.0]])
-    from core.se2 import compose
+    from chainscout.core.se2 import compose
 
     est = compose(np.repeat(moved, 3, axis=0), ref)
     for align in ("rigid", "first"):
@@ -137,8 +137,8 @@ def test_single_view_is_not_registered(room_views):
 
 
 def test_fuse_scans_takes_lidar_scans(room_views):
-    from core.types import LidarScan, Pose2D
-    from estimation.fusion import fuse_scans
+    from chainscout.core.types import LidarScan, Pose2D
+    from chainscout.estimation.fusion import fuse_scans
 
     truth, pts = room_views
     scans = []
@@ -184,7 +184,7 @@ def test_params_are_validated(kw, field):
 
 def test_crispness_grows_with_misregistration(room_views):
     truth, pts = room_views
-    from core.se2 import transform_points
+    from chainscout.core.se2 import transform_points
 
     good = [transform_points(q, p) for p, q in zip(pts, truth, strict=True)]
     bad = [g + np.array([0.15, 0.15]) * (k % 2) for k, g in enumerate(good)]
@@ -218,7 +218,7 @@ def test_outputs_written_and_readable(room_views, tmp_path):
 
 
 def test_failed_write_leaves_no_partial_outputs(room_views, tmp_path, monkeypatch):
-    import estimation.fusion as fusion
+    import chainscout.estimation.fusion as fusion
 
     truth, pts = room_views
     res = fuse_views([View(p, q) for p, q in zip(pts[:2], truth[:2], strict=True)], _params())
@@ -239,7 +239,7 @@ def test_failed_write_leaves_no_partial_outputs(room_views, tmp_path, monkeypatc
 
 def test_real_carmen_slice_registration():
     """12 views from the first 400 Intel scans, 0.2 m / 3 deg noise, five seeds."""
-    from estimation.datasets.carmen import read_carmen, spread_indices
+    from chainscout.estimation.datasets.carmen import read_carmen, spread_indices
 
     log = read_carmen(data_path("carmen", "intel-corrected.log.gz"), max_scans=400)
     reductions = []
@@ -259,7 +259,7 @@ def test_real_carmen_slice_registration():
 def test_real_freiburg_slice_registration():
     """12 views from the first 600 Freiburg 079 scans, 0.2 m / 3 deg noise, five seeds (measured:
     translation error reduced by 64-88 %, rotation error by 56-90 %)."""
-    from estimation.datasets.carmen import read_carmen, spread_indices
+    from chainscout.estimation.datasets.carmen import read_carmen, spread_indices
 
     log = read_carmen(data_path("carmen", "freiburg-079-corrected.log.gz"), max_scans=600)
     reductions = []

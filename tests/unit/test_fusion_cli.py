@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from simulation.cli import main
+from chainscout.simulation.cli import main
 from tests.conftest import data_path
 
 

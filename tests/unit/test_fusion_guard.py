@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from core.errors import ConfigError
-from estimation.fusion import (
+from chainscout.core.errors import ConfigError
+from chainscout.estimation.fusion import (
     FusionInputError,
     FusionParams,
     View,

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from core.generators import GeneratedMap, paper_map_150, paper_map_300, random_block_map
-from planning.astar import astar, cost_to_go
+from chainscout.core.generators import GeneratedMap, paper_map_150, paper_map_300, random_block_map
+from chainscout.planning.astar import astar, cost_to_go
 
 
 def _longest_true_run(mask: np.ndarray) -> int:

@@ -7,10 +7,16 @@ import math
 import numpy as np
 import pytest
 
-from core.grid import OccupancyGrid
-from core.types import Pose2D, State
-from simulation.lidar import NO_RETURN_LABEL, STATIC_LABEL, Lidar, LidarParams, ray_circle_ranges
-from simulation.world import DiscParams, World
+from chainscout.core.grid import OccupancyGrid
+from chainscout.core.types import Pose2D, State
+from chainscout.simulation.lidar import (
+    NO_RETURN_LABEL,
+    STATIC_LABEL,
+    Lidar,
+    LidarParams,
+    ray_circle_ranges,
+)
+from chainscout.simulation.world import DiscParams, World
 
 
 def _box_world(robots, discs=()):

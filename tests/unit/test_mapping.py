@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.grid import OccupancyGrid
-from core.types import LidarScan, Pose2D, State
-from estimation.mapping import MappingParams, OccupancyMapper
-from simulation.lidar import Lidar, LidarParams
-from simulation.world import World
+from chainscout.core.grid import OccupancyGrid
+from chainscout.core.types import LidarScan, Pose2D, State
+from chainscout.estimation.mapping import MappingParams, OccupancyMapper
+from chainscout.simulation.lidar import Lidar, LidarParams
+from chainscout.simulation.world import World
 
 
 def _corridor():

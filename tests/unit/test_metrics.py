@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.kinematics import KinematicLimits
-from core.metrics import trajectory_metrics
+from chainscout.core.kinematics import KinematicLimits
+from chainscout.core.metrics import trajectory_metrics
 
 
 def _run():

@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from core.errors import DatasetFormatError
-from core.se2 import relative
-from estimation.datasets.mrclam import (
+from chainscout.core.errors import DatasetFormatError
+from chainscout.core.se2 import relative
+from chainscout.estimation.datasets.mrclam import (
     MRCLAM_PARAMS,
     dead_reckon,
     groundtruth_at,
@@ -20,7 +20,7 @@ from estimation.datasets.mrclam import (
     robot_pairs,
     run_pair,
 )
-from estimation.relative_ekf import LeanRelativeEKF
+from chainscout.estimation.relative_ekf import LeanRelativeEKF
 from tests.conftest import data_path
 
 HEADER = "# UTIAS\n# produced by\n# Data Format:\n# Time [s] ...\n"
@@ -187,7 +187,7 @@ def test_command_delay_makes_odometry_better(dataset6):
 
 
 def test_cli_runs_one_pair_as_json(capsys):
-    from simulation.cli import main
+    from chainscout.simulation.cli import main
 
     folder = data_path("mrclam", "MRCLAM_Dataset6")
     assert (
@@ -225,7 +225,7 @@ def test_cli_runs_one_pair_as_json(capsys):
 
 
 def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
-    from simulation.cli import main
+    from chainscout.simulation.cli import main
 
     assert main(["ekf", "--mrclam", str(tmp_path / "missing")]) == 2
     err = capsys.readouterr().err

@@ -6,9 +6,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.kinematics import KinematicLimits, step
-from core.types import Pose2D, State
-from planning.local import NMPCController, NMPCParams, Obstacles, Reference, make_controller
+from chainscout.core.kinematics import KinematicLimits, step
+from chainscout.core.types import Pose2D, State
+from chainscout.planning.local import (
+    NMPCController,
+    NMPCParams,
+    Obstacles,
+    Reference,
+    make_controller,
+)
 
 LIM = KinematicLimits(v_max=1.0, v_min=0.0, omega_max=1.5, a_max=1.0, alpha_max=3.0)
 DISCS = Obstacles(centers=[[1.5, 0.45], [3.0, -0.5]], radii=[0.3, 0.3])
@@ -132,7 +138,7 @@ def test_params_validation():
 def test_benchmark_quick_run():
     import argparse
 
-    from simulation.benchmarking import load_benchmark
+    from chainscout.simulation.benchmarking import load_benchmark
 
     rows = load_benchmark("mpc").run(argparse.Namespace(quick=True, steps=20))
     by = {(r["case"], r["metric"]): r["value"] for r in rows}
@@ -143,7 +149,7 @@ def test_benchmark_quick_run():
 
 
 def test_custom_critics_compose():
-    from planning.local import GoalDistanceCritic, SmoothnessCritic
+    from chainscout.planning.local import GoalDistanceCritic, SmoothnessCritic
 
     crit = [GoalDistanceCritic(1.0, smoothing=0.05), SmoothnessCritic(0.1)]
     c = NMPCController(NMPCParams(limits=LIM, horizon=10, stuck=None), critics=crit)

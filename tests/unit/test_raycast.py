@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from core.raycast import cast_rays, line_of_sight, ray_cells, visible_cells
+from chainscout.core.raycast import cast_rays, line_of_sight, ray_cells, visible_cells
 
 RES = 0.1
 

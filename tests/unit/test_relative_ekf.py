@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from filterpy.kalman import ExtendedKalmanFilter
 
-from core.errors import ConfigError
-from core.se2 import compose, inverse
-from estimation.detection import Detection
-from estimation.relative_ekf import (
+from chainscout.core.errors import ConfigError
+from chainscout.core.se2 import compose, inverse
+from chainscout.estimation.detection import Detection
+from chainscout.estimation.relative_ekf import (
     HEADING,
     OBSERVER,
     TARGET,

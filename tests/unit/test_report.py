@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from core.errors import ConfigError
-from simulation.cli import main
-from simulation.report import (
+from chainscout.core.errors import ConfigError
+from chainscout.simulation.cli import main
+from chainscout.simulation.report import (
     aggregate,
     bootstrap_ci,
     default_metrics,
@@ -19,7 +19,7 @@ from simulation.report import (
     plot_mean_curves,
     write_report,
 )
-from simulation.sweep import expand_jobs, run_sweep
+from chainscout.simulation.sweep import expand_jobs, run_sweep
 
 RUNNER = "tests.unit.test_sweep:toy_runner"
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.errors import ConfigError
-from simulation.scenario import (
+from chainscout.core.errors import ConfigError
+from chainscout.simulation.scenario import (
     Scenario,
     builtin_scenarios,
     load_scenario,

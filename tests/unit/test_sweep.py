@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.errors import ConfigError
-from simulation.sweep import (
+from chainscout.core.errors import ConfigError
+from chainscout.simulation.sweep import (
     RESULTS_FILE,
     Job,
     ResultsTable,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from simulation.sweep import comparable, expand_jobs, load_rows, run_sweep
+from chainscout.simulation.sweep import comparable, expand_jobs, load_rows, run_sweep
 
 distributed = pytest.importorskip("dask.distributed")
 
@@ -34,7 +34,7 @@ def test_dask_cluster_equals_local_pool(tmp_path, cluster):
 
 
 def test_unreachable_scheduler_is_a_config_error(tmp_path):
-    from core.errors import ConfigError
+    from chainscout.core.errors import ConfigError
 
     jobs = expand_jobs("toy", 1, runner=RUNNER)
     with pytest.raises(ConfigError, match="Dask scheduler"):

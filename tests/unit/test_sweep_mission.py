@@ -13,9 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from simulation.cli import main
-from simulation.report import write_report
-from simulation.sweep import (
+from chainscout.simulation.cli import main
+from chainscout.simulation.report import write_report
+from chainscout.simulation.sweep import (
     RESULTS_FILE,
     ResultsTable,
     comparable,

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.errors import ConfigError
-from core.grid import OccupancyGrid
-from estimation.tracking import (
+from chainscout.core.errors import ConfigError
+from chainscout.core.grid import OccupancyGrid
+from chainscout.estimation.tracking import (
     MultiTargetTracker,
     TrackerParams,
     cluster_points,

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.grid import OCCUPIED, UNKNOWN, OccupancyGrid
-from core.types import Pose2D, State
-from simulation.world import STATIC_ID, DiscParams, World
+from chainscout.core.grid import OCCUPIED, UNKNOWN, OccupancyGrid
+from chainscout.core.types import Pose2D, State
+from chainscout.simulation.world import STATIC_ID, DiscParams, World
 
 
 def _grid():

@@ -1,0 +1,2 @@
+"""Speed and quality benchmarks; each module defines ``run(args) -> dict`` (see
+:mod:`chainscout.simulation.benchmarking`)."""

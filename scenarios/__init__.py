@@ -1,0 +1,1 @@
+"""Built-in scenarios (YAML), read through :func:`importlib.resources.files`."""
