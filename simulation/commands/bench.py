@@ -1,8 +1,9 @@
-"""``chainscout bench NAME [--json]``: run one benchmark from the checkout's ``benchmarks/``."""
+"""``chainscout bench NAME [--json]``: run one benchmark of :mod:`chainscout.benchmarks`."""
 
 from __future__ import annotations
 
 import argparse
+import sys
 
 from chainscout.simulation.benchmarking import benchmark_names, emit, load_benchmark
 
@@ -23,7 +24,17 @@ def register(sub) -> None:
 
 def _runner(name, mod):
     def run(args: argparse.Namespace) -> int:
-        emit(name, mod.run(args), args.json)
+        try:
+            rows = mod.run(args)
+        except ModuleNotFoundError as e:
+            # a peer library of the optional 'bench' extra is missing
+            print(
+                f"error: bench {name}: needs the package {e.name!r} "
+                "(pip install 'chainscout[bench]')",
+                file=sys.stderr,
+            )
+            return 2
+        emit(name, rows, args.json)
         return 0
 
     return run
