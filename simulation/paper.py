@@ -44,47 +44,6 @@ MAP_SEED_TRIES = 20
 PURSUIT_LOOKAHEAD = 0.3  # m, look-ahead of the A*-only pure pursuit on the static plan
 
 
-def pure_pursuit(pose: np.ndarray, carrot: np.ndarray, u_prev: np.ndarray, limits, dt: float):
-    """Pure-pursuit command towards a look-ahead point, within the acceleration limits.
-
-    Parameters
-    ----------
-    pose : numpy.ndarray
-        ``[x, y, theta]``, m and rad.
-    carrot : numpy.ndarray
-        Look-ahead point ``(x, y)`` on the path, m.
-    u_prev : numpy.ndarray
-        Previous command ``[v, omega]``, m/s and rad/s.
-    limits : KinematicLimits
-        Speed and acceleration limits.
-    dt : float
-        Control period, s.
-
-    Returns
-    -------
-    numpy.ndarray
-        ``[v, omega]``: curvature ``2 sin(alpha) / L`` at the top speed, slowed in sharp turns.
-    """
-    from chainscout.core.angles import angle_diff
-
-    d = carrot - pose[:2]
-    dist = float(np.hypot(*d))
-    if dist < 1e-9:
-        target = np.zeros(2)
-    else:
-        alpha = float(angle_diff(math.atan2(d[1], d[0]), pose[2]))
-        v = limits.v_max * max(0.0, math.cos(alpha))
-        w = 2.0 * max(v, 0.2 * limits.v_max) * math.sin(alpha) / max(dist, 1e-6)
-        target = np.array([v, np.clip(w, -limits.omega_max, limits.omega_max)])
-    dv, dw = limits.a_max * dt, limits.alpha_max * dt
-    return np.array(
-        [
-            u_prev[0] + np.clip(target[0] - u_prev[0], -dv, dv),
-            u_prev[1] + np.clip(target[1] - u_prev[1], -dw, dw),
-        ]
-    )
-
-
 @dataclass(frozen=True, eq=False)
 class E2World:
     """The seeded world of one E2 run (the same for every method).
@@ -195,6 +154,7 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
     from chainscout.core.metrics import trajectory_metrics
     from chainscout.core.types import Pose2D, State
     from chainscout.planning.local import Obstacles, Reference
+    from chainscout.planning.local.pursuit import pursuit_step
     from chainscout.simulation.lidar import STATIC_LABEL, Lidar, LidarParams
     from chainscout.simulation.mission import (
         OBSTACLE_VOXEL,
@@ -307,7 +267,7 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
             reference = Reference(goal=w.goal)
         if controller is None:
             carrot = static_ref.carrot(pose.xy, PURSUIT_LOOKAHEAD)
-            u = pure_pursuit(pose.as_array(), carrot, u, limits, dt)
+            u = pursuit_step(pose.as_array(), carrot, u, limits, dt)
         else:
             centres = np.array([d.xy for d in world.disc_states]).reshape(-1, 2)
             vels = np.array([d.velocity for d in world.disc_states]).reshape(-1, 2)
@@ -1063,7 +1023,6 @@ __all__ = [
     "Experiment",
     "experiment",
     "experiment_jobs",
-    "pure_pursuit",
     "E3",
     "E3_ENTRIES",
     "greedy_chain_placement",
