@@ -218,7 +218,7 @@ def test_outputs_written_and_readable(room_views, tmp_path):
 
 
 def test_failed_write_leaves_no_partial_outputs(room_views, tmp_path, monkeypatch):
-    import chainscout.estimation.fusion as fusion
+    import chainscout.estimation.fusion.outputs as fusion_outputs
 
     truth, pts = room_views
     res = fuse_views([View(p, q) for p, q in zip(pts[:2], truth[:2], strict=True)], _params())
@@ -226,7 +226,7 @@ def test_failed_write_leaves_no_partial_outputs(room_views, tmp_path, monkeypatc
     def broken_png(*args, **kwargs):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(fusion, "write_top_down_png", broken_png)
+    monkeypatch.setattr(fusion_outputs, "write_top_down_png", broken_png)
     with pytest.raises(OSError, match="No space"):
         write_outputs(res, tmp_path, "room")
     assert sorted(p.name for p in tmp_path.iterdir()) == []
