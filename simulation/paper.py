@@ -439,8 +439,8 @@ E1_METHODS = ("full_astar", "explore_known", "explore_unknown", "frontier")
 
 def run_e1(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any]:
     """One E1 run (a sweep runner): map ``seed``, ``params["method"]`` in :data:`E1_METHODS`,
-    other keys override the options of ``chainscout experiment astar`` (``rows``, ``coverage``,
-    ``range``, ...).
+    other keys override the fields of :class:`simulation.astar_experiment.AstarExperimentParams`,
+    the options of ``chainscout experiment astar`` (``rows``, ``coverage``, ``range``, ...).
 
     Returns
     -------
@@ -448,26 +448,24 @@ def run_e1(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
         ``status``, ``success``, path length and its ratio to the optimal (full-map A*) length,
         planning time, planning time per 100 m, replans.
     """
-    import argparse
+    from dataclasses import fields
 
-    from chainscout.simulation.commands.experiment import _astar_args, run_astar_experiment
+    from chainscout.simulation.astar_experiment import AstarExperimentParams, run_astar_experiment
 
     method = params.get("method")
     if method not in E1_METHODS:
         raise ConfigError(f"E1 method must be one of {', '.join(E1_METHODS)}, got {method!r}")
-    parser = argparse.ArgumentParser()
-    _astar_args(parser)
-    args = parser.parse_args([])
-    known = vars(args)
+    known = {f.name for f in fields(AstarExperimentParams)}
+    settings = {}
     for k, v in params.items():
         if k == "method":
             continue
         if k not in known:
             raise ConfigError(f"E1 setting {k!r} is not an option of `experiment astar`")
-        setattr(args, k, v)
-    args.maps, args.seed, args.methods = 1, int(seed), method
+        settings[k] = v
+    settings.update(maps=1, seed=int(seed), methods=method)
     t0 = time.perf_counter()
-    (row,) = run_astar_experiment(args)["runs"]
+    (row,) = run_astar_experiment(AstarExperimentParams(**settings))["runs"]
     length = float(row["length_m"])
     return {
         "status": row["status"],
