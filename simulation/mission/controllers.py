@@ -1,0 +1,135 @@
+"""Steering primitives the team policy is built from: the tuned local controllers, pure pursuit,
+the path window handed to a controller, obstacle-point cropping and the virtual robot on a trail."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from chainscout.core.angles import wrap_angle
+from chainscout.core.errors import ConfigError
+from chainscout.core.types import Command
+from chainscout.simulation.mission.constants import PATH_WINDOW, SAFETY_MARGIN
+
+
+def crop_points(points: np.ndarray, xy, radius: float, voxel: float) -> np.ndarray:
+    """Obstacle points within ``radius`` (m) of ``xy``, one per ``voxel``-sized square (m).
+
+    A local controller can only run into what it can reach within its horizon, and beams that hit
+    one wall a few centimetres apart say the same thing twice; both cuts shrink the controllers'
+    clearance computations without changing their answers at that resolution.
+    """
+    p = np.asarray(points, dtype=float)
+    if len(p) == 0:
+        return p.reshape(0, 2)
+    near = p[np.hypot(*(p - np.asarray(xy)[:2]).T) <= radius]
+    if len(near) == 0:
+        return near
+    key = np.floor(near / voxel).astype(np.int64)
+    _, first = np.unique(key, axis=0, return_index=True)
+    return near[np.sort(first)]
+
+
+def trail_virtual(trail: np.ndarray, spacing: float) -> tuple[np.ndarray, int]:
+    """The point ``spacing`` metres back along a trail from its end, with the trail's heading there.
+
+    Parameters
+    ----------
+    trail : numpy.ndarray
+        ``(K, 2)`` positions, oldest first, the last one the robot's current position, m.
+    spacing : float
+        Arc length behind the end, m.
+
+    Returns
+    -------
+    pose : numpy.ndarray
+        ``[x, y, theta]`` of the virtual robot.
+    index : int
+        Index of the last trail vertex at or before the virtual robot's place (-1 if the trail
+        had to be extended back beyond its first point).
+    """
+    t = np.asarray(trail, dtype=float)
+    if len(t) == 1:
+        return np.array([t[0, 0], t[0, 1], 0.0]), 0
+    seg = np.hypot(*np.diff(t, axis=0).T)
+    back = np.concatenate([[0.0], np.cumsum(seg[::-1])])[::-1]  # arc length from each to the end
+    if back[0] <= spacing:
+        # trail shorter than the spacing: extend it straight back from its first point
+        d = t[1] - t[0]
+        u = d / max(np.hypot(*d), 1e-12)
+        p = t[0] - u * (spacing - back[0])
+        return np.array([p[0], p[1], math.atan2(u[1], u[0])]), -1
+    k = int(np.searchsorted(-back, -spacing, side="left")) - 1  # back[k] >= spacing > back[k+1]
+    k = min(max(k, 0), len(t) - 2)
+    f = (back[k] - spacing) / max(seg[k], 1e-12)
+    p = t[k] + f * (t[k + 1] - t[k])
+    d = t[k + 1] - t[k]
+    return np.array([p[0], p[1], math.atan2(d[1], d[0])]), k
+
+
+def pursue(pose, path: np.ndarray, limits, lookahead: float) -> Command:
+    """Pure pursuit of the point ``lookahead`` metres along ``path`` (m), within ``limits``.
+
+    The body turns toward the carrot at up to ``omega_max`` and moves forward in proportion to
+    how well it is facing it (a mecanum base also slides toward it)."""
+    p = np.asarray(pose, dtype=float)
+    pts = np.asarray(path, dtype=float).reshape(-1, 2)
+    d = np.hypot(*(pts - p[:2]).T)
+    ahead = pts[d >= lookahead]
+    c = ahead[0] if len(ahead) else pts[-1]
+    dx, dy = c - p[:2]
+    err = wrap_angle(math.atan2(dy, dx) - p[2])
+    dist = math.hypot(dx, dy)
+    w = float(np.clip(2.0 * err, -limits.omega_max, limits.omega_max))
+    v = float(np.clip(min(limits.v_max, dist) * max(math.cos(err), 0.0) ** 2, 0.0, limits.v_max))
+    vy = 0.0
+    if limits.model == "mecanum":
+        vy = float(np.clip(dist * math.sin(err), -limits.vy_max, limits.vy_max))
+    return Command(v, w, vy)
+
+
+def path_window(path: np.ndarray, xy, length: float = PATH_WINDOW) -> np.ndarray:
+    """The part of a polyline from the vertex nearest to ``xy`` onwards, cut after ``length``
+    metres: the local controllers only need what lies within their horizon, and scoring against
+    a whole route costs time proportional to its length."""
+    p = np.asarray(path, dtype=float)
+    if len(p) <= 2:
+        return p
+    i0 = int(np.argmin(np.hypot(*(p - np.asarray(xy)[:2]).T)))
+    seg = p[i0:]
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(seg, axis=0).T))])
+    seg = seg[: int(np.searchsorted(cum, length, side="right")) + 1]
+    # vertices every ~0.5 m are plenty for the path-distance critic (its cost grows with them)
+    step = max(
+        1, int(round(0.5 / max(float(np.median(np.diff(cum))) if len(cum) > 1 else 0.5, 1e-6)))
+    )
+    return np.vstack([seg[:-1:step], seg[-1:]])
+
+
+def make_local_controller(
+    name: str, limits, robot_radius: float, dt: float, goal_tolerance: float = 0.15
+):
+    """A local controller tuned for the mission's narrow passages.
+
+    The body radius the controllers protect is the robot radius plus ``SAFETY_MARGIN``; the
+    improved DWA and the NMPC prefer a gap ``mu`` of 0.05 m (their default 0.4 m does not fit
+    the 0.3-1 m corridors of the 45 % maps). ``goal_tolerance`` (m) must put the robot inside
+    the cell of its local goal, which is how the exploration planner recognises arrival.
+    """
+    from chainscout.planning.local.dwa import make_controller
+
+    r = robot_radius + SAFETY_MARGIN
+    common = {"dt": dt, "robot_radius": r, "lookahead": 0.8, "goal_tolerance": goal_tolerance}
+    tuned = {"mu": 0.05, "lam": 0.08, "gamma": 0.3}
+    # a robot found inside the margin may go at most half of it deeper while it moves on
+    escape = {"max_intrusion": 0.5 * SAFETY_MARGIN}
+    if name == "dwa-classic":
+        return make_controller(name, limits, **common, **escape)
+    if name == "dwa":
+        return make_controller(
+            name, limits, **common, **tuned, **escape, predict_time=1.5, n_v=7, n_omega=15
+        )
+    if name == "mpc":
+        return make_controller(name, limits, **common, **tuned)
+    raise ConfigError(f"control.local must be one of dwa, dwa-classic, mpc; got {name!r}")

@@ -1,0 +1,320 @@
+"""The team's own policy, one control tick: the leader's planner decision, who waits, each
+robot's command (leader: local controller on the planned path; follower: follower law or local
+controller towards its virtual robot on the predecessor's trail; monitor: face the successor) and
+the last one-step braking check.
+
+Functions over a :class:`~chainscout.simulation.mission.Mission` ``m``; the state they keep on it
+is set by :func:`reset`.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+
+import numpy as np
+
+from chainscout.core.angles import wrap_angle
+from chainscout.core.kinematics import rollout
+from chainscout.core.kinematics import step as kin_step
+from chainscout.core.se2 import compose
+from chainscout.core.types import Command, Pose2D, State
+from chainscout.simulation.mission import estimate
+from chainscout.simulation.mission.constants import (
+    FOLLOW_TOLERANCE,
+    FOLLOWER_ROLLOUT_STEPS,
+    OBSTACLE_VOXEL,
+    SAFETY_MARGIN,
+    STATUS_EXPLORED,
+    STATUS_REACHED,
+    STATUS_TIMEOUT,
+    STATUS_UNREACHABLE,
+    TRAIL_KEEP,
+    TRAIL_LOOKAHEAD,
+    TRAIL_SPACING,
+)
+from chainscout.simulation.mission.controllers import (
+    crop_points,
+    path_window,
+    pursue,
+    trail_virtual,
+)
+
+
+def reset(m) -> None:
+    """The policy's state at the start: every robot standing, no plan, the trails seeded."""
+    sc = m.scenario
+    poses = m.true_poses()
+    m.cmds = [Command.stop() for _ in range(m.n)]
+    # what each follower has recorded of its predecessor's (estimated) positions; at the start
+    # the team lines up, so the straight segment between the two seeds it
+    m.est_trails = [
+        [poses[i, :2].copy(), poses[i + 1, :2].copy()] if i + 1 < m.n else [] for i in range(m.n)
+    ]
+    m.leader_done_status = None
+    m.leader_done_time = None
+    m.decision = None
+    m.leader_path = None
+    m.replans = 0
+    m.planner_errors = []
+    m._replan_check = True
+    m.local_status = {}
+    m.follower_status = {}
+    m.mode_counts = {"follower-law": 0, "local": 0, "trail": 0, "brake": 0, "wait": 0}
+    m._waiting = [False] * m.n
+    m._crop_cache = {}
+    # farthest an obstacle can matter to a controller: its horizon at full speed plus margins
+    m._reach_radius = sc.team.v_max * 1.5 + sc.team.radius + 0.3
+
+
+def decide_leader(m) -> None:
+    """Step the leader's planner after each map update (it re-plans only when needed)."""
+    from chainscout.core.errors import PlanningError
+
+    lead = m.n - 1
+    if m.chain.is_monitor(lead) or m.leader_done_status is not None:
+        return
+    if not (m._replan_check or m.decision is None):
+        return
+    m._replan_check = False
+    sc = m.scenario
+    goal = m.goal_xy if sc.exploration.mode == "goal-known" else None
+    t0 = _time.perf_counter()
+    try:
+        dec = m.planner.step(m.known, m.world.pose(lead), goal)
+    except PlanningError as e:  # e.g. noise marked the leader's own cell occupied
+        m.planner_errors.append(f"t={m.t:.1f}s: {e}")
+        dec = None
+    m.planning_time += _time.perf_counter() - t0
+    if dec is None:
+        return
+    m.decision = dec
+    m.replans += int(dec.replanned)
+    if dec.path is not None:
+        m.leader_path = dec.path.points[dec.index :]
+    status = dec.status
+    if goal is None and m.goal_xy is not None and status == "moving":
+        # mode (b): the target is found once the LiDAR has seen its cell
+        gc = m.known.world_to_cell(m.goal_xy)
+        if m.known.is_free(gc):
+            status = STATUS_REACHED
+    if status in (STATUS_REACHED, STATUS_EXPLORED, STATUS_UNREACHABLE):
+        m.leader_done_status = status
+        m.leader_done_time = m.t
+    elif status == STATUS_TIMEOUT:
+        m.leader_done_status = STATUS_TIMEOUT
+        m.leader_done_time = m.t
+
+
+def obstacles(m, i: int):
+    from chainscout.planning.local import Obstacles
+
+    P = m.true_states()
+    others = [j for j in range(m.n) if j != i]
+    centres = P[others, :2]
+    # teammates enter as discs with their (communicated) velocity, not as scan points
+    st = m.scans_static[i]
+    if st is None:
+        pts = np.empty((0, 2))
+    else:
+        # crop once per scan (a margin wider than the reach covers the motion until the next)
+        key = (i, id(st))
+        if m._crop_cache.get(i, (None,))[0] != key:
+            full = crop_points(st.points_world(), P[i, :2], m._reach_radius + 0.5, OBSTACLE_VOXEL)
+            m._crop_cache[i] = (key, full)
+        pts = m._crop_cache[i][1]
+    vel = np.column_stack(
+        [P[others, 3] * np.cos(P[others, 2]), P[others, 3] * np.sin(P[others, 2])]
+    )
+    radii = np.full(len(others), m.scenario.team.radius)
+    return Obstacles(points=pts, centers=centres, velocities=vel, radii=radii)
+
+
+def control(m) -> None:
+    from chainscout.planning.local import Reference
+
+    lead = m.n - 1
+    waiting = waiting_robots(m)
+    for i in range(m.n):
+        if m.chain.is_monitor(i):
+            m.cmds[i] = face_successor(m, i)
+            continue
+        if waiting[i]:
+            # decided before any controller runs: a waiting robot costs nothing
+            m.cmds[i] = stop_command(m, i)
+            m.mode_counts["wait"] += 1
+            continue
+        state = m.world.robots[i]
+        obs = obstacles(m, i)
+        if i == lead:
+            path = m.leader_path
+            if m.leader_done_status is not None or path is None or len(path) == 0:
+                cmd = stop_command(m, i)
+            else:
+                seg = path_window(path, state.pose.xy)
+                ref = Reference(goal=seg[-1], path=seg if len(seg) >= 2 else None)
+                res = m.local[i].command(state, ref, obs)
+                m.local_status[res.status] = m.local_status.get(res.status, 0) + 1
+                if res.status in ("ok", "goal-reached", "stuck-recovery"):
+                    # a recovery turns in place or rejoins the path with its own clearance
+                    # check, slowly; pursuing the path at speed instead cut wall corners
+                    cmd = res.command
+                    m.mode_counts["local"] += 1
+                else:
+                    # No admissible sample (e.g. the body already inside the controller's
+                    # protected radius next to a wall corner) or a replan request: pursue the
+                    # planned path, which keeps the planner's clearance; the final one-step
+                    # check below still refuses any step into a perceived obstacle, so the
+                    # robot turns on the spot until a step leads away from it.
+                    m.mode_counts["trail"] += 1
+                    cmd = pursue(state.pose.as_array(), seg, m.limits, TRAIL_LOOKAHEAD)
+        else:
+            cmd = follow(m, i, state, obs, Reference)
+        m.cmds[i] = brake(m, i, cmd, obs)
+    m._waiting = waiting
+
+
+def waiting_robots(m) -> list[bool]:
+    """A moving robot whose moving follower fell more than ``control.max_gap`` behind, or out
+    of line of sight on the known map, waits (brakes) so the convoy stays compact and in
+    mutual view; otherwise the chain would break when the laggard becomes a monitor."""
+    P = m.true_poses()
+    gap = m.scenario.control.max_gap
+    out = [False] * m.n
+    for j in range(1, m.n):
+        if m.chain.is_monitor(j) or m.chain.is_monitor(j - 1):
+            continue
+        # also wait while out of the known-map sight of the robot behind: it may stop and
+        # become a monitor at any moment, and then it must see this robot
+        out[j] = math.hypot(*(P[j, :2] - P[j - 1, :2])) > gap or not m._los(P[j - 1, :2], P[j, :2])
+    return out
+
+
+def face_successor(m, i: int) -> Command:
+    """A monitor stands where it stopped but turns on the spot (within its yaw-rate and
+    yaw-acceleration limits) to keep the robot it watches, ``i + 1``, in the middle of its
+    field of view: Eq. 23 then binds only while the successor moves faster than it can turn."""
+    if i + 1 >= m.n:
+        return Command.stop()
+    P = m.true_poses()
+    d = P[i + 1, :2] - P[i, :2]
+    err = wrap_angle(math.atan2(d[1], d[0]) - P[i, 2])
+    lim = m.limits
+    w_now = m.world.robots[i].omega
+    w = float(np.clip(2.0 * err, -lim.omega_max, lim.omega_max))
+    dw = lim.alpha_max * m.dt_control
+    return Command(0.0, float(np.clip(w, w_now - dw, w_now + dw)), 0.0)
+
+
+def stop_command(m, i: int) -> Command:
+    """Brake at the acceleration limit (and stop turning)."""
+    from chainscout.planning.local.base import brake, command_of, controls_of
+
+    u = controls_of(m.world.robots[i], m.limits.model)
+    return command_of(brake(u, m.limits, m.dt), m.limits.model)
+
+
+def follow(m, i: int, state: State, obs, Reference) -> Command:
+    """Convoy following: track the virtual robot on the predecessor's trail.
+
+    The virtual robot (Eq. 2, ``d_LV = team.spacing`` straight behind) is taken along the
+    trail that robot ``i`` has recorded of its predecessor's estimated positions, at arc length
+    ``spacing`` behind it, heading along the trail: where the predecessor turned a corner, the
+    follower turns the same corner instead of cutting it. The follower law receives a reference
+    robot placed ``spacing`` ahead of that point along its heading, moving with the
+    predecessor's odometry, so its own virtual robot is exactly the trail point.
+    """
+    sc = m.scenario
+    j = i + 1
+    # the breadcrumbs plus where the predecessor is now
+    trail = np.vstack([m.est_trails[i], estimate.predecessor_estimate(m, i)[None, :2]])
+    virt, k_virt = trail_virtual(trail, sc.team.spacing)
+    ref_pose = compose(virt, np.array([sc.team.spacing, 0.0, 0.0]))
+    lead_true = m.world.robots[j]
+    lead_state = State(Pose2D(*ref_pose), lead_true.v, lead_true.omega, lead_true.vy)
+    res = m.followers[i].command(state, lead_state, m.cmds[j], m.offset, m.dt_control, obs.points)
+    m.follower_status[res.status] = m.follower_status.get(res.status, 0) + 1
+    cmd = res.command
+    far = math.hypot(*(virt[:2] - state.pose.xy)) > FOLLOW_TOLERANCE
+    # A unicycle tracking law cannot close a lateral gap to a standing reference ("leader_slow"):
+    # then the local controller drives to the virtual robot instead.
+    law_ok = res.status != "leader_slow" or not far
+    if law_ok and rollout_clear(m, i, cmd, obs):
+        m.mode_counts["follower-law"] += 1
+        return cmd
+    if not far:
+        return stop_command(m, i)
+    me = state.pose.xy
+    # the predecessor's trail from where the follower is up to its virtual robot
+    upto = np.vstack([trail[: k_virt + 1], virt[None, :2]]) if k_virt >= 0 else virt[None, :2]
+    k_me = int(np.argmin(np.hypot(*(upto - me).T)))
+    seg = path_window(upto[k_me:], me)
+    ref = Reference(goal=virt[:2], path=seg if len(seg) >= 2 else None)
+    res = m.local[i].command(state, ref, obs)
+    m.local_status[res.status] = m.local_status.get(res.status, 0) + 1
+    if res.status in ("ok", "goal-reached") and abs(res.command.v) >= 0.02:
+        m.mode_counts["local"] += 1
+        return res.command
+    # The local controller is stuck (local minimum, recovery, no admissible sample) while
+    # the predecessor went on: drive along its trail, which a robot of the same size has just
+    # travelled; the final one-step check still stops any step into a perceived obstacle.
+    m.mode_counts["trail"] += 1
+    return pursue(state.pose.as_array(), seg, m.limits, TRAIL_LOOKAHEAD)
+
+
+def rollout_clear(m, i: int, cmd: Command, obs) -> bool:
+    sc = m.scenario
+    T = FOLLOWER_ROLLOUT_STEPS
+    p = m.world.pose(i).as_array()
+    u = np.tile(
+        [cmd.v, cmd.omega] if m.limits.model == "unicycle" else [cmd.v, cmd.vy, cmd.omega],
+        (1, T, 1),
+    )
+    traj = rollout(p, u, m.dt, m.limits.model)[0, :, :2]
+    need = sc.team.radius + sc.control.clearance
+    if obs.n_points:
+        d = np.hypot(
+            traj[:, None, 0] - obs.points[None, :, 0], traj[:, None, 1] - obs.points[None, :, 1]
+        )
+        if d.min() < need:
+            return False
+    if obs.n_discs:
+        c = obs.disc_centers_at(m.dt * np.arange(1, T + 1))
+        d = np.hypot(traj[:, None, 0] - c[..., 0], traj[:, None, 1] - c[..., 1]) - obs.radii[None]
+        if d.min() < sc.team.radius + SAFETY_MARGIN:
+            return False
+    return True
+
+
+def brake(m, i: int, cmd: Command, obs) -> Command:
+    """Turn on the spot instead of stepping into a perceived obstacle or teammate."""
+    r = m.scenario.team.radius
+    p = m.world.pose(i).as_array()
+    nxt = kin_step(p, cmd.as_array(), m.dt, m.limits.model)
+    margin = 0.03
+    worse = False
+    if obs.n_points:
+        d_now = np.hypot(*(obs.points - p[:2]).T)
+        d_next = np.hypot(*(obs.points - nxt[:2]).T)
+        worse |= bool(np.any((d_next < r + margin) & (d_next < d_now)))
+    if obs.n_discs:
+        c_next = obs.disc_centers_at([m.dt])[0]
+        d_now = np.hypot(*(obs.centers - p[:2]).T) - obs.radii
+        d_next = np.hypot(*(c_next - nxt[:2]).T) - obs.radii
+        worse |= bool(np.any((d_next < r + margin) & (d_next < d_now)))
+    if worse:
+        m.mode_counts["brake"] += 1
+        return Command(0.0, cmd.omega, 0.0)
+    return cmd
+
+
+def update_trails(m) -> None:
+    for i in range(m.n - 1):
+        if m.chain.is_monitor(i):
+            continue
+        p = estimate.predecessor_estimate(m, i)[:2]
+        tr = m.est_trails[i]
+        if math.hypot(*(p - tr[-1])) >= TRAIL_SPACING:
+            tr.append(p.copy())
+            if len(tr) > TRAIL_KEEP:
+                del tr[0]

@@ -1,0 +1,241 @@
+"""Telemetry: what each step records (states, roles, links, formation error, animation frames),
+the mission's metrics and the end-of-mission products and summary.
+
+Functions over a :class:`~chainscout.simulation.mission.Mission` ``m``; the state they keep on it
+is set by :func:`reset`.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from functools import partial
+
+import numpy as np
+
+from chainscout.formation.chain import MONITOR
+from chainscout.simulation.mission import estimate, sensing
+from chainscout.simulation.mission.controllers import trail_virtual
+from chainscout.simulation.render import Frame
+
+
+def reset(m) -> None:
+    """Empty records and clocks."""
+    m.times = []
+    m.states = []
+    m.roles = []
+    m.disc_tracks = []
+    m.link_log = []
+    m.form_err_sq = []
+    m.frames = []
+    m.planning_time = 0.0
+    m.control_time = 0.0
+    m._wall0 = _time.perf_counter()
+    m._wall = 0.0
+    m._final = None
+    m._reach = None
+
+
+def record(m) -> None:
+    sc = m.scenario
+    S = m.true_states()
+    m.times.append(m.t)
+    m.states.append(S)
+    m.roles.append(list(m.chain.roles))
+    if m.world.disc_states:
+        m.disc_tracks.append(np.array([st.xy for st in m.world.disc_states]))
+    links = m.chain.links(S[:, :3], partial(true_los, m))
+    m.link_log.append([None if ls is None else ls.ok for ls in links])
+
+    for i in range(m.n - 1):
+        if not m.chain.is_monitor(i) and not m.chain.is_monitor(i + 1):
+            tr = np.vstack([m.trails[i + 1], S[i + 1, :2][None]])
+            v, _ = trail_virtual(tr, sc.team.spacing)
+            m.form_err_sq.append(float(np.sum((S[i, :2] - v[:2]) ** 2)))
+    if m.record_frames and m.k % sc.output.frame_every_steps == 0:
+        discs = (
+            np.array(
+                [
+                    [*st.xy, d.radius]
+                    for st, d in zip(m.world.disc_states, m.world.discs, strict=True)
+                ]
+            )
+            if m.world.disc_states
+            else np.empty((0, 3))
+        )
+        m.frames.append(
+            Frame(
+                m.t,
+                m.known.data.copy(),
+                S[:, :3].copy(),
+                np.array([r == MONITOR for r in m.chain.roles]),
+                discs,
+            )
+        )
+
+
+def true_los(m, a, b) -> bool:
+    from chainscout.core.raycast import line_of_sight
+
+    return bool(
+        line_of_sight(m.world.occupied, m.true_grid.resolution, m.true_grid.origin, a, b, 0.0)
+    )
+
+
+def explored_fraction(m) -> float:
+    """Known-free cells over the true free cells reachable from the start."""
+    reach = reachable(m)
+    known_free = m.known.free_mask & reach
+    return float(known_free.sum() / max(reach.sum(), 1))
+
+
+def reachable(m) -> np.ndarray:
+    if m._reach is None:
+        from scipy import ndimage
+
+        free = ~m.world.occupied
+        lab, _ = ndimage.label(free)
+        rc = m.true_grid.world_to_cell(m.start_xy)
+        m._reach = lab == lab[rc[0], rc[1]]
+    return m._reach
+
+
+def finish(m) -> dict:
+    """End-of-mission products, computed once: the monitors' coverage of the true free space,
+    their views fused into one point cloud at the chain's estimated poses (with Open3D
+    registration), and the pose error of those estimates before and after registration."""
+    if m._final is not None:
+        return m._final
+    from chainscout.estimation.coverage import coverage
+    from chainscout.estimation.fusion import FusionInputError, FusionParams, View, fuse_views
+
+    t0 = _time.perf_counter()
+    sc = m.scenario
+    out = {"coverage": None, "coverage_mask": None, "fusion": None, "fusion_summary": None}
+    mons = m.chain.monitors
+    P = m.true_poses()
+    if mons:
+        cov = coverage(
+            m.true_grid,
+            P[mons],
+            sc.lidar.max_range,
+            start_xy=m.start_xy,
+            fov=sc.lidar.fov,
+        )
+        out["coverage"] = cov
+        out["coverage_mask"] = cov.seen
+    est, est_cov = estimate.chain_pose_estimates(m, with_covariance=True)
+    views = []
+    for i in mons:
+        s = sensing.mappable(m, m.lidar.scan(m.world, i, m._rng_lidar, m.t), i)
+        views.append(
+            View(
+                s.points_sensor(),
+                est[i],
+                sensor_height=0.2,
+                name=f"robot {i}",
+                covariance=est_cov[i],
+            )
+        )
+    if len(views) >= 1:
+        try:
+            # the chain's estimates are composed link by link, hence correlated: each
+            # registered set of views keeps its best-known view where the chain put it
+            res = fuse_views(views, FusionParams(gauge="best-view"))
+        except FusionInputError as e:
+            out["fusion_error"] = str(e)
+        else:
+            out["fusion"] = res
+            before = np.hypot(*(res.poses_initial[:, :2] - P[mons, :2]).T)
+            after = np.hypot(*(res.poses[:, :2] - P[mons, :2]).T)
+            out["fusion_summary"] = {
+                "status": res.status,
+                "views": len(views),
+                "points": int(len(res.cloud)),
+                "pose_error_before_m": float(np.median(before)),
+                "pose_error_after_m": float(np.median(after)),
+                "corrections_rejected": len(res.rejected),
+            }
+    m._final = out
+    m._wall += _time.perf_counter() - t0
+    return out
+
+
+def summary(m) -> dict:
+    """Every metric of the run (see the CLI docs); JSON-ready."""
+    from chainscout.core.metrics import trajectory_metrics
+
+    fin = finish(m)
+    S = np.array(m.states)
+    T = np.array(m.times)
+    sim_time = float(T[-1])
+    robots = []
+    C = np.array(m.clear_log)
+    # commands applied from each recorded time: the velocities the next state moved with
+    U = np.vstack([S[1:, :, 3:6], np.zeros((1, m.n, 3))])
+    for i in range(m.n):
+        tm = trajectory_metrics(T, S[:, i, :3], U[:, i], clearances=C[:, i], limits=m.limits)
+        robots.append(
+            {
+                "robot": i,
+                "role": m.chain.roles[i],
+                "path_length_m": tm["path_length"],
+                "smoothness_cost": tm["smoothness"],
+                "smoothness_normalised": tm["smoothness_normalised"],
+                "mean_abs_omega": tm["mean_abs_omega"],
+                "min_clearance_m": tm["min_clearance"],
+                "steps_in_contact": tm["collisions"],
+                "final_pose": [float(v) for v in S[-1, i, :3]],
+            }
+        )
+    links = [x for row in m.link_log for x in row if x is not None]
+    stop = {e.robot: e for e in m.chain.events}
+    for r in robots:
+        e = stop.get(r["robot"])
+        r["stop_time_s"] = None if e is None else e.time
+        r["stop_reason"] = None if e is None else e.reason
+    wall = m._wall
+    return {
+        "scenario": m.scenario.name,
+        "status": m.status,
+        "seed": m.scenario.sim.seed,
+        "controller": m.scenario.control.local,
+        "follower": m.scenario.control.follower,
+        "localisation": m.scenario.control.localisation,
+        "n_robots": m.n,
+        "sim_time_s": sim_time,
+        "wall_time_s": wall,
+        "realtime_factor": sim_time / wall if wall > 0 else None,
+        "collisions": int(sum(m.collisions.values())),
+        "collisions_by_kind": dict(m.collisions),
+        "coverage_fraction": None if fin["coverage"] is None else fin["coverage"].fraction,
+        "explored_fraction": explored_fraction(m),
+        "los_link_fraction": float(np.mean(links)) if links else None,
+        "formation_error_rms_m": float(np.sqrt(np.mean(m.form_err_sq))) if m.form_err_sq else None,
+        "smoothness_cost": float(sum(r["smoothness_cost"] for r in robots)),
+        "ekf_error_rms_m": float(np.sqrt(np.mean(np.square(m.ekf_err)))) if m.ekf_err else None,
+        "tracking_error_rms_m": float(np.sqrt(np.mean(np.square(m.track_err))))
+        if m.track_err
+        else None,
+        "tracks": None
+        if m.tracker is None
+        else {
+            "targets": len(m.world.discs),
+            "tracks_on_targets": len(m.track_true_ids),
+            "false_tracks": len(m.track_false_ids - m.track_true_ids),
+        },
+        "monitors": m.chain.monitors,
+        "chain_events": [
+            {"time_s": e.time, "robot": e.robot, "reason": e.reason, "pose": list(e.pose)}
+            for e in m.chain.events
+        ],
+        "fusion": fin["fusion_summary"],
+        "control_modes": dict(m.mode_counts),
+        "local_controller_status": dict(m.local_status),
+        "follower_status": dict(m.follower_status),
+        "replans": m.replans,
+        "disc_yields": m.disc_yields,
+        "stalls": m.stalls,
+        "planning_time_s": m.planning_time,
+        "control_time_s": m.control_time,
+        "robots": robots,
+    }
