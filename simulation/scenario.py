@@ -453,6 +453,8 @@ class Scenario:
         """A copy with fields of sections replaced: ``s.with_overrides(sim={"seed": 3})``."""
         new = {}
         for sec, values in sections.items():
+            if sec not in _SECTIONS:
+                raise ConfigError(f"{sec}: unknown section (known: {', '.join(_SECTIONS)})")
             if not values:
                 continue
             new[sec] = _build(

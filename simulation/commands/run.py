@@ -58,7 +58,13 @@ def execute(scenario, args: argparse.Namespace) -> int:
         record_frames=not args.no_animation,
     )
     m.reset()
-    summary = m.run(progress=not args.json and sys.stderr.isatty())
+    if not args.json and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        with tqdm(total=round(m.scenario.sim.max_time / m.dt), unit="step", leave=False) as bar:
+            m.run(on_step=lambda _info: bar.update(1))
+    else:
+        m.run()
     files = m.write_outputs(Path(args.out), animation=not args.no_animation)
     summary = m.summary()
     if args.json:

@@ -1,10 +1,13 @@
 """The team mission: convoy exploration, chain deployment and monitoring, as one seeded closed loop.
 
-``Mission(scenario)`` is driven like a Gymnasium environment: ``reset(seed)`` builds the world and
-returns ``(observation, info)``, ``step()`` advances one fixed step and returns ``(info, done)``,
-``run()`` steps to the end and returns the summary dict. One ``numpy.random.Generator`` is owned
-by the run and spawned into one child per component (moving discs, LiDAR noise, odometry noise,
-detections), so the same seed gives the same run bit for bit.
+``Mission(scenario)`` is driven like a Gymnasium environment: ``reset(seed, options)`` builds the
+world and returns ``(observation, info)``; ``step(action=None)`` advances one fixed step and returns
+``(observation, reward, terminated, truncated, info)`` (``action=None``: the team's own policy;
+``reward``: the increase of the explored fraction; ``terminated``: the mission ended by its own
+status; ``truncated``: ``sim.max_time`` was hit); ``run()`` steps to the end and returns the
+summary dict. One ``numpy.random.Generator`` is owned by the run and spawned into one child per
+component (moving discs, LiDAR noise, odometry noise, detections), so the same seed gives the same
+run bit for bit.
 
 Set-up: the true map gets a one-cell wall ring (the LiDAR sees the area's edge); the team lines up
 in single file along the route from the start (tail at the start, leader in front).
@@ -76,7 +79,7 @@ from chainscout.simulation.mission.controllers import (
     pursue,
     trail_virtual,
 )
-from chainscout.simulation.mission.core import Mission
+from chainscout.simulation.mission.core import ActionError, Mission
 from chainscout.simulation.mission.setup import (
     MissionSetup,
     build_true_map,
@@ -103,6 +106,7 @@ __all__ = [
     "TRAIL_KEEP",
     "TRAIL_LOOKAHEAD",
     "TRAIL_SPACING",
+    "ActionError",
     "Mission",
     "MissionSetup",
     "build_true_map",

@@ -95,13 +95,85 @@ def test_short_sight_limits_the_chain():
 def test_gym_like_stepping():
     m = Mission(open_room(sim={"max_time": 1.0}))
     obs, info = m.reset(seed=3)
-    assert obs["poses"].shape == (3, 3) and info["step"] == 0
-    done, k = False, 0
-    while not done:
-        info, done = m.step()
+    assert obs["poses"].shape == (3, 3) and info["step"] == 0 and isinstance(info, dict)
+    terminated = truncated = False
+    k = 0
+    while not (terminated or truncated):
+        obs, reward, terminated, truncated, info = m.step()
         k += 1
-    assert k == 10 and info["status"] == "timeout"
+    assert k == 10 and truncated and not terminated
+    assert isinstance(info, dict) and info["status"] == "timeout"
     assert m.summary()["seed"] == 3
+    # after the end, a step changes nothing
+    _, reward, terminated, truncated, info2 = m.step()
+    assert reward == 0.0 and truncated and info2["step"] == info["step"]
+
+
+def test_gym_short_timeout_demo_is_truncated_not_terminated():
+    from chainscout.simulation.scenario import resolve_scenario
+
+    m = Mission(resolve_scenario("demo").with_overrides(sim={"max_time": 0.5}), record_frames=False)
+    m.reset()
+    flags = []
+    while not (flags and any(flags[-1])):
+        _, _, terminated, truncated, info = m.step()
+        flags.append((terminated, truncated))
+    assert flags[-1] == (False, True) and len(flags) == 5
+    assert all(f == (False, False) for f in flags[:-1])
+    assert info["status"] == "timeout" and m.run()["status"] == "timeout"
+
+
+def test_gym_reward_sums_to_the_explored_fraction_gained():
+    m = Mission(open_room(sim={"max_time": 2.0}), record_frames=False)
+    _, info0 = m.reset()
+    rewards = []
+    done = False
+    while not done:
+        _, r, terminated, truncated, info = m.step()
+        rewards.append(r)
+        done = terminated or truncated
+    assert sum(rewards) == pytest.approx(info["explored_fraction"] - info0["explored_fraction"])
+    assert sum(rewards) > 0
+
+
+def test_gym_terminated_when_the_chain_ends_the_mission():
+    sc = open_room(
+        dynamic={"count": 0},
+        chain={"entered_distance": 30.0},
+        sim={"stall_time": 1.5, "stall_distance": 50.0},
+    )
+    m = Mission(sc, localisation="truth", record_frames=False)
+    m.reset()
+    terminated = truncated = False
+    while not (terminated or truncated):
+        _, _, terminated, truncated, info = m.step()
+    assert terminated and not truncated and info["status"] == "chain-limit"
+
+
+def test_gym_action_overrides_the_policy_and_bad_actions_are_typed_errors():
+    from chainscout.core.types import Command
+    from chainscout.simulation.mission import ActionError
+
+    m = Mission(open_room(dynamic={"count": 0}), record_frames=False)
+    obs0, _ = m.reset()
+    stand = [Command.stop()] * m.n
+    for _ in range(3):
+        obs, *_ = m.step(stand)
+    assert np.array_equal(obs["poses"], obs0["poses"])
+    with pytest.raises(ActionError, match="one core.types.Command per robot"):
+        m.step([Command.stop()])
+    with pytest.raises(ActionError):
+        m.step("forward")
+
+
+def test_reset_options_override_sections():
+    from chainscout.core.errors import ConfigError
+
+    m = Mission(open_room(sim={"max_time": 1.0}), record_frames=False)
+    m.reset(options={"control": {"localisation": "truth"}})
+    assert m.scenario.control.localisation == "truth" and m.ekf == [None] * m.n
+    with pytest.raises(ConfigError, match="nonsense: unknown section"):
+        m.reset(options={"nonsense": {"x": 1}})
 
 
 def test_mecanum_team_reaches_goal_without_collisions():
