@@ -118,7 +118,7 @@ def e2_world(scenario, seed: int) -> E2World:
     """Build the map (``map.seed = seed``, or the next seeds of stride :data:`MAP_SEED_STRIDE`
     when it has no passage for the robots), the static plan and the discs of one E2 run."""
     from chainscout.planning.astar import astar
-    from chainscout.simulation.mission import SAFETY_MARGIN, build_true_map, clearance_with_border
+    from chainscout.simulation.mission import build_true_map, clearance_with_border
     from chainscout.simulation.world import DiscParams, World
 
     last = None
@@ -135,7 +135,8 @@ def e2_world(scenario, seed: int) -> E2World:
         raise ConfigError(f"{scenario.name}: E2 needs a goal (exploration.mode goal-known)")
     r = sc.team.radius
     clear = clearance_with_border(grid)
-    safe = grid.with_data(np.where(clear > r + SAFETY_MARGIN + 0.02, 0, 100).astype(np.int8))
+    room = r + sc.team.safety_margin + sc.team.passage_margin
+    safe = grid.with_data(np.where(clear > room, 0, 100).astype(np.int8))
     s_cell = tuple(int(v) for v in grid.world_to_cell(start))
     g_cell = tuple(int(v) for v in grid.world_to_cell(goal))
     safe.data[s_cell] = safe.data[g_cell] = 0
@@ -196,12 +197,7 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
     from chainscout.core.types import Pose2D, State
     from chainscout.planning.local import Obstacles, Reference
     from chainscout.simulation.lidar import STATIC_LABEL, Lidar, LidarParams
-    from chainscout.simulation.mission import (
-        OBSTACLE_VOXEL,
-        SAFETY_MARGIN,
-        crop_points,
-        make_local_controller,
-    )
+    from chainscout.simulation.mission import crop_points, make_local_controller
     from chainscout.simulation.world import STATIC_ID, World
 
     method = params.get("method")
@@ -229,7 +225,7 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
     if ctrl_name != "pure-pursuit":
         # the exploratory planner counts a local goal as reached once the robot is in its cell
         tol = 0.4 * w.grid.resolution
-        controller = make_local_controller(ctrl_name, limits, r, dt, goal_tolerance=tol)
+        controller = make_local_controller(sc, dt, tol, name=ctrl_name)
     static_ref = Reference(goal=w.goal, path=w.plan.points)
     mapper = explorer = None
     if guidance == "exploratory":
@@ -250,7 +246,8 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
                 # plan with the clearance the local controllers keep (as the static plan does),
                 # or the route leads into gaps the controller then refuses to enter
                 robot_radius=inflation_radius(
-                    r + max(ex.inflation_margin, SAFETY_MARGIN + 0.02), w.grid.resolution
+                    r + max(ex.inflation_margin, sc.team.safety_margin + sc.team.passage_margin),
+                    w.grid.resolution,
                 ),
                 goal_tolerance=ex.goal_tolerance,
                 local_tolerance=ex.local_tolerance,
@@ -283,7 +280,7 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
                 np.vstack([near, _static_points(scan, static_hit)]),
                 pose.xy,
                 2.0 * limits.v_max + r + 1.5,
-                OBSTACLE_VOXEL,
+                sc.control.obstacle_voxel,
             )
         if explorer is not None and k % sc.mapping.every_steps == 0:
             # the discs are tracked, not mapped: their returns only clear the cells in front

@@ -1,10 +1,12 @@
 """Mission scenarios: YAML files mapped onto frozen, validated parameter dataclasses.
 
 A scenario file has one top-level mapping whose sections match the dataclasses below
-(``map``, ``team``, ``lidar``, ``mapping``, ``dynamic``, ``exploration``, ``control``, ``chain``,
-``sim``, ``output``) plus ``name`` and ``description``. Every section is optional and falls back to
-its defaults. Unknown keys, wrong types and out-of-range values raise :class:`ConfigError` naming the
-field and the file, e.g. ``demo.yaml: team.n_robots: must be >= 2, got 1``.
+(``map``, ``team``, ``lidar``, ``mapping``, ``dynamic``, ``exploration``, ``control``, ``follow``,
+``chain``, ``sim``, ``output``) plus ``name`` and ``description``; ``control`` nests one tuning
+section per local controller (``dwa``, ``dwa_classic``, ``mpc``) and an optional ``critics`` list.
+Every section is optional and falls back to its defaults. Unknown keys, wrong types and
+out-of-range values raise :class:`ConfigError` naming the field and the file, e.g.
+``demo.yaml: team.n_robots: must be >= 2, got 1``.
 
 Rates. The simulation advances at ``sim.dt``; the expensive parts run on integer multiples of it
 (``lidar.every_steps``, ``mapping.every_steps``, ``control.every_steps``) so long missions stay well
@@ -17,7 +19,7 @@ import importlib.resources
 import os
 import types
 import typing
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -156,6 +158,12 @@ class TeamConfig:
         Max yaw acceleration, rad/s^2.
     spacing : float
         Convoy distance d_LV from a robot to its virtual robot behind the one it follows, m.
+    safety_margin : float
+        Added to the radius to give the body the local controllers protect, m; also the
+        clearance a follower-law rollout keeps from teammates.
+    passage_margin : float
+        Added to ``radius + safety_margin`` for the clearance the set-up demands of passages
+        (generated maps, the line-up route, the start-goal passage check), m.
     """
 
     n_robots: int = 5
@@ -167,6 +175,8 @@ class TeamConfig:
     a_max: float = 1.0
     alpha_max: float = 3.0
     spacing: float = 0.7
+    safety_margin: float = 0.03
+    passage_margin: float = 0.02
 
     def __post_init__(self):
         _need(2 <= self.n_robots <= 12, "team.n_robots", f"must be in [2, 12], got {self.n_robots}")
@@ -174,6 +184,8 @@ class TeamConfig:
         for n in ("radius", "v_max", "omega_max", "a_max", "alpha_max", "spacing"):
             _pos(f"team.{n}", getattr(self, n))
         _pos("team.vy_max", self.vy_max, zero_ok=True)
+        _pos("team.safety_margin", self.safety_margin, zero_ok=True)
+        _pos("team.passage_margin", self.passage_margin, zero_ok=True)
         _need(
             self.spacing > 2 * self.radius,
             "team.spacing",
@@ -263,18 +275,22 @@ class DynamicConfig:
         Disc speed, m/s.
     mode : str
         ``bounce`` (straight lines, reflected at walls) or ``waypoints``.
+    track_match : float
+        A confirmed track this close to a true disc counts as tracking it (scoring only), m.
     """
 
     count: int = 0
     radius: float = 0.2
     speed: float = 0.3
     mode: str = "bounce"
+    track_match: float = 1.0
 
     def __post_init__(self):
         _need(0 <= self.count <= 50, "dynamic.count", f"must be in [0, 50], got {self.count}")
         _pos("dynamic.radius", self.radius)
         _pos("dynamic.speed", self.speed, zero_ok=True)
         _choice("dynamic.mode", self.mode, DYNAMIC_MODES)
+        _pos("dynamic.track_match", self.track_match)
 
 
 @dataclass(frozen=True)
@@ -310,6 +326,159 @@ class ExplorationConfig:
         _pos("exploration.local_tolerance", self.local_tolerance)
 
 
+def _int_least(name: str, v: int, least: int) -> None:
+    _need(v >= least, name, f"must be >= {least}, got {v}")
+
+
+@dataclass(frozen=True)
+class LocalTuning:
+    """Mission tuning of a local controller (``control.<controller>``), passed to
+    :func:`chainscout.planning.local.make_controller` as keyword overrides; the fields left out
+    keep the controller's defaults.
+
+    Attributes
+    ----------
+    lookahead : float
+        Carrot distance along the path, m.
+    """
+
+    _where: typing.ClassVar[str] = "control"
+    lookahead: float = 0.8
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, float):
+                _pos(
+                    f"{self._where}.{f.name}", v, zero_ok=f.name in ("gamma", "intrusion_fraction")
+                )
+            else:
+                _int_least(f"{self._where}.{f.name}", v, 1)
+        frac = getattr(self, "intrusion_fraction", 0.0)
+        _need(frac <= 1, f"{self._where}.intrusion_fraction", f"must be in [0, 1], got {frac}")
+
+    def overrides(self, safety_margin: float) -> dict:
+        """Keyword overrides for the controller; ``intrusion_fraction`` (of ``safety_margin``,
+        m) becomes its ``max_intrusion``."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        frac = out.pop("intrusion_fraction", None)
+        if frac is not None:
+            out["max_intrusion"] = frac * safety_margin
+        return out
+
+
+@dataclass(frozen=True)
+class ClassicDWATuning(LocalTuning):
+    """``control.dwa_classic``: the classic DWA's mission tuning.
+
+    Attributes
+    ----------
+    intrusion_fraction : float
+        A robot found inside its safety margin may go at most this fraction of
+        ``team.safety_margin`` deeper while it moves on, in [0, 1].
+    """
+
+    _where: typing.ClassVar[str] = "control.dwa_classic"
+    intrusion_fraction: float = 0.5
+
+
+@dataclass(frozen=True)
+class MPCTuning(LocalTuning):
+    """``control.mpc``: the NMPC's mission tuning; the preferred gap ``mu`` fits the 0.3-1 m
+    corridors of the 45 % maps (the controller's default 0.4 m does not).
+
+    Attributes
+    ----------
+    mu : float
+        Preferred clearance of the obstacle cost, m.
+    lam : float
+        Decay length of the obstacle cost, m.
+    gamma : float
+        Weight of the obstacle cost (>= 0).
+    """
+
+    _where: typing.ClassVar[str] = "control.mpc"
+    mu: float = 0.05
+    lam: float = 0.08
+    gamma: float = 0.3
+
+
+@dataclass(frozen=True)
+class DWATuning(MPCTuning):
+    """``control.dwa``: the improved DWA's mission tuning (the NMPC's fields plus its sampling).
+
+    Attributes
+    ----------
+    predict_time : float
+        Rollout horizon, s.
+    n_v, n_omega : int
+        Speed / yaw-rate samples of the window.
+    intrusion_fraction : float
+        As :class:`ClassicDWATuning`.
+    """
+
+    _where: typing.ClassVar[str] = "control.dwa"
+    predict_time: float = 1.5
+    n_v: int = 7
+    n_omega: int = 15
+    intrusion_fraction: float = 0.5
+
+
+_CRITIC_VALUE = (bool, int, float, str)
+
+
+@dataclass(frozen=True)
+class CriticSpec:
+    """One entry of ``control.critics``: a critic by name with its weight and parameters.
+
+    Attributes
+    ----------
+    name : str
+        Critic name (resolved by the local controller).
+    weight : float
+        Its weight in the total cost (>= 0).
+    params : tuple of (str, value)
+        Its other keys, in the order given (numbers, strings, booleans or lists of them).
+    """
+
+    name: str
+    weight: float
+    params: tuple = ()
+
+    def __post_init__(self):
+        _need(bool(self.name), "control.critics.name", "must be a non-empty string")
+        _pos("control.critics.weight", self.weight, zero_ok=True)
+
+    @classmethod
+    def from_mapping(cls, data, where: str) -> CriticSpec:
+        """Build from ``{name: str, weight: float, ...}``; errors name ``where``."""
+        if not isinstance(data, dict):
+            raise ConfigError(f"{where}: must be a mapping {{name, weight, ...}}, got {data!r}")
+        for key in ("name", "weight"):
+            if key not in data:
+                raise ConfigError(f"{where}.{key}: missing")
+        name = _check_type(f"{where}.name", data["name"], str)
+        weight = _check_type(f"{where}.weight", data["weight"], float)
+        _pos(f"{where}.weight", weight, zero_ok=True)
+        params = []
+        for k, v in data.items():
+            if k in ("name", "weight"):
+                continue
+            items = v if isinstance(v, list) else [v]
+            if not all(isinstance(x, _CRITIC_VALUE) for x in items):
+                raise ConfigError(
+                    f"{where}.{k}: must be a number, string, boolean or a list of them, got {v!r}"
+                )
+            params.append((str(k), tuple(v) if isinstance(v, list) else v))
+        _need(bool(name), f"{where}.name", "must be a non-empty string")
+        return cls(name, weight, tuple(params))
+
+    def as_dict(self) -> dict:
+        """``{"name": ..., "weight": ..., **params}`` (lists for sequences)."""
+        extra = {k: list(v) if isinstance(v, tuple) else v for k, v in self.params}
+        return {"name": self.name, "weight": self.weight, **extra}
+
+
 @dataclass(frozen=True)
 class ControlConfig:
     """Controllers and localisation.
@@ -331,6 +500,26 @@ class ControlConfig:
         A moving robot waits while its moving follower is farther behind than this, m.
     detect_every : int
         Neighbour detections feed the EKF from every this-many-th scan.
+    path_window : float
+        Length of the planned path (or trail) handed to a local controller, m.
+    obstacle_voxel : float
+        Obstacle points reach the controllers one per square of this side, m.
+    brake_margin : float
+        The last check turns a step that would bring a robot closer than ``team.radius`` plus
+        this to a perceived obstacle or teammate into a turn on the spot, m.
+    goal_tolerance : float
+        Largest goal tolerance of the local controllers, m.
+    goal_tolerance_cells : float
+        Their goal tolerance in cells of the map, so that arriving puts the robot inside its local
+        goal's cell (how the planner recognises arrival); the smaller of the two is used.
+    reach_time, reach_margin : float
+        Obstacles farther than ``team.v_max * reach_time + team.radius + reach_margin`` (s, m)
+        cannot matter to a controller and are left out.
+    dwa, dwa_classic, mpc : LocalTuning
+        Tuning of each local controller (:class:`DWATuning`, :class:`ClassicDWATuning`,
+        :class:`MPCTuning`).
+    critics : tuple of CriticSpec or None
+        Critics by name for the local controller, passed to it as ``critics`` only when given.
     """
 
     local: str = "dwa"
@@ -340,6 +529,17 @@ class ControlConfig:
     clearance: float = 0.08
     max_gap: float = 1.5
     detect_every: int = 1
+    path_window: float = 2.5
+    obstacle_voxel: float = 0.05
+    brake_margin: float = 0.03
+    goal_tolerance: float = 0.15
+    goal_tolerance_cells: float = 0.35
+    reach_time: float = 1.5
+    reach_margin: float = 0.3
+    dwa: DWATuning = field(default_factory=DWATuning)
+    dwa_classic: ClassicDWATuning = field(default_factory=ClassicDWATuning)
+    mpc: MPCTuning = field(default_factory=MPCTuning)
+    critics: tuple[CriticSpec, ...] | None = None
 
     def __post_init__(self):
         _choice("control.local", self.local, LOCAL_CONTROLLERS)
@@ -351,6 +551,53 @@ class ControlConfig:
         _need(
             self.detect_every >= 1, "control.detect_every", f"must be >= 1, got {self.detect_every}"
         )
+        for n in ("path_window", "obstacle_voxel", "goal_tolerance", "goal_tolerance_cells"):
+            _pos(f"control.{n}", getattr(self, n))
+        for n in ("brake_margin", "reach_time", "reach_margin"):
+            _pos(f"control.{n}", getattr(self, n), zero_ok=True)
+        _need(
+            self.critics is None or len(self.critics) > 0,
+            "control.critics",
+            "must list at least one critic (leave it out for the controller's own)",
+        )
+
+    def tuning(self, name: str | None = None) -> LocalTuning:
+        """The tuning section of local controller ``name`` (default ``local``)."""
+        name = self.local if name is None else name
+        _choice("control.local", name, LOCAL_CONTROLLERS)
+        return {"dwa": self.dwa, "dwa-classic": self.dwa_classic, "mpc": self.mpc}[name]
+
+
+@dataclass(frozen=True)
+class FollowConfig:
+    """Convoy following: the trails and the follower law's safety check.
+
+    Attributes
+    ----------
+    rollout_steps : int
+        Steps (of ``sim.dt``) of the rollout a follower-law command must keep clear.
+    trail_spacing : float
+        Distance between the breadcrumbs of a robot's trail, m.
+    trail_keep : int
+        Breadcrumbs kept per follower.
+    tolerance : float
+        A follower this close to its virtual robot counts as in place, m.
+    trail_lookahead : float
+        Carrot distance when a robot pursues a trail or path directly, m.
+    """
+
+    rollout_steps: int = 8
+    trail_spacing: float = 0.1
+    trail_keep: int = 400
+    tolerance: float = 0.15
+    trail_lookahead: float = 0.3
+
+    def __post_init__(self):
+        _int_least("follow.rollout_steps", self.rollout_steps, 1)
+        _int_least("follow.trail_keep", self.trail_keep, 2)
+        _pos("follow.trail_spacing", self.trail_spacing)
+        _pos("follow.tolerance", self.tolerance, zero_ok=True)
+        _pos("follow.trail_lookahead", self.trail_lookahead)
 
 
 @dataclass(frozen=True)
@@ -373,6 +620,11 @@ class SimConfig:
         the convoy is deadlocked: its rearmost mover stops and becomes a monitor, s.
     stall_distance : float
         Displacement that counts as progress, m.
+    odometry_noise : list of float
+        Wheel-odometry noise fed to the relative EKFs: relative std of the speed, std of the yaw
+        rate (rad/s).
+    survey_sigma : list of float
+        Std of the surveyed tail pose, the chain's world anchor: position (m), heading (rad).
     """
 
     dt: float = 0.1
@@ -381,6 +633,8 @@ class SimConfig:
     settle_time: float = 3.0
     stall_time: float = 15.0
     stall_distance: float = 0.2
+    odometry_noise: tuple[float, float] = (0.02, 0.01)
+    survey_sigma: tuple[float, float] = (0.01, 0.005)
 
     def __post_init__(self):
         _need(0 < self.dt <= 1.0, "sim.dt", f"must be in (0, 1] s, got {self.dt}")
@@ -389,6 +643,10 @@ class SimConfig:
         _pos("sim.settle_time", self.settle_time, zero_ok=True)
         _pos("sim.stall_time", self.stall_time)
         _pos("sim.stall_distance", self.stall_distance)
+        for i, v in enumerate(self.odometry_noise):
+            _pos(f"sim.odometry_noise[{i}]", v, zero_ok=True)
+        for i, v in enumerate(self.survey_sigma):
+            _pos(f"sim.survey_sigma[{i}]", v)
 
 
 @dataclass(frozen=True)
@@ -443,6 +701,7 @@ class Scenario:
     dynamic: DynamicConfig = field(default_factory=DynamicConfig)
     exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
+    follow: FollowConfig = field(default_factory=FollowConfig)
     chain: ChainParams = field(default_factory=ChainParams)
     sim: SimConfig = field(default_factory=SimConfig)
     output: OutputConfig = field(default_factory=OutputConfig)
@@ -457,9 +716,8 @@ class Scenario:
                 raise ConfigError(f"{sec}: unknown section (known: {', '.join(_SECTIONS)})")
             if not values:
                 continue
-            new[sec] = _build(
-                type(getattr(self, sec)), {**_asdict(getattr(self, sec)), **values}, sec
-            )
+            merged = _merge(_asdict(getattr(self, sec)), values)
+            new[sec] = _build(type(getattr(self, sec)), merged, sec)
         return replace(self, **new)
 
     def to_dict(self) -> dict:
@@ -476,10 +734,26 @@ def _is_section(f) -> bool:
 
 
 def _asdict(obj) -> dict:
-    out = {}
-    for f in fields(obj):
-        v = getattr(obj, f.name)
-        out[f.name] = list(v) if isinstance(v, tuple) else v
+    return {f.name: _plain(getattr(obj, f.name)) for f in fields(obj)}
+
+
+def _plain(v):
+    """A field value as YAML/JSON-friendly data: nested sections as dicts, tuples as lists."""
+    if isinstance(v, CriticSpec):
+        return v.as_dict()
+    if is_dataclass(v):
+        return _asdict(v)
+    if isinstance(v, tuple):
+        return [_plain(x) for x in v]
+    return v
+
+
+def _merge(base: dict, over: dict) -> dict:
+    """``base`` updated by ``over``, nested mappings merged key by key (a nested section given in
+    part keeps its other fields)."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
     return out
 
 
@@ -500,6 +774,15 @@ def _check_type(name: str, value, hint):
             return None
         inner = [a for a in args if a is not type(None)]
         return _check_type(name, value, inner[0])
+    if hint is CriticSpec:
+        return value if isinstance(value, CriticSpec) else CriticSpec.from_mapping(value, name)
+    if isinstance(hint, type) and is_dataclass(hint):
+        return value if isinstance(value, hint) else _build(hint, value, name)
+    if origin is tuple and typing.get_args(hint)[1:] == (Ellipsis,):
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{name}: must be a list, got {value!r}")
+        item = typing.get_args(hint)[0]
+        return tuple(_check_type(f"{name}[{i}]", v, item) for i, v in enumerate(value))
     if origin is tuple:
         args = typing.get_args(hint)
         if not isinstance(value, (list, tuple)) or len(value) != len(args):
@@ -634,9 +917,15 @@ def map_file_path(sc: Scenario) -> Path:
 
 __all__ = [
     "ChainParams",
+    "ClassicDWATuning",
     "ControlConfig",
+    "CriticSpec",
+    "DWATuning",
     "DynamicConfig",
     "ExplorationConfig",
+    "FollowConfig",
+    "LocalTuning",
+    "MPCTuning",
     "LidarConfig",
     "MapConfig",
     "MappingConfig",

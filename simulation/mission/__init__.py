@@ -54,23 +54,12 @@ summary; :mod:`.outputs` the files.
 """
 
 from chainscout.simulation.mission.constants import (
-    FOLLOW_TOLERANCE,
-    FOLLOWER_ROLLOUT_STEPS,
-    OBSTACLE_VOXEL,
-    ODOMETRY_NOISE,
-    PATH_WINDOW,
-    SAFETY_MARGIN,
     STATUS_CHAIN_LIMIT,
     STATUS_EXPLORED,
     STATUS_REACHED,
     STATUS_RUNNING,
     STATUS_TIMEOUT,
     STATUS_UNREACHABLE,
-    SURVEY_SIGMA,
-    TRACK_MATCH,
-    TRAIL_KEEP,
-    TRAIL_LOOKAHEAD,
-    TRAIL_SPACING,
 )
 from chainscout.simulation.mission.controllers import (
     crop_points,
@@ -89,23 +78,12 @@ from chainscout.simulation.mission.setup import (
 )
 
 __all__ = [
-    "FOLLOWER_ROLLOUT_STEPS",
-    "FOLLOW_TOLERANCE",
-    "OBSTACLE_VOXEL",
-    "ODOMETRY_NOISE",
-    "PATH_WINDOW",
-    "SAFETY_MARGIN",
     "STATUS_CHAIN_LIMIT",
     "STATUS_EXPLORED",
     "STATUS_REACHED",
     "STATUS_RUNNING",
     "STATUS_TIMEOUT",
     "STATUS_UNREACHABLE",
-    "SURVEY_SIGMA",
-    "TRACK_MATCH",
-    "TRAIL_KEEP",
-    "TRAIL_LOOKAHEAD",
-    "TRAIL_SPACING",
     "ActionError",
     "Mission",
     "MissionSetup",

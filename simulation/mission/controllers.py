@@ -8,9 +8,8 @@ import math
 import numpy as np
 
 from chainscout.core.angles import wrap_angle
-from chainscout.core.errors import ConfigError
 from chainscout.core.types import Command
-from chainscout.simulation.mission.constants import PATH_WINDOW, SAFETY_MARGIN
+from chainscout.simulation.scenario import ControlConfig, Scenario
 
 
 def crop_points(points: np.ndarray, xy, radius: float, voxel: float) -> np.ndarray:
@@ -89,7 +88,7 @@ def pursue(pose, path: np.ndarray, limits, lookahead: float) -> Command:
     return Command(v, w, vy)
 
 
-def path_window(path: np.ndarray, xy, length: float = PATH_WINDOW) -> np.ndarray:
+def path_window(path: np.ndarray, xy, length: float = ControlConfig.path_window) -> np.ndarray:
     """The part of a polyline from the vertex nearest to ``xy`` onwards, cut after ``length``
     metres: the local controllers only need what lies within their horizon, and scoring against
     a whole route costs time proportional to its length."""
@@ -107,29 +106,36 @@ def path_window(path: np.ndarray, xy, length: float = PATH_WINDOW) -> np.ndarray
     return np.vstack([seg[:-1:step], seg[-1:]])
 
 
-def make_local_controller(
-    name: str, limits, robot_radius: float, dt: float, goal_tolerance: float = 0.15
-):
-    """A local controller tuned for the mission's narrow passages.
+def make_local_controller(sc: Scenario, dt: float, goal_tolerance: float, name: str | None = None):
+    """A local controller tuned for the mission's narrow passages, from the scenario.
 
-    The body radius the controllers protect is the robot radius plus ``SAFETY_MARGIN``; the
-    improved DWA and the NMPC prefer a gap ``mu`` of 0.05 m (their default 0.4 m does not fit
-    the 0.3-1 m corridors of the 45 % maps). ``goal_tolerance`` (m) must put the robot inside
-    the cell of its local goal, which is how the exploration planner recognises arrival.
+    The body radius it protects is ``team.radius + team.safety_margin``; its tuning is the
+    section ``control.<name>`` (:meth:`~chainscout.simulation.scenario.ControlConfig.tuning`),
+    and ``control.critics``, when given, is passed on as ``critics``.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario (team limits and radius, control tuning).
+    dt : float
+        Control period, s.
+    goal_tolerance : float
+        Goal tolerance, m; it must put the robot inside the cell of its local goal, which is how
+        the exploration planner recognises arrival.
+    name : str, optional
+        ``dwa``, ``dwa-classic`` or ``mpc`` (default ``control.local``).
     """
-    from chainscout.planning.local.dwa import make_controller
+    from chainscout.planning.local import make_controller
 
-    r = robot_radius + SAFETY_MARGIN
-    common = {"dt": dt, "robot_radius": r, "lookahead": 0.8, "goal_tolerance": goal_tolerance}
-    tuned = {"mu": 0.05, "lam": 0.08, "gamma": 0.3}
-    # a robot found inside the margin may go at most half of it deeper while it moves on
-    escape = {"max_intrusion": 0.5 * SAFETY_MARGIN}
-    if name == "dwa-classic":
-        return make_controller(name, limits, **common, **escape)
-    if name == "dwa":
-        return make_controller(
-            name, limits, **common, **tuned, **escape, predict_time=1.5, n_v=7, n_omega=15
-        )
-    if name == "mpc":
-        return make_controller(name, limits, **common, **tuned)
-    raise ConfigError(f"control.local must be one of dwa, dwa-classic, mpc; got {name!r}")
+    c = sc.control
+    name = c.local if name is None else name
+    tuning = c.tuning(name)
+    kw = {
+        "dt": dt,
+        "robot_radius": sc.team.radius + sc.team.safety_margin,
+        "goal_tolerance": goal_tolerance,
+        **tuning.overrides(sc.team.safety_margin),
+    }
+    if c.critics is not None:
+        kw["critics"] = [spec.as_dict() for spec in c.critics]
+    return make_controller(name, sc.team.limits(), **kw)

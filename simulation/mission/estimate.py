@@ -12,7 +12,6 @@ import math
 import numpy as np
 
 from chainscout.core.se2 import compose, relative
-from chainscout.simulation.mission.constants import ODOMETRY_NOISE, SURVEY_SIGMA
 
 
 def reset(m) -> None:
@@ -53,7 +52,7 @@ def estimate(m) -> None:
     if m.scenario.control.localisation != "ekf":
         return
     P = m.true_states()
-    sv, sw = ODOMETRY_NOISE
+    sv, sw = m.scenario.sim.odometry_noise
     odo = [
         (
             P[i, 3] * (1 + sv * m._rng_odom.standard_normal()),
@@ -120,10 +119,10 @@ def chain_pose_estimates(m, with_covariance: bool = False):
 
     With ``with_covariance``, also their ``(n, 3, 3)`` covariances, propagated link by link
     to first order (``J_a C_i J_a^T + J_b R_i J_b^T`` of the composition, ``R_i`` the EKF's
-    covariance of the link; ``SURVEY_SIGMA`` for the tail and the truth links)."""
+    covariance of the link; ``sim.survey_sigma`` for the tail and the truth links)."""
     P = m.true_poses()
     est = P.copy()
-    sxy, sth = SURVEY_SIGMA
+    sxy, sth = m.scenario.sim.survey_sigma
     survey = np.diag([sxy**2, sxy**2, sth**2])
     cov = np.repeat(survey[None], m.n, axis=0)
     for i in range(m.n - 1):

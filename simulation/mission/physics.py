@@ -14,7 +14,6 @@ import numpy as np
 from chainscout.core.grid import OccupancyGrid
 from chainscout.core.kinematics import step as kin_step
 from chainscout.core.types import Pose2D, State
-from chainscout.simulation.mission.constants import TRAIL_SPACING
 
 
 def reset(m) -> None:
@@ -34,14 +33,17 @@ def reset(m) -> None:
 
 
 def move(m) -> None:
+    """Each robot takes its command for one ``sim.dt`` (its true trail grows every
+    ``follow.trail_spacing``), then the discs move."""
     model = m.limits.model
+    spacing = m.scenario.follow.trail_spacing
     for i in range(m.n):
         s = m.world.robots[i]
         c = m.cmds[i]
         p = kin_step(s.pose.as_array(), c.as_array(), m.dt, model)
         m.travelled[i] += math.hypot(p[0] - s.pose.x, p[1] - s.pose.y)
         m.world.set_state(i, State(Pose2D(*p), c.v, c.omega, c.vy))
-        if math.hypot(*(p[:2] - m.trails[i][-1])) >= TRAIL_SPACING:
+        if math.hypot(*(p[:2] - m.trails[i][-1])) >= spacing:
             m.trails[i].append(p[:2].copy())
     step_discs(m)
 

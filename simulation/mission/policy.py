@@ -21,17 +21,10 @@ from chainscout.core.se2 import compose
 from chainscout.core.types import Command, Pose2D, State
 from chainscout.simulation.mission import estimate
 from chainscout.simulation.mission.constants import (
-    FOLLOW_TOLERANCE,
-    FOLLOWER_ROLLOUT_STEPS,
-    OBSTACLE_VOXEL,
-    SAFETY_MARGIN,
     STATUS_EXPLORED,
     STATUS_REACHED,
     STATUS_TIMEOUT,
     STATUS_UNREACHABLE,
-    TRAIL_KEEP,
-    TRAIL_LOOKAHEAD,
-    TRAIL_SPACING,
 )
 from chainscout.simulation.mission.controllers import (
     crop_points,
@@ -64,7 +57,8 @@ def reset(m) -> None:
     m._waiting = [False] * m.n
     m._crop_cache = {}
     # farthest an obstacle can matter to a controller: its horizon at full speed plus margins
-    m._reach_radius = sc.team.v_max * 1.5 + sc.team.radius + 0.3
+    c = sc.control
+    m._reach_radius = sc.team.v_max * c.reach_time + sc.team.radius + c.reach_margin
 
 
 def decide_leader(m) -> None:
@@ -120,7 +114,8 @@ def obstacles(m, i: int):
         # crop once per scan (a margin wider than the reach covers the motion until the next)
         key = (i, id(st))
         if m._crop_cache.get(i, (None,))[0] != key:
-            full = crop_points(st.points_world(), P[i, :2], m._reach_radius + 0.5, OBSTACLE_VOXEL)
+            voxel = m.scenario.control.obstacle_voxel
+            full = crop_points(st.points_world(), P[i, :2], m._reach_radius + 0.5, voxel)
             m._crop_cache[i] = (key, full)
         pts = m._crop_cache[i][1]
     vel = np.column_stack(
@@ -133,6 +128,7 @@ def obstacles(m, i: int):
 def control(m) -> None:
     from chainscout.planning.local import Reference
 
+    sc = m.scenario
     lead = m.n - 1
     waiting = waiting_robots(m)
     for i in range(m.n):
@@ -151,7 +147,7 @@ def control(m) -> None:
             if m.leader_done_status is not None or path is None or len(path) == 0:
                 cmd = stop_command(m, i)
             else:
-                seg = path_window(path, state.pose.xy)
+                seg = path_window(path, state.pose.xy, sc.control.path_window)
                 ref = Reference(goal=seg[-1], path=seg if len(seg) >= 2 else None)
                 res = m.local[i].command(state, ref, obs)
                 m.local_status[res.status] = m.local_status.get(res.status, 0) + 1
@@ -167,7 +163,7 @@ def control(m) -> None:
                     # check below still refuses any step into a perceived obstacle, so the
                     # robot turns on the spot until a step leads away from it.
                     m.mode_counts["trail"] += 1
-                    cmd = pursue(state.pose.as_array(), seg, m.limits, TRAIL_LOOKAHEAD)
+                    cmd = pursue(state.pose.as_array(), seg, m.limits, sc.follow.trail_lookahead)
         else:
             cmd = follow(m, i, state, obs, Reference)
         m.cmds[i] = brake(m, i, cmd, obs)
@@ -235,7 +231,7 @@ def follow(m, i: int, state: State, obs, Reference) -> Command:
     res = m.followers[i].command(state, lead_state, m.cmds[j], m.offset, m.dt_control, obs.points)
     m.follower_status[res.status] = m.follower_status.get(res.status, 0) + 1
     cmd = res.command
-    far = math.hypot(*(virt[:2] - state.pose.xy)) > FOLLOW_TOLERANCE
+    far = math.hypot(*(virt[:2] - state.pose.xy)) > sc.follow.tolerance
     # A unicycle tracking law cannot close a lateral gap to a standing reference ("leader_slow"):
     # then the local controller drives to the virtual robot instead.
     law_ok = res.status != "leader_slow" or not far
@@ -248,7 +244,7 @@ def follow(m, i: int, state: State, obs, Reference) -> Command:
     # the predecessor's trail from where the follower is up to its virtual robot
     upto = np.vstack([trail[: k_virt + 1], virt[None, :2]]) if k_virt >= 0 else virt[None, :2]
     k_me = int(np.argmin(np.hypot(*(upto - me).T)))
-    seg = path_window(upto[k_me:], me)
+    seg = path_window(upto[k_me:], me, sc.control.path_window)
     ref = Reference(goal=virt[:2], path=seg if len(seg) >= 2 else None)
     res = m.local[i].command(state, ref, obs)
     m.local_status[res.status] = m.local_status.get(res.status, 0) + 1
@@ -259,12 +255,12 @@ def follow(m, i: int, state: State, obs, Reference) -> Command:
     # the predecessor went on: drive along its trail, which a robot of the same size has just
     # travelled; the final one-step check still stops any step into a perceived obstacle.
     m.mode_counts["trail"] += 1
-    return pursue(state.pose.as_array(), seg, m.limits, TRAIL_LOOKAHEAD)
+    return pursue(state.pose.as_array(), seg, m.limits, sc.follow.trail_lookahead)
 
 
 def rollout_clear(m, i: int, cmd: Command, obs) -> bool:
     sc = m.scenario
-    T = FOLLOWER_ROLLOUT_STEPS
+    T = sc.follow.rollout_steps
     p = m.world.pose(i).as_array()
     u = np.tile(
         [cmd.v, cmd.omega] if m.limits.model == "unicycle" else [cmd.v, cmd.vy, cmd.omega],
@@ -281,7 +277,7 @@ def rollout_clear(m, i: int, cmd: Command, obs) -> bool:
     if obs.n_discs:
         c = obs.disc_centers_at(m.dt * np.arange(1, T + 1))
         d = np.hypot(traj[:, None, 0] - c[..., 0], traj[:, None, 1] - c[..., 1]) - obs.radii[None]
-        if d.min() < sc.team.radius + SAFETY_MARGIN:
+        if d.min() < sc.team.radius + sc.team.safety_margin:
             return False
     return True
 
@@ -291,7 +287,7 @@ def brake(m, i: int, cmd: Command, obs) -> Command:
     r = m.scenario.team.radius
     p = m.world.pose(i).as_array()
     nxt = kin_step(p, cmd.as_array(), m.dt, m.limits.model)
-    margin = 0.03
+    margin = m.scenario.control.brake_margin
     worse = False
     if obs.n_points:
         d_now = np.hypot(*(obs.points - p[:2]).T)
@@ -309,12 +305,15 @@ def brake(m, i: int, cmd: Command, obs) -> Command:
 
 
 def update_trails(m) -> None:
+    """Each moving follower records its predecessor's estimated position every
+    ``follow.trail_spacing`` (keeping ``follow.trail_keep`` breadcrumbs)."""
+    f = m.scenario.follow
     for i in range(m.n - 1):
         if m.chain.is_monitor(i):
             continue
         p = estimate.predecessor_estimate(m, i)[:2]
         tr = m.est_trails[i]
-        if math.hypot(*(p - tr[-1])) >= TRAIL_SPACING:
+        if math.hypot(*(p - tr[-1])) >= f.trail_spacing:
             tr.append(p.copy())
-            if len(tr) > TRAIL_KEEP:
+            if len(tr) > f.trail_keep:
                 del tr[0]

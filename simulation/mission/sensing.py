@@ -11,7 +11,6 @@ import numpy as np
 
 from chainscout.core.types import LidarScan
 from chainscout.formation.chain import grid_line_of_sight
-from chainscout.simulation.mission.constants import TRACK_MATCH
 
 
 def reset(m) -> None:
@@ -73,7 +72,7 @@ def track_targets(m) -> None:
     for tr in m.tracker.tracks:
         if tr.confirmed and tr.observed and len(truth):
             d = float(np.min(np.hypot(*(truth - tr.position).T)))
-            if d <= TRACK_MATCH:
+            if d <= m.scenario.dynamic.track_match:
                 m.track_err.append(d)
                 m.track_true_ids.add(tr.id)
             else:

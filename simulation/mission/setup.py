@@ -12,9 +12,8 @@ from chainscout.core.errors import ConfigError, PlanningError
 from chainscout.core.grid import OccupancyGrid
 from chainscout.core.types import Pose2D, State
 from chainscout.formation.chain import ChainSupervisor, grid_line_of_sight
-from chainscout.simulation.mission.constants import SAFETY_MARGIN
 from chainscout.simulation.mission.controllers import make_local_controller
-from chainscout.simulation.scenario import Scenario, map_file_path
+from chainscout.simulation.scenario import Scenario, TeamConfig, map_file_path
 
 
 @dataclass(frozen=True, eq=False)
@@ -31,6 +30,7 @@ def build_true_map(sc: Scenario) -> tuple[OccupancyGrid, np.ndarray, np.ndarray 
     """True grid, start ``(x, y)`` and goal ``(x, y)`` (or None) of a scenario."""
     m = sc.map
     r = sc.team.radius
+    passage = r + sc.team.safety_margin + sc.team.passage_margin
     if m.kind == "file":
         from chainscout.core.mapio import load_map
 
@@ -40,7 +40,7 @@ def build_true_map(sc: Scenario) -> tuple[OccupancyGrid, np.ndarray, np.ndarray 
     else:
         from chainscout.core.generators import paper_map_150, paper_map_300, random_block_map
 
-        kw = {"resolution": m.resolution, "robot_radius": r + SAFETY_MARGIN + 0.02}
+        kw = {"resolution": m.resolution, "robot_radius": passage}
         if m.kind == "paper-300":
             gm = paper_map_300(m.seed, **kw)
         elif m.kind == "paper-150":
@@ -65,11 +65,11 @@ def build_true_map(sc: Scenario) -> tuple[OccupancyGrid, np.ndarray, np.ndarray 
         goal = _room_for(grid, clear, goal, 1.6 * r, rc)
         from scipy import ndimage
 
-        lab, _ = ndimage.label(clear > r + SAFETY_MARGIN + 0.02)
+        lab, _ = ndimage.label(clear > passage)
         a, b = grid.world_to_cell(start), grid.world_to_cell(goal)
         if lab[a[0], a[1]] == 0 or lab[a[0], a[1]] != lab[b[0], b[1]]:
             raise ConfigError(
-                f"{where}map: no passage {r + SAFETY_MARGIN + 0.02:.2f} m wide joins the start "
+                f"{where}map: no passage {passage:.2f} m wide joins the start "
                 f"{tuple(np.round(start, 2))} and the goal {tuple(np.round(goal, 2))} for robots of "
                 "radius team.radius; try another map.seed or smaller robots"
             )
@@ -113,20 +113,31 @@ def _room_for(grid, clear, xy, need: float, start_rc) -> np.ndarray:
     return c[j]
 
 
-def place_convoy(grid: OccupancyGrid, start_xy, goal_xy, n: int, spacing: float, radius: float):
+def place_convoy(
+    grid: OccupancyGrid,
+    start_xy,
+    goal_xy,
+    n: int,
+    spacing: float,
+    radius: float,
+    safety_margin: float = TeamConfig.safety_margin,
+    passage_margin: float = TeamConfig.passage_margin,
+):
     """Single-file start poses along the route into the area.
 
     The tail stands at ``start``; the others stand ``spacing`` apart along the shortest path from
     the start towards the goal (or, without a goal, towards the farthest reachable free cell) on
-    the TRUE map inflated by the robot radius, the leader in front, each facing along the route.
-    This is the experimenter's set-up, not something the robots know.
+    the TRUE map inflated by ``radius + safety_margin + passage_margin`` (m, as
+    ``team.*``), the leader in front, each facing along the route. This is the experimenter's
+    set-up, not something the robots know.
 
     Returns ``(n, 3)`` poses with index 0 the tail and ``n - 1`` the leader.
     """
     from chainscout.planning.astar import astar, cost_to_go
 
     clear = clearance_with_border(grid)
-    safe = grid.with_data(np.where(clear > radius + SAFETY_MARGIN + 0.02, 0, 100).astype(np.int8))
+    room = radius + safety_margin + passage_margin
+    safe = grid.with_data(np.where(clear > room, 0, 100).astype(np.int8))
     s = tuple(int(v) for v in grid.world_to_cell(start_xy))
     if not safe.is_free(s):
         safe.data[s] = 0
@@ -235,7 +246,10 @@ def build(m) -> None:
     grid, start, goal = build_true_map(sc)
     m.true_grid = grid
     m.start_xy, m.goal_xy = start, goal
-    poses = place_convoy(grid, start, goal, m.n, sc.team.spacing, sc.team.radius)
+    t = sc.team
+    poses = place_convoy(
+        grid, start, goal, m.n, t.spacing, t.radius, t.safety_margin, t.passage_margin
+    )
     discs = place_discs(sc, grid, poses, m._rng_discs)
     m.world = World(grid, [State(Pose2D(*p)) for p in poses], sc.team.radius, discs)
     m.lidar = Lidar(
@@ -254,16 +268,9 @@ def build(m) -> None:
     m.known = m.mapper.grid()
     m._los = grid_line_of_sight(m.known, sc.chain.los_margin, sc.chain.unknown_blocks)
     m.planner = make_planner(sc, grid)
-    m.local = [
-        make_local_controller(
-            sc.control.local,
-            m.limits,
-            sc.team.radius,
-            m.dt_control,
-            goal_tolerance=min(0.15, 0.35 * grid.resolution),
-        )
-        for _ in range(m.n)
-    ]
+    c = sc.control
+    tol = min(c.goal_tolerance, c.goal_tolerance_cells * grid.resolution)
+    m.local = [make_local_controller(sc, m.dt_control, tol) for _ in range(m.n)]
     m.followers = [make_follower(sc.control.follower, m.limits) for _ in range(m.n)]
     m.offset = FormationOffset(sc.team.spacing, math.pi)
     m.chain = ChainSupervisor(m.n, sc.chain)
