@@ -86,6 +86,9 @@ class ChainParams:
     unknown_blocks : bool
         Unknown regions of the known map block the line of sight (conservative) or only known
         obstacles do.
+    deploy : bool
+        Robots become monitors by the rules above; ``False``: none does until the leader's
+        exploration ends (a lone robot, or a convoy that only travels).
     """
 
     trigger: str = "entered"
@@ -100,6 +103,7 @@ class ChainParams:
     los_margin: float = 0.05
     horizon_steps: int = 10
     unknown_blocks: bool = True
+    deploy: bool = True
 
     def __post_init__(self):
         _need(
@@ -368,7 +372,7 @@ class ChainSupervisor:
         if leader_done and self.roles[lead] == MOVING:
             out.append(self._stop(lead, time_s, REASON_EXPLORATION, P[lead]))
         k = self.lowest_moving
-        if k is None:
+        if k is None or not self.params.deploy:
             return out
         if k == 0:
             # The tail stops when its trigger holds AND it would see the robot in front of it now

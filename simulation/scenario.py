@@ -31,12 +31,15 @@ SCENARIO_PACKAGE = "chainscout.scenarios"
 # the source checkout, when the package runs from one (editable install): its parent holds shared/
 _CHECKOUT = Path(__file__).resolve().parents[1]
 
-LOCAL_CONTROLLERS = ("dwa", "dwa-classic", "mpc")
+LOCAL_CONTROLLERS = ("dwa", "dwa-classic", "mpc", "pure-pursuit")
+OBSTACLE_SOURCES = ("scan", "truth")
+DISC_BEHAVIOURS = ("yield", "indifferent")
+DISC_PLACEMENTS = ("random", "route")
 FOLLOWERS = ("lyapunov", "lqr", "mpc")
 LOCALISATIONS = ("ekf", "truth")
 MAP_KINDS = ("paper-300", "paper-150", "random", "file")
 EXPLORATION_MODES = ("goal-known", "goal-unknown")
-PLANNERS = ("exploratory", "frontier")
+PLANNERS = ("exploratory", "frontier", "static")
 MODELS = ("unicycle", "mecanum")
 DYNAMIC_MODES = ("bounce", "waypoints")
 
@@ -141,7 +144,8 @@ class TeamConfig:
     Attributes
     ----------
     n_robots : int
-        Team size (index 0 is the tail, ``n_robots - 1`` the leader).
+        Team size (index 0 is the tail, ``n_robots - 1`` the leader); a lone robot (1) needs
+        ``chain.deploy: false``.
     model : str
         ``unicycle`` or ``mecanum``.
     radius : float
@@ -179,7 +183,7 @@ class TeamConfig:
     passage_margin: float = 0.02
 
     def __post_init__(self):
-        _need(2 <= self.n_robots <= 12, "team.n_robots", f"must be in [2, 12], got {self.n_robots}")
+        _need(1 <= self.n_robots <= 12, "team.n_robots", f"must be in [1, 12], got {self.n_robots}")
         _choice("team.model", self.model, MODELS)
         for n in ("radius", "v_max", "omega_max", "a_max", "alpha_max", "spacing"):
             _pos(f"team.{n}", getattr(self, n))
@@ -277,6 +281,13 @@ class DynamicConfig:
         ``bounce`` (straight lines, reflected at walls) or ``waypoints``.
     track_match : float
         A confirmed track this close to a true disc counts as tracking it (scoring only), m.
+    behaviour : str
+        ``yield``: a disc about to touch a robot turns back (pedestrians who do not walk into
+        people); ``indifferent``: discs keep their course and only bounce off walls.
+    placement : str
+        ``random``: anywhere free, 2.5 m or more from the robots; ``route``: on the shortest
+        path from start to goal on the true map, at 25-75 % of its length (so every run meets
+        them; needs a goal).
     """
 
     count: int = 0
@@ -284,6 +295,8 @@ class DynamicConfig:
     speed: float = 0.3
     mode: str = "bounce"
     track_match: float = 1.0
+    behaviour: str = "yield"
+    placement: str = "random"
 
     def __post_init__(self):
         _need(0 <= self.count <= 50, "dynamic.count", f"must be in [0, 50], got {self.count}")
@@ -291,6 +304,8 @@ class DynamicConfig:
         _pos("dynamic.speed", self.speed, zero_ok=True)
         _choice("dynamic.mode", self.mode, DYNAMIC_MODES)
         _pos("dynamic.track_match", self.track_match)
+        _choice("dynamic.behaviour", self.behaviour, DISC_BEHAVIOURS)
+        _choice("dynamic.placement", self.placement, DISC_PLACEMENTS)
 
 
 @dataclass(frozen=True)
@@ -303,7 +318,9 @@ class ExplorationConfig:
         ``goal-known`` (goal position given, map unknown) or ``goal-unknown`` (explore until the
         goal is seen or nothing reachable is left).
     planner : str
-        ``exploratory`` (exploratory A*) or ``frontier`` (frontier baseline).
+        ``exploratory`` (exploratory A*), ``frontier`` (frontier baseline) or ``static`` (one
+        shortest path planned on the TRUE map at the start and followed to the goal: the
+        omniscient A*-only baseline; needs a goal).
     inflation_margin : float
         Added to the robot radius when the planner inflates the known map, m.
     goal_tolerance : float
@@ -424,6 +441,20 @@ class DWATuning(MPCTuning):
     intrusion_fraction: float = 0.5
 
 
+@dataclass(frozen=True)
+class PursuitTuning(LocalTuning):
+    """``control.pursuit``: the pure pursuit of the A*-only baseline.
+
+    Attributes
+    ----------
+    lookahead : float
+        Carrot distance along the path, m.
+    """
+
+    _where: typing.ClassVar[str] = "control.pursuit"
+    lookahead: float = 0.3
+
+
 _CRITIC_VALUE = (bool, int, float, str)
 
 
@@ -486,7 +517,8 @@ class ControlConfig:
     Attributes
     ----------
     local : str
-        Local controller: ``dwa`` (improved), ``dwa-classic`` or ``mpc``.
+        Local controller: ``dwa`` (improved), ``dwa-classic``, ``mpc`` or ``pure-pursuit``
+        (obstacle-blind, the A*-only baseline).
     follower : str
         Follower law: ``lyapunov``, ``lqr`` or ``mpc``.
     localisation : str
@@ -515,11 +547,22 @@ class ControlConfig:
     reach_time, reach_margin : float
         Obstacles farther than ``team.v_max * reach_time + team.radius + reach_margin`` (s, m)
         cannot matter to a controller and are left out.
-    dwa, dwa_classic, mpc : LocalTuning
+    dwa, dwa_classic, mpc, pursuit : LocalTuning
         Tuning of each local controller (:class:`DWATuning`, :class:`ClassicDWATuning`,
-        :class:`MPCTuning`).
+        :class:`MPCTuning`, :class:`PursuitTuning`).
     critics : tuple of CriticSpec or None
         Critics by name for the local controller, passed to it as ``critics`` only when given.
+    obstacles : str
+        What the local controllers are told of moving discs: ``scan`` (their LiDAR returns, as
+        points like the walls') or ``truth`` (their true centres and velocities, the ablation of
+        perfect tracking; their returns then also stay out of the map, as teammates' do).
+    point_memory : bool
+        Keep the static returns seen around each robot (a local point map) instead of the
+        latest scan's alone, so a disc right at the robot cannot blind it; needs ``truth``
+        (static returns are told apart by knowing where the discs are).
+    last_step_check : bool
+        The last one-step check (see ``brake_margin``) runs; ``false`` leaves each robot to
+        its controller alone (experiments on the controllers themselves).
     """
 
     local: str = "dwa"
@@ -539,7 +582,11 @@ class ControlConfig:
     dwa: DWATuning = field(default_factory=DWATuning)
     dwa_classic: ClassicDWATuning = field(default_factory=ClassicDWATuning)
     mpc: MPCTuning = field(default_factory=MPCTuning)
+    pursuit: PursuitTuning = field(default_factory=PursuitTuning)
     critics: tuple[CriticSpec, ...] | None = None
+    obstacles: str = "scan"
+    point_memory: bool = False
+    last_step_check: bool = True
 
     def __post_init__(self):
         _choice("control.local", self.local, LOCAL_CONTROLLERS)
@@ -560,12 +607,23 @@ class ControlConfig:
             "control.critics",
             "must list at least one critic (leave it out for the controller's own)",
         )
+        _choice("control.obstacles", self.obstacles, OBSTACLE_SOURCES)
+        _need(
+            not self.point_memory or self.obstacles == "truth",
+            "control.point_memory",
+            "needs control.obstacles: truth (static returns are told apart by the discs' truth)",
+        )
 
     def tuning(self, name: str | None = None) -> LocalTuning:
         """The tuning section of local controller ``name`` (default ``local``)."""
         name = self.local if name is None else name
         _choice("control.local", name, LOCAL_CONTROLLERS)
-        return {"dwa": self.dwa, "dwa-classic": self.dwa_classic, "mpc": self.mpc}[name]
+        return {
+            "dwa": self.dwa,
+            "dwa-classic": self.dwa_classic,
+            "mpc": self.mpc,
+            "pure-pursuit": self.pursuit,
+        }[name]
 
 
 @dataclass(frozen=True)
@@ -707,6 +765,22 @@ class Scenario:
     output: OutputConfig = field(default_factory=OutputConfig)
     source: str | None = field(default=None, compare=False)
     """The file the scenario was read from (for relative paths and messages)."""
+
+    def __post_init__(self):
+        # checks that join sections
+        _need(
+            self.team.n_robots >= 2 or not self.chain.deploy,
+            "team.n_robots",
+            "a lone robot cannot deploy a chain: set chain.deploy: false",
+        )
+        needs_goal = self.exploration.planner == "static" or (
+            self.dynamic.count > 0 and self.dynamic.placement == "route"
+        )
+        _need(
+            not needs_goal or self.exploration.mode == "goal-known",
+            "exploration.mode",
+            "a static plan and discs placed on the route need a known goal (goal-known)",
+        )
 
     def with_overrides(self, **sections) -> Scenario:
         """A copy with fields of sections replaced: ``s.with_overrides(sim={"seed": 3})``."""

@@ -49,11 +49,14 @@ def move(m) -> None:
 
 
 def step_discs(m) -> None:
-    """Move the discs. A disc whose step would bring it into contact with a robot does not take
-    it and turns back (it bounces off robots as off walls): the discs play pedestrians who do
-    not walk into people, so a standing monitor is never run over."""
+    """Move the discs. With ``dynamic.behaviour: yield``, a disc whose step would bring it into
+    contact with a robot does not take it and turns back (it bounces off robots as off walls):
+    the discs play pedestrians who do not walk into people, so a standing monitor is never run
+    over. ``indifferent`` discs keep their course whatever is in the way."""
     before = [(st.xy.copy(), st.velocity.copy(), st.waypoint) for st in m.world.disc_states]
     m.world.step(m.dt)
+    if m.scenario.dynamic.behaviour == "indifferent":
+        return
     P = m.true_poses()[:, :2]
     r = m.scenario.team.radius
     for k, st in enumerate(m.world.disc_states):

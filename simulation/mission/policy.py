@@ -56,6 +56,8 @@ def reset(m) -> None:
     m.mode_counts = {"follower-law": 0, "local": 0, "trail": 0, "brake": 0, "wait": 0}
     m._waiting = [False] * m.n
     m._crop_cache = {}
+    m._point_memory = [np.empty((0, 2)) for _ in range(m.n)]
+    m.solve_times = []
     # farthest an obstacle can matter to a controller: its horizon at full speed plus margins
     c = sc.control
     m._reach_radius = sc.team.v_max * c.reach_time + sc.team.radius + c.reach_margin
@@ -101,28 +103,48 @@ def decide_leader(m) -> None:
 
 
 def obstacles(m, i: int):
+    """What robot ``i``'s controllers are told: the static returns around it (its latest scan,
+    or the local point map with ``control.point_memory``), teammates as discs with their
+    (communicated) velocities, and with ``control.obstacles: truth`` the moving discs' true
+    centres and velocities."""
     from chainscout.planning.local import Obstacles
 
+    sc = m.scenario
     P = m.true_states()
     others = [j for j in range(m.n) if j != i]
     centres = P[others, :2]
-    # teammates enter as discs with their (communicated) velocity, not as scan points
-    st = m.scans_static[i]
-    if st is None:
-        pts = np.empty((0, 2))
-    else:
-        # crop once per scan (a margin wider than the reach covers the motion until the next)
-        key = (i, id(st))
-        if m._crop_cache.get(i, (None,))[0] != key:
-            voxel = m.scenario.control.obstacle_voxel
-            full = crop_points(st.points_world(), P[i, :2], m._reach_radius + 0.5, voxel)
-            m._crop_cache[i] = (key, full)
-        pts = m._crop_cache[i][1]
     vel = np.column_stack(
         [P[others, 3] * np.cos(P[others, 2]), P[others, 3] * np.sin(P[others, 2])]
     )
-    radii = np.full(len(others), m.scenario.team.radius)
-    return Obstacles(points=pts, centers=centres, velocities=vel, radii=radii)
+    radii = np.full(len(others), sc.team.radius)
+    if sc.control.obstacles == "truth" and m.world.disc_states:
+        centres = np.vstack([centres, [st.xy for st in m.world.disc_states]])
+        vel = np.vstack([vel, [st.velocity for st in m.world.disc_states]])
+        radii = np.concatenate([radii, [d.radius for d in m.world.discs]])
+    return Obstacles(points=obstacle_points(m, i), centers=centres, velocities=vel, radii=radii)
+
+
+def obstacle_points(m, i: int) -> np.ndarray:
+    """Static obstacle points around robot ``i`` (cropped to the controllers' reach, one per
+    ``control.obstacle_voxel`` square), recomputed once per scan."""
+    st = m.scans_static[i]
+    if st is None:
+        return np.empty((0, 2))
+    key = (i, id(st))
+    if m._crop_cache.get(i, (None,))[0] != key:
+        c = m.scenario.control
+        xy = m.world.pose(i).xy
+        pts = st.points_world()
+        if c.point_memory:
+            # the walls do not move: what was seen around the robot stays valid, so a disc
+            # right at the robot cannot shadow the walls behind it
+            pts = np.vstack([m._point_memory[i], pts])
+        # a margin wider than the reach covers the motion until the next scan
+        full = crop_points(pts, xy, m._reach_radius + 0.5, c.obstacle_voxel)
+        if c.point_memory:
+            m._point_memory[i] = full
+        m._crop_cache[i] = (key, full)
+    return m._crop_cache[i][1]
 
 
 def control(m) -> None:
@@ -150,10 +172,15 @@ def control(m) -> None:
                 seg = path_window(path, state.pose.xy, sc.control.path_window)
                 ref = Reference(goal=seg[-1], path=seg if len(seg) >= 2 else None)
                 res = m.local[i].command(state, ref, obs)
+                m.solve_times.append(res.solve_time_s)
                 m.local_status[res.status] = m.local_status.get(res.status, 0) + 1
-                if res.status in ("ok", "goal-reached", "stuck-recovery"):
+                if res.status in ("ok", "goal-reached", "stuck-recovery") or not (
+                    sc.control.last_step_check
+                ):
                     # a recovery turns in place or rejoins the path with its own clearance
-                    # check, slowly; pursuing the path at speed instead cut wall corners
+                    # check, slowly; pursuing the path at speed instead cut wall corners.
+                    # Without the last check below, the controller's own answer (its safe
+                    # stop) stands: pursuing the path unchecked could drive into a wall.
                     cmd = res.command
                     m.mode_counts["local"] += 1
                 else:
@@ -283,7 +310,10 @@ def rollout_clear(m, i: int, cmd: Command, obs) -> bool:
 
 
 def brake(m, i: int, cmd: Command, obs) -> Command:
-    """Turn on the spot instead of stepping into a perceived obstacle or teammate."""
+    """Turn on the spot instead of stepping into a perceived obstacle or teammate (unless
+    ``control.last_step_check`` is off)."""
+    if not m.scenario.control.last_step_check:
+        return cmd
     r = m.scenario.team.radius
     p = m.world.pose(i).as_array()
     nxt = kin_step(p, cmd.as_array(), m.dt, m.limits.model)

@@ -80,14 +80,22 @@ def track_targets(m) -> None:
 
 
 def mappable(m, s: LidarScan, i: int) -> LidarScan:
-    """The scan without returns on teammates (their positions are known to the team)."""
-    pts = s.points_world(hits_only=False)
-    others = np.delete(m.true_poses()[:, :2], i, axis=0)
-    d = np.min(
-        np.hypot(pts[:, None, 0] - others[None, :, 0], pts[:, None, 1] - others[None, :, 1]),
-        axis=1,
-    )
-    on_mate = s.hits & (d < m.scenario.team.radius + 0.1)
-    if not on_mate.any():
+    """The scan without returns on objects whose positions the team knows: teammates always,
+    the moving discs too when the controllers are told their truth (``control.obstacles``)."""
+    if m.scenario.control.obstacles == "truth":
+        from chainscout.simulation.lidar import STATIC_LABEL
+
+        known = s.hits & (s.labels != STATIC_LABEL)
+    else:
+        others = np.delete(m.true_poses()[:, :2], i, axis=0)
+        if len(others) == 0:
+            return s
+        pts = s.points_world(hits_only=False)
+        d = np.min(
+            np.hypot(pts[:, None, 0] - others[None, :, 0], pts[:, None, 1] - others[None, :, 1]),
+            axis=1,
+        )
+        known = s.hits & (d < m.scenario.team.radius + 0.1)
+    if not known.any():
         return s
-    return LidarScan(s.ranges, s.angles, s.hits & ~on_mate, s.pose, s.max_range, s.time, s.labels)
+    return LidarScan(s.ranges, s.angles, s.hits & ~known, s.pose, s.max_range, s.time, s.labels)

@@ -133,23 +133,20 @@ def place_convoy(
 
     Returns ``(n, 3)`` poses with index 0 the tail and ``n - 1`` the leader.
     """
-    from chainscout.planning.astar import astar, cost_to_go
+    from chainscout.planning.astar import cost_to_go
+    from chainscout.planning.static_route import shortest_route
 
     clear = clearance_with_border(grid)
     room = radius + safety_margin + passage_margin
-    safe = grid.with_data(np.where(clear > room, 0, 100).astype(np.int8))
-    s = tuple(int(v) for v in grid.world_to_cell(start_xy))
-    if not safe.is_free(s):
+    if goal_xy is None:
+        safe = grid.with_data(np.where(clear > room, 0, 100).astype(np.int8))
+        s = tuple(int(v) for v in grid.world_to_cell(start_xy))
         safe.data[s] = 0
-    if goal_xy is not None:
-        g = tuple(int(v) for v in grid.world_to_cell(goal_xy))
-    else:
         d = cost_to_go(safe, s)
         d[~np.isfinite(d)] = -1
-        g = tuple(int(v) for v in np.unravel_index(int(np.argmax(d)), d.shape))
-    safe.data[g] = 0
+        goal_xy = grid.cell_to_world(np.array(np.unravel_index(int(np.argmax(d)), d.shape)))
     try:
-        route = astar(safe, s, g).points
+        route = shortest_route(grid, clear, start_xy, goal_xy, room).points
     except PlanningError as e:
         raise ConfigError(f"map.start: cannot line up {n} robots from the start ({e})") from None
     seg = np.hypot(*np.diff(route, axis=0).T)
@@ -171,14 +168,54 @@ def place_convoy(
     return poses
 
 
-def place_discs(sc: Scenario, grid: OccupancyGrid, poses: np.ndarray, rng) -> list:
-    """``dynamic.count`` discs at random free places (room for them, 2.5 m from every robot),
-    each with a random heading; a ``waypoints`` disc patrols to a second random free place."""
+def true_route(sc: Scenario, grid: OccupancyGrid, start, goal):
+    """The shortest path from ``start`` to ``goal`` on the TRUE map through passages with room
+    for ``team.radius + team.safety_margin + team.passage_margin`` (the omniscient plan of the
+    ``static`` planner, where ``route`` discs start); None without a goal."""
+    from chainscout.planning.static_route import shortest_route
+
+    if goal is None:
+        return None
+    t = sc.team
+    room = t.radius + t.safety_margin + t.passage_margin
+    return shortest_route(grid, clearance_with_border(grid), start, goal, room)
+
+
+def place_discs_on_route(sc: Scenario, grid: OccupancyGrid, route, rng) -> list:
+    """``dynamic.count`` bouncing discs started on ``route`` at evenly spread fractions of its
+    length from 25 % to 75 %, each with a random heading (every run meets them); a place where
+    a disc would overlap a wall is left out."""
+    from chainscout.simulation.world import DiscParams, World
+
+    d = sc.dynamic
+    pts = route.points
+    if d.count == 0 or len(pts) <= 4:
+        return []
+    probe = World(grid, [], 0.0)
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+    out = []
+    for f in np.linspace(0.25, 0.75, d.count):
+        xy = pts[min(int(np.searchsorted(cum, f * cum[-1])), len(pts) - 1)]
+        heading = float(rng.uniform(-math.pi, math.pi))
+        if not probe.disc_hits_static(xy, d.radius):
+            out.append(
+                DiscParams(d.radius, d.speed, (float(xy[0]), float(xy[1])), "bounce", heading)
+            )
+    return out
+
+
+def place_discs(sc: Scenario, grid: OccupancyGrid, poses: np.ndarray, rng, route=None) -> list:
+    """``dynamic.count`` discs: on ``route`` (``dynamic.placement: route``, see
+    :func:`place_discs_on_route`) or at random free places (room for them, 2.5 m from every
+    robot), each with a random heading; a ``waypoints`` disc patrols to a second random free
+    place."""
     from chainscout.simulation.world import DiscParams
 
     d = sc.dynamic
     if d.count == 0:
         return []
+    if d.placement == "route":
+        return place_discs_on_route(sc, grid, route, rng)
     clear = OccupancyGrid.from_occupied(
         grid.occupied_mask | grid.unknown_mask, grid.resolution, grid.origin
     ).distance_to_obstacles()
@@ -203,14 +240,19 @@ def place_discs(sc: Scenario, grid: OccupancyGrid, poses: np.ndarray, rng) -> li
     return out
 
 
-def make_planner(sc: Scenario, grid: OccupancyGrid):
-    """The leader's planner: exploratory A* or the frontier baseline (``exploration.planner``)."""
+def make_planner(sc: Scenario, grid: OccupancyGrid, route=None):
+    """The leader's planner (``exploration.planner``): exploratory A*, the frontier baseline or
+    the ``static`` ``route`` planned on the true map."""
     from chainscout.planning.exploration import (
         ExplorationParams,
         ExploratoryAStar,
         inflation_radius,
     )
     from chainscout.planning.frontier import FrontierExplorer
+    from chainscout.planning.static_route import StaticRoutePlanner
+
+    if sc.exploration.planner == "static":
+        return StaticRoutePlanner(route, sc.exploration.goal_tolerance)
 
     params = ExplorationParams(
         scan_range=sc.lidar.max_range,
@@ -250,7 +292,8 @@ def build(m) -> None:
     poses = place_convoy(
         grid, start, goal, m.n, t.spacing, t.radius, t.safety_margin, t.passage_margin
     )
-    discs = place_discs(sc, grid, poses, m._rng_discs)
+    m.route = true_route(sc, grid, start, goal)
+    discs = place_discs(sc, grid, poses, m._rng_discs, m.route)
     m.world = World(grid, [State(Pose2D(*p)) for p in poses], sc.team.radius, discs)
     m.lidar = Lidar(
         LidarParams(
@@ -267,7 +310,7 @@ def build(m) -> None:
     )
     m.known = m.mapper.grid()
     m._los = grid_line_of_sight(m.known, sc.chain.los_margin, sc.chain.unknown_blocks)
-    m.planner = make_planner(sc, grid)
+    m.planner = make_planner(sc, grid, m.route)
     c = sc.control
     tol = min(c.goal_tolerance, c.goal_tolerance_cells * grid.resolution)
     m.local = [make_local_controller(sc, m.dt_control, tol) for _ in range(m.n)]

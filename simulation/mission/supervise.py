@@ -70,7 +70,8 @@ def check_stall(m, P: np.ndarray) -> None:
     waiting for it; repeated, the mission ends in ``chain-limit`` instead of a timeout."""
     sim = m.scenario.sim
     moving = [i for i in range(m.n) if not m.chain.is_monitor(i)]
-    if not moving:
+    if not moving or not m.scenario.chain.deploy:
+        # robots that do not deploy never stop as blocked monitors: they keep trying
         return
     d = np.hypot(*(P[moving, :2] - m._stall_ref[moving]).T)
     if np.any(d >= sim.stall_distance):
