@@ -40,9 +40,16 @@ from numba import njit
 from scipy import ndimage
 
 from chainscout.core.errors import GoalOccupied, NoPathFound, OutsideMap, StartOccupied
-from chainscout.core.grid import FREE, OCCUPIED, OccupancyGrid
+from chainscout.core.grid import OccupancyGrid
 from chainscout.core.types import Path, Pose2D
 from chainscout.core.validation import check_nonneg, check_positive
+from chainscout.planning.costmap import (
+    InflationCostmap,
+    as_cells,
+    footprint_offsets,
+    inflation_radius,
+    stamp,
+)
 
 MOVING = "moving"
 REACHED = "reached"
@@ -53,13 +60,6 @@ STATUSES = (MOVING, REACHED, EXPLORED, UNREACHABLE, TIMEOUT)
 TERMINAL = frozenset({REACHED, EXPLORED, UNREACHABLE, TIMEOUT})
 SQRT2 = math.sqrt(2.0)
 _NO_CELLS = np.zeros((0, 2), dtype=np.int64)
-
-
-def _cells(a) -> np.ndarray:
-    """``(K, 2)`` int64 cell array (what the compiled kernels take)."""
-    if type(a) is np.ndarray and a.dtype == np.int64:
-        return a
-    return np.asarray(a, dtype=np.int64).reshape(-1, 2)
 
 
 @njit(cache=True)
@@ -75,50 +75,6 @@ def _path_hits(pidx, fp, new):
                 out[k, 0], out[k, 1] = rr, cc
                 k += 1
     return out[:k]
-
-
-@njit(cache=True)
-def _sync_cells(plan, known, infl, cells):
-    """``plan = OCCUPIED if infl else known`` at ``cells`` (the cached planning grid)."""
-    for i in range(cells.shape[0]):
-        r, c = cells[i, 0], cells[i, 1]
-        plan[r, c] = 100 if infl[r, c] else known[r, c]
-
-
-@njit(cache=True)
-def _apply_update(occ, infl, plan, known, pidx, fp, free, unk, new, check):
-    """Apply one map update to the raw/inflated obstacle masks and the cached planning grid.
-
-    ``free``/``unk``/``new``: ``(K, 2)`` cells that turned free / unknown / occupied. With
-    ``check``, a former obstacle among ``free``/``unk`` stops the kernel before any change and
-    ``(False, empty)`` is returned: removing obstacles re-inflates a box (done by the caller).
-    Otherwise returns ``(True, hits)``, ``hits`` being the cells that turned blocked AND lie on
-    the current path (``pidx >= 0``). One compiled pass instead of a dozen small numpy calls per
-    update.
-    """
-    hits = np.empty((new.shape[0] * fp.shape[0], 2), dtype=np.int64)
-    if check:
-        for cells in (free, unk):
-            for i in range(cells.shape[0]):
-                if occ[cells[i, 0], cells[i, 1]]:
-                    return False, hits[:0]
-    _sync_cells(plan, known, infl, free)
-    _sync_cells(plan, known, infl, unk)
-    h, w = occ.shape
-    k = 0
-    for i in range(new.shape[0]):
-        r, c = new[i, 0], new[i, 1]
-        occ[r, c] = True
-        for j in range(fp.shape[0]):
-            rr, cc = r + fp[j, 0], c + fp[j, 1]
-            if rr < 0 or rr >= h or cc < 0 or cc >= w or infl[rr, cc]:
-                continue
-            infl[rr, cc] = True
-            plan[rr, cc] = 100
-            if pidx[rr, cc] >= 0:
-                hits[k, 0], hits[k, 1] = rr, cc
-                k += 1
-    return True, hits[:k]
 
 
 @dataclass(frozen=True)
@@ -269,29 +225,6 @@ def make_path(grid: OccupancyGrid, cells: np.ndarray, expanded: int = 0, t: floa
     )
 
 
-def inflation_radius(clearance_m: float, resolution: float) -> float:
-    """The :attr:`ExplorationParams.robot_radius` that keeps ``clearance_m`` (m) between every
-    path cell centre and the wall *surfaces*.
-
-    Inflation compares cell-centre distances; a wall cell's surface lies up to half a cell nearer
-    than its centre, so without the half cell a diagonal step passes a wall corner at
-    ``0.71 * resolution`` from the corner cell's centre line (0.14 m at 0.2 m/cell).
-    """
-    if not (math.isfinite(clearance_m) and clearance_m >= 0):
-        raise ValueError(f"clearance_m must be finite and >= 0, got {clearance_m!r}")
-    if not (math.isfinite(resolution) and resolution > 0):
-        raise ValueError(f"resolution must be finite and > 0, got {resolution!r}")
-    return clearance_m + 0.5 * resolution
-
-
-def footprint_offsets(radius_cells: float) -> np.ndarray:
-    """``(K, 2)`` cell offsets whose centres lie within ``radius_cells`` of the origin cell centre."""
-    r = int(math.floor(radius_cells + 1e-9))
-    dr, dc = np.mgrid[-r : r + 1, -r : r + 1]
-    keep = dr * dr + dc * dc <= radius_cells * radius_cells + 1e-9
-    return np.column_stack([dr[keep], dc[keep]])
-
-
 def follow_path(path: Path, index: int, n_cells: int) -> tuple[int, float]:
     """Kinematic stepper: advance ``n_cells`` cells along ``path`` from ``index``.
 
@@ -305,7 +238,8 @@ def follow_path(path: Path, index: int, n_cells: int) -> tuple[int, float]:
 
 
 class GridExplorer(abc.ABC):
-    """Shared machinery: inflation, path tracking and checks, visited/failed memory, statuses.
+    """Shared machinery: inflation (a :class:`planning.costmap.InflationCostmap`), path tracking
+    and checks, visited/failed memory, statuses.
 
     Subclasses implement :meth:`_plan_known_goal` and :meth:`_select`.
     """
@@ -328,10 +262,7 @@ class GridExplorer(abc.ABC):
         self._status = MOVING
         self._decisions = 0
         self.replans = 0
-        self._occ_raw: np.ndarray | None = None
-        self._infl: np.ndarray | None = None
-        self._plan: np.ndarray | None = None
-        self._pending: list = []
+        self._costmap: InflationCostmap | None = None
         self._trail: list[tuple[int, int]] = []
         self._exploring = False
         self._pidx: np.ndarray | None = None
@@ -346,73 +277,19 @@ class GridExplorer(abc.ABC):
             return
         self._shape = known.shape
         res = known.resolution
-        self._fp = footprint_offsets(self.params.robot_radius / res)
-        self._fp_r = int(np.abs(self._fp).max())
+        self._costmap = InflationCostmap(
+            known.shape, self.params.robot_radius / res, on_new_obstacles=self._new_obstacles
+        )
+        self._fp = self._costmap.footprint
         self._fp_visit = footprint_offsets(self.params.visited_radius / res)
         self._fp_failed = footprint_offsets(self.params.failed_radius / res)
         self._visited = np.zeros(known.shape, dtype=bool)
         self._failed = np.zeros(known.shape, dtype=bool)
         self._retired = np.zeros(known.shape, dtype=bool)
-        self._blocked_unknown = np.zeros(known.shape, dtype=bool)
         # path index of each cell (-1 off the path): map changes are checked against the path by
         # lookup instead of rescanning the path every step
         self._pidx = np.full(known.shape, -1, dtype=np.int32)
         self._path = None
-        self._occ_raw = None
-
-    def _stamp(self, mask: np.ndarray, cells: np.ndarray, offsets: np.ndarray) -> None:
-        if len(cells) == 0:
-            return
-        h, w = mask.shape
-        rc = (np.asarray(cells).reshape(-1, 1, 2) + offsets[None, :, :]).reshape(-1, 2)
-        ok = (rc[:, 0] >= 0) & (rc[:, 0] < h) & (rc[:, 1] >= 0) & (rc[:, 1] < w)
-        mask[rc[ok, 0], rc[ok, 1]] = True
-
-    def _dilate(self, occ: np.ndarray) -> np.ndarray:
-        if len(self._fp) == 1:
-            return occ.copy()
-        c = self._fp_r
-        st = np.zeros((2 * c + 1, 2 * c + 1), dtype=bool)
-        st[self._fp[:, 0] + c, self._fp[:, 1] + c] = True
-        return ndimage.binary_dilation(occ, structure=st)
-
-    def _full_inflation(self, known: OccupancyGrid) -> None:
-        self._pending.clear()  # the known map already holds them
-        self._new_obstacles(None)
-        self._occ_raw = known.occupied_mask | self._blocked_unknown
-        self._infl = self._dilate(self._occ_raw)
-        # the planning grid (known map, inflated cells occupied), kept current with the updates
-        self._plan = np.where(self._infl, np.int8(OCCUPIED), known.data)
-
-    def _clear_cells(self, gone: np.ndarray, known: OccupancyGrid) -> None:
-        """Obstacle cells that are no longer occupied: re-inflate only the box around them."""
-        self._occ_raw[gone[:, 0], gone[:, 1]] = False
-        self._occ_raw[self._blocked_unknown] = True
-        c = self._fp_r
-        h, w = self._occ_raw.shape
-        r0, c0 = np.maximum(gone.min(axis=0) - c, 0)
-        r1, c1 = np.minimum(gone.max(axis=0) + c + 1, (h, w))
-        # dilate a box padded by one more footprint radius, keep its inner part
-        pr0, pc0 = max(r0 - c, 0), max(c0 - c, 0)
-        pr1, pc1 = min(r1 + c, h), min(c1 + c, w)
-        sub = self._dilate(self._occ_raw[pr0:pr1, pc0:pc1])
-        box = sub[r0 - pr0 : r1 - pr0, c0 - pc0 : c1 - pc0]
-        self._infl[r0:r1, c0:c1] = box
-        if self._plan is not None:
-            self._plan[r0:r1, c0:c1] = np.where(box, OCCUPIED, known.data[r0:r1, c0:c1])
-
-    def _apply(self, known, free, unk, new):
-        args = (self._occ_raw, self._infl, self._plan, known.data, self._pidx, self._fp)
-        done, hits = _apply_update(*args, free, unk, new, True)
-        if not done:
-            for gone in (free, unk):
-                was = self._occ_raw[gone[:, 0], gone[:, 1]]
-                if was.any():
-                    self._clear_cells(gone[was], known)
-            done, hits = _apply_update(*args, free, unk, new, False)
-        if len(new):
-            self._new_obstacles(new)
-        return hits
 
     def _new_obstacles(self, new: np.ndarray) -> None:
         """Hook: obstacle cells ``new`` were just added to the inflated map (None: many)."""
@@ -421,104 +298,43 @@ class GridExplorer(abc.ABC):
     def _update_inflation(self, known: OccupancyGrid, update=None):
         """Take in the map change of this step.
 
-        With ``update`` the change is only queued (applied by :meth:`_sync` when a check or a
+        With ``update`` the change is only queued (applied by the costmap when a check or a
         search needs the inflated map), and the new obstacles are looked up against the path:
         returns ``(changed, hits)`` with the path cells within the robot footprint of a new
         obstacle. Without it the whole grid is diffed now and ``hits`` is ``None`` (check the
         whole path).
         """
-        if self._occ_raw is None or (self._plan is None and update is not None):
-            self._full_inflation(known)
+        cm = self._costmap
+        if not cm.built or (not cm.incremental and update is not None):
+            cm.rebuild(known)
             return True, None
         if update is None:
-            self._sync(known)
-            occ = known.occupied_mask | self._blocked_unknown
-            gone = np.argwhere(self._occ_raw & ~occ)
-            if len(gone):
-                self._clear_cells(gone, known)
-            new = np.argwhere(occ & ~self._occ_raw)
-            self._occ_raw[new[:, 0], new[:, 1]] = True
-            self._stamp(self._infl, new, self._fp)
-            if len(new):
-                self._new_obstacles(new)
-            self._plan = None  # rebuilt when a search needs it
-            return len(new) > 0, None
-        if isinstance(update, (list, tuple)):
-            self._pending.extend(update)
-            new = np.concatenate([_cells(u.newly_occupied) for u in update])
-        else:
-            self._pending.append(update)
-            new = _cells(update.newly_occupied)
+            return len(cm.refresh(known)) > 0, None
+        new = cm.queue(update)
         if not len(new):
             return False, _NO_CELLS
         return True, _path_hits(self._pidx, self._fp, new)
 
-    def _sync(self, known: OccupancyGrid) -> None:
-        """Apply the queued map updates to the inflated mask and the planning grid, as one batch.
-
-        Concatenating them is exact: cells take their class from the current ``known`` map, which
-        holds every queued update, and new obstacles are filtered by it, so a cell freed and
-        re-occupied (or the reverse) within the batch ends as the map has it.
-        """
-        ups = self._pending
-        if not ups:
-            return
-        if len(ups) == 1:
-            u = ups[0]
-            free, unk, new = u.newly_free, u.newly_unknown, u.newly_occupied
-        else:
-            free = np.concatenate([u.newly_free for u in ups])
-            unk = np.concatenate([u.newly_unknown for u in ups])
-            new = np.concatenate([u.newly_occupied for u in ups])
-            if len(new):
-                new = new[known.data[new[:, 0], new[:, 1]] >= 50]
-        ups.clear()
-        self._apply(known, _cells(free), _cells(unk), _cells(new))
+    def _ready_costmap(self, known: OccupancyGrid) -> InflationCostmap:
+        if self._costmap is None or not self._costmap.built:
+            self._setup(known)
+        return self._costmap
 
     def inflated(self, known: OccupancyGrid) -> np.ndarray:
         """Current inflated obstacle mask (bool, map shape), with all updates applied."""
-        if self._infl is None:
-            self._setup(known)
-            self._full_inflation(known)
-        self._sync(known)
-        return self._infl
+        return self._ready_costmap(known).inflated(known)
 
     def _blocked(self, known: OccupancyGrid, cells: np.ndarray, cur) -> np.ndarray:
-        """Which ``cells`` are blocked for planning (inflated obstacles), bool per cell.
-
-        Cells in the robot's own footprint that the known map holds free are not blocked, so a robot
-        that a newly seen wall has put inside the inflated band can drive out of it.
-        """
-        self._sync(known)
-        b = self._infl[cells[:, 0], cells[:, 1]]
-        if b.any():
-            near = np.abs(cells - np.asarray(cur)).max(axis=1) <= self._fp_r
-            raw = known.data[cells[:, 0], cells[:, 1]]
-            b &= ~(near & (raw >= 0) & (raw < 50))
-        return b
+        """Which ``cells`` are blocked for planning (see :meth:`InflationCostmap.blocked`)."""
+        return self._costmap.blocked(known, cells, cur)
 
     def planning_grid(self, known: OccupancyGrid, robot_cell=None) -> OccupancyGrid:
         """The known map inflated by the robot radius (unknown cells stay unknown).
 
         Inflation inside the robot's own footprint is lifted where the known map is free (see
-        :meth:`_blocked`).
+        :meth:`InflationCostmap.blocked`).
         """
-        if self._infl is None:
-            self._setup(known)
-            self._full_inflation(known)
-        self._sync(known)
-        if self._plan is None:
-            self._plan = np.where(self._infl, np.int8(OCCUPIED), known.data)
-        data = self._plan.copy()
-        if robot_cell is not None and self._infl[robot_cell]:
-            near = np.asarray(robot_cell)[None, :] + self._fp
-            h, w = known.shape
-            ok = (near[:, 0] >= 0) & (near[:, 0] < h) & (near[:, 1] >= 0) & (near[:, 1] < w)
-            near = near[ok]
-            raw = known.data[near[:, 0], near[:, 1]]
-            keep = (raw >= 0) & (raw < 50)
-            data[near[keep, 0], near[keep, 1]] = FREE
-        return known.with_data(data)
+        return self._ready_costmap(known).planning_grid(known, robot_cell)
 
     # -- the step ---------------------------------------------------------------------------------
     def step(self, known: OccupancyGrid, pose: Pose2D, goal=None, update=None) -> Decision:
@@ -577,7 +393,7 @@ class GridExplorer(abc.ABC):
         if not reason:
             return self._decision(MOVING, False, t0)
         if goal_cell is None or self._exploring:
-            self._stamp(self._visited, np.array(self._trail), self._fp_visit)
+            stamp(self._visited, np.array(self._trail), self._fp_visit)
             self._trail.clear()
             if reason == "local goal reached":
                 self._retire_around(known, self._local)
@@ -612,7 +428,7 @@ class GridExplorer(abc.ABC):
                 self._mark_failed(local)
                 if goal_cell is not None:
                     self._block_next_unknown(known, cur)
-                    self._full_inflation(known)
+                    self._costmap.rebuild(known)
                 continue
             self._set_path(known, path, local)
             return MOVING, ""
@@ -681,14 +497,14 @@ class GridExplorer(abc.ABC):
         self._pidx[cells[:, 0], cells[:, 1]] = np.arange(len(cells), dtype=np.int32)
         # a path through inflated cells lifted around the robot is re-checked in full (the lift
         # moves with the robot)
-        self._path_lifted = bool(self._infl[cells[:, 0], cells[:, 1]].any())
+        self._path_lifted = bool(self._costmap.mask[cells[:, 0], cells[:, 1]].any())
         self._local_xy = path.points[-1]
         self._index = 0
         self._local = (int(local[0]), int(local[1]))
 
     def _mark_failed(self, cell) -> None:
         if cell is not None:
-            self._stamp(self._failed, np.array([cell]), self._fp_failed)
+            stamp(self._failed, np.array([cell]), self._fp_failed)
 
     def _retire_around(self, known, cell) -> None:
         """Retire frontier cells that stayed frontier although the robot stood next to them.
@@ -732,7 +548,7 @@ class GridExplorer(abc.ABC):
         r, c = cur
         r0, r1 = max(r - 1, 0), min(r + 2, known.rows)
         c0, c1 = max(c - 1, 0), min(c + 2, known.cols)
-        self._blocked_unknown[r0:r1, c0:c1] |= known.unknown_mask[r0:r1, c0:c1]
+        self._costmap.extra_obstacles[r0:r1, c0:c1] |= known.unknown_mask[r0:r1, c0:c1]
 
     def _finish(self, status, t0, reason) -> Decision:
         self._status = status
@@ -827,7 +643,7 @@ class ExploratoryAStar(GridExplorer):
         if new is None or self._ridx is None:
             self._route_hits = None
         elif self._route_hits is not None and self._route is not None:
-            h = _path_hits(self._ridx, self._fp, _cells(new))
+            h = _path_hits(self._ridx, self._fp, as_cells(new))
             if len(h):
                 self._route_hits.append(h)
 
@@ -849,7 +665,7 @@ class ExploratoryAStar(GridExplorer):
         j = int(self._ridx[cur])
         if j < 0:
             return -1
-        self._sync(known)
+        self._costmap.sync(known)
         if self._route_hits:
             # usually a new obstacle on the rest of the route settles it without a full check
             h = np.concatenate(self._route_hits)
@@ -965,13 +781,12 @@ class ExploratoryAStar(GridExplorer):
 def warm_up() -> None:
     """Load (or compile, once per machine) the compiled kernels so later steps time only the work."""
     from chainscout.planning.astar import warm_up as astar_warm_up
+    from chainscout.planning.costmap import warm_up as costmap_warm_up
 
     astar_warm_up()
-    occ = np.zeros((3, 3), dtype=bool)
-    plan = np.zeros((3, 3), dtype=np.int8)
+    costmap_warm_up()
     pidx = np.full((3, 3), -1, dtype=np.int32)
     one = np.zeros((1, 2), dtype=np.int64)
-    _apply_update(occ, occ.copy(), plan, plan.copy(), pidx, one, one, one, one, True)
     _path_hits(pidx, one, one)
 
 
@@ -995,6 +810,7 @@ __all__ = [
     "follow_path",
     "footprint_offsets",
     "frontier_mask",
+    "inflation_radius",
     "is_terminal",
     "make_path",
     "warm_up",

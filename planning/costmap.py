@@ -1,0 +1,325 @@
+"""Incremental inflation costmap: the obstacles of a known occupancy grid grown by a disc
+footprint, kept current from map updates instead of re-inflating the whole grid each step.
+
+:class:`InflationCostmap` holds three grids of the map's shape: the raw obstacle mask (occupied
+cells plus :attr:`InflationCostmap.extra_obstacles`), the inflated mask, and the planning grid
+(the known map with inflated cells occupied). Map updates are queued (:meth:`~InflationCostmap.
+queue`) and applied in one batch when a query needs them (:meth:`~InflationCostmap.sync`): new
+obstacles stamp their footprint, cells that stop being obstacles re-inflate only the box around
+them. :meth:`~InflationCostmap.refresh` diffs the whole map instead, for callers without updates.
+
+Usage::
+
+    cm = InflationCostmap(known.shape, robot_radius / known.resolution)
+    cm.rebuild(known)
+    cm.queue(mapper.update(scan))  # cheap: nothing is applied yet
+    grid = cm.planning_grid(known, robot_cell)  # applies the queued updates first
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from scipy import ndimage
+
+from chainscout.core.grid import FREE, OCCUPIED, OccupancyGrid
+
+
+def as_cells(a) -> np.ndarray:
+    """``(K, 2)`` int64 cell array (what the compiled kernels take)."""
+    if type(a) is np.ndarray and a.dtype == np.int64:
+        return a
+    return np.asarray(a, dtype=np.int64).reshape(-1, 2)
+
+
+def inflation_radius(clearance_m: float, resolution: float) -> float:
+    """The :attr:`ExplorationParams.robot_radius` that keeps ``clearance_m`` (m) between every
+    path cell centre and the wall *surfaces*.
+
+    Inflation compares cell-centre distances; a wall cell's surface lies up to half a cell nearer
+    than its centre, so without the half cell a diagonal step passes a wall corner at
+    ``0.71 * resolution`` from the corner cell's centre line (0.14 m at 0.2 m/cell).
+    """
+    if not (math.isfinite(clearance_m) and clearance_m >= 0):
+        raise ValueError(f"clearance_m must be finite and >= 0, got {clearance_m!r}")
+    if not (math.isfinite(resolution) and resolution > 0):
+        raise ValueError(f"resolution must be finite and > 0, got {resolution!r}")
+    return clearance_m + 0.5 * resolution
+
+
+def footprint_offsets(radius_cells: float) -> np.ndarray:
+    """``(K, 2)`` cell offsets whose centres lie within ``radius_cells`` of the origin cell centre."""
+    r = int(math.floor(radius_cells + 1e-9))
+    dr, dc = np.mgrid[-r : r + 1, -r : r + 1]
+    keep = dr * dr + dc * dc <= radius_cells * radius_cells + 1e-9
+    return np.column_stack([dr[keep], dc[keep]])
+
+
+def stamp(mask: np.ndarray, cells: np.ndarray, offsets: np.ndarray) -> None:
+    """Set ``mask`` True at every ``cells + offsets`` inside the grid (in place)."""
+    if len(cells) == 0:
+        return
+    h, w = mask.shape
+    rc = (np.asarray(cells).reshape(-1, 1, 2) + offsets[None, :, :]).reshape(-1, 2)
+    ok = (rc[:, 0] >= 0) & (rc[:, 0] < h) & (rc[:, 1] >= 0) & (rc[:, 1] < w)
+    mask[rc[ok, 0], rc[ok, 1]] = True
+
+
+@njit(cache=True)
+def _sync_cells(plan, known, infl, cells):
+    """``plan = OCCUPIED if infl else known`` at ``cells`` (the cached planning grid)."""
+    for i in range(cells.shape[0]):
+        r, c = cells[i, 0], cells[i, 1]
+        plan[r, c] = 100 if infl[r, c] else known[r, c]
+
+
+@njit(cache=True)
+def _apply_update(occ, infl, plan, known, fp, free, unk, new, check):
+    """Apply one map update to the raw/inflated obstacle masks and the cached planning grid.
+
+    ``free``/``unk``/``new``: ``(K, 2)`` cells that turned free / unknown / occupied. With
+    ``check``, a former obstacle among ``free``/``unk`` stops the kernel before any change and
+    False is returned: removing obstacles re-inflates a box (done by the caller). One compiled
+    pass instead of a dozen small numpy calls per update.
+    """
+    if check:
+        for cells in (free, unk):
+            for i in range(cells.shape[0]):
+                if occ[cells[i, 0], cells[i, 1]]:
+                    return False
+    _sync_cells(plan, known, infl, free)
+    _sync_cells(plan, known, infl, unk)
+    h, w = occ.shape
+    for i in range(new.shape[0]):
+        r, c = new[i, 0], new[i, 1]
+        occ[r, c] = True
+        for j in range(fp.shape[0]):
+            rr, cc = r + fp[j, 0], c + fp[j, 1]
+            if rr < 0 or rr >= h or cc < 0 or cc >= w or infl[rr, cc]:
+                continue
+            infl[rr, cc] = True
+            plan[rr, cc] = 100
+    return True
+
+
+class InflationCostmap:
+    """Obstacles of a known map inflated by a disc footprint, updated incrementally.
+
+    Parameters
+    ----------
+    shape : tuple of int
+        ``(H, W)`` of the maps it will be given.
+    radius_cells : float
+        Footprint radius in cells (the robot radius over the resolution), >= 0.
+    on_new_obstacles : callable, optional
+        Called with the ``(K, 2)`` obstacle cells each change adds to the inflated mask, or with
+        ``None`` after a full rebuild (any cell may have changed); lets an owner check what it
+        keeps (a path) against new obstacles only.
+
+    Attributes
+    ----------
+    footprint : numpy.ndarray
+        ``(K, 2)`` cell offsets of the footprint (:func:`footprint_offsets`).
+    reach : int
+        Largest footprint offset, cells.
+    extra_obstacles : numpy.ndarray
+        Bool mask of cells treated as obstacles although the map does not hold them occupied
+        (e.g. unknown cells a robot stalled at); call :meth:`rebuild` after changing it.
+    mask : numpy.ndarray or None
+        The inflated obstacle mask as last brought up to date (``None`` before the first
+        :meth:`rebuild`); :meth:`inflated` applies the queued updates first.
+    """
+
+    def __init__(self, shape, radius_cells: float, on_new_obstacles=None):
+        if not (math.isfinite(radius_cells) and radius_cells >= 0):
+            raise ValueError(f"radius_cells must be finite and >= 0, got {radius_cells!r}")
+        self.shape = tuple(int(n) for n in shape)
+        self.footprint = footprint_offsets(radius_cells)
+        self.reach = int(np.abs(self.footprint).max())
+        self.extra_obstacles = np.zeros(self.shape, dtype=bool)
+        self._on_new = on_new_obstacles
+        self._occ: np.ndarray | None = None  # raw obstacles (occupied | extra)
+        self.mask: np.ndarray | None = None
+        self._plan: np.ndarray | None = None  # planning grid, None until a query rebuilds it
+        self._pending: list = []
+
+    # -- state -------------------------------------------------------------------------------------
+    @property
+    def built(self) -> bool:
+        """True once :meth:`rebuild` has run."""
+        return self._occ is not None
+
+    @property
+    def incremental(self) -> bool:
+        """True when queued updates can be applied in place: the planning grid is current
+        (after :meth:`refresh` it is dropped until :meth:`planning_grid` rebuilds it)."""
+        return self._plan is not None
+
+    def _notify(self, new) -> None:
+        if self._on_new is not None:
+            self._on_new(new)
+
+    # -- changes -----------------------------------------------------------------------------------
+    def rebuild(self, known: OccupancyGrid) -> None:
+        """Inflate the whole of ``known`` (drops the queued updates: ``known`` holds them)."""
+        self._pending.clear()
+        self._notify(None)
+        self._occ = known.occupied_mask | self.extra_obstacles
+        self.mask = self._dilate(self._occ)
+        self._plan = np.where(self.mask, np.int8(OCCUPIED), known.data)
+
+    def queue(self, update) -> np.ndarray:
+        """Queue one map update (``MapUpdate``) or a list of them; applied by :meth:`sync`.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(K, 2)`` cells the updates turned occupied (for a caller's own checks).
+        """
+        if isinstance(update, (list, tuple)):
+            self._pending.extend(update)
+            return np.concatenate([as_cells(u.newly_occupied) for u in update])
+        self._pending.append(update)
+        return as_cells(update.newly_occupied)
+
+    def sync(self, known: OccupancyGrid) -> None:
+        """Apply the queued map updates to the inflated mask and the planning grid, as one batch.
+
+        Concatenating them is exact: cells take their class from the current ``known`` map, which
+        holds every queued update, and new obstacles are filtered by it, so a cell freed and
+        re-occupied (or the reverse) within the batch ends as the map has it.
+        """
+        ups = self._pending
+        if not ups:
+            return
+        if len(ups) == 1:
+            u = ups[0]
+            free, unk, new = u.newly_free, u.newly_unknown, u.newly_occupied
+        else:
+            free = np.concatenate([u.newly_free for u in ups])
+            unk = np.concatenate([u.newly_unknown for u in ups])
+            new = np.concatenate([u.newly_occupied for u in ups])
+            if len(new):
+                new = new[known.data[new[:, 0], new[:, 1]] >= 50]
+        ups.clear()
+        self._apply(known, as_cells(free), as_cells(unk), as_cells(new))
+
+    def refresh(self, known: OccupancyGrid) -> np.ndarray:
+        """Bring the masks up to date by diffing the whole of ``known`` (no updates at hand).
+
+        Drops the planning grid (rebuilt by the next :meth:`planning_grid`). Returns the
+        ``(K, 2)`` cells that became obstacles.
+        """
+        self.sync(known)
+        occ = known.occupied_mask | self.extra_obstacles
+        gone = np.argwhere(self._occ & ~occ)
+        if len(gone):
+            self._clear_cells(gone, known)
+        new = np.argwhere(occ & ~self._occ)
+        self._occ[new[:, 0], new[:, 1]] = True
+        stamp(self.mask, new, self.footprint)
+        if len(new):
+            self._notify(new)
+        self._plan = None
+        return new
+
+    def _apply(self, known, free, unk, new) -> None:
+        args = (self._occ, self.mask, self._plan, known.data, self.footprint)
+        if not _apply_update(*args, free, unk, new, True):
+            for gone in (free, unk):
+                was = self._occ[gone[:, 0], gone[:, 1]]
+                if was.any():
+                    self._clear_cells(gone[was], known)
+            _apply_update(*args, free, unk, new, False)
+        if len(new):
+            self._notify(new)
+
+    def _dilate(self, occ: np.ndarray) -> np.ndarray:
+        fp = self.footprint
+        if len(fp) == 1:
+            return occ.copy()
+        c = self.reach
+        st = np.zeros((2 * c + 1, 2 * c + 1), dtype=bool)
+        st[fp[:, 0] + c, fp[:, 1] + c] = True
+        return ndimage.binary_dilation(occ, structure=st)
+
+    def _clear_cells(self, gone: np.ndarray, known: OccupancyGrid) -> None:
+        """Obstacle cells that are no longer occupied: re-inflate only the box around them."""
+        self._occ[gone[:, 0], gone[:, 1]] = False
+        self._occ[self.extra_obstacles] = True
+        c = self.reach
+        h, w = self._occ.shape
+        r0, c0 = np.maximum(gone.min(axis=0) - c, 0)
+        r1, c1 = np.minimum(gone.max(axis=0) + c + 1, (h, w))
+        # dilate a box padded by one more footprint radius, keep its inner part
+        pr0, pc0 = max(r0 - c, 0), max(c0 - c, 0)
+        pr1, pc1 = min(r1 + c, h), min(c1 + c, w)
+        sub = self._dilate(self._occ[pr0:pr1, pc0:pc1])
+        box = sub[r0 - pr0 : r1 - pr0, c0 - pc0 : c1 - pc0]
+        self.mask[r0:r1, c0:c1] = box
+        if self._plan is not None:
+            self._plan[r0:r1, c0:c1] = np.where(box, OCCUPIED, known.data[r0:r1, c0:c1])
+
+    # -- queries -----------------------------------------------------------------------------------
+    def inflated(self, known: OccupancyGrid) -> np.ndarray:
+        """Current inflated obstacle mask (bool, map shape), with all updates applied."""
+        if not self.built:
+            self.rebuild(known)
+        self.sync(known)
+        return self.mask
+
+    def blocked(self, known: OccupancyGrid, cells: np.ndarray, robot_cell) -> np.ndarray:
+        """Which ``cells`` are blocked for planning (inflated obstacles), bool per cell.
+
+        Cells in the robot's own footprint that the known map holds free are not blocked, so a
+        robot that a newly seen wall has put inside the inflated band can drive out of it.
+        """
+        self.sync(known)
+        b = self.mask[cells[:, 0], cells[:, 1]]
+        if b.any():
+            near = np.abs(cells - np.asarray(robot_cell)).max(axis=1) <= self.reach
+            raw = known.data[cells[:, 0], cells[:, 1]]
+            b &= ~(near & (raw >= 0) & (raw < 50))
+        return b
+
+    def planning_grid(self, known: OccupancyGrid, robot_cell=None) -> OccupancyGrid:
+        """The known map with inflated cells occupied (unknown cells stay unknown).
+
+        Inflation inside the footprint around ``robot_cell`` is lifted where the known map is
+        free (see :meth:`blocked`).
+        """
+        if not self.built:
+            self.rebuild(known)
+        self.sync(known)
+        if self._plan is None:
+            self._plan = np.where(self.mask, np.int8(OCCUPIED), known.data)
+        data = self._plan.copy()
+        if robot_cell is not None and self.mask[robot_cell]:
+            near = np.asarray(robot_cell)[None, :] + self.footprint
+            h, w = known.shape
+            ok = (near[:, 0] >= 0) & (near[:, 0] < h) & (near[:, 1] >= 0) & (near[:, 1] < w)
+            near = near[ok]
+            raw = known.data[near[:, 0], near[:, 1]]
+            keep = (raw >= 0) & (raw < 50)
+            data[near[keep, 0], near[keep, 1]] = FREE
+        return known.with_data(data)
+
+
+def warm_up() -> None:
+    """Load (or compile, once per machine) the compiled kernel."""
+    occ = np.zeros((3, 3), dtype=bool)
+    plan = np.zeros((3, 3), dtype=np.int8)
+    one = np.zeros((1, 2), dtype=np.int64)
+    _apply_update(occ, occ.copy(), plan, plan.copy(), one, one, one, one, True)
+
+
+__all__ = [
+    "InflationCostmap",
+    "as_cells",
+    "footprint_offsets",
+    "inflation_radius",
+    "stamp",
+    "warm_up",
+]
