@@ -33,12 +33,10 @@ def closed_loop(solver: str, steps: int) -> dict:
     """Run the benchmark loop with one solver; returns raw per-step data."""
     from chainscout.core.kinematics import KinematicLimits, step
     from chainscout.core.types import Pose2D, State
-    from chainscout.planning.local import NMPCController, NMPCParams, Obstacles, Reference
+    from chainscout.planning.local import Obstacles, Reference, make_controller
 
     lim = KinematicLimits(model="unicycle", v_max=1.0, v_min=0.0, omega_max=1.5, a_max=1.0)
-    ctrl = NMPCController(
-        NMPCParams(limits=lim, horizon=20, dt=0.1, solver=solver, k_points=0, k_discs=5)
-    )
+    ctrl = make_controller("mpc", lim, horizon=20, dt=0.1, solver=solver, k_points=0, k_discs=5)
     obs = Obstacles(centers=OBSTACLES, radii=np.full(len(OBSTACLES), RADIUS))
     ref = Reference(goal=GOAL)
     pose = np.array([0.0, 0.0, 0.0])

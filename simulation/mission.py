@@ -329,7 +329,7 @@ def make_local_controller(
     the 0.3-1 m corridors of the 45 % maps). ``goal_tolerance`` (m) must put the robot inside
     the cell of its local goal, which is how the exploration planner recognises arrival.
     """
-    from chainscout.planning.local.dwa import make_controller
+    from chainscout.planning.local.factory import make_controller
 
     r = robot_radius + SAFETY_MARGIN
     common = {"dt": dt, "robot_radius": r, "lookahead": 0.8, "goal_tolerance": goal_tolerance}

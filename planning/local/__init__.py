@@ -1,9 +1,10 @@
 """Local control: one protocol (:class:`LocalController`), three controllers (classic DWA,
-improved DWA, CasADi NMPC) sharing composable cost terms (:mod:`planning.local.critics`).
+improved DWA, CasADi NMPC) sharing composable cost terms (:mod:`planning.local.critics`), built
+by name (:mod:`planning.local.factory`).
 
 Usage::
 
-    ctrl = make_controller("dwa")  # or "dwa-classic", "mpc"
+    ctrl = make_controller("dwa")  # or "dwa-classic", "mpc"; critics=[...] to replace the cost
     res = ctrl.command(state, Reference(goal=[4, 2]), Obstacles(points=scan_xy))
     res.command, res.status, res.cost_terms
 """
@@ -16,6 +17,7 @@ from chainscout.planning.local.base import (
     Reference,
 )
 from chainscout.planning.local.critics import (
+    CostWeights,
     Critic,
     CriticContext,
     GaussianClearanceCritic,
@@ -33,7 +35,11 @@ from chainscout.planning.local.dwa import (
     ImprovedDWA,
     ImprovedDWAParams,
     dynamic_window,
+)
+from chainscout.planning.local.factory import (
+    controller_names,
     make_controller,
+    register_controller,
 )
 from chainscout.planning.local.nmpc import NMPCController, NMPCParams
 from chainscout.planning.local.stuck import StuckMonitor, StuckParams
@@ -42,6 +48,7 @@ __all__ = [
     "STATUSES",
     "ClassicDWA",
     "ControlResult",
+    "CostWeights",
     "Critic",
     "CriticContext",
     "DWAParams",
@@ -62,6 +69,8 @@ __all__ = [
     "StuckMonitor",
     "StuckParams",
     "SymContext",
+    "controller_names",
     "dynamic_window",
     "make_controller",
+    "register_controller",
 ]

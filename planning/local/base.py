@@ -377,6 +377,15 @@ def brake(u, limits, dt: float) -> np.ndarray:
     return u - np.clip(u, -step, step)
 
 
+def path_window(reference: Reference, pose, reach: float, lookahead: float) -> np.ndarray | None:
+    """The stretch of the reference path a horizon can reach, at 0.25 m spacing (None without a
+    path): ``reach`` (m, top speed times horizon) plus ``lookahead`` (m) ahead of ``pose``."""
+    if reference.path is None:
+        return None
+    ahead = reach + lookahead
+    return reference.local_path(pose, ahead, int(np.ceil((ahead + 0.5) / 0.25)) + 1)
+
+
 def build_params(cls, overrides: dict):
     """``cls(**overrides)`` for a parameter dataclass; unknown fields raise a
     :class:`core.errors.ConfigError` that names them."""

@@ -44,6 +44,7 @@ from numba import njit
 
 from chainscout.core.angles import angle_diff
 from chainscout.core.kinematics import KinematicLimits
+from chainscout.core.validation import check_nonneg, check_positive
 from chainscout.planning.local.base import Obstacles, control_steps
 
 _EPS2 = 1e-12  # added under square roots: smooth at 0, < 1e-6 m error
@@ -709,6 +710,70 @@ class PathDistanceCritic(Critic):
         return total / sym.horizon
 
 
+@dataclass(frozen=True)
+class CostWeights:
+    """The paper's evaluation function G = alpha*goal + beta*smoothness + gamma*clearance +
+    delta*heading (Eq. 8, as costs) plus a path-following term: the cost the improved DWA
+    samples and the NMPC optimises (their parameter sets extend this one).
+
+    Attributes
+    ----------
+    alpha : float
+        Weight of the end-point goal distance (Eqs. 9-11), 1/m.
+    beta : float
+        Weight of the normalised smoothness term (Eq. 12).
+    gamma : float
+        Weight of the Gaussian clearance term (Eq. 14).
+    delta : float
+        Weight of the heading term (Eq. 15), 1/rad.
+    path_weight : float
+        Weight of the mean distance to the A* path, 1/m.
+    mu : float
+        Preferred gap to obstacles, m (Eq. 14).
+    lam : float
+        Width of the clearance Gaussian, m (Eq. 14).
+    one_sided : bool
+        Clearance only penalises gaps below ``mu`` (the paper's form is two-sided).
+    """
+
+    alpha: float = 1.0
+    beta: float = 0.05
+    gamma: float = 0.5
+    delta: float = 0.3
+    path_weight: float = 0.5
+    mu: float = 0.4
+    lam: float = 0.25
+    one_sided: bool = True
+
+    def __post_init__(self):
+        check_positive(self, "lam")
+        check_nonneg(self, "alpha", "beta", "gamma", "delta", "path_weight", "mu")
+
+    def critics(self, smooth: bool = False) -> list[Critic]:
+        """The critic set; ``smooth=True`` gives the differentiable variants the NMPC uses
+        (stage-wise mean clearance with a soft minimum, cosine heading fading out within 0.3 m of
+        the goal, goal cone rounded over 0.05 m, path distance soft-minimised over segments and
+        rounded over 0.1 m)."""
+        return [
+            GoalDistanceCritic(self.alpha, smoothing=0.05 if smooth else 0.0),
+            SmoothnessCritic(self.beta),
+            GaussianClearanceCritic(
+                self.gamma,
+                mu=self.mu,
+                lam=self.lam,
+                one_sided=self.one_sided,
+                aggregate="mean" if smooth else "min",
+                softmin=20.0 if smooth else None,
+            ),
+            HeadingCritic(self.delta, smooth=smooth, fade=0.3 if smooth else 0.0),
+            PathDistanceCritic(
+                self.path_weight,
+                softmin=20.0 if smooth else None,
+                smoothing=0.1 if smooth else 0.0,
+            ),
+        ]
+
+
 def total_cost(critics, ctx: CriticContext) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Sum of the weighted critic costs ``(N,)`` and each critic's weighted ``(N,)`` term."""
     terms = {c.name: c.score(ctx) for c in critics}
@@ -720,6 +785,7 @@ def total_cost(critics, ctx: CriticContext) -> tuple[np.ndarray, dict[str, np.nd
 
 __all__ = [
     "FAR",
+    "CostWeights",
     "Critic",
     "CriticContext",
     "GaussianClearanceCritic",

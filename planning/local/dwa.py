@@ -39,22 +39,20 @@ from chainscout.planning.local.base import (
     Obstacles,
     Reference,
     brake,
-    build_params,
     check_nonneg,
     check_positive,
     check_state,
     control_bounds,
     control_steps,
     controls_of,
+    path_window,
 )
 from chainscout.planning.local.critics import (
+    CostWeights,
     CriticContext,
-    GaussianClearanceCritic,
-    GoalDistanceCritic,
     HeadingCritic,
     ObstacleInverseCritic,
     PathDistanceCritic,
-    SmoothnessCritic,
     SpeedCritic,
     clearance,
     total_cost,
@@ -195,9 +193,11 @@ class DWAParams:
 
 
 @dataclass(frozen=True)
-class ImprovedDWAParams:
+class ImprovedDWAParams(CostWeights):
     """The paper's DWA: G = alpha*goal + beta*smoothness + gamma*clearance + delta*heading
-    (Eq. 8, as costs) plus a path-following term.
+    (Eq. 8, as costs) plus a path-following term. The weights ``alpha``, ``beta``, ``gamma``,
+    ``delta``, ``path_weight`` and the clearance shape ``mu``, ``lam``, ``one_sided`` are the
+    fields of :class:`planning.local.critics.CostWeights`.
 
     Attributes
     ----------
@@ -209,22 +209,6 @@ class ImprovedDWAParams:
         Horizon, s (``round(predict_time / dt)`` steps).
     n_v, n_vy, n_omega : int
         Samples per window axis (``n_vy`` only for mecanum).
-    alpha : float
-        Weight of the end-point goal distance (Eqs. 9-11), 1/m.
-    beta : float
-        Weight of the normalised smoothness term (Eq. 12).
-    gamma : float
-        Weight of the Gaussian clearance term (Eq. 14).
-    delta : float
-        Weight of the heading term (Eq. 15), 1/rad.
-    path_weight : float
-        Weight of the mean distance to the A* path, 1/m.
-    mu : float
-        Preferred gap to obstacles, m (Eq. 14).
-    lam : float
-        Width of the clearance Gaussian, m (Eq. 14).
-    one_sided : bool
-        Clearance only penalises gaps below ``mu`` (the paper's form is two-sided).
     braking : bool
         Apply the braking-distance admissibility of Eq. 18.
     robot_radius : float
@@ -248,14 +232,6 @@ class ImprovedDWAParams:
     n_v: int = 9
     n_vy: int = 5
     n_omega: int = 21
-    alpha: float = 1.0
-    beta: float = 0.05
-    gamma: float = 0.5
-    delta: float = 0.3
-    path_weight: float = 0.5
-    mu: float = 0.4
-    lam: float = 0.25
-    one_sided: bool = True
     braking: bool = True
     robot_radius: float = 0.3
     goal_tolerance: float = 0.15
@@ -267,9 +243,9 @@ class ImprovedDWAParams:
     def __post_init__(self):
         if not isinstance(self.limits, KinematicLimits):
             raise ValueError("ImprovedDWAParams.limits must be a KinematicLimits")
-        check_positive(self, "dt", "predict_time", "lam", "goal_tolerance")
-        check_nonneg(self, "alpha", "beta", "gamma", "delta", "path_weight", "mu", "robot_radius")
-        check_nonneg(self, "lookahead", "max_intrusion")
+        super().__post_init__()
+        check_positive(self, "dt", "predict_time", "goal_tolerance")
+        check_nonneg(self, "robot_radius", "lookahead", "max_intrusion")
         for n in ("n_v", "n_vy", "n_omega"):
             v = getattr(self, n)
             if int(v) != v or v < 1:
@@ -281,30 +257,6 @@ class ImprovedDWAParams:
     @property
     def n_steps(self) -> int:
         return max(1, int(round(self.predict_time / self.dt)))
-
-    def critics(self, smooth: bool = False) -> list:
-        """The critic set; ``smooth=True`` gives the differentiable variants the NMPC uses
-        (stage-wise mean clearance with a soft minimum, cosine heading fading out within 0.3 m of
-        the goal, goal cone rounded over 0.05 m, path distance soft-minimised over segments and
-        rounded over 0.1 m)."""
-        return [
-            GoalDistanceCritic(self.alpha, smoothing=0.05 if smooth else 0.0),
-            SmoothnessCritic(self.beta),
-            GaussianClearanceCritic(
-                self.gamma,
-                mu=self.mu,
-                lam=self.lam,
-                one_sided=self.one_sided,
-                aggregate="mean" if smooth else "min",
-                softmin=20.0 if smooth else None,
-            ),
-            HeadingCritic(self.delta, smooth=smooth, fade=0.3 if smooth else 0.0),
-            PathDistanceCritic(
-                self.path_weight,
-                softmin=20.0 if smooth else None,
-                smoothing=0.1 if smooth else 0.0,
-            ),
-        ]
 
 
 def dynamic_window(u: np.ndarray, limits: KinematicLimits, dt: float) -> np.ndarray:
@@ -463,11 +415,10 @@ class _DynamicWindowController(GuardedController, ABC):
         return int(np.argmax(room))
 
     def path_window(self, reference: Reference, pose) -> np.ndarray | None:
-        """The stretch of the reference path the horizon can reach, 0.25 m spacing."""
-        if reference.path is None:
-            return None
-        ahead = self.limits.v_max * self.params.predict_time + self.params.lookahead
-        return reference.local_path(pose, ahead, int(np.ceil((ahead + 0.5) / 0.25)) + 1)
+        """The stretch of the reference path the horizon can reach (see
+        :func:`planning.local.base.path_window`)."""
+        p = self.params
+        return path_window(reference, pose, self.limits.v_max * p.predict_time, p.lookahead)
 
 
 class ClassicDWA(_DynamicWindowController):
@@ -479,15 +430,17 @@ class ClassicDWA(_DynamicWindowController):
     ----------
     params : DWAParams, optional
         Settings; :meth:`DWAParams.pythonrobotics` reproduces PythonRobotics' demo.
+    critics : list of Critic, optional
+        Replace the critic set (default ``params.critics()``).
     """
 
     name = "dwa-classic"
 
-    def __init__(self, params: DWAParams | None = None):
+    def __init__(self, params: DWAParams | None = None, critics=None):
         params = DWAParams() if params is None else params
         if not isinstance(params, DWAParams):
             raise ValueError("ClassicDWA needs DWAParams")
-        super().__init__(params, params.critics())
+        super().__init__(params, params.critics() if critics is None else critics)
 
     def _samples(self, u):
         dw = dynamic_window(u, self.limits, self.dt)
@@ -559,39 +512,10 @@ class ImprovedDWA(_DynamicWindowController):
         return ok
 
 
-def make_controller(name: str, limits: KinematicLimits | None = None, **overrides):
-    """Build a local controller by name.
-
-    Parameters
-    ----------
-    name : str
-        ``"dwa-classic"`` (:class:`ClassicDWA`), ``"dwa"`` (:class:`ImprovedDWA`) or ``"mpc"``
-        (:class:`planning.local.nmpc.NMPCController`).
-    limits : KinematicLimits, optional
-        Base limits (default: the parameter set's).
-    **overrides
-        Fields of the controller's parameter dataclass; an unknown field raises
-        :class:`core.errors.ConfigError` naming it.
-    """
-    kw = dict(overrides)
-    if limits is not None:
-        kw["limits"] = limits
-    if name == "dwa-classic":
-        return ClassicDWA(build_params(DWAParams, kw))
-    if name == "dwa":
-        return ImprovedDWA(build_params(ImprovedDWAParams, kw))
-    if name == "mpc":
-        from chainscout.planning.local.nmpc import NMPCController, NMPCParams
-
-        return NMPCController(build_params(NMPCParams, kw))
-    raise ValueError(f"unknown controller {name!r}; choose dwa-classic, dwa or mpc")
-
-
 __all__ = [
     "ClassicDWA",
     "DWAParams",
     "ImprovedDWA",
     "ImprovedDWAParams",
     "dynamic_window",
-    "make_controller",
 ]

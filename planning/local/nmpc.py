@@ -14,13 +14,16 @@ The optimal control problem over ``N`` steps of ``dt``:
   stage's own state (pose ``N`` through the dynamics of stage ``N-1``), slack penalised
   linearly and quadratically, so the problem is never infeasible;
 * cost: the improved DWA's critics in their smooth, stage-wise form
-  (:meth:`ImprovedDWAParams.critics` with ``smooth=True``) plus the slack penalty.
+  (:meth:`planning.local.critics.CostWeights.critics` with ``smooth=True``) plus the slack
+  penalty.
 
 The NLP is built once; state, goal, obstacles and path are parameters. Constraints are emitted
 stage by stage (dynamics, initial condition at stage 0, path constraints) as fatrop's structure
 detection needs. Each solve warm-starts from the previous solution shifted by one step. A failed
-or unsafe solve falls back to the improved DWA for that step (status ``"fallback-dwa"``), and if
-that finds nothing admissible, to a braking stop (``"safe-stop"``); nothing is raised.
+or unsafe solve falls back to the injected fallback controller for that step (the improved DWA
+that :func:`planning.local.factory.make_controller` builds; status ``"fallback-dwa"``), and if
+that finds nothing admissible, or there is none, to a braking stop (``"safe-stop"``); nothing is
+raised.
 """
 
 from __future__ import annotations
@@ -39,14 +42,17 @@ from chainscout.planning.local.base import (
     GuardedController,
     Obstacles,
     Reference,
+    brake,
     check_nonneg,
     check_positive,
     check_state,
     control_bounds,
     control_steps,
     controls_of,
+    path_window,
 )
 from chainscout.planning.local.critics import (
+    CostWeights,
     CriticContext,
     PathDistanceCritic,
     SymContext,
@@ -55,7 +61,6 @@ from chainscout.planning.local.critics import (
     sym_gaps,
     total_cost,
 )
-from chainscout.planning.local.dwa import ImprovedDWA, ImprovedDWAParams
 from chainscout.planning.local.stuck import StuckMonitor, StuckParams
 
 SOLVERS = ("fatrop", "ipopt")
@@ -112,8 +117,10 @@ def nlpsol_options(
 
 
 @dataclass(frozen=True)
-class NMPCParams:
-    """NMPC settings. Cost weights have the meaning of :class:`ImprovedDWAParams`.
+class NMPCParams(CostWeights):
+    """NMPC settings. The cost weights and clearance shape (``alpha``, ``beta``, ``gamma``,
+    ``delta``, ``path_weight``, ``mu``, ``lam``, ``one_sided``) are the fields of
+    :class:`planning.local.critics.CostWeights`, shared with the improved DWA.
 
     Attributes
     ----------
@@ -140,12 +147,6 @@ class NMPCParams:
         Nearest LiDAR points / moving discs given to the clearance constraints.
     path_points : int
         Path polyline points passed to the path term (resampled from the reference), >= 2.
-    alpha, beta, gamma, delta, path_weight : float
-        Critic weights (goal 1/m, smoothness, clearance, heading, path 1/m).
-    mu, lam : float
-        Preferred gap and Gaussian width of the clearance term, m.
-    one_sided : bool
-        Clearance penalises only gaps below ``mu``.
     margin : float
         Gap the soft clearance constraints ask for, m.
     slack_weight, slack_weight_sq : float
@@ -157,8 +158,9 @@ class NMPCParams:
     lookahead : float
         Look-ahead along a reference path, m.
     seed_with_dwa : bool
-        Each step, also score the improved DWA's best sample as an initial guess and start
-        from whichever of it and the shifted previous solution is cheaper (costs one DWA pass).
+        Each step, also score the fallback's (the improved DWA's) best sample as an initial
+        guess and start from whichever of it and the shifted previous solution is cheaper (costs
+        one DWA pass).
     stuck : StuckParams or None
         Progress watchdog and recovery.
     """
@@ -174,14 +176,6 @@ class NMPCParams:
     k_points: int = 8
     k_discs: int = 3
     path_points: int = 8
-    alpha: float = 1.0
-    beta: float = 0.05
-    gamma: float = 0.5
-    delta: float = 0.3
-    path_weight: float = 0.5
-    mu: float = 0.4
-    lam: float = 0.25
-    one_sided: bool = True
     margin: float = 0.02
     slack_weight: float = 100.0
     slack_weight_sq: float = 1000.0
@@ -198,8 +192,9 @@ class NMPCParams:
             raise ValueError(f"NMPCParams.solver must be one of {SOLVERS}, got {self.solver!r}")
         if self.stuck is not None and not isinstance(self.stuck, StuckParams):
             raise ValueError(f"NMPCParams.stuck must be a StuckParams or None, got {self.stuck!r}")
-        check_positive(self, "dt", "tol", "mu_init", "bound_push", "lam", "goal_tolerance")
-        check_nonneg(self, "alpha", "beta", "gamma", "delta", "path_weight", "mu", "margin")
+        super().__post_init__()
+        check_positive(self, "dt", "tol", "mu_init", "bound_push", "goal_tolerance")
+        check_nonneg(self, "margin")
         check_nonneg(self, "slack_weight", "slack_weight_sq", "robot_radius", "lookahead")
         for n, lo in (("horizon", 1), ("max_iter", 1), ("k_points", 0), ("k_discs", 0)):
             v = getattr(self, n)
@@ -210,27 +205,6 @@ class NMPCParams:
         if self.k_points + self.k_discs < 1:
             raise ValueError("NMPCParams: k_points + k_discs must be >= 1")
 
-    def dwa_params(self) -> ImprovedDWAParams:
-        """The improved DWA with the same weights and limits (the fallback; its critics in their
-        exact form are what this NMPC optimises in smooth form)."""
-        return ImprovedDWAParams(
-            limits=self.limits,
-            dt=self.dt,
-            predict_time=self.horizon * self.dt,
-            alpha=self.alpha,
-            beta=self.beta,
-            gamma=self.gamma,
-            delta=self.delta,
-            path_weight=self.path_weight,
-            mu=self.mu,
-            lam=self.lam,
-            one_sided=self.one_sided,
-            robot_radius=self.robot_radius,
-            goal_tolerance=self.goal_tolerance,
-            lookahead=self.lookahead,
-            stuck=None,
-        )
-
 
 class NMPCController(GuardedController):
     """CasADi NMPC local controller (see the module docstring).
@@ -240,15 +214,21 @@ class NMPCController(GuardedController):
     params : NMPCParams, optional
         Settings.
     critics : list of Critic, optional
-        Replace the cost (default: ``params.dwa_params().critics(smooth=True)``, the improved
-        DWA's critics in smooth form). Each critic's CasADi form must be stage-separable (see
+        Replace the cost (default: ``params.critics(smooth=True)``, the improved DWA's critics
+        in smooth form). Each critic's CasADi form must be stage-separable (see
         :mod:`planning.local.critics`); a :class:`PathDistanceCritic` is dropped when the
         reference has no path.
+    fallback : LocalController, optional
+        Answers a step the solver fails (and seeds the solver, see ``seed_with_dwa``) through
+        its ``evaluate(state, reference, obstacles, t0=None)``, a sampling step without goal
+        and stuck handling; :func:`planning.local.factory.make_controller` gives the improved
+        DWA with the same weights. None: a failed step brakes (``"safe-stop"``) and a cold
+        start holds the current command.
     """
 
     name = "mpc"
 
-    def __init__(self, params: NMPCParams | None = None, critics=None):
+    def __init__(self, params: NMPCParams | None = None, critics=None, fallback=None):
         import casadi as ca
 
         self.params = NMPCParams() if params is None else params
@@ -258,14 +238,14 @@ class NMPCController(GuardedController):
             raise ValueError(f"CasADi has no {self.params.solver!r} plugin here")
         self.limits = self.params.limits
         self.dt = float(self.params.dt)
-        self.fallback = ImprovedDWA(self.params.dwa_params())
+        self.fallback = fallback
         self.stuck = (
             StuckMonitor(self.params.stuck, self.dt) if self.params.stuck is not None else None
         )
-        self._custom_critics = critics is not None
-        self.critics = (
-            self.params.dwa_params().critics(smooth=True) if critics is None else list(critics)
-        )
+        self.critics = self.params.critics(smooth=True) if critics is None else list(critics)
+        # cost terms are reported in the improved DWA's exact form (comparable across the
+        # controllers); a custom cost reports its own terms
+        self._report_critics = self.params.critics() if critics is None else self.critics
         self._solvers: dict[bool, object] = {}
         self._build(with_path=False)  # the path variant is built on first use
         self.reset()
@@ -396,7 +376,8 @@ class NMPCController(GuardedController):
     # -- protocol ----------------------------------------------------------------------------------
     def reset(self) -> None:
         self._warm: np.ndarray | None = None
-        self.fallback.reset()
+        if self.fallback is not None:
+            self.fallback.reset()
         if self.stuck is not None:
             self.stuck.reset()
 
@@ -474,19 +455,20 @@ class NMPCController(GuardedController):
                     dt=self.dt,
                     limits=self.limits,
                     robot_radius=p.robot_radius,
-                    path=self.fallback.path_window(reference, pose),
+                    path=self._path_window(reference, pose),
                 )
-                # default cost: report the improved DWA's exact terms (comparable across the
-                # controllers); a custom cost reports its own terms
-                report = self.critics if self._custom_critics else self.fallback.critics
-                _, terms = total_cost(report, ctx)
+                _, terms = total_cost(self._report_critics, ctx)
                 cost_terms = {k: float(v[0]) for k, v in terms.items()}
                 return self._result(U[0], STATUS_OK, cost_terms, t0, iters, poses[0], info)
             info["reject"] = "predicted collision"
-        # failure: improved DWA for this step, else a braking stop. An unconverged but finite
+        # failure: the fallback for this step, else a braking stop. An unconverged but finite
         # iterate still seeds the next solve (it is closer than a cold start).
         self._warm = x if x is not None and np.all(np.isfinite(x)) else None
         fb = self._dwa_step  # the sampler already ran on this state for the initial guess
+        if fb is None and self.fallback is None:
+            u = brake(u_now, self.limits, self.dt)
+            traj = rollout(pose, u[None, None, :], self.dt, self.limits.model)[0]
+            return self._result(u, STATUS_SAFE_STOP, {}, t0, iters, traj, info)
         if fb is None:
             fb = self.fallback.evaluate(state, reference, obstacles, t0=t0)
         info.update({"fallback": fb.info, "fallback_status": fb.status})
@@ -508,7 +490,11 @@ class NMPCController(GuardedController):
             U_prev = self._warm[self._u_idx]
             candidates.append(np.concatenate([U_prev[1:], U_prev[-1:]]))
             names.append("warm")
-        if self._warm is None or self.params.seed_with_dwa:
+        if self.fallback is None:
+            if self._warm is None:  # cold start without a sampler: hold the current command
+                candidates.append(np.repeat(u_now[None], N, axis=0))
+                names.append("hold")
+        elif self._warm is None or self.params.seed_with_dwa:
             fb = self._dwa_step = self.fallback.evaluate(state, reference, obstacles)
             u0 = controls_of(
                 State(state.pose, fb.command.v, fb.command.omega, fb.command.vy), self.limits.model
@@ -542,12 +528,18 @@ class NMPCController(GuardedController):
             dt=self.dt,
             limits=self.limits,
             robot_radius=self.params.robot_radius,
-            path=self.fallback.path_window(reference, pose),
+            path=self._path_window(reference, pose),
         )
         total, _ = total_cost(self.critics, ctx)
         viol = np.maximum(self.params.margin - ctx.gaps, 0.0)
         p = self.params
         return total + p.slack_weight * viol.sum(1) + p.slack_weight_sq * (viol**2).sum(1)
+
+    def _path_window(self, reference, pose) -> np.ndarray | None:
+        """The reference path the horizon can reach, as the improved DWA of the same horizon
+        sees it (the critics judge the same stretch in both controllers)."""
+        p = self.params
+        return path_window(reference, pose, self.limits.v_max * (p.horizon * p.dt), p.lookahead)
 
     def _obstacle_rows(self, pose, x0, obstacles: Obstacles) -> np.ndarray:
         """Nearest points to the guessed trajectory and nearest discs, packed for the NLP."""

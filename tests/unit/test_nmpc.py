@@ -22,7 +22,7 @@ DISCS = Obstacles(centers=[[1.5, 0.45], [3.0, -0.5]], radii=[0.3, 0.3])
 
 @pytest.fixture(scope="module")
 def fatrop():
-    return NMPCController(NMPCParams(limits=LIM, horizon=15, stuck=None))
+    return make_controller("mpc", LIM, horizon=15, stuck=None)
 
 
 def _loop(ctrl, steps, goal=(4.0, 0.0), obstacles=DISCS):
@@ -69,7 +69,7 @@ def test_same_cost_terms_as_improved_dwa(fatrop):
 
 
 def test_warm_start_is_the_shifted_previous_solution():
-    c = NMPCController(NMPCParams(limits=LIM, horizon=10, stuck=None, seed_with_dwa=False))
+    c = make_controller("mpc", LIM, horizon=10, stuck=None, seed_with_dwa=False)
     s0 = State(Pose2D(0, 0, 0), v=0.2)
     r0 = c.command(s0, Reference(goal=[4, 0]), DISCS)
     assert r0.info["seed"] == "dwa"  # cold start from the sampler
@@ -89,8 +89,8 @@ def test_warm_start_is_the_shifted_previous_solution():
 
 
 def test_ipopt_selectable_and_agrees():
-    ip = NMPCController(NMPCParams(limits=LIM, horizon=15, solver="ipopt", stuck=None))
-    fa = NMPCController(NMPCParams(limits=LIM, horizon=15, stuck=None))
+    ip = make_controller("mpc", LIM, horizon=15, solver="ipopt", stuck=None)
+    fa = make_controller("mpc", LIM, horizon=15, stuck=None)
     s, ref = State(Pose2D(0, 0, 0), v=0.3), Reference(goal=[4.0, 0.0])
     a, b = ip.command(s, ref, DISCS), fa.command(s, ref, DISCS)
     assert a.status == b.status == "ok"
@@ -100,7 +100,7 @@ def test_ipopt_selectable_and_agrees():
 
 
 def test_solver_failure_falls_back_to_dwa_without_raising():
-    c = NMPCController(NMPCParams(limits=LIM, horizon=10, max_iter=1, stuck=None))
+    c = make_controller("mpc", LIM, horizon=10, max_iter=1, stuck=None)
     res = c.command(State(Pose2D(0, 0, 0), v=0.5), Reference(goal=[4, 1]), DISCS)
     assert res.status == "fallback-dwa"
     assert res.info["fallback_status"] == "ok"
@@ -116,7 +116,7 @@ def test_collision_already_gives_safe_stop(fatrop):
 
 def test_goal_at_robot_and_mecanum():
     m = KinematicLimits(model="mecanum", v_max=1.0, vy_max=0.5, omega_max=1.5)
-    c = NMPCController(NMPCParams(limits=m, horizon=10, stuck=None))
+    c = make_controller("mpc", m, horizon=10, stuck=None)
     res = c.command(State(Pose2D(0, 0, 0)), Reference(goal=[0.0, 0.0]), Obstacles.empty())
     assert res.status == "goal-reached" and res.command.v == 0.0
     res = c.command(State(Pose2D(0, 0, 0)), Reference(goal=[0.0, 2.0]), Obstacles.empty())
@@ -152,7 +152,7 @@ def test_custom_critics_compose():
     from chainscout.planning.local import GoalDistanceCritic, SmoothnessCritic
 
     crit = [GoalDistanceCritic(1.0, smoothing=0.05), SmoothnessCritic(0.1)]
-    c = NMPCController(NMPCParams(limits=LIM, horizon=10, stuck=None), critics=crit)
+    c = make_controller("mpc", LIM, horizon=10, stuck=None, critics=crit)
     res = c.command(State(Pose2D(0, 0, 0), v=0.5), Reference(goal=[3, 1]), Obstacles.empty())
     assert res.status == "ok"
     assert set(res.cost_terms) == {"goal", "smoothness"}
@@ -174,7 +174,7 @@ def _closed_loop_commands(ctrl, steps, path=None):
 def test_problem_built_once_per_variant_and_runs_are_reproducible(monkeypatch):
     import casadi
 
-    c = NMPCController(NMPCParams(limits=LIM, horizon=10, stuck=None))
+    c = make_controller("mpc", LIM, horizon=10, stuck=None)
     built = []
     real = casadi.nlpsol
     monkeypatch.setattr(casadi, "nlpsol", lambda *a, **k: built.append(a[1]) or real(*a, **k))
@@ -186,12 +186,12 @@ def test_problem_built_once_per_variant_and_runs_are_reproducible(monkeypatch):
     assert built == ["fatrop"]  # the path variant: built on first use only
     # same inputs -> the same commands, bit for bit: after reset() and in a fresh controller
     np.testing.assert_array_equal(_closed_loop_commands(c, 6), first)
-    fresh = NMPCController(NMPCParams(limits=LIM, horizon=10, stuck=None))
+    fresh = make_controller("mpc", LIM, horizon=10, stuck=None)
     np.testing.assert_array_equal(_closed_loop_commands(fresh, 4, path), with_path)
 
 
 def test_solver_exception_is_reported_not_raised():
-    c = NMPCController(NMPCParams(limits=LIM, horizon=10, stuck=None))
+    c = make_controller("mpc", LIM, horizon=10, stuck=None)
 
     def broken(**kwargs):
         raise RuntimeError("Error in Function::call for 'nmpc': NaN detected")
@@ -209,7 +209,7 @@ def test_solver_exception_is_reported_not_raised():
 
 @pytest.mark.parametrize("horizon", [1, 2, 10])
 def test_decision_vector_layout_and_one_slack_per_pose(horizon):
-    c = NMPCController(NMPCParams(limits=LIM, horizon=horizon, stuck=None))
+    c = make_controller("mpc", LIM, horizon=horizon, stuck=None)
     idx = np.concatenate([c._z_idx.ravel(), c._u_idx.ravel(), c._s_idx])
     assert np.array_equal(np.sort(idx), np.arange(c._n_x))  # a partition of the vector
     assert c._z_idx.shape == (horizon + 1, 5) and c._u_idx.shape == (horizon, 2)
@@ -217,3 +217,17 @@ def test_decision_vector_layout_and_one_slack_per_pose(horizon):
     assert np.all(c._lbx[c._s_idx] == 0.0) and np.all(np.isinf(c._ubx[c._s_idx]))
     res = c.command(State(Pose2D(0, 0, 0), v=0.3), Reference(goal=[4.0, 0.0]), DISCS)
     assert res.status == "ok" and res.info["max_slack"] < 1e-3
+
+
+def test_fallback_is_injected_and_optional():
+    from chainscout.planning.local import ImprovedDWA
+
+    c = make_controller("mpc", LIM, horizon=10, max_iter=1, stuck=None)
+    assert isinstance(c.fallback, ImprovedDWA)
+    assert c.fallback.params.predict_time == pytest.approx(1.0) and c.fallback.stuck is None
+    # without a fallback a failed step brakes and a cold start holds the current command
+    bare = NMPCController(NMPCParams(limits=LIM, horizon=10, max_iter=1, stuck=None))
+    assert bare.fallback is None
+    res = bare.command(State(Pose2D(0, 0, 0), v=0.5), Reference(goal=[4, 1]), DISCS)
+    assert res.info["seed"] == "hold"
+    assert res.status == "safe-stop" and res.command.v == pytest.approx(0.4)

@@ -1,0 +1,139 @@
+"""Local controllers by name: a registry of builders.
+
+Built in: ``"dwa-classic"`` (:class:`planning.local.dwa.ClassicDWA`), ``"dwa"``
+(:class:`planning.local.dwa.ImprovedDWA`) and ``"mpc"``
+(:class:`planning.local.nmpc.NMPCController`, with the improved DWA of the same weights as its
+fallback). Usage::
+
+    ctrl = make_controller("dwa", limits, gamma=0.3)  # fields of ImprovedDWAParams
+
+A builder is called as ``builder(limits, **overrides)`` (plus ``critics=`` when the caller gives
+a critic list) and returns a :class:`planning.local.base.LocalController`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from chainscout.core.errors import ConfigError
+from chainscout.core.kinematics import KinematicLimits
+from chainscout.planning.local.base import build_params
+from chainscout.planning.local.dwa import ClassicDWA, DWAParams, ImprovedDWA, ImprovedDWAParams
+from chainscout.planning.local.nmpc import NMPCController, NMPCParams
+
+_BUILDERS: dict[str, Callable] = {}
+
+
+def register_controller(name: str, builder: Callable):
+    """Make ``builder`` available as ``make_controller(name, ...)``.
+
+    Parameters
+    ----------
+    name : str
+        Controller name (a later registration under the same name replaces the earlier one).
+    builder : callable
+        ``builder(limits, **overrides) -> LocalController``; ``limits`` may be None (the
+        parameter set's default). Given ``critics=`` (a list of Critic) only when the caller
+        passes a critic list.
+    """
+    if not (isinstance(name, str) and name):
+        raise ValueError(f"controller name must be a non-empty string, got {name!r}")
+    if not callable(builder):
+        raise ValueError(f"builder of {name!r} must be callable, got {builder!r}")
+    _BUILDERS[name] = builder
+
+
+def controller_names() -> tuple[str, ...]:
+    """Names :func:`make_controller` accepts, in registration order."""
+    return tuple(_BUILDERS)
+
+
+def _builder(name: str) -> Callable:
+    if name not in _BUILDERS:
+        raise ConfigError(
+            f"unknown controller {name!r}; choose one of {', '.join(controller_names())}"
+        )
+    return _BUILDERS[name]
+
+
+def make_controller(name: str, limits: KinematicLimits | None = None, *, critics=None, **overrides):
+    """Build a local controller by name.
+
+    Parameters
+    ----------
+    name : str
+        One of :func:`controller_names` (built in: ``"dwa-classic"``, ``"dwa"``, ``"mpc"``).
+    limits : KinematicLimits, optional
+        Base limits (default: the parameter set's).
+    critics : list of Critic, optional
+        Replace the controller's cost. For ``"mpc"`` the NMPC optimises their CasADi forms; its
+        fallback keeps the default cost.
+    **overrides
+        Fields of the controller's parameter dataclass; an unknown field raises
+        :class:`core.errors.ConfigError` naming it.
+
+    Raises
+    ------
+    core.errors.ConfigError
+        Unknown controller or unknown field.
+    """
+    builder = _builder(name)
+    if critics is None:
+        return builder(limits, **overrides)
+    return builder(limits, critics=list(critics), **overrides)
+
+
+def _params(cls, limits, overrides: dict):
+    kw = dict(overrides)
+    if limits is not None:
+        kw["limits"] = limits
+    return build_params(cls, kw)
+
+
+def nmpc_fallback(params: NMPCParams) -> ImprovedDWA:
+    """The improved DWA an NMPC falls back on: the same weights, limits and horizon, no stuck
+    monitor of its own (its exact critics are what the NMPC optimises in smooth form)."""
+    return ImprovedDWA(
+        ImprovedDWAParams(
+            limits=params.limits,
+            dt=params.dt,
+            predict_time=params.horizon * params.dt,
+            alpha=params.alpha,
+            beta=params.beta,
+            gamma=params.gamma,
+            delta=params.delta,
+            path_weight=params.path_weight,
+            mu=params.mu,
+            lam=params.lam,
+            one_sided=params.one_sided,
+            robot_radius=params.robot_radius,
+            goal_tolerance=params.goal_tolerance,
+            lookahead=params.lookahead,
+            stuck=None,
+        )
+    )
+
+
+def _classic(limits=None, critics=None, **overrides) -> ClassicDWA:
+    return ClassicDWA(_params(DWAParams, limits, overrides), critics=critics)
+
+
+def _improved(limits=None, critics=None, **overrides) -> ImprovedDWA:
+    return ImprovedDWA(_params(ImprovedDWAParams, limits, overrides), critics=critics)
+
+
+def _nmpc(limits=None, critics=None, **overrides) -> NMPCController:
+    params = _params(NMPCParams, limits, overrides)
+    return NMPCController(params, critics=critics, fallback=nmpc_fallback(params))
+
+
+register_controller("dwa-classic", _classic)
+register_controller("dwa", _improved)
+register_controller("mpc", _nmpc)
+
+__all__ = [
+    "controller_names",
+    "make_controller",
+    "nmpc_fallback",
+    "register_controller",
+]
