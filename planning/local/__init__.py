@@ -4,7 +4,7 @@ by name (:mod:`planning.local.factory`).
 
 Usage::
 
-    ctrl = make_controller("dwa")  # or "dwa-classic", "mpc"; critics=[...] to replace the cost
+    ctrl = make_controller("dwa")  # or "dwa-classic", "mpc"; critics=[...] for an explicit cost
     res = ctrl.command(state, Reference(goal=[4, 2]), Obstacles(points=scan_xy))
     res.command, res.status, res.cost_terms
 """
@@ -28,6 +28,9 @@ from chainscout.planning.local.critics import (
     SmoothnessCritic,
     SpeedCritic,
     SymContext,
+    build_critics,
+    critic_names,
+    register_critic,
 )
 from chainscout.planning.local.dwa import (
     ClassicDWA,
@@ -38,6 +41,7 @@ from chainscout.planning.local.dwa import (
 )
 from chainscout.planning.local.factory import (
     controller_names,
+    default_critics,
     make_controller,
     register_controller,
 )
@@ -69,8 +73,12 @@ __all__ = [
     "StuckMonitor",
     "StuckParams",
     "SymContext",
+    "build_critics",
     "controller_names",
+    "critic_names",
+    "default_critics",
     "dynamic_window",
     "make_controller",
     "register_controller",
+    "register_critic",
 ]

@@ -27,6 +27,15 @@ trajectory as CasADi matrices -> scalar, the *same* formula). :meth:`Critic.scor
 form must be a sum of terms that each involve one stage only (pose ``t``, control ``t`` and the
 control before it); the end-point and per-step forms below all are.
 
+Listing critics by name
+-----------------------
+Every critic class here is registered under its ``name`` (:func:`critic_names`). A controller
+can be given an explicit list of entries ``{"name": ..., "weight": ..., **parameters}`` (the
+keyword arguments of the critic's constructor), as in a YAML file; :func:`build_critics` checks
+them and raises :class:`core.errors.ConfigError` naming the critic and the field.
+:meth:`Critic.spec` turns a critic back into its entry. A new critic class is made available by
+decorating it with :func:`register_critic`.
+
 Clearance ``d`` is the *gap*: distance from the robot's disc (radius ``robot_radius``) to the
 nearest obstacle surface (a LiDAR point, or a moving disc at its constant-velocity prediction),
 negative when overlapping. ``sqrt(d2 + 1e-12)`` is used in both forms so that gradients exist
@@ -35,7 +44,11 @@ everywhere.
 
 from __future__ import annotations
 
+import inspect
+import math
+import numbers
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -43,6 +56,7 @@ import numpy as np
 from numba import njit
 
 from chainscout.core.angles import angle_diff
+from chainscout.core.errors import ConfigError
 from chainscout.core.kinematics import KinematicLimits
 from chainscout.core.validation import check_nonneg, check_positive
 from chainscout.planning.local.base import Obstacles, control_steps
@@ -363,8 +377,132 @@ class Critic(ABC):
         """Weighted CasADi cost (scalar)."""
         return self.weight * self.evaluate_casadi(sym)
 
+    def spec(self) -> dict:
+        """This critic as a critic-list entry: ``{"name", "weight", **its parameters}``
+        (:func:`build_critics` turns it back into an equal critic)."""
+        out = {"name": self.name, "weight": self.weight}
+        out.update({k: getattr(self, k) for k in critic_fields(type(self))})
+        return out
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}(weight={self.weight:g})"
+
+
+# ------------------------------------------------------------------------------------------------
+# registry: critics by name
+# ------------------------------------------------------------------------------------------------
+
+_REGISTRY: dict[str, type[Critic]] = {}
+
+
+def register_critic(cls: type[Critic]) -> type[Critic]:
+    """Class decorator: make a :class:`Critic` subclass listable by its ``name``.
+
+    Its constructor's keyword arguments (besides ``weight``) are the fields an entry may set; the
+    instance must keep each under the same attribute name (what :meth:`Critic.spec` reads).
+    """
+    if not (isinstance(cls, type) and issubclass(cls, Critic)) or inspect.isabstract(cls):
+        raise TypeError(f"register_critic needs a concrete Critic subclass, got {cls!r}")
+    other = _REGISTRY.get(cls.name)
+    if other is not None and other is not cls:
+        raise ValueError(f"critic name {cls.name!r} is taken by {other.__name__}")
+    _REGISTRY[cls.name] = cls
+    return cls
+
+
+def critic_names() -> tuple[str, ...]:
+    """Names of the registered critics, in registration order."""
+    return tuple(_REGISTRY)
+
+
+def critic_fields(cls: type[Critic]) -> dict:
+    """``{parameter: default}`` of a critic class's constructor, ``weight`` excluded."""
+    sig = inspect.signature(cls.__init__)
+    return {
+        n: p.default
+        for n, p in sig.parameters.items()
+        if n not in ("self", "weight") and p.kind is p.POSITIONAL_OR_KEYWORD
+    }
+
+
+def _is_real(v) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool)
+
+
+def _check_field(name: str, key: str, value, default) -> None:
+    """Type of one entry field, judged by its constructor default (the range checks are the
+    constructor's own)."""
+    if isinstance(default, bool):
+        ok, what = isinstance(value, bool), "true or false"
+    elif isinstance(default, str):
+        ok, what = isinstance(value, str), "a string"
+    elif default is None:
+        ok, what = value is None or _is_real(value), "a number or null"
+    else:
+        ok, what = _is_real(value), "a number"
+    if not ok:
+        raise ConfigError(f"critic {name!r}: {key} must be {what}, got {value!r}")
+
+
+def critic_from_spec(entry) -> Critic:
+    """One critic from its entry ``{"name": ..., "weight": ..., **parameters}``.
+
+    A :class:`Critic` instance is passed through unchanged.
+
+    Raises
+    ------
+    core.errors.ConfigError
+        Unknown name, unknown or mistyped field, missing or bad weight, or a parameter its
+        constructor rejects; the one-line message names the critic and the field.
+    """
+    if isinstance(entry, Critic):
+        return entry
+    if not isinstance(entry, Mapping):
+        raise ConfigError(f"critic entry must be a mapping with a 'name', got {entry!r}")
+    name = entry.get("name")
+    if name not in _REGISTRY:
+        raise ConfigError(f"unknown critic {name!r}; known: {', '.join(critic_names())}")
+    cls = _REGISTRY[name]
+    fields = critic_fields(cls)
+    unknown = [k for k in entry if k not in ("name", "weight") and k not in fields]
+    if unknown:
+        known = ", ".join(["weight", *fields])
+        raise ConfigError(f"critic {name!r}: unknown field {unknown[0]!r}; known: {known}")
+    if "weight" not in entry:
+        raise ConfigError(f"critic {name!r}: weight is missing")
+    w = entry["weight"]
+    if not (_is_real(w) and math.isfinite(w) and w >= 0):
+        raise ConfigError(f"critic {name!r}: weight must be a finite number >= 0, got {w!r}")
+    kwargs = {k: v for k, v in entry.items() if k != "name"}
+    for k, v in kwargs.items():
+        if k != "weight":
+            _check_field(name, k, v, fields[k])
+    try:
+        return cls(**kwargs)
+    except ValueError as e:  # the constructor's range checks name the field
+        raise ConfigError(f"critic {name!r}: {e}") from None
+
+
+def build_critics(entries) -> list[Critic]:
+    """Critics from a list of entries (see :func:`critic_from_spec`), in order.
+
+    Raises
+    ------
+    core.errors.ConfigError
+        Not a non-empty list, a bad entry, or a name listed twice (the cost terms are reported by
+        name, so a second entry would hide the first).
+    """
+    if isinstance(entries, (str, bytes, Mapping)) or not hasattr(entries, "__iter__"):
+        raise ConfigError(f"critics must be a list of critic entries, got {entries!r}")
+    out = [critic_from_spec(e) for e in entries]
+    if not out:
+        raise ConfigError("critics: the list is empty (a controller needs a cost)")
+    seen = set()
+    for c in out:
+        if c.name in seen:
+            raise ConfigError(f"critic {c.name!r} is listed twice")
+        seen.add(c.name)
+    return out
 
 
 # ------------------------------------------------------------------------------------------------
@@ -372,6 +510,7 @@ class Critic(ABC):
 # ------------------------------------------------------------------------------------------------
 
 
+@register_critic
 class GoalDistanceCritic(Critic):
     """Distance of the predicted end point to the goal (paper Eqs. 9-11), m.
 
@@ -402,6 +541,7 @@ class GoalDistanceCritic(Critic):
         return ca.sqrt(dx**2 + dy**2 + s2 + _EPS2) - self.smoothing
 
 
+@register_critic
 class SmoothnessCritic(Critic):
     """Change of the commands over the horizon (paper Eq. 12), dimensionless.
 
@@ -430,6 +570,7 @@ class SmoothnessCritic(Critic):
         return ca.sum1(ca.sum2(du**2))
 
 
+@register_critic
 class GaussianClearanceCritic(Critic):
     """Preferred-distance clearance term (paper Eq. 14), dimensionless in ``[0, 1]``.
 
@@ -528,6 +669,7 @@ class GaussianClearanceCritic(Critic):
         return sum(self._cost_ca(g) for g in gaps) / T
 
 
+@register_critic
 class HeadingCritic(Critic):
     """Angle between the predicted end heading and the direction from the end point to the goal
     (paper Eq. 15, classic DWA heading), rad.
@@ -571,6 +713,7 @@ class HeadingCritic(Critic):
         return ca.fabs(ca.atan2(ca.sin(a), ca.cos(a)))
 
 
+@register_critic
 class ObstacleInverseCritic(Critic):
     """Classic inverse-distance obstacle term (paper Eq. 13; PythonRobotics' obstacle cost), 1/m.
 
@@ -598,6 +741,7 @@ class ObstacleInverseCritic(Critic):
         return 1.0 / ca.fmax(ca.mmin(g) + sym.robot_radius, self.eps)
 
 
+@register_critic
 class SpeedCritic(Critic):
     """Classic DWA velocity term: ``v_max - v`` of the last step's forward speed, m/s."""
 
@@ -651,6 +795,7 @@ def _seg_dist_sq_np(xy: np.ndarray, path: np.ndarray) -> np.ndarray:
     return np.sum(q * q, axis=-1)
 
 
+@register_critic
 class PathDistanceCritic(Critic):
     """Mean distance of the predicted poses to the path polyline (A* waypoints), m.
 
@@ -796,11 +941,16 @@ __all__ = [
     "SmoothnessCritic",
     "SpeedCritic",
     "SymContext",
+    "build_critics",
     "clearance",
+    "critic_fields",
+    "critic_from_spec",
+    "critic_names",
     "obstacle_matrix",
     "obstacles_from_matrix",
     "path_distance_sq",
     "point_clearance_sq",
+    "register_critic",
     "sym_gaps",
     "total_cost",
 ]

@@ -6,9 +6,12 @@ Built in: ``"dwa-classic"`` (:class:`planning.local.dwa.ClassicDWA`), ``"dwa"``
 fallback). Usage::
 
     ctrl = make_controller("dwa", limits, gamma=0.3)  # fields of ImprovedDWAParams
+    ctrl = make_controller("mpc", limits, critics=[{"name": "goal", "weight": 1.0}, ...])
+    default_critics("mpc")  # the entries "mpc" builds when no critics are given
 
 A builder is called as ``builder(limits, **overrides)`` (plus ``critics=`` when the caller gives
-a critic list) and returns a :class:`planning.local.base.LocalController`.
+a critic list, already checked by :func:`planning.local.critics.build_critics`) and returns a
+:class:`planning.local.base.LocalController`.
 """
 
 from __future__ import annotations
@@ -18,13 +21,15 @@ from collections.abc import Callable
 from chainscout.core.errors import ConfigError
 from chainscout.core.kinematics import KinematicLimits
 from chainscout.planning.local.base import build_params
+from chainscout.planning.local.critics import build_critics
 from chainscout.planning.local.dwa import ClassicDWA, DWAParams, ImprovedDWA, ImprovedDWAParams
 from chainscout.planning.local.nmpc import NMPCController, NMPCParams
 
 _BUILDERS: dict[str, Callable] = {}
+_DEFAULT_CRITICS: dict[str, Callable] = {}
 
 
-def register_controller(name: str, builder: Callable):
+def register_controller(name: str, builder: Callable, default_critics: Callable | None = None):
     """Make ``builder`` available as ``make_controller(name, ...)``.
 
     Parameters
@@ -35,12 +40,20 @@ def register_controller(name: str, builder: Callable):
         ``builder(limits, **overrides) -> LocalController``; ``limits`` may be None (the
         parameter set's default). Given ``critics=`` (a list of Critic) only when the caller
         passes a critic list.
+    default_critics : callable, optional
+        ``default_critics(limits, **overrides) -> list of Critic``, the cost the builder uses
+        without a critic list; without it :func:`default_critics` builds the controller and reads
+        its ``critics``.
     """
     if not (isinstance(name, str) and name):
         raise ValueError(f"controller name must be a non-empty string, got {name!r}")
     if not callable(builder):
         raise ValueError(f"builder of {name!r} must be callable, got {builder!r}")
     _BUILDERS[name] = builder
+    if default_critics is None:
+        _DEFAULT_CRITICS.pop(name, None)
+    else:
+        _DEFAULT_CRITICS[name] = default_critics
 
 
 def controller_names() -> tuple[str, ...]:
@@ -65,9 +78,11 @@ def make_controller(name: str, limits: KinematicLimits | None = None, *, critics
         One of :func:`controller_names` (built in: ``"dwa-classic"``, ``"dwa"``, ``"mpc"``).
     limits : KinematicLimits, optional
         Base limits (default: the parameter set's).
-    critics : list of Critic, optional
-        Replace the controller's cost. For ``"mpc"`` the NMPC optimises their CasADi forms; its
-        fallback keeps the default cost.
+    critics : list, optional
+        Explicit cost: entries ``{"name": ..., "weight": ..., **parameters}`` (or Critic
+        instances), see :func:`planning.local.critics.build_critics`. For ``"mpc"`` the NMPC
+        optimises their CasADi forms; its fallback keeps the default cost. Default: the
+        controller's own cost (:func:`default_critics`).
     **overrides
         Fields of the controller's parameter dataclass; an unknown field raises
         :class:`core.errors.ConfigError` naming it.
@@ -75,12 +90,26 @@ def make_controller(name: str, limits: KinematicLimits | None = None, *, critics
     Raises
     ------
     core.errors.ConfigError
-        Unknown controller or unknown field.
+        Unknown controller, unknown field, or a bad critic entry.
     """
     builder = _builder(name)
     if critics is None:
         return builder(limits, **overrides)
-    return builder(limits, critics=list(critics), **overrides)
+    return builder(limits, critics=build_critics(critics), **overrides)
+
+
+def default_critics(name: str, limits: KinematicLimits | None = None, **overrides) -> list[dict]:
+    """The critic entries controller ``name`` uses when no critic list is given.
+
+    ``overrides`` are parameter fields as for :func:`make_controller` (the weights come from
+    them). Passing the result back as ``critics=`` builds the same cost.
+    """
+    builder = _builder(name)
+    if name in _DEFAULT_CRITICS:
+        crit = _DEFAULT_CRITICS[name](limits, **overrides)
+    else:
+        crit = builder(limits, **overrides).critics
+    return [c.spec() for c in crit]
 
 
 def _params(cls, limits, overrides: dict):
@@ -127,12 +156,19 @@ def _nmpc(limits=None, critics=None, **overrides) -> NMPCController:
     return NMPCController(params, critics=critics, fallback=nmpc_fallback(params))
 
 
-register_controller("dwa-classic", _classic)
-register_controller("dwa", _improved)
-register_controller("mpc", _nmpc)
+register_controller(
+    "dwa-classic", _classic, lambda lim, **kw: _params(DWAParams, lim, kw).critics()
+)
+register_controller(
+    "dwa", _improved, lambda lim, **kw: _params(ImprovedDWAParams, lim, kw).critics()
+)
+register_controller(
+    "mpc", _nmpc, lambda lim, **kw: _params(NMPCParams, lim, kw).critics(smooth=True)
+)
 
 __all__ = [
     "controller_names",
+    "default_critics",
     "make_controller",
     "nmpc_fallback",
     "register_controller",
