@@ -18,6 +18,7 @@ from chainscout.core.kinematics import MECANUM, rollout
 from chainscout.core.types import Command, State
 from chainscout.formation.control.base import FollowerBase, FollowerResult, as_obstacles
 from chainscout.formation.virtual import FormationOffset, virtual_pose
+from chainscout.planning.local.base import STATUS_GOAL_REACHED, STATUS_OK
 from chainscout.planning.local.critics import Critic
 
 _EPS2 = 1e-12  # under the square root: smooth at 0, as the other critics
@@ -157,5 +158,5 @@ class DWAFollower(FollowerBase):
             cost_terms=res.cost_terms,
             solve_time_s=time.perf_counter() - t0,
         )
-        status = "ok" if res.status in ("ok", "goal-reached") else res.status
+        status = STATUS_OK if res.status in (STATUS_OK, STATUS_GOAL_REACHED) else res.status
         return FollowerResult(res.command, status, e, info)

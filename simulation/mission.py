@@ -898,9 +898,9 @@ class Mission:
         self.follower_status[res.status] = self.follower_status.get(res.status, 0) + 1
         cmd = res.command
         far = math.hypot(*(virt[:2] - state.pose.xy)) > FOLLOW_TOLERANCE
-        # A unicycle tracking law cannot close a lateral gap to a standing reference ("leader_slow"):
+        # A unicycle tracking law cannot close a lateral gap to a standing reference ("leader-slow"):
         # then the local controller drives to the virtual robot instead.
-        law_ok = res.status != "leader_slow" or not far
+        law_ok = res.status != "leader-slow" or not far
         if law_ok and self._rollout_clear(i, cmd, obs):
             self.mode_counts["follower-law"] += 1
             return cmd

@@ -5,13 +5,14 @@ command and the formation offset to a follower :class:`~core.types.Command`, and
 tracking errors, a status string and diagnostics in a :class:`FollowerResult`. Controllers keep
 a little memory between calls (leader acceleration estimate, warm start); ``reset()`` clears it.
 
-Status values: ``"ok"``; ``"leader_slow"`` (virtual speed below ``v_eps``: lateral convergence of a
+Status values (:data:`planning.local.base.FOLLOWER_STATUSES`, the local controllers'
+vocabulary): ``"ok"``; ``"leader-slow"`` (virtual speed below ``v_eps``: lateral convergence of a
 unicycle is not guaranteed while it lasts); ``"reversing"`` (reversed-frame law while the virtual
-robot moves backwards); ``"reverse_infeasible"`` (it moves backwards but the follower cannot
-reverse: the follower holds position and keeps its heading aligned); ``"fallback_lyapunov"`` (the
+robot moves backwards); ``"reverse-infeasible"`` (it moves backwards but the follower cannot
+reverse: the follower holds position and keeps its heading aligned); ``"fallback-lyapunov"`` (the
 NMPC did not return a usable solution and there are no obstacles; the Lyapunov law answered);
-``"fallback_dwa"`` (the same with obstacles; the improved DWA with the formation critic answered);
-``"safe_stop"`` (that DWA found no admissible motion either and brakes).
+``"fallback-dwa"`` (the same with obstacles; the improved DWA with the formation critic answered);
+``"safe-stop"`` (that DWA found no admissible motion either and brakes).
 """
 
 from __future__ import annotations

@@ -24,6 +24,7 @@ from chainscout.core.types import Command, State
 from chainscout.formation.control.base import FollowerBase, FollowerResult, check_nonneg, positive
 from chainscout.formation.dynamics import linearise
 from chainscout.formation.virtual import FormationOffset
+from chainscout.planning.local.base import STATUS_OK, STATUS_REVERSE_INFEASIBLE, STATUS_REVERSING
 
 
 @dataclass(frozen=True)
@@ -49,7 +50,7 @@ class LQRParams:
     reverse_hysteresis : float
         Virtual-robot speed band for switching travel direction, m/s.
     k_hold : float
-        Heading gain while holding position (``"reverse_infeasible"``), 1/s.
+        Heading gain while holding position (``"reverse-infeasible"``), 1/s.
     accel_limits : bool
         Clip command changes to the acceleration limits.
     leader_filter_tau : float
@@ -221,7 +222,7 @@ class LQRFollower(FollowerBase):
         acc = self.leader_acc(leader_cmd, dt)
         p = self.params
         tab = self.table(dt)
-        status = "ok"
+        status = STATUS_OK
         if self.model == MECANUM:
             ref = self.reference(leader, leader_cmd, offset, acc, 1)
             e = self.errors_to(ref, follower)
@@ -237,12 +238,12 @@ class LQRFollower(FollowerBase):
             e = self.errors_to(ref, follower)
             if direction < 0 and self.limits.v_min >= 0:
                 v, w = 0.0, ref.omega + p.k_hold * e[2]
-                status = "reverse_infeasible"
+                status = STATUS_REVERSE_INFEASIBLE
             else:
                 u = -tab.gain(ref.v, ref.omega) @ e
                 v, w = ref.v * np.cos(e[2]) + u[0], ref.omega + u[1]
                 if direction < 0:
-                    status = "reversing"
+                    status = STATUS_REVERSING
             cmd, sat = self.limit(v, 0.0, w, follower, dt)
         info = self.base_info(ref, leader, follower, offset)
         vval = float(e @ tab.cost_matrix(ref.v, ref.omega) @ e)

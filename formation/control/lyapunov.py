@@ -39,7 +39,7 @@ unstable. A unicycle is invariant under ``(theta, v) -> (theta + pi, -v)``, so w
 robot moves backwards the law runs in the flipped frame (errors ``(-e_x, -e_y, e_th)``, speed
 ``|v_r|``) and its ``v`` is negated: status ``"reversing"``; the proof carries over unchanged. If
 the follower cannot reverse (``v_min >= 0``) it holds position and keeps aligning its heading,
-status ``"reverse_infeasible"``.
+status ``"reverse-infeasible"``.
 
 Mecanum (fully actuated). Errors with ``e_th = theta_L - theta_F``; cancel the drift and add linear
 feedback:
@@ -62,6 +62,12 @@ from chainscout.core.kinematics import MECANUM, KinematicLimits
 from chainscout.core.types import Command, State
 from chainscout.formation.control.base import FollowerBase, FollowerResult, check_nonneg, positive
 from chainscout.formation.virtual import FormationOffset
+from chainscout.planning.local.base import (
+    STATUS_LEADER_SLOW,
+    STATUS_OK,
+    STATUS_REVERSE_INFEASIBLE,
+    STATUS_REVERSING,
+)
 
 
 @dataclass(frozen=True)
@@ -79,11 +85,11 @@ class LyapunovParams:
     km_x, km_y, km_theta : float
         Mecanum error-decay rates, 1/s.
     v_eps : float
-        Reference speed below which the status is ``"leader_slow"``, m/s.
+        Reference speed below which the status is ``"leader-slow"``, m/s.
     reverse_hysteresis : float
         Virtual-robot speed band for switching the travel direction, m/s.
     k_hold : float
-        Heading gain while holding position (``"reverse_infeasible"``), 1/s.
+        Heading gain while holding position (``"reverse-infeasible"``), 1/s.
     accel_limits : bool
         Clip command changes to the acceleration limits.
     leader_filter_tau : float
@@ -153,7 +159,7 @@ class LyapunovFollower(FollowerBase):
             ref = self.reference(leader, leader_cmd, offset, acc, 1)
             e = self.errors_to(ref, follower)
             cmd, sat = self._mecanum(e, ref, follower, dt)
-            status = "ok"
+            status = STATUS_OK
         else:
             direction = self.direction(leader_cmd, offset, p.reverse_hysteresis)
             ref = self.reference(leader, leader_cmd, offset, acc, direction)
@@ -168,16 +174,16 @@ class LyapunovFollower(FollowerBase):
         speed = abs(ref.v)
         if ref.direction > 0:
             v, w = kanayama(e, speed, ref.omega, p)
-            status = "ok"
+            status = STATUS_OK
         elif self.limits.v_min < 0:
             v, w = kanayama((-e[0], -e[1], e[2]), speed, ref.omega, p)
             v = -v
-            status = "reversing"
+            status = STATUS_REVERSING
         else:
             v, w = 0.0, ref.omega + p.k_hold * e[2]
-            status = "reverse_infeasible"
-        if status != "reverse_infeasible" and speed < p.v_eps:
-            status = "leader_slow"
+            status = STATUS_REVERSE_INFEASIBLE
+        if status != STATUS_REVERSE_INFEASIBLE and speed < p.v_eps:
+            status = STATUS_LEADER_SLOW
         cmd, sat = self.limit(v, 0.0, w, follower, dt)
         return cmd, sat, status
 

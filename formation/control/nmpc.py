@@ -18,9 +18,9 @@ the predicted reference poses (leader rolled out at its current command), so obs
 robots (discs from :class:`planning.local.Obstacles`, moved at constant velocity) enter as soft
 constraints. Warm start: the previous solution shifted by one stage. fatrop by default, ipopt as
 the alternative. Any solver failure or unusable output falls back for this tick, never with an
-exception into the loop: without obstacles to the Lyapunov law (status ``"fallback_lyapunov"``),
-with obstacles to the improved DWA with the formation critic (``"fallback_dwa"``), which brakes
-when it finds no admissible motion (``"safe_stop"``).
+exception into the loop: without obstacles to the Lyapunov law (status ``"fallback-lyapunov"``),
+with obstacles to the improved DWA with the formation critic (``"fallback-dwa"``), which brakes
+when it finds no admissible motion (``"safe-stop"``).
 """
 
 from __future__ import annotations
@@ -45,7 +45,16 @@ from chainscout.formation.control.lyapunov import LyapunovFollower, LyapunovPara
 from chainscout.formation.critics import DWAFollower, predict_virtual
 from chainscout.formation.dynamics import casadi_tracking_error_rates
 from chainscout.formation.virtual import FormationOffset, virtual_pose
-from chainscout.planning.local.base import control_bounds, control_steps, controls_of
+from chainscout.planning.local.base import (
+    STATUS_FALLBACK_DWA,
+    STATUS_FALLBACK_LYAPUNOV,
+    STATUS_OK,
+    STATUS_REVERSE_INFEASIBLE,
+    STATUS_SAFE_STOP,
+    control_bounds,
+    control_steps,
+    controls_of,
+)
 from chainscout.planning.local.critics import FAR, obstacle_matrix, sym_gaps
 from chainscout.planning.local.nmpc import SOLVERS, nlpsol_options
 
@@ -284,7 +293,7 @@ class NMPCFollower(FollowerBase):
             # an obstacle); a second start from the plain feed-forward often passes it
             guesses.append(self._initial_guess(e, u_prev, ref_vel, m, warm=False))
         t0 = time.perf_counter()
-        status, info = "ok", {}
+        status, info = STATUS_OK, {}
         ok, best = False, None
         try:
             fn = self.solver(h)
@@ -319,7 +328,7 @@ class NMPCFollower(FollowerBase):
             info["slack_max"] = float(np.max(us[m]))
             info["predicted_errors"] = xs[:3].T
             if direction < 0 and self.limits.v_min >= 0:
-                status = "reverse_infeasible"
+                status = STATUS_REVERSE_INFEASIBLE
         else:
             self._warm = None
             if obs.is_empty:
@@ -328,13 +337,13 @@ class NMPCFollower(FollowerBase):
                 self._fallback._prev_leader_cmd, self._fallback._direction = memory
                 fb = self._fallback.command(follower, leader, leader_cmd, offset, dt)
                 cmd, sat = fb.command, fb.info.get("saturated", False)
-                status = "fallback_lyapunov"
+                status = STATUS_FALLBACK_LYAPUNOV
             else:
                 # obstacles around: the improved DWA with the formation critic, which keeps
-                # clearance, and brakes ("safe_stop") when it finds no admissible motion
+                # clearance, and brakes ("safe-stop") when it finds no admissible motion
                 fb = self._dwa_fallback().command(follower, leader, leader_cmd, offset, dt, obs)
                 cmd, sat = fb.command, False
-                status = "fallback_dwa" if fb.status == "ok" else "safe_stop"
+                status = STATUS_FALLBACK_DWA if fb.status == STATUS_OK else STATUS_SAFE_STOP
                 info["fallback_status"] = fb.info["dwa_status"]
         info.update(self.base_info(ref, leader, follower, offset))
         info.update(

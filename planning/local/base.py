@@ -23,13 +23,19 @@ from chainscout.core.kinematics import rollout
 from chainscout.core.types import Command, State
 from chainscout.core.validation import check_nonneg, check_positive  # noqa: F401 - re-exported
 
-# Status strings a controller may report in ControlResult.status.
+# The status vocabulary of every controller, local (ControlResult.status) and formation
+# follower (formation.control FollowerResult.status): one spelling, hyphenated, defined here only.
 STATUS_OK = "ok"
-STATUS_FALLBACK_DWA = "fallback-dwa"  # NMPC failed this step; the improved DWA answered
+STATUS_FALLBACK_DWA = "fallback-dwa"  # the optimiser failed this step; the improved DWA answered
 STATUS_SAFE_STOP = "safe-stop"  # no admissible motion; braking at the acceleration limit
 STATUS_STUCK_RECOVERY = "stuck-recovery"  # no progress detected; rotating / backing off
 STATUS_REPLAN = "replan-requested"  # recovery exhausted; the global planner should replan
 STATUS_GOAL_REACHED = "goal-reached"  # within the goal tolerance; braking to rest
+STATUS_LEADER_SLOW = "leader-slow"  # follower: virtual robot slower than v_eps
+STATUS_REVERSING = "reversing"  # follower: reversed-frame law, the virtual robot backs up
+STATUS_REVERSE_INFEASIBLE = "reverse-infeasible"  # follower: cannot reverse, holds position
+STATUS_FALLBACK_LYAPUNOV = "fallback-lyapunov"  # follower NMPC failed; the Lyapunov law answered
+# what a local controller may report
 STATUSES = (
     STATUS_OK,
     STATUS_FALLBACK_DWA,
@@ -37,6 +43,16 @@ STATUSES = (
     STATUS_STUCK_RECOVERY,
     STATUS_REPLAN,
     STATUS_GOAL_REACHED,
+)
+# what a formation follower may report
+FOLLOWER_STATUSES = (
+    STATUS_OK,
+    STATUS_LEADER_SLOW,
+    STATUS_REVERSING,
+    STATUS_REVERSE_INFEASIBLE,
+    STATUS_FALLBACK_LYAPUNOV,
+    STATUS_FALLBACK_DWA,
+    STATUS_SAFE_STOP,
 )
 
 

@@ -60,7 +60,7 @@ def test_nmpc_converges(model, profile):
     for e0 in NMPC_INITIAL:
         run = run_closed_loop(ctrl, PROFILES[profile], OFF, e0, duration=13.0, dt=0.1)
         assert settling_time(run["t"], run["errors"]) <= SETTLE_S, e0
-        assert "fallback_lyapunov" not in run["status"]
+        assert "fallback-lyapunov" not in run["status"]
 
 
 @pytest.mark.parametrize("name", ["lyapunov", "lqr", "mpc"])

@@ -20,10 +20,19 @@ from chainscout.formation.virtual import FormationOffset
 UNI = KinematicLimits("unicycle", v_max=1.0, v_min=-0.5, omega_max=1.5)
 MEC = KinematicLimits("mecanum", v_max=1.0, v_min=-1.0, vy_max=1.0, omega_max=1.5)
 STATUSES = {
-    "ok", "leader_slow", "reversing", "reverse_infeasible", "fallback_lyapunov", "fallback_dwa",
-    "safe_stop",
+    "ok", "leader-slow", "reversing", "reverse-infeasible", "fallback-lyapunov", "fallback-dwa",
+    "safe-stop",
 }  # fmt: skip
 OFF = FormationOffset(1.0, np.pi)
+
+
+def test_status_vocabulary_is_the_local_controllers():
+    from chainscout.planning.local.base import FOLLOWER_STATUSES
+    from chainscout.planning.local.base import STATUSES as LOCAL
+
+    assert set(FOLLOWER_STATUSES) == STATUSES
+    assert {"ok", "fallback-dwa", "safe-stop"} <= set(LOCAL)
+    assert not any("_" in s for s in (*FOLLOWER_STATUSES, *LOCAL))
 
 
 def _states(rng):
@@ -123,7 +132,7 @@ def test_lyapunov_reversing_switch():
     assert res.status == "ok" and res.command.v > 0
     no_rev = make_follower("lyapunov", KinematicLimits("unicycle", v_min=0.0))
     res = no_rev.command(State(follower.pose, 0.0, 0.0), leader, cmd, OFF, 0.1)
-    assert res.status == "reverse_infeasible"
+    assert res.status == "reverse-infeasible"
     assert res.command.v == 0.0
 
 
@@ -166,7 +175,7 @@ def test_nmpc_reports_solver_and_falls_back():
     # an iteration cap of 1 cannot converge from this start: the Lyapunov law answers
     starved = make_follower("mpc", UNI, max_iter=1)
     res = starved.command(follower, leader, Command(0.5, 0.0), OFF, 0.1)
-    assert res.status == "fallback_lyapunov"
+    assert res.status == "fallback-lyapunov"
     lyap = make_follower("lyapunov", UNI).command(follower, leader, Command(0.5, 0.0), OFF, 0.1)
     np.testing.assert_allclose(res.command.as_array(), lyap.command.as_array())
 
@@ -181,7 +190,7 @@ def test_nmpc_falls_back_to_the_dwa_follower_near_obstacles():
     obs = Obstacles(points=[[-1.6, 0.9], [-1.0, -0.6]])
     starved = make_follower("mpc", UNI, max_iter=1)
     res = starved.command(follower, leader, Command(0.5, 0.0), OFF, 0.1, obstacles=obs)
-    assert res.status == "fallback_dwa" and res.info["fallback_status"] == "ok"
+    assert res.status == "fallback-dwa" and res.info["fallback_status"] == "ok"
     dwa = DWAFollower(ImprovedDWAParams(limits=UNI, robot_radius=0.2, mu=0.3, stuck=None))
     same = dwa.command(follower, leader, Command(0.5, 0.0), OFF, 0.1, obstacles=obs)
     np.testing.assert_array_equal(res.command.as_array(), same.command.as_array())
@@ -189,7 +198,7 @@ def test_nmpc_falls_back_to_the_dwa_follower_near_obstacles():
     ring = 0.3 * np.column_stack([np.cos(np.linspace(0, 6.2, 40)), np.sin(np.linspace(0, 6.2, 40))])
     boxed = Obstacles(points=ring + follower.pose.xy)
     res = starved.command(follower, leader, Command(0.5, 0.0), OFF, 0.1, obstacles=boxed)
-    assert res.status == "safe_stop" and res.info["fallback_status"] == "safe-stop"
+    assert res.status == "safe-stop" and res.info["fallback_status"] == "safe-stop"
     assert res.command.v == pytest.approx(0.4 - UNI.a_max * 0.1)
 
 
@@ -225,7 +234,7 @@ def test_nmpc_falls_back_when_the_solver_cannot_be_built(monkeypatch):
     leader = State(Pose2D(0.0, 0.0, 0.0), 0.5, 0.0)
     follower = State(Pose2D(-1.5, 0.2, 0.0), 0.5, 0.0)
     res = ctrl.command(follower, leader, Command(0.5, 0.0), OFF, 0.1)
-    assert res.status == "fallback_lyapunov"
+    assert res.status == "fallback-lyapunov"
     assert "fatrop" in res.info["solver_status"]
     assert res.command.v > 0
 
