@@ -207,7 +207,7 @@ def casadi_error_rates(e, follower_u, leader_u, d_lv, phi_lv, model: str = UNICY
 
 
 @dataclass(frozen=True, eq=False)
-class Reference:
+class FollowerReference:
     """The pose and velocity a follower controller tracks.
 
     Attributes
@@ -240,7 +240,7 @@ def tracking_reference(
     leader_acc=None,
     direction: int | None = None,
     min_speed: float = 1e-6,
-) -> Reference:
+) -> FollowerReference:
     """The reference a follower of kinematic ``model`` can track exactly.
 
     Parameters
@@ -265,7 +265,7 @@ def tracking_reference(
     pose = virtual_pose_of(leader_pose, offset)
     uv, wv, wl = (float(x) for x in vel)
     if _model(model) == MECANUM:
-        return Reference(pose, uv, wv, wl, 1 if uv >= 0 else -1)
+        return FollowerReference(pose, uv, wv, wl, 1 if uv >= 0 else -1)
     s = direction if direction in (1, -1) else (1 if uv >= 0 else -1)
     speed2 = uv * uv + wv * wv
     beta = np.arctan2(s * wv, s * uv) if speed2 > min_speed**2 else 0.0
@@ -276,11 +276,11 @@ def tracking_reference(
         dw = acc[1] + acc[2] * offset.d_lv * np.cos(offset.phi_lv)
         beta_dot = (uv * dw - wv * du) / speed2
     ref_pose = np.array([pose[0], pose[1], wrap_angle(pose[2] + beta)])
-    return Reference(ref_pose, s * np.sqrt(speed2), 0.0, wl + beta_dot, s)
+    return FollowerReference(ref_pose, s * np.sqrt(speed2), 0.0, wl + beta_dot, s)
 
 
-def tracking_error_rates(errors, follower_cmd, ref: Reference, model: str = UNICYCLE):
-    """Error rates relative to a :class:`Reference` (the classic tracking form).
+def tracking_error_rates(errors, follower_cmd, ref: FollowerReference, model: str = UNICYCLE):
+    """Error rates relative to a :class:`FollowerReference` (the classic tracking form).
 
     ``e_x' = v_r cos e_th - vy_r sin e_th - v_F + omega_F e_y``,
     ``e_y' = v_r sin e_th + vy_r cos e_th - vy_F - omega_F e_x``, ``e_th' = omega_r - omega_F``.

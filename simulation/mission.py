@@ -874,7 +874,7 @@ class Mission:
             return P[i + 1]
         return compose(P[i], np.asarray(est.pose))
 
-    def _follow(self, i: int, state: State, obs, Reference) -> Command:
+    def _follow(self, i: int, state: State, obs, reference_type) -> Command:
         """Convoy following: track the virtual robot on the predecessor's trail.
 
         The virtual robot (Eq. 2, ``d_LV = team.spacing`` straight behind) is taken along the
@@ -911,7 +911,7 @@ class Mission:
         upto = np.vstack([trail[: k_virt + 1], virt[None, :2]]) if k_virt >= 0 else virt[None, :2]
         k_me = int(np.argmin(np.hypot(*(upto - me).T)))
         seg = path_window(upto[k_me:], me)
-        ref = Reference(goal=virt[:2], path=seg if len(seg) >= 2 else None)
+        ref = reference_type(goal=virt[:2], path=seg if len(seg) >= 2 else None)
         res = self.local[i].command(state, ref, obs)
         self.local_status[res.status] = self.local_status.get(res.status, 0) + 1
         if res.status in ("ok", "goal-reached") and abs(res.command.v) >= 0.02:

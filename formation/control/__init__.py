@@ -65,7 +65,7 @@ def make_follower(name: str, limits: KinematicLimits, **overrides) -> FollowerCo
         The follower's base (its ``model`` picks the unicycle or mecanum law).
     **overrides
         Fields of the controller's parameter dataclass (``LyapunovParams``, ``LQRParams``,
-        ``NMPCParams``); an unknown field raises :class:`core.errors.ConfigError`.
+        ``FollowerNMPCParams``); an unknown field raises :class:`core.errors.ConfigError`.
     """
     from chainscout.formation.control.base import build_params
 
@@ -80,9 +80,9 @@ def make_follower(name: str, limits: KinematicLimits, **overrides) -> FollowerCo
 
         return LQRFollower(limits, build_params(LQRParams, overrides))
     if name == "mpc":
-        from chainscout.formation.control.nmpc import NMPCFollower, NMPCParams
+        from chainscout.formation.control.nmpc import FollowerNMPCParams, NMPCFollower
 
-        return NMPCFollower(limits, build_params(NMPCParams, overrides))
+        return NMPCFollower(limits, build_params(FollowerNMPCParams, overrides))
     from chainscout.core.errors import ConfigError
 
     raise ConfigError(f"follower controller must be one of {CONTROLLERS}, got {name!r}")

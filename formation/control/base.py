@@ -9,7 +9,7 @@ import numpy as np
 from chainscout.core.kinematics import MECANUM, KinematicLimits
 from chainscout.core.se2 import relative
 from chainscout.core.types import Command, State
-from chainscout.formation.dynamics import Reference, tracking_reference, virtual_velocity
+from chainscout.formation.dynamics import FollowerReference, tracking_reference, virtual_velocity
 from chainscout.formation.virtual import FormationOffset
 from chainscout.planning.local.base import Obstacles, build_params, check_nonneg, check_positive
 
@@ -137,13 +137,15 @@ class FollowerBase:
             self._direction = 1
         return self._direction
 
-    def reference(self, leader: State, leader_cmd: Command, offset, acc, direction) -> Reference:
+    def reference(
+        self, leader: State, leader_cmd: Command, offset, acc, direction
+    ) -> FollowerReference:
         return tracking_reference(
             leader.pose.as_array(), leader_cmd, offset, self.model, acc, direction
         )
 
     @staticmethod
-    def errors_to(ref: Reference, follower: State) -> np.ndarray:
+    def errors_to(ref: FollowerReference, follower: State) -> np.ndarray:
         """Follower-frame errors ``[e_x, e_y, e_theta]`` of the reference pose."""
         return relative(follower.pose.as_array(), ref.pose)
 
@@ -175,7 +177,7 @@ class FollowerBase:
         return Command(vc, wc, yc), sat
 
     @staticmethod
-    def base_info(ref: Reference, leader: State, follower: State, offset) -> dict:
+    def base_info(ref: FollowerReference, leader: State, follower: State, offset) -> dict:
         lp = leader.pose
         a = offset.phi_lv + lp.theta
         virtual = np.array(

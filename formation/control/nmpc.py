@@ -60,7 +60,7 @@ from chainscout.planning.local.nmpc import SOLVERS, nlpsol_options
 
 
 @dataclass(frozen=True)
-class NMPCParams:
+class FollowerNMPCParams:
     """Weights, horizon and solver of the NMPC follower.
 
     Attributes
@@ -131,20 +131,24 @@ class NMPCParams:
         positive(self, "q_x", "q_y", "q_theta", "r_v", "r_vy", "r_omega", "slack_weight")
         positive(self, "slack_weight_sq", "max_iter", "tol")
         if int(self.horizon) != self.horizon or self.horizon < 2:
-            raise ValueError(f"NMPCParams.horizon must be an integer >= 2, got {self.horizon!r}")
+            raise ValueError(
+                f"FollowerNMPCParams.horizon must be an integer >= 2, got {self.horizon!r}"
+            )
         if self.solver not in SOLVERS:
-            raise ValueError(f"NMPCParams.solver must be one of {SOLVERS}, got {self.solver!r}")
+            raise ValueError(
+                f"FollowerNMPCParams.solver must be one of {SOLVERS}, got {self.solver!r}"
+            )
         check_nonneg(self, "clearance", "robot_radius", "restart_margin", "prediction_dt")
         for n in ("k_points", "k_discs", "max_iter"):
             v, lo = getattr(self, n), 1 if n == "max_iter" else 0
             if int(v) != v or v < lo:
-                raise ValueError(f"NMPCParams.{n} must be an integer >= {lo}, got {v!r}")
+                raise ValueError(f"FollowerNMPCParams.{n} must be an integer >= {lo}, got {v!r}")
         if self.k_points + self.k_discs < 1:
-            raise ValueError("NMPCParams.k_points + k_discs must be >= 1")
+            raise ValueError("FollowerNMPCParams.k_points + k_discs must be >= 1")
 
 
 @lru_cache(maxsize=16)
-def build_solver(limits: KinematicLimits, params: NMPCParams, dt: float):
+def build_solver(limits: KinematicLimits, params: FollowerNMPCParams, dt: float):
     """Build the CasADi function ``(e0, u_prev, ref_vel, ref_poses, obstacles, P, X0, U0) ->
     (X, U)`` for one model, limit set, parameter set and step (cached)."""
     import casadi as ca
@@ -214,8 +218,8 @@ class NMPCFollower(FollowerBase):
 
     name = "mpc"
 
-    def __init__(self, limits: KinematicLimits, params: NMPCParams | None = None):
-        self.params = params or NMPCParams()
+    def __init__(self, limits: KinematicLimits, params: FollowerNMPCParams | None = None):
+        self.params = params or FollowerNMPCParams()
         super().__init__(limits, self.params.accel_limits, self.params.leader_filter_tau)
         self._fallback = LyapunovFollower(
             limits, LyapunovParams(accel_limits=self.params.accel_limits)

@@ -266,11 +266,11 @@ def test_same_inputs_same_commands(name):
 
 def test_kanayama_linearisation_matches_the_documented_polynomial():
     from chainscout.formation.control.lyapunov import LyapunovParams, kanayama
-    from chainscout.formation.dynamics import Reference, tracking_error_rates
+    from chainscout.formation.dynamics import FollowerReference, tracking_error_rates
 
     p = LyapunovParams()
     for v_r, w_r in [(0.1, 0.0), (0.5, 0.0), (0.5, 1.0), (1.0, -1.5)]:
-        ref = Reference(np.zeros(3), v_r, 0.0, w_r)
+        ref = FollowerReference(np.zeros(3), v_r, 0.0, w_r)
 
         def f(e, ref=ref, v_r=v_r, w_r=w_r):
             v, w = kanayama(e, v_r, w_r, p)
