@@ -16,12 +16,13 @@ a critic list, already checked by :func:`planning.local.critics.build_critics`) 
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 from chainscout.core.errors import ConfigError
 from chainscout.core.kinematics import KinematicLimits
 from chainscout.planning.local.base import build_params
-from chainscout.planning.local.critics import build_critics
+from chainscout.planning.local.critics import CostWeights, build_critics
 from chainscout.planning.local.dwa import ClassicDWA, DWAParams, ImprovedDWA, ImprovedDWAParams
 from chainscout.planning.local.nmpc import NMPCController, NMPCParams
 
@@ -122,19 +123,13 @@ def _params(cls, limits, overrides: dict):
 def nmpc_fallback(params: NMPCParams) -> ImprovedDWA:
     """The improved DWA an NMPC falls back on: the same weights, limits and horizon, no stuck
     monitor of its own (its exact critics are what the NMPC optimises in smooth form)."""
+    weights = {f.name: getattr(params, f.name) for f in dataclasses.fields(CostWeights)}
     return ImprovedDWA(
         ImprovedDWAParams(
             limits=params.limits,
             dt=params.dt,
             predict_time=params.horizon * params.dt,
-            alpha=params.alpha,
-            beta=params.beta,
-            gamma=params.gamma,
-            delta=params.delta,
-            path_weight=params.path_weight,
-            mu=params.mu,
-            lam=params.lam,
-            one_sided=params.one_sided,
+            **weights,
             robot_radius=params.robot_radius,
             goal_tolerance=params.goal_tolerance,
             lookahead=params.lookahead,

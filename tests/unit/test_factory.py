@@ -165,3 +165,15 @@ def test_register_controller_adds_a_name():
         factory._BUILDERS.pop("test-dwa")
     with pytest.raises(ValueError, match="callable"):
         register_controller("x", None)
+
+
+def test_nmpc_module_does_not_import_the_dwa():
+    import ast
+    import inspect
+
+    from chainscout.planning.local import nmpc
+
+    tree = ast.parse(inspect.getsource(nmpc))
+    imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    assert not {"chainscout.planning.local.dwa", "chainscout.planning.local.factory"} & imported
