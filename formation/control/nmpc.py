@@ -18,9 +18,9 @@ the predicted reference poses (leader rolled out at its current command), so obs
 robots (discs from :class:`planning.local.Obstacles`, moved at constant velocity) enter as soft
 constraints. Warm start: the previous solution shifted by one stage. fatrop by default, ipopt as
 the alternative. Any solver failure or unusable output falls back for this tick, never with an
-exception into the loop: without obstacles to the Lyapunov law (status ``"fallback_lyapunov"``),
-with obstacles to the improved DWA with the formation critic (``"fallback_dwa"``), which brakes
-when it finds no admissible motion (``"safe_stop"``).
+exception into the loop: without obstacles to the Lyapunov law (status ``"fallback-lyapunov"``),
+with obstacles to the improved DWA with the formation critic (``"fallback-dwa"``), which brakes
+when it finds no admissible motion (``"safe-stop"``).
 """
 
 from __future__ import annotations
@@ -45,13 +45,22 @@ from chainscout.formation.control.lyapunov import LyapunovFollower, LyapunovPara
 from chainscout.formation.critics import DWAFollower, predict_virtual
 from chainscout.formation.dynamics import casadi_tracking_error_rates
 from chainscout.formation.virtual import FormationOffset, virtual_pose
-from chainscout.planning.local.base import control_bounds, control_steps, controls_of
+from chainscout.planning.local.base import (
+    STATUS_FALLBACK_DWA,
+    STATUS_FALLBACK_LYAPUNOV,
+    STATUS_OK,
+    STATUS_REVERSE_INFEASIBLE,
+    STATUS_SAFE_STOP,
+    control_bounds,
+    control_steps,
+    controls_of,
+)
 from chainscout.planning.local.critics import FAR, obstacle_matrix, sym_gaps
 from chainscout.planning.local.nmpc import SOLVERS, nlpsol_options
 
 
 @dataclass(frozen=True)
-class NMPCParams:
+class FollowerNMPCParams:
     """Weights, horizon and solver of the NMPC follower.
 
     Attributes
@@ -122,20 +131,24 @@ class NMPCParams:
         positive(self, "q_x", "q_y", "q_theta", "r_v", "r_vy", "r_omega", "slack_weight")
         positive(self, "slack_weight_sq", "max_iter", "tol")
         if int(self.horizon) != self.horizon or self.horizon < 2:
-            raise ValueError(f"NMPCParams.horizon must be an integer >= 2, got {self.horizon!r}")
+            raise ValueError(
+                f"FollowerNMPCParams.horizon must be an integer >= 2, got {self.horizon!r}"
+            )
         if self.solver not in SOLVERS:
-            raise ValueError(f"NMPCParams.solver must be one of {SOLVERS}, got {self.solver!r}")
+            raise ValueError(
+                f"FollowerNMPCParams.solver must be one of {SOLVERS}, got {self.solver!r}"
+            )
         check_nonneg(self, "clearance", "robot_radius", "restart_margin", "prediction_dt")
         for n in ("k_points", "k_discs", "max_iter"):
             v, lo = getattr(self, n), 1 if n == "max_iter" else 0
             if int(v) != v or v < lo:
-                raise ValueError(f"NMPCParams.{n} must be an integer >= {lo}, got {v!r}")
+                raise ValueError(f"FollowerNMPCParams.{n} must be an integer >= {lo}, got {v!r}")
         if self.k_points + self.k_discs < 1:
-            raise ValueError("NMPCParams.k_points + k_discs must be >= 1")
+            raise ValueError("FollowerNMPCParams.k_points + k_discs must be >= 1")
 
 
 @lru_cache(maxsize=16)
-def build_solver(limits: KinematicLimits, params: NMPCParams, dt: float):
+def build_solver(limits: KinematicLimits, params: FollowerNMPCParams, dt: float):
     """Build the CasADi function ``(e0, u_prev, ref_vel, ref_poses, obstacles, P, X0, U0) ->
     (X, U)`` for one model, limit set, parameter set and step (cached)."""
     import casadi as ca
@@ -205,8 +218,8 @@ class NMPCFollower(FollowerBase):
 
     name = "mpc"
 
-    def __init__(self, limits: KinematicLimits, params: NMPCParams | None = None):
-        self.params = params or NMPCParams()
+    def __init__(self, limits: KinematicLimits, params: FollowerNMPCParams | None = None):
+        self.params = params or FollowerNMPCParams()
         super().__init__(limits, self.params.accel_limits, self.params.leader_filter_tau)
         self._fallback = LyapunovFollower(
             limits, LyapunovParams(accel_limits=self.params.accel_limits)
@@ -284,7 +297,7 @@ class NMPCFollower(FollowerBase):
             # an obstacle); a second start from the plain feed-forward often passes it
             guesses.append(self._initial_guess(e, u_prev, ref_vel, m, warm=False))
         t0 = time.perf_counter()
-        status, info = "ok", {}
+        status, info = STATUS_OK, {}
         ok, best = False, None
         try:
             fn = self.solver(h)
@@ -319,7 +332,7 @@ class NMPCFollower(FollowerBase):
             info["slack_max"] = float(np.max(us[m]))
             info["predicted_errors"] = xs[:3].T
             if direction < 0 and self.limits.v_min >= 0:
-                status = "reverse_infeasible"
+                status = STATUS_REVERSE_INFEASIBLE
         else:
             self._warm = None
             if obs.is_empty:
@@ -328,13 +341,13 @@ class NMPCFollower(FollowerBase):
                 self._fallback._prev_leader_cmd, self._fallback._direction = memory
                 fb = self._fallback.command(follower, leader, leader_cmd, offset, dt)
                 cmd, sat = fb.command, fb.info.get("saturated", False)
-                status = "fallback_lyapunov"
+                status = STATUS_FALLBACK_LYAPUNOV
             else:
                 # obstacles around: the improved DWA with the formation critic, which keeps
-                # clearance, and brakes ("safe_stop") when it finds no admissible motion
+                # clearance, and brakes ("safe-stop") when it finds no admissible motion
                 fb = self._dwa_fallback().command(follower, leader, leader_cmd, offset, dt, obs)
                 cmd, sat = fb.command, False
-                status = "fallback_dwa" if fb.status == "ok" else "safe_stop"
+                status = STATUS_FALLBACK_DWA if fb.status == STATUS_OK else STATUS_SAFE_STOP
                 info["fallback_status"] = fb.info["dwa_status"]
         info.update(self.base_info(ref, leader, follower, offset))
         info.update(

@@ -192,7 +192,7 @@ def control(m) -> None:
                     m.mode_counts["trail"] += 1
                     cmd = pursue(state.pose.as_array(), seg, m.limits, sc.follow.trail_lookahead)
         else:
-            cmd = follow(m, i, state, obs, Reference)
+            cmd = follow(m, i, state, obs)
         m.cmds[i] = brake(m, i, cmd, obs)
     m._waiting = waiting
 
@@ -237,7 +237,7 @@ def stop_command(m, i: int) -> Command:
     return command_of(brake(u, m.limits, m.dt), m.limits.model)
 
 
-def follow(m, i: int, state: State, obs, Reference) -> Command:
+def follow(m, i: int, state: State, obs) -> Command:
     """Convoy following: track the virtual robot on the predecessor's trail.
 
     The virtual robot (Eq. 2, ``d_LV = team.spacing`` straight behind) is taken along the
@@ -259,9 +259,9 @@ def follow(m, i: int, state: State, obs, Reference) -> Command:
     m.follower_status[res.status] = m.follower_status.get(res.status, 0) + 1
     cmd = res.command
     far = math.hypot(*(virt[:2] - state.pose.xy)) > sc.follow.tolerance
-    # A unicycle tracking law cannot close a lateral gap to a standing reference ("leader_slow"):
+    # A unicycle tracking law cannot close a lateral gap to a standing reference ("leader-slow"):
     # then the local controller drives to the virtual robot instead.
-    law_ok = res.status != "leader_slow" or not far
+    law_ok = res.status != "leader-slow" or not far
     if law_ok and rollout_clear(m, i, cmd, obs):
         m.mode_counts["follower-law"] += 1
         return cmd
@@ -272,6 +272,8 @@ def follow(m, i: int, state: State, obs, Reference) -> Command:
     upto = np.vstack([trail[: k_virt + 1], virt[None, :2]]) if k_virt >= 0 else virt[None, :2]
     k_me = int(np.argmin(np.hypot(*(upto - me).T)))
     seg = path_window(upto[k_me:], me, sc.control.path_window)
+    from chainscout.planning.local import Reference
+
     ref = Reference(goal=virt[:2], path=seg if len(seg) >= 2 else None)
     res = m.local[i].command(state, ref, obs)
     m.local_status[res.status] = m.local_status.get(res.status, 0) + 1
