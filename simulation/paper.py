@@ -5,11 +5,12 @@ Each experiment is a set of jobs for :mod:`simulation.sweep` (so it is resumable
 Dask cluster) and a report written with :mod:`simulation.report`. ``quick`` settings are tiny
 versions used by the tests.
 
-E2 runs one robot through planning and local control directly (no team, no chain): the paper's
-claims in its section 3.1.2 are about the leader's planner and controller. All methods see the same
-seeded map, the same start/goal and the same moving discs, which are placed on the static shortest
-path so every run meets them. The local controllers receive the discs' true centres and
-velocities (perfect tracking); the static obstacles are the LiDAR returns of the current scan.
+E2 is a configuration of the mission loop (:func:`e2_settings`): one robot that does not deploy
+(the paper's claims in its section 3.1.2 are about the leader's planner and controller). All
+methods see the same seeded map, the same start/goal and the same moving discs, which start on
+the static shortest path so every run meets them and keep their course. The local controllers
+receive the discs' true centres and velocities (perfect tracking) and a local map of the static
+returns seen around the robot.
 """
 
 from __future__ import annotations
@@ -41,95 +42,70 @@ GUIDANCE = ("exploratory", "static")
 CONTROLLERS = ("pure-pursuit", "dwa-classic", "dwa", "mpc")
 MAP_SEED_STRIDE = 10_000  # a map seed that cannot host the run is replaced by seed + k * stride
 MAP_SEED_TRIES = 20
-PURSUIT_LOOKAHEAD = 0.3  # m, look-ahead of the A*-only pure pursuit on the static plan
 
 
-@dataclass(frozen=True, eq=False)
-class E2World:
-    """The seeded world of one E2 run (the same for every method).
-
-    Attributes
-    ----------
-    scenario : Scenario
-        The scenario with ``map.seed`` set to the map actually used.
-    grid : OccupancyGrid
-        True map (walled, as the mission builds it).
-    start, goal : numpy.ndarray
-        ``(x, y)``, m.
-    plan : Path
-        Shortest path on the true map where the robot's disc fits (the static omniscient plan).
-    discs : list of DiscParams
-        Moving discs, started on the plan at 25-75 % of its length.
-    clearance : numpy.ndarray
-        Distance from each cell centre to the nearest wall surface or the map edge, m.
-    """
-
-    scenario: Any
-    grid: Any
-    start: np.ndarray
-    goal: np.ndarray
-    plan: Any
-    discs: list
-    clearance: np.ndarray
+def e2_settings(guidance: str, controller: str) -> dict[str, Any]:
+    """The mission settings (dotted keys) that make a scenario an E2 run: one robot that does not
+    deploy, guided by exploratory A* or by the static plan on the true map, driven by
+    ``controller`` every step and told the discs' true centres and velocities; the discs start
+    on the static plan and keep their course whatever is in the way."""
+    return {
+        "team.n_robots": 1,
+        "chain.deploy": False,
+        "exploration.planner": guidance,
+        "control.local": controller,
+        "control.every_steps": 1,
+        "control.obstacles": "truth",
+        "control.point_memory": True,
+        # the controllers are what E2 measures: no mission-level braking net under them
+        "control.last_step_check": False,
+        "dynamic.behaviour": "indifferent",
+        "dynamic.placement": "route",
+    }
 
 
-def e2_world(scenario, seed: int) -> E2World:
-    """Build the map (``map.seed = seed``, or the next seeds of stride :data:`MAP_SEED_STRIDE`
-    when it has no passage for the robots), the static plan and the discs of one E2 run."""
-    from chainscout.planning.astar import astar
-    from chainscout.simulation.mission import build_true_map, clearance_with_border
-    from chainscout.simulation.world import DiscParams, World
+def e2_scenario(scenario: str, seed: int, params: Mapping[str, Any]):
+    """The scenario of one E2 run: ``scenario`` with :func:`e2_settings` for the method in
+    ``params``, then the dotted keys of ``params`` (``sim.max_time``, ``team.model``), with
+    ``map.seed = seed`` or, when that map has no passage for the robot, the first of ``seed +
+    k * MAP_SEED_STRIDE`` that has one. Returns ``(scenario, method label, guidance,
+    controller)``."""
+    from chainscout.simulation.mission import build_true_map
+    from chainscout.simulation.scenario import resolve_scenario, scenario_from_dict
+    from chainscout.simulation.sweep import apply_overrides
 
+    method = params.get("method")
+    if method is not None and method not in E2_METHODS:
+        raise ConfigError(f"E2 method must be one of {', '.join(E2_METHODS)}, got {method!r}")
+    guidance, ctrl_name = E2_METHODS.get(method, ("static", "dwa"))
+    guidance = params.get("guidance", guidance)
+    ctrl_name = params.get("controller", ctrl_name)
+    if guidance not in GUIDANCE:
+        raise ConfigError(f"E2 guidance must be one of {GUIDANCE}, got {guidance!r}")
+    if ctrl_name not in CONTROLLERS:
+        raise ConfigError(f"E2 controller must be one of {CONTROLLERS}, got {ctrl_name!r}")
+    base = resolve_scenario(scenario)
+    dotted = {k: v for k, v in params.items() if "." in k}
+    data = apply_overrides(base.to_dict(), {**e2_settings(guidance, ctrl_name), **dotted})
+    data["sim"]["seed"] = int(seed)
     last = None
     for k in range(MAP_SEED_TRIES):
-        sc = scenario.with_overrides(map={"seed": seed + k * MAP_SEED_STRIDE})
+        data["map"]["seed"] = int(seed) + k * MAP_SEED_STRIDE
+        sc = scenario_from_dict(data, source=base.source)
         try:
-            grid, start, goal = build_true_map(sc)
+            _, _, goal = build_true_map(sc)
             break
         except ConfigError as e:
             last = e
     else:
         raise ConfigError(f"no usable map for seed {seed} in {MAP_SEED_TRIES} tries: {last}")
     if goal is None:
-        raise ConfigError(f"{scenario.name}: E2 needs a goal (exploration.mode goal-known)")
-    r = sc.team.radius
-    clear = clearance_with_border(grid)
-    room = r + sc.team.safety_margin + sc.team.passage_margin
-    safe = grid.with_data(np.where(clear > room, 0, 100).astype(np.int8))
-    s_cell = tuple(int(v) for v in grid.world_to_cell(start))
-    g_cell = tuple(int(v) for v in grid.world_to_cell(goal))
-    safe.data[s_cell] = safe.data[g_cell] = 0
-    plan = astar(safe, s_cell, g_cell)
-    rng = np.random.default_rng([seed, 7])
-    probe = World(grid, [], 0.0)
-    discs = []
-    pts = plan.points
-    d = sc.dynamic
-    if d.count and len(pts) > 4:
-        cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
-        for f in np.linspace(0.25, 0.75, d.count):
-            xy = pts[min(int(np.searchsorted(cum, f * cum[-1])), len(pts) - 1)]
-            heading = float(rng.uniform(-math.pi, math.pi))
-            if not probe.disc_hits_static(xy, d.radius):
-                discs.append(
-                    DiscParams(d.radius, d.speed, (float(xy[0]), float(xy[1])), "bounce", heading)
-                )
-    return E2World(sc, grid, start, goal, plan, discs, clear)
-
-
-def _e2_scenario(scenario: str, params: Mapping[str, Any]):
-    from chainscout.simulation.scenario import resolve_scenario, scenario_from_dict
-    from chainscout.simulation.sweep import apply_overrides
-
-    sc = resolve_scenario(scenario)
-    dotted = {k: v for k, v in params.items() if "." in k}
-    if dotted:
-        sc = scenario_from_dict(apply_overrides(sc.to_dict(), dotted), source=sc.source)
-    return sc
+        raise ConfigError(f"{base.name}: E2 needs a goal (exploration.mode goal-known)")
+    return sc, method or f"{guidance}+{ctrl_name}", guidance, ctrl_name
 
 
 def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any]:
-    """One E2 run (a sweep runner) on a scenario's map, robot, LiDAR and discs.
+    """One E2 run (a sweep runner): the mission loop configured by :func:`e2_scenario`.
 
     Parameters
     ----------
@@ -145,246 +121,57 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
     Returns
     -------
     dict
-        ``status`` (``reached``, ``timeout``, ``collision``, ``unreachable``, ...), ``success``
-        (goal reached without any collision), time, path length, collisions with moving discs
-        (contact events) and walls, smoothness cost (``core.metrics``), clearance, solver time
+        ``status`` (the mission's: ``reached``, ``timeout``, ``unreachable``, ...), ``success``
+        (goal reached without any contact), time, path length, contacts with moving discs and
+        walls (contact events), smoothness cost (``core.metrics``), clearance, solver time
         percentiles and the per-step smoothness curve.
     """
-    from chainscout.core.errors import PlanningError
-    from chainscout.core.kinematics import step as kin_step
-    from chainscout.core.metrics import trajectory_metrics
-    from chainscout.core.types import Pose2D, State
-    from chainscout.planning.local import Obstacles, Reference
-    from chainscout.planning.local.pursuit import pursuit_step
-    from chainscout.simulation.lidar import STATIC_LABEL, Lidar, LidarParams
-    from chainscout.simulation.mission import crop_points, make_local_controller
-    from chainscout.simulation.world import STATIC_ID, World
+    from chainscout.simulation.mission import Mission
 
-    method = params.get("method")
-    if method is not None and method not in E2_METHODS:
-        raise ConfigError(f"E2 method must be one of {', '.join(E2_METHODS)}, got {method!r}")
-    guidance, ctrl_name = E2_METHODS.get(method, ("static", "dwa"))
-    guidance = params.get("guidance", guidance)
-    ctrl_name = params.get("controller", ctrl_name)
-    if guidance not in GUIDANCE:
-        raise ConfigError(f"E2 guidance must be one of {GUIDANCE}, got {guidance!r}")
-    if ctrl_name not in CONTROLLERS:
-        raise ConfigError(f"E2 controller must be one of {CONTROLLERS}, got {ctrl_name!r}")
     t_wall = time.perf_counter()
-    w = e2_world(_e2_scenario(scenario, params), seed)
-    sc = w.scenario
-    dt, r = sc.sim.dt, sc.team.radius
-    limits = sc.team.limits()
-    first = w.plan.points[min(5, len(w.plan.points) - 1)]
-    th0 = math.atan2(first[1] - w.start[1], first[0] - w.start[0])
-    world = World(w.grid, [State(Pose2D(w.start[0], w.start[1], th0))], r, w.discs)
-    lp = sc.lidar
-    lidar = Lidar(LidarParams(lp.max_range, lp.fov, lp.beams, lp.noise_std, lp.dropout))
-    rng = np.random.default_rng([seed, 11])
-    controller = None
-    if ctrl_name != "pure-pursuit":
-        # the exploratory planner counts a local goal as reached once the robot is in its cell
-        tol = 0.4 * w.grid.resolution
-        controller = make_local_controller(sc, dt, tol, name=ctrl_name)
-    static_ref = Reference(goal=w.goal, path=w.plan.points)
-    mapper = explorer = None
-    if guidance == "exploratory":
-        from chainscout.estimation.mapping import MappingParams, OccupancyMapper
-        from chainscout.planning.exploration import (
-            ExplorationParams,
-            ExploratoryAStar,
-            inflation_radius,
-        )
-
-        mapper = OccupancyMapper(
-            w.grid, MappingParams.for_range_noise(lp.noise_std, w.grid.resolution)
-        )
-        ex = sc.exploration
-        explorer = ExploratoryAStar(
-            ExplorationParams(
-                scan_range=lp.max_range,
-                # plan with the clearance the local controllers keep (as the static plan does),
-                # or the route leads into gaps the controller then refuses to enter
-                robot_radius=inflation_radius(
-                    r + max(ex.inflation_margin, sc.team.safety_margin + sc.team.passage_margin),
-                    w.grid.resolution,
-                ),
-                goal_tolerance=ex.goal_tolerance,
-                local_tolerance=ex.local_tolerance,
-            )
-        )
-    reference = static_ref if guidance == "static" else None
-    u = np.zeros(2)
-    poses, controls, solve_times = [world.pose(0).as_array()], [u.copy()], []
-    clear = [_clearance(world, w.clearance, r)]
-    n_dyn = n_static = 0
-    touching: set[int] = set()
-    status = "timeout"
-    plan_time = 0.0
-    planner_errors = 0
-    statuses: dict[str, int] = {}
-    scan = None
-    near = np.empty((0, 2))  # static returns around the robot, m
-    for k in range(int(round(sc.sim.max_time / dt))):
-        pose = world.pose(0)
-        if float(np.hypot(*(pose.xy - w.goal))) <= sc.exploration.goal_tolerance:
-            status = "reached"
-            break
-        if scan is None or k % lp.every_steps == 0:
-            scan = lidar.scan(world, 0, rng, k * dt)
-            static_hit = scan.hits & (scan.labels == STATIC_LABEL)
-            # the walls do not move: the returns seen around the robot stay valid (a local
-            # point map), which keeps the controller from going blind when a disc right at the
-            # robot shadows the current scan
-            near = crop_points(
-                np.vstack([near, _static_points(scan, static_hit)]),
-                pose.xy,
-                2.0 * limits.v_max + r + 1.5,
-                sc.control.obstacle_voxel,
-            )
-        if explorer is not None and k % sc.mapping.every_steps == 0:
-            # the discs are tracked, not mapped: their returns only clear the cells in front
-            mapper.update(_static_only(scan, static_hit))
-            try:
-                dec = explorer.step(mapper.grid(), pose, w.goal)
-            except PlanningError:
-                # e.g. range noise marked the robot's own cell occupied: keep the last reference
-                # and ask again after the next map update
-                planner_errors += 1
-                dec = None
-            if dec is not None:
-                plan_time += dec.planning_time
-                if dec.done:
-                    status = dec.status
-                    break
-            if dec is not None and dec.path is not None and dec.local_goal_xy is not None:
-                ahead = dec.path.points[dec.index :]
-                reference = Reference(goal=dec.local_goal_xy, path=ahead if len(ahead) else None)
-        if reference is None:
-            reference = Reference(goal=w.goal)
-        if controller is None:
-            carrot = static_ref.carrot(pose.xy, PURSUIT_LOOKAHEAD)
-            u = pursuit_step(pose.as_array(), carrot, u, limits, dt)
-        else:
-            centres = np.array([d.xy for d in world.disc_states]).reshape(-1, 2)
-            vels = np.array([d.velocity for d in world.disc_states]).reshape(-1, 2)
-            radii = np.array([d.radius for d in world.discs])
-            obs = Obstacles(
-                points=near,
-                centers=centres,
-                velocities=vels,
-                radii=radii,
-            )
-            res = controller.command(
-                State(pose, float(u[0]), float(u[1])),
-                _local_reference(reference, pose.xy, limits.v_max),
-                obs,
-            )
-            solve_times.append(res.solve_time_s)
-            statuses[res.status] = statuses.get(res.status, 0) + 1
-            u = np.array([res.command.v, res.command.omega])
-        new = kin_step(pose.as_array(), [u[0], 0.0, u[1]], dt, "unicycle")
-        world.set_state(0, State(Pose2D.from_array(new), float(u[0]), float(u[1])))
-        world.step(dt)
-        poses.append(new)
-        controls.append(u.copy())
-        clear.append(_clearance(world, w.clearance, r))
-        hits = set(world.collisions(0))
-        dyn = {h for h in hits if h >= world.n_robots}
-        n_dyn += len(dyn - touching)
-        touching = dyn
-        if STATIC_ID in hits:
-            n_static += 1
-            status = "collision"
-            break
-    P, U = np.array(poses), np.array(controls)
-    U3 = np.column_stack([U[:, 0], np.zeros(len(U)), U[:, 1]])
-    m = trajectory_metrics(np.arange(len(P)) * dt, P, U3, clearances=np.array(clear), limits=limits)
-    curve = np.sum(np.diff(U3, axis=0) ** 2, axis=1)  # the per-step terms of m["smoothness"]
-    reached = status == "reached"
-    st = np.array(solve_times) * 1e3
-    path_len = float(m["path_length"])
+    sc, label, guidance, ctrl_name = e2_scenario(scenario, seed, params)
+    m = Mission(sc, record_frames=False)
+    s = m.run()
+    robot = s["robots"][0]
+    # the per-step smoothness terms: squared change of the body velocities between steps
+    U = np.array(m.states)[:, 0, 3:6]
+    curve = np.sum(np.diff(U, axis=0) ** 2, axis=1)
+    kinds = s["collisions_by_kind"]
+    reached = s["status"] == "reached"
+    n_dyn, n_static = int(kinds["dynamic"]), int(kinds["static"])
+    st = np.array(m.solve_times) * 1e3
+    plan_len = float(m.route.length_m)
+    path_len = float(robot["path_length_m"])
     return {
-        "status": status,
+        "status": s["status"],
         "success": bool(reached and n_dyn == 0 and n_static == 0),
         "reached": reached,
-        "method": method or f"{guidance}+{ctrl_name}",
+        "method": label,
         "guidance": guidance,
         "controller": ctrl_name,
+        "model": sc.team.model,
         "map_seed": int(sc.map.seed),
-        "time_s": float((len(P) - 1) * dt),
+        "time_s": float(s["sim_time_s"]),
         "path_length_m": path_len,
-        "plan_length_m": float(w.plan.length_m),
-        "path_ratio": path_len / w.plan.length_m if reached and w.plan.length_m > 0 else math.nan,
-        "collisions_dynamic": int(n_dyn),
-        "collisions_static": int(n_static),
-        "collisions": int(n_dyn + n_static),
-        "smoothness_cost": float(m["smoothness"]),
+        "plan_length_m": plan_len,
+        "path_ratio": path_len / plan_len if reached and plan_len > 0 else math.nan,
+        "collisions_dynamic": n_dyn,
+        "collisions_static": n_static,
+        "collisions": n_dyn + n_static,
+        "smoothness_cost": float(robot["smoothness_cost"]),
         "smoothness_per_step": float(np.mean(curve)) if curve.size else 0.0,
-        "smoothness_normalised": float(m["smoothness_normalised"]),
-        "min_clearance_m": float(m["min_clearance"]),
-        "mean_clearance_m": float(np.mean(clear)),
+        "smoothness_normalised": float(robot["smoothness_normalised"]),
+        "min_clearance_m": float(robot["min_clearance_m"]),
+        "mean_clearance_m": float(np.mean(np.array(m.clear_log)[:, 0])),
         "solve_time_p50_ms": float(np.percentile(st, 50)) if st.size else math.nan,
         "solve_time_p99_ms": float(np.percentile(st, 99)) if st.size else math.nan,
-        "planning_time_s": float(plan_time),
-        "planner_errors": int(planner_errors),
-        "controller_statuses": json.dumps(statuses, sort_keys=True),
-        "n_discs": len(w.discs),
+        "planning_time_s": float(s["planning_time_s"]),
+        "planner_errors": len(m.planner_errors),
+        "controller_statuses": json.dumps(s["local_controller_status"], sort_keys=True),
+        "n_discs": len(m.world.discs),
         "smoothness_curve": [round(float(c), 6) for c in curve],
         "wall_time_s": time.perf_counter() - t_wall,
     }
-
-
-def _static_only(scan, hits: np.ndarray):
-    """A copy of ``scan`` whose returns are only ``hits`` (others become free-space beams)."""
-    from chainscout.core.types import LidarScan
-
-    return LidarScan(
-        ranges=scan.ranges,
-        angles=scan.angles,
-        hits=hits,
-        pose=scan.pose,
-        max_range=scan.max_range,
-        time=scan.time,
-        labels=scan.labels,
-    )
-
-
-def _static_points(scan, static_hit: np.ndarray) -> np.ndarray:
-    """World ``(K, 2)`` points of the static returns of ``scan``, m."""
-    if not static_hit.any():
-        return np.empty((0, 2))
-    ang = scan.angles[static_hit] + scan.pose.theta
-    rng = scan.ranges[static_hit]
-    return scan.pose.xy + rng[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
-
-
-def _local_reference(ref, xy: np.ndarray, v_max: float):
-    """The reference path from the robot on, thinned (every 3rd point over the next few metres,
-    every 20th beyond), so path-distance critics do not scan a long global path every step while
-    the remaining length (the stuck monitor's progress measure) still shrinks as it advances."""
-    from chainscout.planning.local import Reference
-
-    if ref.path is None or len(ref.path) < 12:
-        return ref
-    pts = ref.path
-    i = int(np.argmin(np.sum((pts - xy) ** 2, axis=1)))
-    seg = np.hypot(*np.diff(pts[i:], axis=0).T)
-    j = i + 1 + int(np.searchsorted(np.cumsum(seg), 2.0 * v_max + 2.0))
-    thin = np.vstack([pts[i : min(j + 1, len(pts)) : 3], pts[j + 1 :: 20], pts[-1:]])
-    return Reference(goal=ref.goal, path=thin, heading=ref.heading)
-
-
-def _clearance(world, clearance: np.ndarray, radius: float) -> float:
-    """Gap between the robot's disc and the nearest wall or disc surface, m."""
-    p = world.pose(0).xy
-    rc = world.grid.world_to_cell(p)
-    r = int(np.clip(rc[0], 0, clearance.shape[0] - 1))
-    c = int(np.clip(rc[1], 0, clearance.shape[1] - 1))
-    gap = float(clearance[r, c]) - radius
-    for d, prm in zip(world.disc_states, world.discs, strict=True):
-        gap = min(gap, float(np.hypot(*(d.xy - p))) - prm.radius - radius)
-    return gap
 
 
 # ------------------------------------------------------------------------------------------------
@@ -1014,7 +801,6 @@ __all__ = [
     "E2",
     "E2_METHODS",
     "EXPERIMENTS",
-    "E2World",
     "Experiment",
     "experiment",
     "experiment_jobs",
@@ -1024,7 +810,8 @@ __all__ = [
     "run_e3",
     "run_e1",
     "run_e2",
+    "e2_scenario",
+    "e2_settings",
     "run_experiment",
-    "e2_world",
     "write_experiment_report",
 ]

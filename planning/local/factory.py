@@ -1,9 +1,10 @@
 """Local controllers by name: a registry of builders.
 
 Built in: ``"dwa-classic"`` (:class:`planning.local.dwa.ClassicDWA`), ``"dwa"``
-(:class:`planning.local.dwa.ImprovedDWA`) and ``"mpc"``
+(:class:`planning.local.dwa.ImprovedDWA`), ``"mpc"``
 (:class:`planning.local.nmpc.NMPCController`, with the improved DWA of the same weights as its
-fallback). Usage::
+fallback) and ``"pure-pursuit"`` (:class:`planning.local.pursuit.PurePursuit`, the
+obstacle-blind A*-only baseline). Usage::
 
     ctrl = make_controller("dwa", limits, gamma=0.3)  # fields of ImprovedDWAParams
     ctrl = make_controller("mpc", limits, critics=[{"name": "goal", "weight": 1.0}, ...])
@@ -25,6 +26,7 @@ from chainscout.planning.local.base import build_params
 from chainscout.planning.local.critics import CostWeights, build_critics
 from chainscout.planning.local.dwa import ClassicDWA, DWAParams, ImprovedDWA, ImprovedDWAParams
 from chainscout.planning.local.nmpc import NMPCController, NMPCParams
+from chainscout.planning.local.pursuit import PurePursuit, PurePursuitParams
 
 _BUILDERS: dict[str, Callable] = {}
 _DEFAULT_CRITICS: dict[str, Callable] = {}
@@ -151,6 +153,13 @@ def _nmpc(limits=None, critics=None, **overrides) -> NMPCController:
     return NMPCController(params, critics=critics, fallback=nmpc_fallback(params))
 
 
+def _pursuit(limits=None, critics=None, robot_radius=None, **overrides) -> PurePursuit:
+    # obstacle-blind by design: it has no critics to list and no body radius to protect
+    if critics is not None:
+        raise ConfigError("pure-pursuit: takes no critics (it scores nothing)")
+    return PurePursuit(limits, build_params(PurePursuitParams, overrides))
+
+
 register_controller(
     "dwa-classic", _classic, lambda lim, **kw: _params(DWAParams, lim, kw).critics()
 )
@@ -160,6 +169,7 @@ register_controller(
 register_controller(
     "mpc", _nmpc, lambda lim, **kw: _params(NMPCParams, lim, kw).critics(smooth=True)
 )
+register_controller("pure-pursuit", _pursuit, lambda lim, **kw: [])
 
 __all__ = [
     "controller_names",

@@ -110,6 +110,8 @@ class PurePursuit:
         Look-ahead, goal tolerance and control period.
     """
 
+    critics: tuple = ()  # no cost terms: it scores nothing
+
     def __init__(self, limits: KinematicLimits | None = None, params: PurePursuitParams = None):
         self.limits = limits if limits is not None else UNICYCLE
         self.params = params if params is not None else PurePursuitParams()
@@ -122,8 +124,8 @@ class PurePursuit:
         """Steer to the look-ahead point of ``reference``; ``obstacles`` are not looked at."""
         t0 = time.perf_counter()
         pose = check_state(state)
-        if not isinstance(reference, Reference):
-            raise ValueError(f"reference must be a Reference, got {type(reference).__name__}")
+        if not isinstance(reference, Reference) or not isinstance(obstacles, Obstacles):
+            raise ValueError("command() needs a Reference and an Obstacles")
         u_prev = np.array([state.v, state.omega])
         if float(np.hypot(*(reference.goal - pose[:2]))) <= self.params.goal_tolerance:
             carrot, status = pose[:2], STATUS_GOAL_REACHED

@@ -31,6 +31,8 @@ LIMITS = {
     ),
 }
 CONTROLLERS = ("dwa-classic", "dwa", "mpc")
+# the obstacle-blind A*-only baseline meets the protocol, not the obstacle scenarios
+BLIND = ("pure-pursuit",)
 
 
 def _controller(name: str, model: str):
@@ -50,6 +52,8 @@ def _controller(name: str, model: str):
         )
     if name == "dwa":
         return make_controller(name, lim, robot_radius=ROBOT_RADIUS, n_omega=15, n_v=7, n_vy=5)
+    if name == "pure-pursuit":
+        return make_controller(name, lim, lookahead=0.5)
     return make_controller(name, lim, robot_radius=ROBOT_RADIUS, horizon=15)
 
 
@@ -159,9 +163,10 @@ def controllers():
 
 params = pytest.mark.parametrize("model", ["unicycle", "mecanum"])
 names = pytest.mark.parametrize("name", CONTROLLERS)
+all_names = pytest.mark.parametrize("name", CONTROLLERS + BLIND)
 
 
-@names
+@all_names
 @params
 def test_protocol(controllers, name, model):
     c = controllers(name, model)
@@ -177,7 +182,7 @@ def test_protocol(controllers, name, model):
         assert res.command.vy == 0.0
 
 
-@names
+@all_names
 @params
 def test_open_space(controllers, name, model):
     m = run(controllers(name, model), World(), [0, 0, 0], Reference(goal=[4.0, 2.0]), model, 120)
@@ -275,7 +280,7 @@ def test_boxed_in_stops_safely(controllers, name, model):
     assert not m["reached"]
 
 
-@names
+@all_names
 @params
 def test_bad_inputs_and_goal_at_the_robot(controllers, name, model):
     c = controllers(name, model)

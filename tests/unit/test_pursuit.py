@@ -52,5 +52,5 @@ def test_controller_ignores_obstacles_and_brakes_at_the_goal():
 def test_bad_inputs():
     with pytest.raises(ValueError, match="lookahead"):
         PurePursuitParams(lookahead=0.0)
-    with pytest.raises(ValueError, match="reference"):
+    with pytest.raises(ValueError, match="Reference and an Obstacles"):
         PurePursuit(LIM).command(State(Pose2D(0, 0, 0)), [1.0, 0.0], Obstacles.empty())
