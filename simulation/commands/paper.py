@@ -39,7 +39,7 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from chainscout.simulation.paper import experiment, run_experiment
+    from chainscout.simulation.experiments import experiment, run_experiment
     from chainscout.simulation.sweep import parse_value
 
     exp = experiment(args.experiment)

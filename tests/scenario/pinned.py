@@ -37,7 +37,7 @@ def _mission(name: str, seed: int | None) -> dict:
 
 
 def _e2(method: str, seed: int, max_time: float) -> dict:
-    from chainscout.simulation.paper import run_e2
+    from chainscout.simulation.experiments import run_e2
 
     return run_e2("paper-150-dynamic", seed, {"method": method, "sim.max_time": max_time})
 

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import json
-import math
 
 import pytest
 
 from chainscout.simulation.cli import main
-from chainscout.simulation.paper import experiment, experiment_jobs, run_e2
+from chainscout.simulation.experiments import experiment, experiment_jobs, run_e2
 from chainscout.simulation.sweep import load_rows
 
 
@@ -48,8 +47,8 @@ def test_e2_quick_methods_and_smoothness_curve(tmp_path):
         r["error"] for rs in rows.values() for r in rs if r["status"] == "error"
     ]
     for r in rows["astar-only"]:
-        # pure pursuit on the inflated static plan never touches a wall and needs no solver
-        assert r["collisions_static"] == 0 and math.isnan(r["solve_time_p50_ms"])
+        # pure pursuit on the inflated static plan never touches a wall; a step is a formula
+        assert r["collisions_static"] == 0 and 0 < r["solve_time_p50_ms"] < 1.0
         assert r["path_length_m"] > 0.5 * r["plan_length_m"]
     for r in rows["fused"]:
         assert r["solve_time_p50_ms"] > 0 and r["planning_time_s"] > 0
@@ -65,8 +64,10 @@ def test_e2_quick_methods_and_smoothness_curve(tmp_path):
 def test_e2_same_seed_same_run():
     p = {"method": "astar-only", **experiment("E2").quick_fixed}
     a, b = run_e2("demo", 3, p), run_e2("demo", 3, p)
-    a.pop("wall_time_s"), b.pop("wall_time_s")
-    assert a == b
+    for r in (a, b):  # wall-clock figures
+        for k in ("wall_time_s", "planning_time_s", "solve_time_p50_ms", "solve_time_p99_ms"):
+            r.pop(k)
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
 
 
 def test_experiment_jobs_and_bad_input():

@@ -11,7 +11,7 @@ from chainscout.core.grid import OccupancyGrid
 from chainscout.core.raycast import line_of_sight
 from chainscout.estimation.coverage import coverage
 from chainscout.simulation.cli import main
-from chainscout.simulation.paper import e3_scenario, greedy_chain_placement
+from chainscout.simulation.experiments import e3_scenario, greedy_chain_placement
 from chainscout.simulation.scenario import resolve_scenario
 from chainscout.simulation.sweep import load_rows
 

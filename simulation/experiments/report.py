@@ -1,0 +1,128 @@
+"""The report of an experiment: its table, plots and the comparison with the paper's claim (the
+findings, in words)."""
+
+from __future__ import annotations
+
+import json
+import math
+import typing
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+if typing.TYPE_CHECKING:  # pragma: no cover
+    from chainscout.simulation.experiments.spec import Experiment
+
+
+def _method_rows(rows: Sequence[Mapping[str, Any]]) -> dict[str, list[Mapping[str, Any]]]:
+    groups: dict[str, list] = {}
+    for r in rows:
+        groups.setdefault(str(r.get("variant.method")), []).append(r)
+    return groups
+
+
+def write_experiment_report(
+    exp: Experiment, rows: Sequence[Mapping[str, Any]], out_dir: str | Path, command: str | None
+) -> Path:
+    """Table, plots and the comparison with the paper's claim."""
+    from chainscout.simulation.report import aggregate, plot_mean_curves, write_report
+
+    out = Path(out_dir)
+    notes = [f"**Claim.** {exp.claim}"] if exp.claim else []
+    groups = {g.label: g for g in aggregate(rows, exp.metrics, "variant.method")}
+    if exp.name == "E1":
+        notes.append(_e1_findings(rows))
+    if exp.name == "E3":
+        notes.append(_e3_findings(groups))
+    if exp.name == "E2":
+        notes.append(_e2_findings(groups))
+        curves = {}
+        for m, members in _method_rows(rows).items():
+            cs = [json.loads(r["smoothness_curve"]) for r in members if r.get("smoothness_curve")]
+            curves[m] = cs
+        if any(curves.values()):
+            plot_mean_curves(
+                curves,
+                out / "smoothness_curve.png",
+                "time (s)",
+                "smoothness cost per step",
+                dt=0.1,
+                window=10,
+                logy=True,
+            )
+            notes.append("![per-step smoothness cost (mean, 25-75% band)](smoothness_curve.png)")
+    return write_report(
+        out,
+        rows=rows,
+        metrics=list(exp.metrics),
+        group_by="variant.method",
+        title=exp.title,
+        command=command,
+        labels=exp.labels,
+        notes="\n\n".join(n for n in notes if n),
+    )
+
+
+def _ratio(groups, a: str, b: str, metric: str) -> float:
+    if a not in groups or b not in groups:
+        return math.nan
+    x, y = groups[a].metrics[metric].value, groups[b].metrics[metric].value
+    return x / y if y and math.isfinite(x) and math.isfinite(y) else math.nan
+
+
+def _e1_findings(rows: Sequence[Mapping[str, Any]]) -> str:
+    """Pooled planning time per 100 m (sum of times / sum of distances) per method, and the
+    overhead of each explorer over full-map A*."""
+    lines = ["**Measured** (pooled over all runs: total planning time / total distance):"]
+    per100 = {}
+    for m, members in _method_rows(rows).items():
+        ok = [r for r in members if r.get("status") != "error"]
+        dist = sum(float(r.get("length_m") or 0.0) for r in ok)
+        t = sum(float(r.get("planning_time_s") or 0.0) for r in ok)
+        if dist > 0:
+            per100[m] = 100.0 * t / dist
+    base = per100.get("full_astar")
+    for m, v in per100.items():
+        extra = ""
+        if base is not None and m != "full_astar":
+            extra = f", {v - base:+.3f} s per 100 m vs full-map A*"
+            if base > 0:
+                extra += f" ({100 * (v / base - 1):+.0f}%)"
+        lines.append(f"- {m}: {v:.4f} s planning per 100 m{extra}.")
+    return "\n".join(lines)
+
+
+def _e3_findings(groups) -> str:
+    lines = ["**Measured** (success = mission status reached or explored):"]
+    for label, g in groups.items():
+        c, gr = g.metrics["coverage_fraction"], g.metrics["greedy_coverage_fraction"]
+        lines.append(
+            f"- {label}: {g.metrics['monitors'].value:.1f} monitors, coverage {c.value:.1%} vs "
+            f"greedy {gr.value:.1%} on the true map; LOS links held "
+            f"{g.metrics['los_link_fraction'].format()} of the time."
+        )
+    return "\n".join(lines)
+
+
+def _e2_findings(groups) -> str:
+    lines = ["**Measured.**"]
+    if "astar-only" in groups:
+        g = groups["astar-only"]
+        e = g.metrics["collisions_dynamic"]
+        lines.append(
+            f"- A*-only tracking of the static plan: {e.value:.2f} disc collisions per run "
+            f"(95% CI {e.lo:.2f}-{e.hi:.2f})."
+        )
+    if "fused" in groups:
+        e = groups["fused"].metrics["collisions_dynamic"]
+        lines.append(
+            f"- Exploratory A* + improved DWA: {e.value:.2f} disc collisions per run "
+            f"(95% CI {e.lo:.2f}-{e.hi:.2f})."
+        )
+    r = _ratio(groups, "fused", "classic-dwa", "smoothness_per_step")
+    if math.isfinite(r):
+        lines.append(
+            f"- Smoothness cost per step, improved / classic DWA: {r:.2f} "
+            f"({100 * (1 - r):.0f}% lower; the paper reports about 50%)."
+        )
+    return "\n".join(lines)
