@@ -357,17 +357,24 @@ class LocalTuning:
     ----------
     lookahead : float
         Carrot distance along the path, m.
+    path_vertex_spacing : float
+        The path reaches the controller thinned to about one vertex per this many metres (the
+        critics' cost grows with the vertices); 0 keeps every vertex, m. Mission-side: not
+        passed to the controller.
     """
 
     _where: typing.ClassVar[str] = "control"
     lookahead: float = 0.8
+    path_vertex_spacing: float = 0.5
 
     def __post_init__(self):
         for f in fields(self):
             v = getattr(self, f.name)
             if isinstance(v, float):
                 _pos(
-                    f"{self._where}.{f.name}", v, zero_ok=f.name in ("gamma", "intrusion_fraction")
+                    f"{self._where}.{f.name}",
+                    v,
+                    zero_ok=f.name in ("gamma", "intrusion_fraction", "path_vertex_spacing"),
                 )
             else:
                 _int_least(f"{self._where}.{f.name}", v, 1)
@@ -378,6 +385,7 @@ class LocalTuning:
         """Keyword overrides for the controller; ``intrusion_fraction`` (of ``safety_margin``,
         m) becomes its ``max_intrusion``."""
         out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out.pop("path_vertex_spacing")
         frac = out.pop("intrusion_fraction", None)
         if frac is not None:
             out["max_intrusion"] = frac * safety_margin
@@ -443,7 +451,8 @@ class DWATuning(MPCTuning):
 
 @dataclass(frozen=True)
 class PursuitTuning(LocalTuning):
-    """``control.pursuit``: the pure pursuit of the A*-only baseline.
+    """``control.pursuit``: the pure pursuit of the A*-only baseline. It follows the path's
+    polyline itself, so the path keeps every vertex (a thinned path's chords cut corners).
 
     Attributes
     ----------
@@ -453,6 +462,7 @@ class PursuitTuning(LocalTuning):
 
     _where: typing.ClassVar[str] = "control.pursuit"
     lookahead: float = 0.3
+    path_vertex_spacing: float = 0.0
 
 
 _CRITIC_VALUE = (bool, int, float, str)

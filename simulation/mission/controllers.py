@@ -88,10 +88,13 @@ def pursue(pose, path: np.ndarray, limits, lookahead: float) -> Command:
     return Command(v, w, vy)
 
 
-def path_window(path: np.ndarray, xy, length: float = ControlConfig.path_window) -> np.ndarray:
+def path_window(
+    path: np.ndarray, xy, length: float = ControlConfig.path_window, spacing: float = 0.5
+) -> np.ndarray:
     """The part of a polyline from the vertex nearest to ``xy`` onwards, cut after ``length``
     metres: the local controllers only need what lies within their horizon, and scoring against
-    a whole route costs time proportional to its length."""
+    a whole route costs time proportional to its length. Vertices are thinned to about one per
+    ``spacing`` metres (0 keeps them all)."""
     p = np.asarray(path, dtype=float)
     if len(p) <= 2:
         return p
@@ -99,9 +102,12 @@ def path_window(path: np.ndarray, xy, length: float = ControlConfig.path_window)
     seg = p[i0:]
     cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(seg, axis=0).T))])
     seg = seg[: int(np.searchsorted(cum, length, side="right")) + 1]
+    if spacing <= 0:
+        return seg
     # vertices every ~0.5 m are plenty for the path-distance critic (its cost grows with them)
     step = max(
-        1, int(round(0.5 / max(float(np.median(np.diff(cum))) if len(cum) > 1 else 0.5, 1e-6)))
+        1,
+        int(round(spacing / max(float(np.median(np.diff(cum))) if len(cum) > 1 else 0.5, 1e-6))),
     )
     return np.vstack([seg[:-1:step], seg[-1:]])
 

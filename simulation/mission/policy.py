@@ -152,6 +152,7 @@ def control(m) -> None:
 
     sc = m.scenario
     lead = m.n - 1
+    spacing = sc.control.tuning().path_vertex_spacing
     waiting = waiting_robots(m)
     for i in range(m.n):
         if m.chain.is_monitor(i):
@@ -169,7 +170,7 @@ def control(m) -> None:
             if m.leader_done_status is not None or path is None or len(path) == 0:
                 cmd = stop_command(m, i)
             else:
-                seg = path_window(path, state.pose.xy, sc.control.path_window)
+                seg = path_window(path, state.pose.xy, sc.control.path_window, spacing)
                 ref = Reference(goal=seg[-1], path=seg if len(seg) >= 2 else None)
                 res = m.local[i].command(state, ref, obs)
                 m.solve_times.append(res.solve_time_s)
@@ -271,7 +272,8 @@ def follow(m, i: int, state: State, obs) -> Command:
     # the predecessor's trail from where the follower is up to its virtual robot
     upto = np.vstack([trail[: k_virt + 1], virt[None, :2]]) if k_virt >= 0 else virt[None, :2]
     k_me = int(np.argmin(np.hypot(*(upto - me).T)))
-    seg = path_window(upto[k_me:], me, sc.control.path_window)
+    spacing = sc.control.tuning().path_vertex_spacing
+    seg = path_window(upto[k_me:], me, sc.control.path_window, spacing)
     from chainscout.planning.local import Reference
 
     ref = Reference(goal=virt[:2], path=seg if len(seg) >= 2 else None)

@@ -200,3 +200,60 @@ def test_a_stalled_convoy_deploys_instead_of_timing_out():
     assert s["stalls"] == 3
     assert s["sim_time_s"] == pytest.approx(4.5, abs=0.15)
     assert s["collisions"] == 0
+
+
+def _demo(**sections) -> Mission:
+    from chainscout.simulation.scenario import resolve_scenario
+
+    m = Mission(resolve_scenario("demo").with_overrides(**sections), record_frames=False)
+    m.reset()
+    return m
+
+
+def test_indifferent_discs_never_turn_back_and_yielding_ones_do():
+    yielding = _demo(sim={"max_time": 20.0, "seed": 2}, dynamic={"count": 3, "speed": 0.5})
+    yielding.run()
+    indifferent = _demo(
+        sim={"max_time": 20.0, "seed": 2},
+        dynamic={"count": 3, "speed": 0.5, "behaviour": "indifferent"},
+    )
+    indifferent.run()
+    assert yielding.disc_yields > 0
+    assert indifferent.disc_yields == 0
+
+
+def test_truth_obstacles_hand_the_discs_to_the_controllers_and_keep_them_off_the_map():
+    from chainscout.simulation.mission import policy
+
+    m = _demo(control={"obstacles": "truth", "point_memory": True})
+    for _ in range(5):
+        m.step()
+    obs = policy.obstacles(m, m.n - 1)
+    discs = np.array([st.xy for st in m.world.disc_states])
+    assert obs.n_discs == (m.n - 1) + len(discs)
+    np.testing.assert_allclose(obs.centers[m.n - 1 :], discs)
+    v = np.array([st.velocity for st in m.world.disc_states])
+    np.testing.assert_allclose(obs.velocities[m.n - 1 :], v)
+    # disc and teammate returns are removed from what is mapped
+    from chainscout.simulation.lidar import STATIC_LABEL
+
+    for s in m.scans_static:
+        assert np.all(s.labels[s.hits] == STATIC_LABEL)
+
+
+def test_a_lone_robot_on_the_static_route_reaches_the_goal():
+    m = _demo(
+        team={"n_robots": 1},
+        chain={"deploy": False},
+        exploration={"planner": "static"},
+        control={"local": "pure-pursuit", "every_steps": 1},
+        dynamic={"count": 0},
+        sim={"max_time": 60.0},
+    )
+    s = m.run()
+    assert s["status"] == "reached" and s["monitors"] == [0]
+    assert s["collisions"] == 0
+    goal_gap = float(np.hypot(*(m.world.pose(0).xy - m.goal_xy)))
+    assert goal_gap <= m.scenario.exploration.goal_tolerance + 0.05
+    # it drove the planned route, not a detour
+    assert s["robots"][0]["path_length_m"] < 1.2 * m.route.length_m
