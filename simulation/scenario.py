@@ -257,12 +257,17 @@ class MappingConfig:
     ----------
     every_steps : int
         Map update period in steps; scans taken in between are integrated together.
+    teammate_margin : float
+        Returns within ``team.radius`` plus this of a teammate's position are its body and stay
+        out of the map, m.
     """
 
     every_steps: int = 2
+    teammate_margin: float = 0.1
 
     def __post_init__(self):
         _need(self.every_steps >= 1, "mapping.every_steps", f"must be >= 1, got {self.every_steps}")
+        _pos("mapping.teammate_margin", self.teammate_margin, zero_ok=True)
 
 
 @dataclass(frozen=True)
@@ -282,8 +287,13 @@ class DynamicConfig:
     track_match : float
         A confirmed track this close to a true disc counts as tracking it (scoring only), m.
     behaviour : str
-        ``yield``: a disc about to touch a robot turns back (pedestrians who do not walk into
-        people); ``indifferent``: discs keep their course and only bounce off walls.
+        ``yield``: a disc about to come within ``yield_gap`` of a robot turns back (pedestrians
+        who do not walk into people); ``indifferent``: discs keep their course and only bounce
+        off walls.
+    yield_gap : float
+        Gap a yielding disc keeps from the robots, m.
+    start_distance : float
+        Randomly placed discs start at least this far from every robot, m.
     placement : str
         ``random``: anywhere free, 2.5 m or more from the robots; ``route``: on the shortest
         path from start to goal on the true map, at 25-75 % of its length (so every run meets
@@ -297,6 +307,8 @@ class DynamicConfig:
     track_match: float = 1.0
     behaviour: str = "yield"
     placement: str = "random"
+    yield_gap: float = 0.05
+    start_distance: float = 2.5
 
     def __post_init__(self):
         _need(0 <= self.count <= 50, "dynamic.count", f"must be in [0, 50], got {self.count}")
@@ -306,6 +318,8 @@ class DynamicConfig:
         _pos("dynamic.track_match", self.track_match)
         _choice("dynamic.behaviour", self.behaviour, DISC_BEHAVIOURS)
         _choice("dynamic.placement", self.placement, DISC_PLACEMENTS)
+        _pos("dynamic.yield_gap", self.yield_gap, zero_ok=True)
+        _pos("dynamic.start_distance", self.start_distance, zero_ok=True)
 
 
 @dataclass(frozen=True)
@@ -557,6 +571,9 @@ class ControlConfig:
     reach_time, reach_margin : float
         Obstacles farther than ``team.v_max * reach_time + team.radius + reach_margin`` (s, m)
         cannot matter to a controller and are left out.
+    crop_margin : float
+        Obstacle points are cropped once per scan to the reach plus this, m, which covers the
+        motion until the next scan.
     dwa, dwa_classic, mpc, pursuit : LocalTuning
         Tuning of each local controller (:class:`DWATuning`, :class:`ClassicDWATuning`,
         :class:`MPCTuning`, :class:`PursuitTuning`).
@@ -589,6 +606,7 @@ class ControlConfig:
     goal_tolerance_cells: float = 0.35
     reach_time: float = 1.5
     reach_margin: float = 0.3
+    crop_margin: float = 0.5
     dwa: DWATuning = field(default_factory=DWATuning)
     dwa_classic: ClassicDWATuning = field(default_factory=ClassicDWATuning)
     mpc: MPCTuning = field(default_factory=MPCTuning)
@@ -610,13 +628,27 @@ class ControlConfig:
         )
         for n in ("path_window", "obstacle_voxel", "goal_tolerance", "goal_tolerance_cells"):
             _pos(f"control.{n}", getattr(self, n))
-        for n in ("brake_margin", "reach_time", "reach_margin"):
+        for n in ("brake_margin", "reach_time", "reach_margin", "crop_margin"):
             _pos(f"control.{n}", getattr(self, n), zero_ok=True)
         _need(
             self.critics is None or len(self.critics) > 0,
             "control.critics",
             "must list at least one critic (leave it out for the controller's own)",
         )
+        if self.critics is not None:
+            _need(
+                self.local != "pure-pursuit",
+                "control.critics",
+                "the pure pursuit scores nothing and takes no critics",
+            )
+            from chainscout.planning.local.critics import build_critics
+
+            # the names, fields and weights are checked against the critic registry now, not
+            # when a mission first builds its controllers
+            try:
+                build_critics([spec.as_dict() for spec in self.critics])
+            except ConfigError as e:
+                raise ConfigError(f"control.critics: {e}") from None
         _choice("control.obstacles", self.obstacles, OBSTACLE_SOURCES)
         _need(
             not self.point_memory or self.obstacles == "truth",

@@ -59,12 +59,13 @@ def step_discs(m) -> None:
         return
     P = m.true_poses()[:, :2]
     r = m.scenario.team.radius
+    gap = m.scenario.dynamic.yield_gap
     for k, st in enumerate(m.world.disc_states):
         rad = m.world.discs[k].radius
         xy0, v0, wp0 = before[k]
         d_new = np.hypot(*(P - st.xy).T)
         d_old = np.hypot(*(P - xy0).T)
-        if np.any((d_new < rad + r + 0.05) & (d_new < d_old)):
+        if np.any((d_new < rad + r + gap) & (d_new < d_old)):
             st.xy, st.waypoint = xy0, wp0
             st.velocity = -v0 if m.world.discs[k].mode == "bounce" else v0
             m.disc_yields += 1

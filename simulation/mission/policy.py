@@ -140,7 +140,7 @@ def obstacle_points(m, i: int) -> np.ndarray:
             # right at the robot cannot shadow the walls behind it
             pts = np.vstack([m._point_memory[i], pts])
         # a margin wider than the reach covers the motion until the next scan
-        full = crop_points(pts, xy, m._reach_radius + 0.5, c.obstacle_voxel)
+        full = crop_points(pts, xy, m._reach_radius + c.crop_margin, c.obstacle_voxel)
         if c.point_memory:
             m._point_memory[i] = full
         m._crop_cache[i] = (key, full)

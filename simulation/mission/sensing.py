@@ -95,7 +95,7 @@ def mappable(m, s: LidarScan, i: int) -> LidarScan:
             np.hypot(pts[:, None, 0] - others[None, :, 0], pts[:, None, 1] - others[None, :, 1]),
             axis=1,
         )
-        known = s.hits & (d < m.scenario.team.radius + 0.1)
+        known = s.hits & (d < m.scenario.team.radius + m.scenario.mapping.teammate_margin)
     if not known.any():
         return s
     return LidarScan(s.ranges, s.angles, s.hits & ~known, s.pose, s.max_range, s.time, s.labels)

@@ -206,8 +206,8 @@ def place_discs_on_route(sc: Scenario, grid: OccupancyGrid, route, rng) -> list:
 
 def place_discs(sc: Scenario, grid: OccupancyGrid, poses: np.ndarray, rng, route=None) -> list:
     """``dynamic.count`` discs: on ``route`` (``dynamic.placement: route``, see
-    :func:`place_discs_on_route`) or at random free places (room for them, 2.5 m from every
-    robot), each with a random heading; a ``waypoints`` disc patrols to a second random free
+    :func:`place_discs_on_route`) or at random free places (room for them,
+    ``dynamic.start_distance`` from every robot), each with a random heading; a ``waypoints`` disc patrols to a second random free
     place."""
     from chainscout.simulation.world import DiscParams
 
@@ -222,7 +222,7 @@ def place_discs(sc: Scenario, grid: OccupancyGrid, poses: np.ndarray, rng, route
     free = np.argwhere(clear > d.radius + grid.resolution)
     xy = grid.cell_to_world(free)
     far = np.min(np.stack([np.hypot(*(xy - p[:2]).T) for p in poses]), axis=0)
-    xy = xy[far > 2.5]
+    xy = xy[far > d.start_distance]
     if xy.shape[0] < d.count:
         raise ConfigError(f"dynamic.count: no room for {d.count} moving discs on this map")
     out = []

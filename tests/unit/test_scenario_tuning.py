@@ -101,7 +101,7 @@ def test_critics_passed_only_when_given(monkeypatch):
     seen = []
     monkeypatch.setattr(local, "make_controller", lambda name, limits, **kw: seen.append(kw))
     make_local_controller(Scenario(), 0.1, 0.03)
-    crit = [{"name": "path", "weight": 2.0}, {"name": "obstacle", "weight": 1.0, "mu": 0.1}]
+    crit = [{"name": "path", "weight": 2.0}, {"name": "clearance", "weight": 1.0, "mu": 0.1}]
     make_local_controller(scenario_from_dict({"control": {"critics": crit}}), 0.1, 0.03)
     assert "critics" not in seen[0]
     assert seen[1]["critics"] == crit
@@ -130,3 +130,41 @@ def test_a_tuning_override_changes_the_mission():
 
     assert ekf_error() == ekf_error(odometry_noise=[0.02, 0.01])
     assert not np.isclose(ekf_error(), ekf_error(odometry_noise=[0.3, 0.2]))
+
+
+def test_named_critics_from_yaml_reach_the_mission_controllers(tmp_path):
+    from chainscout.simulation.mission import Mission
+
+    p = tmp_path / "critics.yaml"
+    p.write_text(
+        "team: {n_robots: 2}\n"
+        "sim: {max_time: 1.0}\n"
+        "control:\n"
+        "  critics:\n"
+        "    - {name: goal, weight: 1.0}\n"
+        "    - {name: clearance, weight: 0.8, mu: 0.1, lam: 0.2}\n"
+        "    - {name: path, weight: 0.5}\n"
+    )
+    sc = load_scenario(p)
+    m = Mission(sc, record_frames=False)
+    m.reset()
+    got = [(c.name, c.weight) for c in m.local[-1].critics]
+    assert got == [("goal", 1.0), ("clearance", 0.8), ("path", 0.5)]
+    m.run()  # drives with them
+
+
+@pytest.mark.parametrize(
+    "entry, field",
+    [
+        ("{name: curvature, weight: 1.0}", "control.critics: unknown critic 'curvature'"),
+        (
+            "{name: clearance, weight: 1.0, sigma: 2}",
+            "control.critics: critic 'clearance': unknown field",
+        ),
+    ],
+)
+def test_bad_named_critics_fail_at_load_naming_the_field(tmp_path, entry, field):
+    p = tmp_path / "bad.yaml"
+    p.write_text(f"control:\n  critics: [{entry}]\n")
+    with pytest.raises(ConfigError, match=str(p).replace(".", r"\.") + ": " + field):
+        load_scenario(p)
