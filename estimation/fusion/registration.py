@@ -194,15 +194,26 @@ def _prior_check(rel, rel0, params: FusionParams) -> str:
     """The registration's change of the estimated relative pose must be plausible under the
     estimates' own uncertainty (``loop_gate_sigma`` standard deviations): a match one door
     further along a corridor is not."""
-    g = params.loop_gate_sigma
+    miss = _gate(rel, rel0, *_prior_variances(rel0, params), params.loop_gate_sigma)
+    return f"correction {miss} implausible under the pose estimates" if miss else ""
+
+
+def _prior_variances(rel0, params: FusionParams) -> tuple[float, float]:
+    """Variances (m^2, rad^2) of a relative pose ``rel0`` between two views taken from their
+    pose estimates (each with the prior sigmas; heading error swings the far view sideways)."""
     var_th = 2.0 * params.prior_sigma_theta**2
-    var_xy = 2.0 * params.prior_sigma_xy**2 + float(rel0[:2] @ rel0[:2]) * var_th
-    dxy = float(np.hypot(*(rel[:2] - rel0[:2])))
-    dth = abs(wrap_angle(rel[2] - rel0[2]))
+    return 2.0 * params.prior_sigma_xy**2 + float(rel0[:2] @ rel0[:2]) * var_th, var_th
+
+
+def _gate(rel, pred, var_xy: float, var_th: float, g: float) -> str:
+    """How far ``rel`` misses ``pred`` ("0.42 m", "0.120 rad") when outside ``g`` standard
+    deviations in translation or heading; "" inside both gates."""
+    dxy = float(np.hypot(*(rel[:2] - pred[:2])))
+    dth = abs(wrap_angle(rel[2] - pred[2]))
     if dxy > g * np.sqrt(var_xy):
-        return f"correction {dxy:.2f} m implausible under the pose estimates"
+        return f"{dxy:.2f} m"
     if dth > g * np.sqrt(var_th):
-        return f"correction {dth:.3f} rad implausible under the pose estimates"
+        return f"{dth:.3f} rad"
     return ""
 
 
@@ -222,13 +233,7 @@ def _loop_check(s, t, rel, rel0, odo, params: FusionParams) -> str:
         source = "odometry chain"
     else:
         pred = rel0
-        var_th = 2.0 * params.prior_sigma_theta**2
-        var_xy = 2.0 * params.prior_sigma_xy**2 + float(rel0[:2] @ rel0[:2]) * var_th
+        var_xy, var_th = _prior_variances(rel0, params)
         source = "estimated poses"
-    dxy = float(np.hypot(*(rel[:2] - pred[:2])))
-    dth = abs(wrap_angle(rel[2] - pred[2]))
-    if dxy > g * np.sqrt(var_xy):
-        return f"loop disagrees with the {source} by {dxy:.2f} m"
-    if dth > g * np.sqrt(var_th):
-        return f"loop disagrees with the {source} by {dth:.3f} rad"
-    return ""
+    miss = _gate(rel, pred, var_xy, var_th, g)
+    return f"loop disagrees with the {source} by {miss}" if miss else ""
