@@ -701,6 +701,44 @@ class FollowConfig:
 
 
 @dataclass(frozen=True)
+class EvasionConfig:
+    """Evasion of a disc that comes head-on in a passage too narrow to pass it: the moving
+    robot retreats to the nearest pocket off the disc's way on the known map
+    (:func:`chainscout.planning.evasion.find_pocket`), waits there until the disc has gone by,
+    then resumes its route.
+
+    Attributes
+    ----------
+    enabled : bool
+        Evade at all.
+    trigger_time : float
+        A disc closing on the robot counts as a threat when it would come within its band of
+        the robot within this time, s.
+    margin : float
+        Gap kept from walls and from the disc's swept band, m.
+    time_margin : float
+        The pocket must be reached this long before the disc, s.
+    max_distance : float
+        Farthest pocket looked for, m of path.
+    max_time : float
+        An evasion gives up (the route is resumed) after this long, s.
+    """
+
+    enabled: bool = True
+    trigger_time: float = 8.0
+    margin: float = 0.05
+    time_margin: float = 1.0
+    max_distance: float = 6.0
+    max_time: float = 40.0
+
+    def __post_init__(self):
+        for n in ("trigger_time", "max_distance", "max_time"):
+            _pos(f"evasion.{n}", getattr(self, n))
+        _pos("evasion.margin", self.margin, zero_ok=True)
+        _pos("evasion.time_margin", self.time_margin, zero_ok=True)
+
+
+@dataclass(frozen=True)
 class SimConfig:
     """Time and seeding.
 
@@ -802,6 +840,7 @@ class Scenario:
     exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
     follow: FollowConfig = field(default_factory=FollowConfig)
+    evasion: EvasionConfig = field(default_factory=EvasionConfig)
     chain: ChainParams = field(default_factory=ChainParams)
     sim: SimConfig = field(default_factory=SimConfig)
     output: OutputConfig = field(default_factory=OutputConfig)
@@ -1038,6 +1077,7 @@ __all__ = [
     "CriticSpec",
     "DWATuning",
     "DynamicConfig",
+    "EvasionConfig",
     "ExplorationConfig",
     "FollowConfig",
     "LocalTuning",

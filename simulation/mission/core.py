@@ -12,6 +12,7 @@ from chainscout.core.errors import ChainscoutError, ConfigError
 from chainscout.core.types import Command
 from chainscout.simulation.mission import (
     estimate,
+    evade,
     outputs,
     physics,
     policy,
@@ -97,6 +98,7 @@ class Mission:
         self.k = 0
         self.status = STATUS_RUNNING
         policy.reset(self)
+        evade.reset(self)
         physics.reset(self)
         sensing.reset(self)
         estimate.reset(self)

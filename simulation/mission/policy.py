@@ -19,7 +19,7 @@ from chainscout.core.kinematics import rollout
 from chainscout.core.kinematics import step as kin_step
 from chainscout.core.se2 import compose
 from chainscout.core.types import Command, Pose2D, State
-from chainscout.simulation.mission import estimate
+from chainscout.simulation.mission import estimate, evade
 from chainscout.simulation.mission.constants import (
     STATUS_EXPLORED,
     STATUS_REACHED,
@@ -172,6 +172,7 @@ def control(m) -> None:
             else:
                 seg = path_window(path, state.pose.xy, sc.control.path_window, spacing)
                 ref = Reference(goal=seg[-1], path=seg if len(seg) >= 2 else None)
+                ref = evade.reference(m, i, state, ref, obs)
                 res = m.local[i].command(state, ref, obs)
                 m.solve_times.append(res.solve_time_s)
                 m.local_status[res.status] = m.local_status.get(res.status, 0) + 1

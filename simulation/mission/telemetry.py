@@ -234,6 +234,7 @@ def summary(m) -> dict:
         "follower_status": dict(m.follower_status),
         "replans": m.replans,
         "disc_yields": m.disc_yields,
+        "evasions": list(m.evasions),
         "stalls": m.stalls,
         "planning_time_s": m.planning_time,
         "control_time_s": m.control_time,
