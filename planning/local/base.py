@@ -27,7 +27,10 @@ from chainscout.core.validation import check_nonneg, check_positive  # noqa: F40
 # follower (formation.control FollowerResult.status): one spelling, hyphenated, defined here only.
 STATUS_OK = "ok"
 STATUS_FALLBACK_DWA = "fallback-dwa"  # the optimiser failed this step; the improved DWA answered
-STATUS_SAFE_STOP = "safe-stop"  # no admissible motion; braking at the acceleration limit
+# no admissible motion: the braking profile (one period of a window command, then braking to
+# rest at the acceleration limits) whose first contact comes latest; with nothing else clear of
+# the walls, braking at the acceleration limit straight away
+STATUS_SAFE_STOP = "safe-stop"
 STATUS_STUCK_RECOVERY = "stuck-recovery"  # no progress detected; rotating / backing off
 STATUS_REPLAN = "replan-requested"  # recovery exhausted; the global planner should replan
 STATUS_GOAL_REACHED = "goal-reached"  # within the goal tolerance; braking to rest
@@ -139,7 +142,29 @@ class Obstacles:
         t = np.asarray(times, dtype=float).reshape(-1, 1, 1)
         return self.centers[None] + t * self.velocities[None]
 
-    def nearest_along(self, xy, times, k_points: int, k_discs: int) -> Obstacles:
+    def disc_radii_at(self, times, sigma0: float = 0.0, growth: float = 0.0) -> np.ndarray:
+        """Disc radii grown by the prediction uncertainty: ``radius + sigma0 + growth * t``.
+
+        Parameters
+        ----------
+        times : array_like
+            ``(T,)`` times from now, s.
+        sigma0 : float
+            Uncertainty of the current position, m.
+        growth : float
+            Growth of the uncertainty with the prediction time, m/s.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(T, K)`` radii, m.
+        """
+        t = np.asarray(times, dtype=float).reshape(-1, 1)
+        return self.radii[None] + (float(sigma0) + float(growth) * t)
+
+    def nearest_along(
+        self, xy, times, k_points: int, k_discs: int, sigma0: float = 0.0, growth: float = 0.0
+    ) -> Obstacles:
         """The obstacles that matter along a predicted path.
 
         Parameters
@@ -150,12 +175,14 @@ class Obstacles:
             ``(T,)`` times of those positions from now, s (discs are moved to them).
         k_points, k_discs : int
             How many static points / discs to keep.
+        sigma0, growth : float
+            Disc prediction uncertainty (m, m/s), see :meth:`disc_radii_at`.
 
         Returns
         -------
         Obstacles
             The ``k_points`` points nearest to any position (nearest first) and the ``k_discs``
-            discs whose surface comes nearest to the position of the same time.
+            discs whose (grown) surface comes nearest to the position of the same time.
         """
         traj = np.asarray(xy, dtype=float).reshape(-1, 2)
         pts = self.points
@@ -165,8 +192,9 @@ class Obstacles:
         if not self.n_discs:
             return Obstacles(points=pts)
         c = self.disc_centers_at(times)  # (T, K, 2)
-        dd = np.min(np.hypot(*(c - traj[:, None, :]).transpose(2, 0, 1)), axis=0)
-        idx = np.argsort(dd - self.radii)[:k_discs]
+        gap = np.hypot(*(c - traj[:, None, :]).transpose(2, 0, 1))
+        gap = gap - self.disc_radii_at(times, sigma0, growth)
+        idx = np.argsort(np.min(gap, axis=0))[:k_discs]
         return Obstacles(
             points=pts,
             centers=self.centers[idx],

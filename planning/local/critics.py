@@ -16,6 +16,7 @@ HeadingCritic          ``|angle_diff(theta_goal, theta_T)|``        Eq. 15 (minu
 ObstacleInverseCritic  ``1 / max(d_centre, eps)``                  Eq. 13 / classic DWA
 SpeedCritic            ``v_max - v``                               classic DWA velocity term
 PathDistanceCritic     mean distance of the poses to the A* path   (waypoint following)
+DynamicClearance       ``mean_t sum_k (max(mu - g_tk, 0) / mu)^2``  (moving discs in time)
 =====================  ==========================================  ===========================
 
 Writing a critic
@@ -39,7 +40,10 @@ decorating it with :func:`register_critic`.
 Clearance ``d`` is the *gap*: distance from the robot's disc (radius ``robot_radius``) to the
 nearest obstacle surface (a LiDAR point, or a moving disc at its constant-velocity prediction),
 negative when overlapping. ``sqrt(d2 + 1e-12)`` is used in both forms so that gradients exist
-everywhere.
+everywhere. A disc predicted ``t`` seconds ahead may be grown by an uncertainty
+``sigma0 + growth * t`` (:meth:`Obstacles.disc_radii_at`); :class:`CriticContext` and
+:class:`SymContext` carry that disc model so that every gap (the clearance critics, the
+samplers' admissibility, the NMPC's constraints) sees the same predicted discs.
 """
 
 from __future__ import annotations
@@ -132,6 +136,8 @@ def clearance(
     dt: float,
     robot_radius: float,
     method: str = "auto",
+    sigma0: float = 0.0,
+    growth: float = 0.0,
 ) -> np.ndarray:
     """Gap from the robot disc to the nearest obstacle surface at every predicted pose.
 
@@ -145,6 +151,11 @@ def clearance(
         Step, s.
     robot_radius : float
         Robot disc radius, m.
+    method : str
+        Point search, see :func:`point_clearance_sq`.
+    sigma0, growth : float
+        Disc prediction uncertainty: radii grow to ``radius + sigma0 + growth * t``
+        (m, m/s); points are not grown.
 
     Returns
     -------
@@ -159,7 +170,8 @@ def clearance(
         t = (np.arange(poses.shape[1]) + 1.0) * dt
         c = obstacles.disc_centers_at(t)  # (T, K, 2)
         d = np.sqrt(np.sum((xy[:, :, None, :] - c[None]) ** 2, axis=-1) + _EPS2)
-        best = np.minimum(best, np.min(d - obstacles.radii, axis=-1))
+        r = obstacles.disc_radii_at(t, sigma0, growth)  # (T, K)
+        best = np.minimum(best, np.min(d - r[None], axis=-1))
     return best - robot_radius
 
 
@@ -236,6 +248,10 @@ class CriticContext:
         ``(K, 2)`` path polyline, m.
     clearance_method : str
         Passed to :func:`clearance`.
+    disc_sigma0 : float
+        Uncertainty of the discs' current positions, m (grows their radii in :attr:`gaps`).
+    disc_growth : float
+        Growth of that uncertainty with the prediction time, m/s.
     """
 
     poses: np.ndarray
@@ -249,6 +265,8 @@ class CriticContext:
     robot_radius: float = 0.0
     path: np.ndarray | None = None
     clearance_method: str = "auto"
+    disc_sigma0: float = 0.0
+    disc_growth: float = 0.0
     _cache: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -259,13 +277,27 @@ class CriticContext:
     def gaps(self) -> np.ndarray:
         """``(N, T)`` gap to the nearest obstacle surface at each pose, m (computed once)."""
         return clearance(
-            self.poses, self.obstacles, self.dt, self.robot_radius, self.clearance_method
+            self.poses,
+            self.obstacles,
+            self.dt,
+            self.robot_radius,
+            self.clearance_method,
+            self.disc_sigma0,
+            self.disc_growth,
         )
 
     @cached_property
     def start_gap(self) -> float:
-        """Gap at the current pose, discs where they are now, m (negative when overlapping)."""
-        g = clearance(self.start[None, None, :], self.obstacles, 0.0, self.robot_radius, "scan")
+        """Gap at the current pose, discs where they are now (grown by ``disc_sigma0``), m
+        (negative when overlapping)."""
+        g = clearance(
+            self.start[None, None, :],
+            self.obstacles,
+            0.0,
+            self.robot_radius,
+            "scan",
+            self.disc_sigma0,
+        )
         return float(g[0, 0])
 
     @cached_property
@@ -300,6 +332,11 @@ class SymContext:
         Robot disc radius, m.
     path : casadi.SX or casadi.MX or None
         ``(K, 2)`` path polyline.
+    n_points : int
+        How many of the first obstacle rows are static points (not grown, not moving); the
+        rest are discs.
+    disc_sigma0, disc_growth : float
+        Disc prediction uncertainty (m, m/s), as in :class:`CriticContext`.
     """
 
     poses: object
@@ -311,21 +348,50 @@ class SymContext:
     limits: KinematicLimits
     robot_radius: float = 0.0
     path: object = None
+    n_points: int = 0
+    disc_sigma0: float = 0.0
+    disc_growth: float = 0.0
 
     @property
     def horizon(self) -> int:
         return int(self.poses.shape[0])
 
     def gaps(self, t: int):
-        """``(K, 1)`` gaps of pose ``t`` to every obstacle row (moved to time ``(t+1) dt``)."""
+        """``(K, 1)`` gaps of pose ``t`` to every obstacle row (moved to time ``(t+1) dt``,
+        disc rows grown by the uncertainty)."""
         return sym_gaps(
-            self.poses[t, 0], self.poses[t, 1], self.obstacles, (t + 1) * self.dt, self.robot_radius
+            self.poses[t, 0],
+            self.poses[t, 1],
+            self.obstacles,
+            (t + 1) * self.dt,
+            self.robot_radius,
+            self.n_points,
+            self.disc_sigma0,
+            self.disc_growth,
         )
 
 
-def sym_gaps(x, y, obstacles, time_s: float, robot_radius: float):
+def disc_inflation(n_rows: int, n_static: int, time_s: float, sigma0: float, growth: float):
+    """``(n_rows,)`` radius added to each obstacle row at ``time_s`` s: 0 for the first
+    ``n_static`` rows (points), ``sigma0 + growth * time_s`` (m) for the disc rows."""
+    out = np.zeros(n_rows)
+    out[n_static:] = float(sigma0) + float(growth) * float(time_s)
+    return out
+
+
+def sym_gaps(
+    x,
+    y,
+    obstacles,
+    time_s: float,
+    robot_radius: float,
+    n_static: int = 0,
+    sigma0: float = 0.0,
+    growth: float = 0.0,
+):
     """CasADi ``(K, 1)`` gaps of position ``(x, y)`` to obstacle rows ``[cx, cy, vx, vy, r]``
-    predicted at ``time_s`` (the same formula as :func:`clearance`)."""
+    predicted at ``time_s`` (the same formula as :func:`clearance`); rows after the first
+    ``n_static`` are grown by ``sigma0 + growth * time_s`` (m)."""
     import casadi as ca
 
     o = obstacles
@@ -333,7 +399,10 @@ def sym_gaps(x, y, obstacles, time_s: float, robot_radius: float):
     cx = o[:, 0] + time_s * o[:, 2]
     cy = o[:, 1] + time_s * o[:, 3]
     d = ca.sqrt((ca.repmat(x, k, 1) - cx) ** 2 + (ca.repmat(y, k, 1) - cy) ** 2 + _EPS2)
-    return d - o[:, 4] - robot_radius
+    g = d - o[:, 4] - robot_radius
+    if sigma0 or growth:
+        g = g - ca.DM(disc_inflation(k, n_static, time_s, sigma0, growth))
+    return g
 
 
 # ------------------------------------------------------------------------------------------------
@@ -638,6 +707,11 @@ class GaussianClearanceCritic(Critic):
         xy = ctx.poses[..., :2]
         d = np.sqrt(np.sum((xy[:, :, None, :] - c[None]) ** 2, axis=-1) + _EPS2)
         g = d - rows[:, 4] - ctx.robot_radius
+        n_pts = ctx.obstacles.n_points
+        infl = [
+            disc_inflation(rows.shape[0], n_pts, ti, ctx.disc_sigma0, ctx.disc_growth) for ti in t
+        ]
+        g = g - np.stack(infl)[None]
         return _softmin_np(g, self.softmin, axis=-1)
 
     def evaluate(self, ctx):
@@ -855,6 +929,78 @@ class PathDistanceCritic(Critic):
         return total / sym.horizon
 
 
+@register_critic
+class DynamicClearanceCritic(Critic):
+    """Clearance to the moving discs where they will be, dimensionless.
+
+    Each disc is moved at constant velocity to the time ``t_k = (k + 1) dt`` of pose ``k`` and
+    grown to ``r_k = radius + sigma0 + growth * t_k`` (its position is less certain the further
+    ahead it is predicted); with ``g_kj`` the gap of pose ``k`` to disc ``j``, the cost is
+    ``(1/T) sum_k sum_j (max(mu - g_kj, 0) / mu)^2``: 0 while every disc stays ``mu`` away, 1 per
+    step in contact, growing further with the overlap. A disc crossing ahead that will have
+    moved on costs little; one coming at the robot costs a lot, though both may be as near now.
+    Static points are left to the other clearance critics.
+
+    Parameters
+    ----------
+    weight : float
+        Multiplier.
+    mu : float
+        Gap below which a disc costs, m (> 0).
+    sigma0 : float
+        Uncertainty of a disc's current position, m (>= 0).
+    growth : float
+        Growth of that uncertainty with the prediction time, m/s (>= 0).
+    """
+
+    name = "dynamic_clearance"
+
+    def __init__(
+        self, weight: float = 1.0, mu: float = 0.5, sigma0: float = 0.0, growth: float = 0.0
+    ):
+        super().__init__(weight)
+        if not (np.isfinite(mu) and mu > 0):
+            raise ValueError(f"DynamicClearanceCritic.mu must be > 0, got {mu!r}")
+        for n, v in (("sigma0", sigma0), ("growth", growth)):
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"DynamicClearanceCritic.{n} must be >= 0, got {v!r}")
+        self.mu, self.sigma0, self.growth = float(mu), float(sigma0), float(growth)
+
+    def evaluate(self, ctx):
+        o = ctx.obstacles
+        T = ctx.poses.shape[1]
+        if not o.n_discs:
+            return np.zeros(ctx.n)
+        t = (np.arange(T) + 1.0) * ctx.dt
+        c = o.disc_centers_at(t)  # (T, K, 2)
+        d = np.sqrt(np.sum((ctx.poses[:, :, None, :2] - c[None]) ** 2, axis=-1) + _EPS2)
+        g = d - o.disc_radii_at(t, self.sigma0, self.growth)[None] - ctx.robot_radius
+        h = np.maximum(self.mu - g, 0.0) / self.mu
+        return np.sum(h * h, axis=(1, 2)) / T
+
+    def evaluate_casadi(self, sym):
+        import casadi as ca
+
+        o = sym.obstacles[sym.n_points :, :]
+        if o.shape[0] == 0:
+            return ca.DM(0.0)
+        total = 0
+        for t in range(sym.horizon):
+            g = sym_gaps(
+                sym.poses[t, 0],
+                sym.poses[t, 1],
+                o,
+                (t + 1) * sym.dt,
+                sym.robot_radius,
+                0,
+                self.sigma0,
+                self.growth,
+            )
+            h = ca.fmax(self.mu - g, 0.0) / self.mu
+            total += ca.sumsqr(h)
+        return total / sym.horizon
+
+
 @dataclass(frozen=True)
 class CostWeights:
     """The paper's evaluation function G = alpha*goal + beta*smoothness + gamma*clearance +
@@ -879,6 +1025,17 @@ class CostWeights:
         Width of the clearance Gaussian, m (Eq. 14).
     one_sided : bool
         Clearance only penalises gaps below ``mu`` (the paper's form is two-sided).
+    dynamic_weight : float
+        Weight of the time-aware clearance to the moving discs
+        (:class:`DynamicClearanceCritic`; 0 leaves it out).
+    dynamic_mu : float
+        Gap below which a predicted disc costs, m.
+    disc_sigma0 : float
+        Uncertainty of a disc's current position, m: the discs' radii grow to
+        ``radius + disc_sigma0 + disc_growth * t`` at a prediction ``t`` s ahead, in the dynamic
+        clearance term and in every gap the controllers check (admissibility, constraints).
+    disc_growth : float
+        Growth of that uncertainty with the prediction time, m/s.
     """
 
     alpha: float = 1.0
@@ -889,17 +1046,22 @@ class CostWeights:
     mu: float = 0.4
     lam: float = 0.25
     one_sided: bool = True
+    dynamic_weight: float = 0.5
+    dynamic_mu: float = 0.4
+    disc_sigma0: float = 0.02
+    disc_growth: float = 0.05
 
     def __post_init__(self):
-        check_positive(self, "lam")
+        check_positive(self, "lam", "dynamic_mu")
         check_nonneg(self, "alpha", "beta", "gamma", "delta", "path_weight", "mu")
+        check_nonneg(self, "dynamic_weight", "disc_sigma0", "disc_growth")
 
     def critics(self, smooth: bool = False) -> list[Critic]:
         """The critic set; ``smooth=True`` gives the differentiable variants the NMPC uses
         (stage-wise mean clearance with a soft minimum, cosine heading fading out within 0.3 m of
         the goal, goal cone rounded over 0.05 m, path distance soft-minimised over segments and
-        rounded over 0.1 m)."""
-        return [
+        rounded over 0.1 m). The dynamic clearance term comes last, when its weight is > 0."""
+        out = [
             GoalDistanceCritic(self.alpha, smoothing=0.05 if smooth else 0.0),
             SmoothnessCritic(self.beta),
             GaussianClearanceCritic(
@@ -917,6 +1079,16 @@ class CostWeights:
                 smoothing=0.1 if smooth else 0.0,
             ),
         ]
+        if self.dynamic_weight > 0:
+            out.append(
+                DynamicClearanceCritic(
+                    self.dynamic_weight,
+                    mu=self.dynamic_mu,
+                    sigma0=self.disc_sigma0,
+                    growth=self.disc_growth,
+                )
+            )
+        return out
 
 
 def total_cost(critics, ctx: CriticContext) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -933,6 +1105,7 @@ __all__ = [
     "CostWeights",
     "Critic",
     "CriticContext",
+    "DynamicClearanceCritic",
     "GaussianClearanceCritic",
     "GoalDistanceCritic",
     "HeadingCritic",
@@ -946,6 +1119,7 @@ __all__ = [
     "critic_fields",
     "critic_from_spec",
     "critic_names",
+    "disc_inflation",
     "obstacle_matrix",
     "obstacles_from_matrix",
     "path_distance_sq",

@@ -12,6 +12,7 @@ from chainscout.core.kinematics import KinematicLimits, rollout
 from chainscout.planning.local import (
     Critic,
     CriticContext,
+    DynamicClearanceCritic,
     GaussianClearanceCritic,
     GoalDistanceCritic,
     HeadingCritic,
@@ -246,6 +247,8 @@ ALL_CRITICS = [
     PathDistanceCritic(0.6, softmin=20.0),
     PathDistanceCritic(0.6, softmin=20.0, smoothing=0.1),
     PathDistanceCritic(0.6, smoothing=0.1),
+    DynamicClearanceCritic(1.2, mu=0.8),
+    DynamicClearanceCritic(0.9, mu=1.5, sigma0=0.05, growth=0.2),
 ]
 
 
@@ -264,7 +267,7 @@ def test_numpy_and_casadi_agree(critic, lim):
     G = ca.SX.sym("G", 2)
     O = ca.SX.sym("O", K, 5)
     W = ca.SX.sym("W", ctx.path.shape[0], 2)
-    sym = SymContext(P, U, Up, G, O, ctx.dt, lim, ctx.robot_radius, W)
+    sym = SymContext(P, U, Up, G, O, ctx.dt, lim, ctx.robot_radius, W, ctx.obstacles.n_points)
     f = ca.Function("f", [P, U, Up, G, O, W], [critic.casadi(sym)])
     rows = obstacle_matrix(ctx.obstacles, ctx.obstacles.n_points, ctx.obstacles.n_discs, [0, 0])
     expected = critic.score(ctx)

@@ -57,7 +57,7 @@ def test_registry_lists_the_built_in_controllers_and_critics():
     assert set(critic_names()) >= {"goal", "smoothness", "clearance", "heading", "path"}
     assert {"obstacle", "speed"} <= set(critic_names())
     assert [e["name"] for e in default_critics("dwa")] == [
-        "goal", "smoothness", "clearance", "heading", "path"
+        "goal", "smoothness", "clearance", "heading", "path", "dynamic_clearance"
     ]  # fmt: skip
     assert [e["name"] for e in default_critics("dwa-classic")] == ["heading", "speed", "obstacle"]
     clearance = default_critics("mpc", gamma=0.3)[2]
@@ -89,7 +89,9 @@ def test_a_list_without_the_clearance_critic_changes_the_choice():
     states = _states(8, seed=2)
     ref = _commands(make_controller("dwa", LIM), states)
     blind = make_controller("dwa", LIM, critics=entries)
-    assert [c.name for c in blind.critics] == ["goal", "smoothness", "heading", "path"]
+    assert [c.name for c in blind.critics] == [
+        "goal", "smoothness", "heading", "path", "dynamic_clearance"
+    ]  # fmt: skip
     assert not np.array_equal(_commands(blind, states), ref)
 
 
@@ -157,7 +159,7 @@ def test_register_controller_adds_a_name():
         assert built[-1][1] == {"x": 1} and built[-1][0][0].name == "goal"
         # without a default_critics function the listing reads the built controller
         assert [e["name"] for e in default_critics("test-dwa")] == [
-            "goal", "smoothness", "clearance", "heading", "path"
+            "goal", "smoothness", "clearance", "heading", "path", "dynamic_clearance"
         ]  # fmt: skip
     finally:
         from chainscout.planning.local import factory
