@@ -14,6 +14,21 @@ meets a moving disc, the one clear of static obstacles whose first contact comes
 (``info["evade"]``): braking in place would wait for a disc that does not give way. No
 admissible sample otherwise -> brake at the acceleration limit, status ``"safe-stop"``.
 
+Passive safety (improved DWA, ``passive_safety=True``, the default)
+-------------------------------------------------------------------
+Moving discs are judged where they will be: every gap moves each disc at constant velocity to
+the time of the pose and grows its radius to ``radius + disc_sigma0 + disc_growth * t``. Eq. 18
+is extended to a braking rollout: a sample is admissible only if, after one period at its
+command, braking to rest at the acceleration limits on every channel stays clear of the points
+and of the grown discs until the robot is at rest (:func:`planning.local.passive.braking_check`,
+one compiled pass over the batch). A contact, if any, then finds the robot standing. When no
+sample is admissible and discs are about, the robot follows the braking profile (one period of a
+window command, then braking to rest) that stays clear of the points and whose first disc
+contact comes latest, the robot at rest watched for ``predict_time``; ties go to the sample whose
+constant-command rollout stays farthest away. Status ``"safe-stop"``, ``info["evade"]``. With a
+negative ``v_min`` (or the mecanum ``vy``) in the window, this backs (or slides) away from a disc
+coming head-on. Without discs, or with every profile meeting a point, it brakes at the limit.
+
 Differences from PythonRobotics' ``dynamic_window_approach.py``: the rollout is the project's
 Euler step (position from the heading *before* the step; PythonRobotics turns first), and
 obstacles may be moving discs; the scoring and sampling are otherwise the same, including its
@@ -57,6 +72,7 @@ from chainscout.planning.local.critics import (
     clearance,
     total_cost,
 )
+from chainscout.planning.local.passive import braking_check
 from chainscout.planning.local.stuck import StuckMonitor, StuckParams
 
 _DEG = math.pi / 180.0
@@ -211,6 +227,11 @@ class ImprovedDWAParams(CostWeights):
         Samples per window axis (``n_vy`` only for mecanum).
     braking : bool
         Apply the braking-distance admissibility of Eq. 18.
+    passive_safety : bool
+        Admit only samples after which braking to rest stays clear of the points and the
+        predicted, grown discs until at rest; with none, follow the braking profile whose first
+        contact comes latest (see the module docstring). The disc model is ``disc_sigma0`` (m)
+        and ``disc_growth`` (m/s) of :class:`planning.local.critics.CostWeights`.
     robot_radius : float
         Robot disc radius, m.
     goal_tolerance : float
@@ -233,6 +254,7 @@ class ImprovedDWAParams(CostWeights):
     n_vy: int = 5
     n_omega: int = 21
     braking: bool = True
+    passive_safety: bool = True
     robot_radius: float = 0.3
     goal_tolerance: float = 0.15
     lookahead: float = 1.5
@@ -287,13 +309,41 @@ class _DynamicWindowController(GuardedController, ABC):
         self.dt = float(params.dt)
         self.critics = list(critics)
         self.stuck = StuckMonitor(params.stuck, self.dt) if params.stuck is not None else None
+        self._check = None  # the last braking check (passive safety), per sample
 
     @abstractmethod
     def _samples(self, u: np.ndarray) -> np.ndarray:
         """``(N, m)`` constant-command samples of the dynamic window around ``u``."""
 
+    def _disc_model(self) -> tuple[float, float]:
+        """``(sigma0, growth)`` of the disc prediction (m, m/s); none for the classic DWA."""
+        return 0.0, 0.0
+
     def _admissible(self, ctx: CriticContext) -> np.ndarray:
         return self._clear(ctx)[0]
+
+    def _floors(self, ctx: CriticContext) -> tuple[float, float, bool]:
+        """Gap floors ``(points, discs)`` (m) the motions must keep above, and whether the robot
+        is inside its margin (see :meth:`_clear`)."""
+        if ctx.start_gap > 0.0:
+            return 0.0, 0.0, False
+        o, r = ctx.obstacles, self.params.robot_radius
+        start = ctx.start[None, None, :]
+        p_floor = d_floor = 0.0
+        if o.n_points:
+            s0 = float(clearance(start, Obstacles(points=o.points), 0.0, r, "scan")[0, 0])
+            limit = -self.params.max_intrusion
+            if s0 > 0.0:
+                p_floor = 0.0
+            elif s0 > limit:
+                p_floor = max(s0 - FLOOR_SLACK, limit)
+            else:
+                p_floor = s0 - 1e-9
+        if o.n_discs:
+            discs = Obstacles(centers=o.centers, velocities=o.velocities, radii=o.radii)
+            d0 = float(clearance(start, discs, 0.0, r, "scan", ctx.disc_sigma0)[0, 0])
+            d_floor = 0.0 if d0 > 0.0 else d0 - FLOOR_SLACK
+        return p_floor, d_floor, True
 
     def _clear(self, ctx: CriticContext) -> tuple[np.ndarray, bool]:
         """Samples whose trajectories keep clear, and whether the robot is inside its margin.
@@ -306,27 +356,18 @@ class _DynamicWindowController(GuardedController, ABC):
         walk the robot into a wall a few millimetres at a time. The disc gaps may not drop below
         the current disc gap less the slack. Other obstacles keep the floor 0.
         """
-        if ctx.start_gap > 0.0:
+        p_floor, d_floor, inside = self._floors(ctx)
+        if not inside:
             return np.all(ctx.gaps > 0.0, axis=1), False
         o, r, m = ctx.obstacles, self.params.robot_radius, self.params.clearance_method
-        start = ctx.start[None, None, :]
         ok = np.ones(ctx.n, dtype=bool)
         if o.n_points:
             pts = Obstacles(points=o.points)
-            s0 = float(clearance(start, pts, 0.0, r, "scan")[0, 0])
-            limit = -self.params.max_intrusion
-            if s0 > 0.0:
-                floor = 0.0
-            elif s0 > limit:
-                floor = max(s0 - FLOOR_SLACK, limit)
-            else:
-                floor = s0 - 1e-9
-            ok &= np.all(clearance(ctx.poses, pts, self.dt, r, m) > floor, axis=1)
+            ok &= np.all(clearance(ctx.poses, pts, self.dt, r, m) > p_floor, axis=1)
         if o.n_discs:
             discs = Obstacles(centers=o.centers, velocities=o.velocities, radii=o.radii)
-            d0 = float(clearance(start, discs, 0.0, r, "scan")[0, 0])
-            floor = 0.0 if d0 > 0.0 else d0 - FLOOR_SLACK
-            ok &= np.all(clearance(ctx.poses, discs, self.dt, r, m) > floor, axis=1)
+            g = clearance(ctx.poses, discs, self.dt, r, m, ctx.disc_sigma0, ctx.disc_growth)
+            ok &= np.all(g > d_floor, axis=1)
         return ok, True
 
     def _postprocess(self, u_best, u_now, status):
@@ -353,6 +394,7 @@ class _DynamicWindowController(GuardedController, ABC):
         controls = np.broadcast_to(samples[:, None, :], (samples.shape[0], T, samples.shape[1]))
         poses = rollout(pose, controls, self.dt, self.limits.model)
         carrot = reference.carrot(pose, p.lookahead)
+        sigma0, growth = self._disc_model()
         ctx = CriticContext(
             poses=poses,
             controls=controls,
@@ -365,18 +407,22 @@ class _DynamicWindowController(GuardedController, ABC):
             robot_radius=p.robot_radius,
             path=self.path_window(reference, pose),
             clearance_method=p.clearance_method,
+            disc_sigma0=sigma0,
+            disc_growth=growth,
         )
         total, terms = total_cost(self.critics, ctx)
         ok = self._admissible(ctx) & np.isfinite(total)
         info = {"n_samples": int(samples.shape[0]), "n_admissible": int(ok.sum()), "carrot": carrot}
         if not ok.any() and obstacles.n_discs:
-            i = self._evade(ctx, total)
+            i, status = self._evade(ctx, total)
             if i is not None:
                 info["evade"] = True
                 info["min_gap"] = float(np.min(ctx.gaps[i]))
+                if self._check is not None:
+                    info["time_to_contact"] = float(self._check.time_to_contact[i])
                 cost_terms = {k: float(v[i]) for k, v in terms.items()}
                 return self._result(
-                    samples[i].copy(), STATUS_OK, cost_terms, t0, samples.shape[0], poses[i], info
+                    samples[i].copy(), status, cost_terms, t0, samples.shape[0], poses[i], info
                 )
         if not ok.any():
             u = brake(u_now, self.limits, self.dt)
@@ -390,11 +436,12 @@ class _DynamicWindowController(GuardedController, ABC):
         return self._result(u_best, status, cost_terms, t0, samples.shape[0], poses[i], info)
 
     # -- helpers ---------------------------------------------------------------------------------
-    def _evade(self, ctx: CriticContext, total: np.ndarray) -> int | None:
-        """The sample to take when every one meets a moving disc within the horizon: among the
-        samples clear of the static obstacles, the one whose first contact comes latest (then
-        the one that stays farthest away). Braking in place would wait for a disc that does not
-        give way. None when no sample is clear of the static obstacles (the caller brakes)."""
+    def _evade(self, ctx: CriticContext, total: np.ndarray) -> tuple[int | None, str]:
+        """The sample (and the status to report) when every one meets a moving disc within the
+        horizon: among the samples clear of the static obstacles, the one whose first contact
+        comes latest (then the one that stays farthest away). Braking in place would wait for a
+        disc that does not give way. None when no sample is clear of the static obstacles (the
+        caller brakes)."""
         static = Obstacles(points=ctx.obstacles.points)
         if static.n_points:
             s_gap = clearance(
@@ -404,11 +451,14 @@ class _DynamicWindowController(GuardedController, ABC):
         else:
             free = np.ones(ctx.n, dtype=bool)
         if not free.any():
-            return None
+            return None, STATUS_OK
         hit = ctx.gaps <= 0.0
         first = np.where(hit.any(axis=1), np.argmax(hit, axis=1), hit.shape[1])
         first = np.where(free, first, -1)
-        late = first == first.max()
+        return self._latest(ctx, first == first.max()), STATUS_OK
+
+    @staticmethod
+    def _latest(ctx: CriticContext, late: np.ndarray) -> int:
         # contact times tie at the step resolution: among the latest, keep the farthest away
         # over the horizon (backing or turning away), not the cheapest towards the goal
         room = np.where(late, np.sum(np.minimum(ctx.gaps, 1.0), axis=1), -np.inf)
@@ -497,8 +547,28 @@ class ImprovedDWA(_DynamicWindowController):
         grids = np.meshgrid(*axes, indexing="ij")
         return np.stack([g.ravel() for g in grids], axis=1)
 
+    def _disc_model(self):
+        return self.params.disc_sigma0, self.params.disc_growth
+
     def _admissible(self, ctx):
         ok, inside = self._clear(ctx)
+        self._check = None
+        if self.params.passive_safety:
+            p_floor, d_floor, _ = self._floors(ctx)
+            self._check = braking_check(
+                ctx.start,
+                ctx.controls[:, 0, :],
+                self.limits,
+                self.dt,
+                ctx.obstacles,
+                self.params.robot_radius,
+                ctx.disc_sigma0,
+                ctx.disc_growth,
+                p_floor,
+                d_floor,
+                watch_s=self.params.predict_time,
+            )
+            ok &= self._check.ok
         if self.params.braking:
             u = ctx.controls[:, 0, :-1]  # linear channels
             speed = np.sqrt(np.sum(u * u, axis=1))
@@ -510,6 +580,20 @@ class ImprovedDWA(_DynamicWindowController):
             if not inside:
                 ok &= (speed <= np.sqrt(2.0 * gap * self.limits.a_max)) | slowest
         return ok
+
+    def _evade(self, ctx, total):
+        """Without passive safety, as the classic DWA. With it: the braking profile clear of
+        the points whose first disc contact comes latest, reported as ``"safe-stop"`` (see the
+        module docstring)."""
+        if self._check is None:
+            return super()._evade(ctx, total)
+        free = ~self._check.static_hit & np.isfinite(total)
+        if not free.any():
+            return None, STATUS_SAFE_STOP
+        ttc = np.where(free, self._check.time_to_contact, -np.inf)
+        # contact times are multiples of dt: the same step counts as a tie
+        late = free & (ttc >= np.max(ttc) - 1e-9)
+        return self._latest(ctx, late), STATUS_SAFE_STOP
 
 
 __all__ = [

@@ -135,6 +135,7 @@ def nmpc_fallback(params: NMPCParams) -> ImprovedDWA:
             robot_radius=params.robot_radius,
             goal_tolerance=params.goal_tolerance,
             lookahead=params.lookahead,
+            passive_safety=params.passive_safety,
             stuck=None,
         )
     )

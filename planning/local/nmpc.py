@@ -24,6 +24,23 @@ or unsafe solve falls back to the injected fallback controller for that step (th
 that :func:`planning.local.factory.make_controller` builds; status ``"fallback-dwa"``), and if
 that finds nothing admissible, or there is none, to a braking stop (``"safe-stop"``); nothing is
 raised.
+
+Moving discs and passive safety
+-------------------------------
+The discs in the clearance constraints, the cost and the checks are predicted at constant
+velocity to each stage's time and grown to ``radius + disc_sigma0 + disc_growth * t`` (the
+improved DWA's disc model, :class:`planning.local.critics.CostWeights`); the cost includes the
+time-aware :class:`planning.local.critics.DynamicClearanceCritic`. Passive safety is not a
+constraint of the NLP: a terminal rest constraint would shorten every plan to a stop within the
+horizon and change the optimum far from any disc. Instead, with ``passive_safety`` (the
+default), the first control of a solution must pass the improved DWA's braking test
+(:func:`planning.local.passive.braking_check`: one period at that control, then braking to rest
+at the acceleration limits stays clear of the points and the grown discs until at rest), on top
+of the whole predicted trajectory being clear. A solution that fails is rejected
+(``info["reject"] = "not passively safe"``) and the fallback answers: the improved DWA, which
+samples only passively safe motions and otherwise follows the braking profile whose first contact
+comes latest (``"safe-stop"``). Every command the NMPC sends is therefore passively safe when one
+exists in its window.
 """
 
 from __future__ import annotations
@@ -61,6 +78,7 @@ from chainscout.planning.local.critics import (
     sym_gaps,
     total_cost,
 )
+from chainscout.planning.local.passive import braking_check
 from chainscout.planning.local.stuck import StuckMonitor, StuckParams
 
 SOLVERS = ("fatrop", "ipopt")
@@ -161,6 +179,10 @@ class NMPCParams(CostWeights):
         Each step, also score the fallback's (the improved DWA's) best sample as an initial
         guess and start from whichever of it and the shifted previous solution is cheaper (costs
         one DWA pass).
+    passive_safety : bool
+        Accept a solution only if braking to rest after its first control stays clear of the
+        points and the predicted, grown discs until at rest; otherwise the fallback answers
+        (see the module docstring). Also given to the fallback DWA.
     stuck : StuckParams or None
         Progress watchdog and recovery.
     """
@@ -183,6 +205,7 @@ class NMPCParams(CostWeights):
     goal_tolerance: float = 0.15
     lookahead: float = 1.5
     seed_with_dwa: bool = True
+    passive_safety: bool = True
     stuck: StuckParams | None = field(default_factory=StuckParams)
 
     def __post_init__(self):
@@ -304,8 +327,11 @@ class NMPCController(GuardedController):
             ubg.extend(np.broadcast_to(hi, (n,)).tolist())
             eq.extend([is_eq] * n)
 
-        def clear(xy, k, s):  # soft clearance of pose k (k = 1..N)
-            gaps = sym_gaps(xy[0], xy[1], obs, k * self.dt, p.robot_radius)
+        def clear(xy, k, s):  # soft clearance of pose k (k = 1..N), discs grown to time k dt
+            gaps = sym_gaps(
+                xy[0], xy[1], obs, k * self.dt, p.robot_radius,
+                p.k_points, p.disc_sigma0, p.disc_growth,
+            )  # fmt: skip
             add(gaps + s, p.margin, np.inf, False)
 
         slacks = []
@@ -336,6 +362,9 @@ class NMPCController(GuardedController):
             limits=lim,
             robot_radius=p.robot_radius,
             path=path,
+            n_points=p.k_points,
+            disc_sigma0=p.disc_sigma0,
+            disc_growth=p.disc_growth,
         )
         f = 0
         for c in self.critics:
@@ -439,11 +468,20 @@ class NMPCController(GuardedController):
             du = control_steps(self.limits, self.dt)
             U[0] = np.clip(U[0], u_now - du, u_now + du)
             poses = rollout(pose, U[None], self.dt, self.limits.model)
-            gaps = clearance(poses, obstacles, self.dt, p.robot_radius)
+            gaps = clearance(
+                poses, obstacles, self.dt, p.robot_radius, "auto", p.disc_sigma0, p.disc_growth
+            )
             slack = x[self._s_idx]
             info["max_slack"] = float(np.max(slack))
             info["min_gap"] = float(np.min(gaps))
-            if np.all(gaps > 0.0):
+            passive = True
+            if p.passive_safety and np.all(gaps > 0.0):
+                chk = braking_check(
+                    pose, U[:1], self.limits, self.dt, obstacles, p.robot_radius,
+                    p.disc_sigma0, p.disc_growth,
+                )  # fmt: skip
+                passive = bool(chk.ok[0])
+            if np.all(gaps > 0.0) and passive:
                 self._warm = x
                 ctx = CriticContext(
                     poses=poses,
@@ -456,11 +494,13 @@ class NMPCController(GuardedController):
                     limits=self.limits,
                     robot_radius=p.robot_radius,
                     path=self._path_window(reference, pose),
+                    disc_sigma0=p.disc_sigma0,
+                    disc_growth=p.disc_growth,
                 )
                 _, terms = total_cost(self._report_critics, ctx)
                 cost_terms = {k: float(v[0]) for k, v in terms.items()}
                 return self._result(U[0], STATUS_OK, cost_terms, t0, iters, poses[0], info)
-            info["reject"] = "predicted collision"
+            info["reject"] = "predicted collision" if passive else "not passively safe"
         # failure: the fallback for this step, else a braking stop. An unconverged but finite
         # iterate still seeds the next solve (it is closer than a cold start).
         self._warm = x if x is not None and np.all(np.isfinite(x)) else None
@@ -529,6 +569,8 @@ class NMPCController(GuardedController):
             limits=self.limits,
             robot_radius=self.params.robot_radius,
             path=self._path_window(reference, pose),
+            disc_sigma0=self.params.disc_sigma0,
+            disc_growth=self.params.disc_growth,
         )
         total, _ = total_cost(self.critics, ctx)
         viol = np.maximum(self.params.margin - ctx.gaps, 0.0)
@@ -546,7 +588,9 @@ class NMPCController(GuardedController):
         p = self.params
         traj = x0[self._z_idx[:, :2]]
         times = np.arange(self._N + 1) * self.dt
-        sel = obstacles.nearest_along(traj, times, p.k_points, p.k_discs)
+        sel = obstacles.nearest_along(
+            traj, times, p.k_points, p.k_discs, p.disc_sigma0, p.disc_growth
+        )
         return obstacle_matrix(sel, p.k_points, p.k_discs, pose)
 
 

@@ -250,7 +250,8 @@ def test_same_inputs_same_commands(name):
 
     c = make_controller(name, LIM)
     first = run(c)
-    assert np.abs(first[:, 0]).max() > 0.3  # it moved
+    # it moved (the improved DWA slows for the disc crossing its line, grown by its uncertainty)
+    assert np.abs(first[:, 0]).max() > 0.2
     c.reset()
     np.testing.assert_array_equal(run(c), first)
     np.testing.assert_array_equal(run(make_controller(name, LIM)), first)
@@ -307,12 +308,14 @@ def test_disc_in_a_corridor_is_evaded_not_waited_for():
     walls = np.vstack([np.column_stack([xs, np.full_like(xs, 0.25)]),
                        np.column_stack([xs, np.full_like(xs, -0.25)])])  # fmt: skip
     obs = Obstacles(points=walls, centers=[[0.7, 0.0]], velocities=[[-0.3, 0.0]], radii=[0.2])
-    for c in (
-        ClassicDWA(DWAParams(limits=LIM, robot_radius=0.15, stuck=None)),
-        ImprovedDWA(ImprovedDWAParams(limits=LIM, robot_radius=0.15, stuck=None)),
+    # the classic DWA reports the evasion as "ok"; the improved DWA's passive safety follows
+    # the braking profile whose contact comes latest and reports "safe-stop"
+    for c, status in (
+        (ClassicDWA(DWAParams(limits=LIM, robot_radius=0.15, stuck=None)), "ok"),
+        (ImprovedDWA(ImprovedDWAParams(limits=LIM, robot_radius=0.15, stuck=None)), "safe-stop"),
     ):
         res = c.command(State(Pose2D(0, 0, 0), v=0.0), Reference(goal=[3.0, 0.0]), obs)
-        assert res.status == "ok" and res.info["evade"]
+        assert res.status == status and res.info["evade"]
         assert res.command.v < 0.0  # backs away from the disc
     # without the disc the corridor is free: no evasion
     res = c.command(State(Pose2D(0, 0, 0)), Reference(goal=[3.0, 0.0]), Obstacles(points=walls))

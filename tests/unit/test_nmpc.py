@@ -54,7 +54,9 @@ def test_closed_loop_respects_limits_and_avoids_discs(fatrop):
         assert np.all(gaps > 0)
         assert res.trajectory.shape == (15, 3)
         assert res.iterations > 0 and res.info["solver"] == "fatrop"
-    assert runs[-1][0][0] > 2.0  # made progress past the first disc
+    # made progress past the first disc (x = 1.5 m; more slowly than without the discs' growing
+    # uncertainty and the time-aware clearance term)
+    assert runs[-1][0][0] > 1.6
 
 
 def test_same_cost_terms_as_improved_dwa(fatrop):
@@ -64,7 +66,7 @@ def test_same_cost_terms_as_improved_dwa(fatrop):
     res_d = dwa.command(State(Pose2D(0, 0, 0)), Reference(goal=[3, 0], path=[[0, 0], [3, 0]]),
                         DISCS)  # fmt: skip
     assert set(res.cost_terms) == set(res_d.cost_terms) == {
-        "goal", "smoothness", "clearance", "heading", "path"
+        "goal", "smoothness", "clearance", "heading", "path", "dynamic_clearance"
     }  # fmt: skip
 
 
@@ -200,7 +202,9 @@ def test_solver_exception_is_reported_not_raised():
     res = c.command(State(Pose2D(0, 0, 0), v=0.5), Reference(goal=[4, 1]), DISCS)
     assert res.status == "fallback-dwa"
     assert res.info["return_status"].startswith("exception: Error in Function::call")
-    assert res.command.v == pytest.approx(0.6)  # the DWA's step: accelerates within its window
+    # the DWA's step: accelerates within its window (less than the full 0.1 m/s step: the discs'
+    # grown radii and the dynamic clearance term make it more careful)
+    assert 0.5 < res.command.v <= 0.6 + 1e-9
     # boxed in as well: the fallback's fallback is the braking stop
     res = c.command(State(Pose2D(0, 0, 0), v=0.5), Reference(goal=[4, 1]),
                     Obstacles(points=[[0.1, 0.0]]))  # fmt: skip
