@@ -44,6 +44,14 @@ def _braking_scan(
         static = False
         rest = False
         tr = 0.0
+        # gap of the nearest disc at the previous check: the contact time is interpolated
+        # within the step (contacts of profiles a few cm apart would otherwise tie at dt)
+        g_prev = np.inf
+        for j in range(discs.shape[0]):
+            dx = x - discs[j, 0]
+            dy = y - discs[j, 1]
+            g = np.sqrt(dx * dx + dy * dy + _EPS2) - discs[j, 4] - sigma0 - radius
+            g_prev = min(g_prev, g)
         for _ in range(_MAX_STEPS):
             if not rest:
                 moving = False
@@ -74,18 +82,25 @@ def _braking_scan(
                     if np.sqrt(dx * dx + dy * dy + _EPS2) - radius <= pt_floor:
                         static = True
                         break
-            if first == np.inf:
+            if first == np.inf and discs.shape[0] > 0:
+                g_now = np.inf
                 for j in range(discs.shape[0]):
                     dx = x - (discs[j, 0] + t * discs[j, 2])
                     dy = y - (discs[j, 1] + t * discs[j, 3])
                     r = discs[j, 4] + sigma0 + growth * t
-                    if np.sqrt(dx * dx + dy * dy + _EPS2) - r - radius <= disc_floor:
-                        first = t
-                        break
+                    g_now = min(g_now, np.sqrt(dx * dx + dy * dy + _EPS2) - r - radius)
+                if g_now <= disc_floor:
+                    if g_prev > disc_floor and g_prev < np.inf:
+                        first = t - dt * (disc_floor - g_now) / (g_prev - g_now)
+                    else:
+                        first = t - dt
+                g_prev = g_now
             # brake every channel by at most its acceleration limit times dt
             for j in range(m):
                 d = min(max(c[j], -step[j]), step[j])
                 c[j] = c[j] - d
+                if abs(c[j]) < 1e-12:  # round-off of the subtraction: at rest
+                    c[j] = 0.0
         ok[i] = (not static) and first > tr
         ttc[i] = first
         t_rest[i] = tr
@@ -102,7 +117,8 @@ class BrakingCheck:
         ``(N,)`` bool: passively safe (clear of everything until at rest).
     time_to_contact : numpy.ndarray
         ``(N,)`` time of the first disc contact along the profile, at rest included up to
-        ``watch_s``, s (``inf``: none seen).
+        ``watch_s``, s (``inf``: none seen); interpolated linearly in the gap within the step
+        where it drops to the floor, so that profiles a few centimetres apart do not tie.
     rest_time : numpy.ndarray
         ``(N,)`` time at which the robot is at rest, s.
     static_hit : numpy.ndarray
