@@ -725,6 +725,13 @@ class SimConfig:
         rate (rad/s).
     survey_sigma : list of float
         Std of the surveyed tail pose, the chain's world anchor: position (m), heading (rad).
+    contact_window : float
+        A contact with a disc or a teammate counts as ``active`` when the robot closed on it
+        during this long before the contact began, s (see
+        :func:`~chainscout.simulation.mission.physics.classify_contact`).
+    contact_speed : float
+        Speed towards the obstacle above which the robot counts as closing on it, m/s; also
+        the speed below which a robot counts as standing for the time to collision.
     """
 
     dt: float = 0.1
@@ -735,6 +742,8 @@ class SimConfig:
     stall_distance: float = 0.2
     odometry_noise: tuple[float, float] = (0.02, 0.01)
     survey_sigma: tuple[float, float] = (0.01, 0.005)
+    contact_window: float = 0.3
+    contact_speed: float = 0.02
 
     def __post_init__(self):
         _need(0 < self.dt <= 1.0, "sim.dt", f"must be in (0, 1] s, got {self.dt}")
@@ -747,6 +756,8 @@ class SimConfig:
             _pos(f"sim.odometry_noise[{i}]", v, zero_ok=True)
         for i, v in enumerate(self.survey_sigma):
             _pos(f"sim.survey_sigma[{i}]", v)
+        _pos("sim.contact_window", self.contact_window, zero_ok=True)
+        _pos("sim.contact_speed", self.contact_speed, zero_ok=True)
 
 
 @dataclass(frozen=True)

@@ -207,6 +207,12 @@ def summary(m) -> dict:
         "realtime_factor": sim_time / wall if wall > 0 else None,
         "collisions": int(sum(m.collisions.values())),
         "collisions_by_kind": dict(m.collisions),
+        # contacts with what moves (discs and teammates), split by who closed in (see
+        # physics); wall contacts are all active (walls do not move) and are not split
+        "collisions_dynamic": int(m.contacts_active + m.contacts_passive),
+        "contacts_active": int(m.contacts_active),
+        "contacts_passive": int(m.contacts_passive),
+        "min_time_to_collision_s": float(m.min_ttc) if np.isfinite(m.min_ttc) else None,
         "coverage_fraction": None if fin["coverage"] is None else fin["coverage"].fraction,
         "explored_fraction": explored_fraction(m),
         "los_link_fraction": float(np.mean(links)) if links else None,
