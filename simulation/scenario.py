@@ -378,6 +378,14 @@ class LocalTuning:
     """
 
     _where: typing.ClassVar[str] = "control"
+    # the fields that may be 0 (weights and fractions); every other number must be > 0
+    _zero_ok: typing.ClassVar[tuple[str, ...]] = (
+        "gamma",
+        "intrusion_fraction",
+        "path_vertex_spacing",
+        "path_gain",
+        "obstacle_gain",
+    )
     lookahead: float = 0.8
     path_vertex_spacing: float = 0.5
 
@@ -388,7 +396,7 @@ class LocalTuning:
                 _pos(
                     f"{self._where}.{f.name}",
                     v,
-                    zero_ok=f.name in ("gamma", "intrusion_fraction", "path_vertex_spacing"),
+                    zero_ok=f.name in self._zero_ok,
                 )
             else:
                 _int_least(f"{self._where}.{f.name}", v, 1)
@@ -408,17 +416,35 @@ class LocalTuning:
 
 @dataclass(frozen=True)
 class ClassicDWATuning(LocalTuning):
-    """``control.dwa_classic``: the classic DWA's mission tuning.
+    """``control.dwa_classic``: the classic DWA's mission tuning. The defaults of the sampling
+    and the gains are the controller's own, as published (PythonRobotics' cost: heading, speed
+    and inverse distance, no path term); E2's ``classic-dwa-tuned`` sets the path term and the
+    lower obstacle gain with which it finishes a course.
 
     Attributes
     ----------
     intrusion_fraction : float
         A robot found inside its safety margin may go at most this fraction of
         ``team.safety_margin`` deeper while it moves on, in [0, 1].
+    predict_time : float
+        Rollout horizon, s.
+    v_resolution : float
+        Speed sampling step of the window, m/s.
+    omega_resolution : float
+        Yaw-rate sampling step of the window, rad/s.
+    path_gain : float
+        Weight of the distance to the planned path, 1/m (>= 0; 0 is the classic cost).
+    obstacle_gain : float
+        Weight of the inverse-distance term, m (>= 0).
     """
 
     _where: typing.ClassVar[str] = "control.dwa_classic"
     intrusion_fraction: float = 0.5
+    predict_time: float = 2.0
+    v_resolution: float = 0.05
+    omega_resolution: float = 0.05
+    path_gain: float = 0.0
+    obstacle_gain: float = 1.0
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ findings), :mod:`.seeds` (map seed replacement).
 from chainscout.simulation.experiments.e1 import E1_METHODS, run_e1
 from chainscout.simulation.experiments.e2 import (
     CONTROLLERS,
+    E2_METHOD_SETTINGS,
     E2_METHODS,
     GUIDANCE,
     e2_scenario,
@@ -41,6 +42,7 @@ __all__ = [
     "E1_METHODS",
     "E2",
     "E2_METHODS",
+    "E2_METHOD_SETTINGS",
     "E3",
     "E3_ENTRIES",
     "EXPERIMENTS",

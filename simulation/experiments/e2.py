@@ -26,7 +26,23 @@ E2_METHODS: dict[str, tuple[str, str]] = {
     "fused": ("exploratory", "dwa"),
     "astar-only": ("static", "pure-pursuit"),
     "classic-dwa": ("exploratory", "dwa-classic"),
+    "classic-dwa-tuned": ("exploratory", "dwa-classic"),
     "nmpc": ("exploratory", "mpc"),
+}
+# method -> its own mission tuning (dotted keys), applied over e2_settings. ``classic-dwa`` is
+# the classic DWA as published (heading, speed, inverse distance); ``classic-dwa-tuned`` gives it
+# the path term and the lower obstacle gain with which it finishes a course (the tuning of the
+# conformance suite): without them it compares a controller that cannot reach the goal.
+E2_METHOD_SETTINGS: dict[str, dict[str, Any]] = {
+    "classic-dwa-tuned": {
+        "control.dwa_classic.path_gain": 0.5,
+        # PythonRobotics' gain 1.0 suits a 1 m robot among sparse points; at 0.15 m it keeps
+        # the robot out of the corridors
+        "control.dwa_classic.obstacle_gain": 0.1,
+        "control.dwa_classic.predict_time": 1.5,
+        "control.dwa_classic.v_resolution": 0.1,
+        "control.dwa_classic.omega_resolution": 0.15,
+    },
 }
 GUIDANCE = ("exploratory", "static")
 CONTROLLERS = ("pure-pursuit", "dwa-classic", "dwa", "mpc")
@@ -74,7 +90,8 @@ def e2_scenario(scenario: str, seed: int, params: Mapping[str, Any]):
         raise ConfigError(f"E2 controller must be one of {CONTROLLERS}, got {ctrl_name!r}")
     base = resolve_scenario(scenario)
     dotted = {k: v for k, v in params.items() if "." in k}
-    data = apply_overrides(base.to_dict(), {**e2_settings(guidance, ctrl_name), **dotted})
+    settings = {**e2_settings(guidance, ctrl_name), **E2_METHOD_SETTINGS.get(method, {})}
+    data = apply_overrides(base.to_dict(), {**settings, **dotted})
     data["sim"]["seed"] = int(seed)
     last = None
     for k in range(MAP_SEED_TRIES):
@@ -111,7 +128,10 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
     dict
         ``status`` (the mission's: ``reached``, ``timeout``, ``unreachable``, ...), ``success``
         (goal reached without any contact), time, path length, contacts with moving discs and
-        walls (contact events), smoothness cost (``core.metrics``), clearance, solver time
+        walls (contact events), the disc contacts split into ``contacts_active`` (the robot drove
+        into the disc) and ``contacts_passive`` (the disc ran into a robot standing or moving
+        away), the minimum time to collision with a disc under constant velocities
+        (``min_time_to_collision_s``, None when never closing), smoothness cost (``core.metrics``), clearance, solver time
         percentiles and the per-step smoothness curve.
     """
     from chainscout.core.metrics import trajectory_metrics
@@ -135,7 +155,8 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
     curve = np.sum(np.diff(S[:, 3:6], axis=0) ** 2, axis=1)
     kinds = s["collisions_by_kind"]
     reached = s["status"] == "reached"
-    n_dyn, n_static = int(kinds["dynamic"]), int(kinds["static"])
+    # one robot: the contacts with what moves are the disc contacts
+    n_dyn, n_static = int(s["collisions_dynamic"]), int(kinds["static"])
     st = np.array(m.solve_times) * 1e3
     plan_len = float(m.route.length_m)
     path_len = float(robot["path_length_m"])
@@ -153,6 +174,9 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
         "plan_length_m": plan_len,
         "path_ratio": path_len / plan_len if reached and plan_len > 0 else math.nan,
         "collisions_dynamic": n_dyn,
+        "contacts_active": int(s["contacts_active"]),
+        "contacts_passive": int(s["contacts_passive"]),
+        "min_time_to_collision_s": s["min_time_to_collision_s"],
         "collisions_static": n_static,
         "collisions": n_dyn + n_static,
         "smoothness_cost": float(tm["smoothness"]),

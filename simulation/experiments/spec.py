@@ -77,6 +77,9 @@ E2 = Experiment(
     metrics=(
         "reached",
         "collisions_dynamic",
+        "contacts_active",
+        "contacts_passive",
+        "min_time_to_collision_s",
         "collisions_static",
         "time_s",
         "path_length_m",
@@ -88,6 +91,9 @@ E2 = Experiment(
     labels={
         "reached": "goal reached",
         "collisions_dynamic": "disc collisions",
+        "contacts_active": "active contacts",
+        "contacts_passive": "passive contacts",
+        "min_time_to_collision_s": "min TTC (s)",
         "collisions_static": "wall collisions",
         "time_s": "time (s)",
         "path_length_m": "path (m)",
