@@ -20,6 +20,13 @@ def register(sub) -> None:
     p.add_argument("experiment", metavar="E", help="E1, E2 or E3")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--seeds", type=int, default=None, help="seeds (default: the experiment's)")
+    p.add_argument(
+        "--first-seed",
+        type=int,
+        default=0,
+        metavar="N",
+        help="run seeds N .. N+seeds-1 (default 0; a later block holds out runs not tuned on)",
+    )
     p.add_argument("--quick", action="store_true", help="tiny settings (seconds; for tests)")
     p.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
     p.add_argument("--scheduler", metavar="ADDR", help="submit to a running Dask scheduler")
@@ -51,9 +58,13 @@ def run(args: argparse.Namespace) -> int:
         overrides[key.strip()] = parse_value(value.strip())
     if args.seeds is not None and args.seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
+    if args.first_seed < 0:
+        raise ValueError(f"--first-seed must be >= 0, got {args.first_seed}")
     parts = ["chainscout", "paper", exp.name, "--out", args.out]
     if args.seeds is not None:
         parts += ["--seeds", str(args.seeds)]
+    if args.first_seed:
+        parts += ["--first-seed", str(args.first_seed)]
     if args.quick:
         parts.append("--quick")
     if args.scenario:
@@ -71,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
         command=" ".join(shlex.quote(a) for a in parts),
         scenario=args.scenario,
         overrides=overrides,
+        first_seed=args.first_seed,
     )
     print(report.read_text())
     return 0

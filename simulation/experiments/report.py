@@ -29,6 +29,7 @@ def write_experiment_report(
 
     out = Path(out_dir)
     notes = [f"**Claim.** {exp.claim}"] if exp.claim else []
+    notes.append(seeds_note(rows))
     groups = {g.label: g for g in aggregate(rows, exp.metrics, "variant.method")}
     if exp.name == "E1":
         notes.append(_e1_findings(rows))
@@ -61,6 +62,27 @@ def write_experiment_report(
         labels=exp.labels,
         notes="\n\n".join(n for n in notes if n),
     )
+
+
+def seed_ranges(seeds) -> str:
+    """``"0-4, 7, 10-11"``: sorted seeds as runs of consecutive values."""
+    s = sorted({int(x) for x in seeds})
+    parts, i = [], 0
+    while i < len(s):
+        j = i
+        while j + 1 < len(s) and s[j + 1] == s[j] + 1:
+            j += 1
+        parts.append(str(s[i]) if i == j else f"{s[i]}-{s[j]}")
+        i = j + 1
+    return ", ".join(parts)
+
+
+def seeds_note(rows: Sequence[Mapping[str, Any]]) -> str:
+    """Which seeds ran (held-out seeds show here: ``--first-seed``)."""
+    seeds = {r["seed"] for r in rows if r.get("seed") is not None}
+    if not seeds:
+        return ""
+    return f"**Seeds.** {seed_ranges(seeds)} ({len(seeds)} seed{'s' if len(seeds) != 1 else ''})."
 
 
 def _ratio(groups, a: str, b: str, metric: str) -> float:

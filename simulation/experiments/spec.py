@@ -189,6 +189,7 @@ def experiment_jobs(
     seeds: int | None = None,
     quick: bool = False,
     scenario: str | None = None,
+    first_seed: int = 0,
     **overrides,
 ):
     """The sweep jobs of an experiment: ``method`` x seeds with its fixed settings.
@@ -203,19 +204,31 @@ def experiment_jobs(
         Tiny settings.
     scenario : str, optional
         Another scenario for experiments that run on one (E2, E3).
+    first_seed : int
+        The seeds are ``first_seed .. first_seed + seeds - 1`` (a later block of seeds holds
+        out runs the settings were not tuned on).
     **overrides
         Settings added to the fixed ones (dotted scenario keys for E2/E3, ``experiment astar``
         options for E1).
     """
     from chainscout.simulation.sweep import expand_jobs
 
+    if isinstance(first_seed, bool) or not isinstance(first_seed, int) or first_seed < 0:
+        raise ConfigError(f"first seed must be an integer >= 0, got {first_seed!r}")
     n = seeds if seeds is not None else (exp.quick_seeds if quick else exp.seeds)
     fixed = {**exp.fixed, **(exp.quick_fixed if quick else {}), **overrides}
     default = exp.quick_scenario if quick else exp.scenario
     if scenario is not None and not default:
         raise ConfigError(f"{exp.name} builds its own maps; it takes no scenario")
     label = scenario or default or (f"paper-{exp.name}" + ("-quick" if quick else ""))
-    return expand_jobs(label, n, {"method": list(exp.methods)}, runner=exp.runner, fixed=fixed)
+    return expand_jobs(
+        label,
+        n,
+        {"method": list(exp.methods)},
+        runner=exp.runner,
+        fixed=fixed,
+        first_seed=first_seed,
+    )
 
 
 def run_experiment(
@@ -229,21 +242,24 @@ def run_experiment(
     command: str | None = None,
     scenario: str | None = None,
     overrides: Mapping[str, Any] | None = None,
+    first_seed: int = 0,
 ) -> Path:
     """Run (or resume) one experiment into ``out_dir`` and write its report; returns report.md.
 
-    ``scenario`` and ``overrides`` are passed to :func:`experiment_jobs`.
+    ``scenario``, ``first_seed`` and ``overrides`` are passed to :func:`experiment_jobs`; the
+    report lists the seeds that ran.
     """
     from chainscout.simulation.sweep import run_sweep
 
     exp = experiment(name)
-    jobs = experiment_jobs(exp, seeds, quick, scenario, **dict(overrides or {}))
+    jobs = experiment_jobs(exp, seeds, quick, scenario, first_seed, **dict(overrides or {}))
     spec = {
         "command": command,
         "experiment": exp.name,
         "scenario": jobs[0].scenario,
         "quick": quick,
         "seeds": len({j.seed for j in jobs}),
+        "first_seed": first_seed,
         "fixed": dict(jobs[0].fixed),
         "methods": list(exp.methods),
     }

@@ -42,10 +42,16 @@ def test_e2_quick_methods_and_smoothness_curve(tmp_path):
     out = tmp_path / "e2"
     assert main(["paper", "E2", "--quick", "--out", str(out), "--no-progress"]) == 0
     rows = _by_method(load_rows(out))
-    assert set(rows) == {"fused", "astar-only", "classic-dwa", "nmpc"}
+    assert set(rows) == {"fused", "astar-only", "classic-dwa", "classic-dwa-tuned", "nmpc"}
     assert all(r["status"] != "error" for rs in rows.values() for r in rs), [
         r["error"] for rs in rows.values() for r in rs if r["status"] == "error"
     ]
+    for r in (r for rs in rows.values() for r in rs):
+        assert r["contacts_active"] + r["contacts_passive"] == r["collisions_dynamic"]
+        ttc = r["min_time_to_collision_s"]
+        assert ttc is None or ttc >= 0
+    # the tuned classic DWA is the classic controller with its own tuning
+    assert all(r["controller"] == "dwa-classic" for r in rows["classic-dwa-tuned"])
     for r in rows["astar-only"]:
         # pure pursuit on the inflated static plan never touches a wall; a step is a formula
         assert r["collisions_static"] == 0 and 0 < r["solve_time_p50_ms"] < 1.0
@@ -59,6 +65,8 @@ def test_e2_quick_methods_and_smoothness_curve(tmp_path):
     text = (out / "report.md").read_text()
     assert "smoothness_curve.png" in text and (out / "smoothness_curve.png").is_file()
     assert "| fused | 2 |" in text and "| astar-only | 2 |" in text
+    assert "| classic-dwa-tuned | 2 |" in text and "active contacts" in text
+    assert "**Seeds.** 0-1 (2 seeds)." in text
 
 
 def test_e2_same_seed_same_run():
@@ -72,12 +80,14 @@ def test_e2_same_seed_same_run():
 
 def test_experiment_jobs_and_bad_input():
     jobs = experiment_jobs(experiment("e2"), seeds=3, quick=True)
-    assert len(jobs) == 12 and {dict(j.variant)["method"] for j in jobs} == {
+    assert len(jobs) == 15 and {dict(j.variant)["method"] for j in jobs} == {
         "fused",
         "astar-only",
         "classic-dwa",
+        "classic-dwa-tuned",
         "nmpc",
     }
+    assert sorted({j.seed for j in jobs}) == [0, 1, 2]
     assert dict(jobs[0].fixed) == {"sim.max_time": 12.0} and jobs[0].scenario == "demo"
     with pytest.raises(ValueError, match="unknown experiment"):
         experiment("E9")
@@ -92,3 +102,32 @@ def test_experiment_jobs_and_bad_input():
     with pytest.raises(ValueError, match="builds its own maps"):
         experiment_jobs(experiment("E1"), seeds=1, scenario="demo")
     assert main(["paper", "E2", "--set", "novalue", "--out", "/tmp/never"]) == 2
+    assert main(["paper", "E2", "--first-seed", "-1", "--out", "/tmp/never"]) == 2
+    with pytest.raises(ValueError, match="first seed"):
+        experiment_jobs(experiment("E2"), seeds=1, first_seed=-3)
+
+
+@pytest.mark.parametrize("name", ["E1", "E2", "E3"])
+def test_first_seed_gives_held_out_seeds(name):
+    exp = experiment(name)
+    jobs = experiment_jobs(exp, seeds=3, quick=True, first_seed=100)
+    assert sorted({j.seed for j in jobs}) == [100, 101, 102]
+    assert len(jobs) == 3 * len(exp.methods)
+    # the default block starts at 0; the ids differ, so held-out runs resume apart
+    base = experiment_jobs(exp, seeds=3, quick=True)
+    assert sorted({j.seed for j in base}) == [0, 1, 2]
+    assert not {j.run_id for j in jobs} & {j.run_id for j in base}
+
+
+def test_classic_dwa_tuned_is_mission_tuning():
+    from chainscout.simulation.experiments import e2_scenario
+
+    sc, label, guidance, ctrl = e2_scenario("demo", 0, {"method": "classic-dwa-tuned"})
+    t = sc.control.dwa_classic
+    assert (label, guidance, ctrl) == ("classic-dwa-tuned", "exploratory", "dwa-classic")
+    assert (t.path_gain, t.obstacle_gain, t.predict_time) == (0.5, 0.1, 1.5)
+    assert (t.v_resolution, t.omega_resolution) == (0.1, 0.15)
+    # as published: the controller's own defaults
+    plain, *_ = e2_scenario("demo", 0, {"method": "classic-dwa"})
+    assert plain.control.dwa_classic.path_gain == 0.0
+    assert plain.control.dwa_classic.obstacle_gain == 1.0
