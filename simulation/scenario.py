@@ -152,6 +152,9 @@ class TeamConfig:
         Robot disc radius, m.
     v_max : float
         Max forward speed, m/s.
+    v_min : float
+        Min forward speed, m/s, in ``[-v_max, 0]``: negative lets a robot back away (the
+        controllers sample reverse speeds down to it); 0 drives forward only.
     omega_max : float
         Max yaw rate, rad/s.
     vy_max : float
@@ -174,6 +177,7 @@ class TeamConfig:
     model: str = "unicycle"
     radius: float = 0.15
     v_max: float = 0.6
+    v_min: float = 0.0
     omega_max: float = 1.5
     vy_max: float = 0.4
     a_max: float = 1.0
@@ -188,6 +192,11 @@ class TeamConfig:
         for n in ("radius", "v_max", "omega_max", "a_max", "alpha_max", "spacing"):
             _pos(f"team.{n}", getattr(self, n))
         _pos("team.vy_max", self.vy_max, zero_ok=True)
+        _need(
+            np.isfinite(self.v_min) and -self.v_max <= self.v_min <= 0,
+            "team.v_min",
+            f"must be in [-team.v_max, 0] = [{-self.v_max}, 0] m/s, got {self.v_min!r}",
+        )
         _pos("team.safety_margin", self.safety_margin, zero_ok=True)
         _pos("team.passage_margin", self.passage_margin, zero_ok=True)
         _need(
@@ -203,7 +212,7 @@ class TeamConfig:
         return KinematicLimits(
             model=self.model,
             v_max=self.v_max,
-            v_min=0.0,
+            v_min=self.v_min,
             vy_max=self.vy_max if self.model == "mecanum" else 0.0,
             omega_max=self.omega_max,
             a_max=self.a_max,

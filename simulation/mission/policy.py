@@ -279,7 +279,8 @@ def follow(m, i: int, state: State, obs) -> Command:
     ref = Reference(goal=virt[:2], path=seg if len(seg) >= 2 else None)
     res = m.local[i].command(state, ref, obs)
     m.local_status[res.status] = m.local_status.get(res.status, 0) + 1
-    if res.status in ("ok", "goal-reached") and abs(res.command.v) >= 0.02:
+    # any motion counts, backwards or (mecanum) sideways too
+    if res.status in ("ok", "goal-reached") and math.hypot(res.command.v, res.command.vy) >= 0.02:
         m.mode_counts["local"] += 1
         return res.command
     # The local controller is stuck (local minimum, recovery, no admissible sample) while

@@ -110,3 +110,16 @@ def test_contact_fields_validated():
         resolve_scenario("demo").with_overrides(sim={"contact_window": -0.1})
     with pytest.raises(ConfigError, match="sim.contact_speed"):
         resolve_scenario("demo").with_overrides(sim={"contact_speed": float("nan")})
+
+
+def test_team_v_min_validated_and_passed_to_the_limits():
+    from chainscout.core.errors import ConfigError
+
+    sc = resolve_scenario("demo")
+    assert sc.team.v_min == 0.0 and sc.team.limits().v_min == 0.0
+    t = sc.with_overrides(team={"v_min": -0.3, "model": "mecanum"}).team
+    assert t.limits().v_min == -0.3 and t.limits().model == "mecanum"
+    assert sc.with_overrides(team={"v_min": -0.6}).team.limits().v_min == -0.6  # = -v_max
+    for bad in (0.1, -0.7, float("nan")):
+        with pytest.raises(ConfigError, match="team.v_min"):
+            sc.with_overrides(team={"v_min": bad})
