@@ -67,6 +67,10 @@ class TrackerParams:
         Consecutive in-view misses that end a confirmed track.
     max_unobserved_s : float  # s
         A track out of every monitor's view for longer is dropped.
+    max_extent : float  # m
+        Clusters wider than this (twice the largest distance of a point from their centroid) are
+        not detections: a stretch of wall the map does not hold yet, not a target. 0 accepts
+        every size.
     """
 
     static_distance: float = 0.25
@@ -82,6 +86,7 @@ class TrackerParams:
     confirm_n: int = 5
     max_misses: int = 5
     max_unobserved_s: float = 5.0
+    max_extent: float = 0.0
 
     def __post_init__(self):
         check_positive(
@@ -90,7 +95,7 @@ class TrackerParams:
             *("meas_sigma", "init_speed_sigma", "gate_chi2", "max_unobserved_s"),
             error=ConfigError,
         )
-        check_nonneg(self, "target_radius", error=ConfigError)
+        check_nonneg(self, "target_radius", "max_extent", error=ConfigError)
         check_count(
             self, "min_cluster_points", "confirm_m", "confirm_n", "max_misses", error=ConfigError
         )
@@ -149,6 +154,8 @@ def detect(
     out = []
     for g in cluster_points(dyn, params.cluster_radius, params.min_cluster_points):
         c = dyn[g].mean(axis=0)
+        if params.max_extent > 0 and 2 * np.max(np.hypot(*(dyn[g] - c).T)) > params.max_extent:
+            continue
         if params.target_radius > 0:
             u = c - np.asarray(sensor_xy, dtype=float)
             nu = np.hypot(*u)

@@ -32,7 +32,7 @@ SCENARIO_PACKAGE = "chainscout.scenarios"
 _CHECKOUT = Path(__file__).resolve().parents[1]
 
 LOCAL_CONTROLLERS = ("dwa", "dwa-classic", "mpc", "pure-pursuit")
-OBSTACLE_SOURCES = ("scan", "truth")
+OBSTACLE_SOURCES = ("scan", "truth", "tracked")
 DISC_BEHAVIOURS = ("yield", "indifferent")
 DISC_PLACEMENTS = ("random", "route")
 FOLLOWERS = ("lyapunov", "lqr", "mpc")
@@ -616,12 +616,27 @@ class ControlConfig:
         Critics by name for the local controller, passed to it as ``critics`` only when given.
     obstacles : str
         What the local controllers are told of moving discs: ``scan`` (their LiDAR returns, as
-        points like the walls') or ``truth`` (their true centres and velocities, the ablation of
-        perfect tracking; their returns then also stay out of the map, as teammates' do).
+        points like the walls'), ``tracked`` (each robot tracks what its own scans show that the
+        known map does not explain, :mod:`chainscout.estimation.tracking`, and its controllers
+        get the confirmed tracks as moving discs; the returns the tracks explain stay out of
+        the static points and the map) or ``truth`` (the discs' true centres and velocities,
+        the ablation of perfect tracking; their returns then also stay out of the map, as
+        teammates' do).
+    track_sigmas : float
+        With ``tracked``, a track's disc is ``dynamic.radius`` plus this many standard
+        deviations of its position (the square root of the largest eigenvalue of its position
+        covariance): an uncertain track is given a wider berth.
+    track_return_margin : float
+        With ``tracked``, returns within a confirmed track's disc radius plus this of its
+        centre are the track's, m (range noise and the centroid offset of a partly seen disc).
+    track_static_speed : float
+        With ``tracked``, a confirmed track slower than this stands: its returns enter the map
+        (a disc-sized pillar seen for the first time is tracked until then), m/s.
     point_memory : bool
         Keep the static returns seen around each robot (a local point map) instead of the
-        latest scan's alone, so a disc right at the robot cannot blind it; needs ``truth``
-        (static returns are told apart by knowing where the discs are).
+        latest scan's alone, so a disc right at the robot cannot blind it; needs ``truth`` or
+        ``tracked`` (static returns are told apart by knowing, or tracking, where the discs
+        are).
     last_step_check : bool
         The last one-step check (see ``brake_margin``) runs; ``false`` leaves each robot to
         its controller alone (experiments on the controllers themselves).
@@ -648,6 +663,9 @@ class ControlConfig:
     pursuit: PursuitTuning = field(default_factory=PursuitTuning)
     critics: tuple[CriticSpec, ...] | None = None
     obstacles: str = "scan"
+    track_sigmas: float = 2.0
+    track_return_margin: float = 0.1
+    track_static_speed: float = 0.05
     point_memory: bool = False
     last_step_check: bool = True
 
@@ -685,10 +703,14 @@ class ControlConfig:
             except ConfigError as e:
                 raise ConfigError(f"control.critics: {e}") from None
         _choice("control.obstacles", self.obstacles, OBSTACLE_SOURCES)
+        _pos("control.track_sigmas", self.track_sigmas, zero_ok=True)
+        _pos("control.track_return_margin", self.track_return_margin, zero_ok=True)
+        _pos("control.track_static_speed", self.track_static_speed, zero_ok=True)
         _need(
-            not self.point_memory or self.obstacles == "truth",
+            not self.point_memory or self.obstacles in ("truth", "tracked"),
             "control.point_memory",
-            "needs control.obstacles: truth (static returns are told apart by the discs' truth)",
+            "needs control.obstacles: truth or tracked (static returns are told apart by where "
+            "the discs are)",
         )
 
     def tuning(self, name: str | None = None) -> LocalTuning:

@@ -105,22 +105,30 @@ def decide_leader(m) -> None:
 def obstacles(m, i: int):
     """What robot ``i``'s controllers are told: the static returns around it (its latest scan,
     or the local point map with ``control.point_memory``), teammates as discs with their
-    (communicated) velocities, and with ``control.obstacles: truth`` the moving discs' true
-    centres and velocities."""
+    (communicated) velocities, and the moving discs: with ``control.obstacles: truth`` their
+    true centres and velocities, with ``tracked`` the robot's own confirmed tracks
+    (:func:`~chainscout.simulation.mission.sensing.own_track_discs`), with ``scan`` nothing
+    beyond their returns among the static points."""
     from chainscout.planning.local import Obstacles
 
     sc = m.scenario
     P = m.true_states()
     others = [j for j in range(m.n) if j != i]
     centres = P[others, :2]
-    vel = np.column_stack(
-        [P[others, 3] * np.cos(P[others, 2]), P[others, 3] * np.sin(P[others, 2])]
-    )
+    th, v, vy = P[others, 2], P[others, 3], P[others, 4]
+    # body velocities into the world (vy is 0 for a unicycle)
+    vel = np.column_stack([v * np.cos(th) - vy * np.sin(th), v * np.sin(th) + vy * np.cos(th)])
     radii = np.full(len(others), sc.team.radius)
     if sc.control.obstacles == "truth" and m.world.disc_states:
         centres = np.vstack([centres, [st.xy for st in m.world.disc_states]])
         vel = np.vstack([vel, [st.velocity for st in m.world.disc_states]])
         radii = np.concatenate([radii, [d.radius for d in m.world.discs]])
+    elif sc.control.obstacles == "tracked":
+        from chainscout.simulation.mission.sensing import own_track_discs
+
+        c, u, r = own_track_discs(m, i)
+        centres, vel = np.vstack([centres, c]), np.vstack([vel, u])
+        radii = np.concatenate([radii, r])
     return Obstacles(points=obstacle_points(m, i), centers=centres, velocities=vel, radii=radii)
 
 
@@ -135,13 +143,22 @@ def obstacle_points(m, i: int) -> np.ndarray:
         c = m.scenario.control
         xy = m.world.pose(i).xy
         pts = st.points_world()
-        if c.point_memory:
+        radius = m._reach_radius + c.crop_margin
+        if c.point_memory and c.obstacles == "tracked":
+            # only what the known map explains is remembered: a return that may be a disc not
+            # yet confirmed as a track counts now but is not kept as a wall
+            from chainscout.simulation.mission.sensing import map_explained
+
+            mem = np.vstack([m._point_memory[i], pts[map_explained(m, i, pts)]])
+            m._point_memory[i] = crop_points(mem, xy, radius, c.obstacle_voxel)
+            pts = np.vstack([m._point_memory[i], pts])
+        elif c.point_memory:
             # the walls do not move: what was seen around the robot stays valid, so a disc
             # right at the robot cannot shadow the walls behind it
             pts = np.vstack([m._point_memory[i], pts])
         # a margin wider than the reach covers the motion until the next scan
-        full = crop_points(pts, xy, m._reach_radius + c.crop_margin, c.obstacle_voxel)
-        if c.point_memory:
+        full = crop_points(pts, xy, radius, c.obstacle_voxel)
+        if c.point_memory and c.obstacles != "tracked":
             m._point_memory[i] = full
         m._crop_cache[i] = (key, full)
     return m._crop_cache[i][1]

@@ -1,5 +1,11 @@
 """Sensing and mapping: every robot scans the TRUE world, the scans (teammates' returns removed)
-enter the shared log-odds map, and the monitors track what the known map does not explain.
+enter the shared log-odds map, and the monitors track what the known map does not explain. With
+``control.obstacles: tracked`` every moving robot also tracks what its OWN scans show that the
+known map does not explain (one :class:`~chainscout.estimation.tracking.MultiTargetTracker`
+each, detections no wider than a disc); the returns its confirmed tracks explain leave its
+static scan (its controllers' static points), those of tentative and moving tracks stay out of
+the map (a disc is not mapped while it is being confirmed), and its controllers get the
+confirmed tracks as moving discs (:func:`own_track_discs`).
 
 Functions over a :class:`~chainscout.simulation.mission.Mission` ``m``; the state they keep on it
 is set by :func:`reset`.
@@ -23,6 +29,8 @@ def reset(m) -> None:
     m.track_err = []
     m.track_true_ids = set()
     m.track_false_ids = set()
+    m.own_track_err = []
+    m._own_track_time = [0.0] * m.n
 
 
 def sense(m, force: bool = False) -> None:
@@ -32,7 +40,10 @@ def sense(m, force: bool = False) -> None:
             s = m.lidar.scan(m.world, i, m._rng_lidar, m.t)
             m.scans[i] = s
             m.scans_static[i] = mappable(m, s, i)
-            m._pending_scans.append(m.scans_static[i])
+            to_map = m.scans_static[i]
+            if m.own_trackers is not None and not m.chain.is_monitor(i):
+                m.scans_static[i], to_map = track_own(m, i)
+            m._pending_scans.append(to_map)
             if m.chain.is_monitor(i):
                 m.monitor_scans[i].append(s)
         track_targets(m)
@@ -52,21 +63,9 @@ def track_targets(m) -> None:
     mons = m.chain.monitors
     if m.tracker is None or not mons:
         return
-    from chainscout.estimation.tracking import detect, fuse_detections
+    from chainscout.estimation.tracking import fuse_detections
 
-    if m._known_dist is None:
-        m._known_dist = m.known.distance_to_obstacles()
-    per = [
-        detect(
-            m.scans_static[i].points_world(),
-            m.world.pose(i).xy,
-            m.known,
-            m.tracker.params,
-            m._known_dist,
-        )
-        for i in mons
-        if m.scans_static[i] is not None
-    ]
+    per = [detections(m, i, m.tracker.params) for i in mons if m.scans_static[i] is not None]
     m.tracker.step(fuse_detections(per, m.tracker.params.merge_distance))
     truth = np.array([st.xy for st in m.world.disc_states])
     for tr in m.tracker.tracks:
@@ -77,6 +76,97 @@ def track_targets(m) -> None:
                 m.track_true_ids.add(tr.id)
             else:
                 m.track_false_ids.add(tr.id)
+
+
+def detections(m, i: int, params) -> np.ndarray:
+    """Detections ``(D, 2)`` (m) in robot ``i``'s latest static scan (teammates removed): what
+    the known map does not explain, clustered (:func:`~chainscout.estimation.tracking.detect`)."""
+    from chainscout.estimation.tracking import detect
+
+    if m._known_dist is None:
+        m._known_dist = m.known.distance_to_obstacles()
+    return detect(
+        m.scans_static[i].points_world(), m.world.pose(i).xy, m.known, params, m._known_dist
+    )
+
+
+def track_radii(m, tracks) -> np.ndarray:
+    """Disc radius of each track for the controllers, m: ``dynamic.radius`` plus
+    ``control.track_sigmas`` standard deviations of its position (the square root of the largest
+    eigenvalue of its position covariance)."""
+    sc = m.scenario
+    sd = [np.sqrt(max(np.linalg.eigvalsh(np.asarray(t.kf.P)[:2, :2]).max(), 0.0)) for t in tracks]
+    return sc.dynamic.radius + sc.control.track_sigmas * np.array(sd, dtype=float)
+
+
+def track_own(m, i: int) -> tuple[LidarScan, LidarScan]:
+    """Step robot ``i``'s own tracker with its latest scan.
+
+    A track explains the returns within its disc radius (:func:`track_radii`) plus
+    ``control.track_return_margin`` of its centre. Returns the static scan (without what the
+    confirmed tracks explain, so a tracked disc is not also a wall) and the scan for the map
+    (without what tentative tracks and confirmed tracks faster than
+    ``control.track_static_speed`` explain: a disc mapped while it is being confirmed would be
+    explained by the map from then on and never confirmed; a standing one is mapped)."""
+    tracker = m.own_trackers[i]
+    s = m.scans_static[i]
+    xy = m.world.pose(i).xy
+    reach = m.scenario.lidar.max_range
+
+    def in_view(p):
+        # beyond the LiDAR's range a track is unobserved, not missed
+        return np.hypot(*(np.asarray(p) - xy).T) < reach
+
+    tracker.step(detections(m, i, tracker.params), in_view)
+    tracks = tracker.tracks
+    m._own_track_time[i] = m.t
+    truth = np.array([st.xy for st in m.world.disc_states]).reshape(-1, 2)
+    for tr in tracks:
+        if tr.confirmed and tr.observed and len(truth):
+            d = float(np.min(np.hypot(*(truth - tr.position).T)))
+            if d <= m.scenario.dynamic.track_match:
+                m.own_track_err.append(d)
+    if not tracks:
+        return s, s
+    c = m.scenario.control
+    centres = np.array([t.position for t in tracks])
+    reach_r = track_radii(m, tracks) + c.track_return_margin
+    pts = s.points_world(hits_only=False)
+    d = np.hypot(pts[:, None, 0] - centres[None, :, 0], pts[:, None, 1] - centres[None, :, 1])
+    near = s.hits[:, None] & (d < reach_r[None])
+    confirmed = np.array([t.confirmed for t in tracks])
+    moving = ~confirmed | np.array([np.hypot(*t.velocity) >= c.track_static_speed for t in tracks])
+    return _without(s, near[:, confirmed].any(axis=1)), _without(s, near[:, moving].any(axis=1))
+
+
+def _without(s: LidarScan, drop: np.ndarray) -> LidarScan:
+    if not drop.any():
+        return s
+    return LidarScan(s.ranges, s.angles, s.hits & ~drop, s.pose, s.max_range, s.time, s.labels)
+
+
+def map_explained(m, i: int, points) -> np.ndarray:
+    """Mask of the points (m) the known static map explains (within the tracker's
+    ``static_distance`` of an occupied cell): the rest may be a disc not yet tracked."""
+    from chainscout.estimation.tracking import unexplained_points
+
+    if m._known_dist is None:
+        m._known_dist = m.known.distance_to_obstacles()
+    d = m.own_trackers[i].params.static_distance
+    return ~unexplained_points(points, m.known, d, m._known_dist)
+
+
+def own_track_discs(m, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Robot ``i``'s confirmed tracks as moving discs: centres ``(K, 2)`` (m, the tracker's
+    estimate carried forward at its velocity to the current time), velocities ``(K, 2)``
+    (m/s) and radii ``(K,)`` (m, :func:`track_radii`)."""
+    tracks = [t for t in m.own_trackers[i].tracks if t.confirmed]
+    if not tracks:
+        return np.empty((0, 2)), np.empty((0, 2)), np.empty(0)
+    age = m.t - m._own_track_time[i]
+    vel = np.array([t.velocity for t in tracks])
+    centres = np.array([t.position for t in tracks]) + age * vel
+    return centres, vel, track_radii(m, tracks)
 
 
 def mappable(m, s: LidarScan, i: int) -> LidarScan:

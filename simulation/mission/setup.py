@@ -270,7 +270,8 @@ def make_planner(sc: Scenario, grid: OccupancyGrid, route=None):
 def build(m) -> None:
     """Build the world and every component of a mission from ``m.scenario``: the run's random
     generators, true map, convoy, discs, LiDAR, mapper, planner, controllers, chain supervisor,
-    target tracker and relative EKFs."""
+    target trackers (the monitors' and, with ``control.obstacles: tracked``, each robot's own)
+    and relative EKFs."""
     from chainscout.estimation.mapping import MappingParams, OccupancyMapper
     from chainscout.formation.control import make_follower
     from chainscout.formation.virtual import FormationOffset
@@ -324,3 +325,17 @@ def build(m) -> None:
         m.tracker = MultiTargetTracker(
             TrackerParams(target_radius=sc.dynamic.radius), dt=m.dt * sc.lidar.every_steps
         )
+    m.own_trackers = None
+    if sc.control.obstacles == "tracked":
+        from chainscout.estimation.tracking import MultiTargetTracker, TrackerParams
+
+        # each robot's own: what it sees of the discs, nothing it is told
+        # a robot on the move sees walls before the map holds them: only disc-sized clusters
+        # (the disc's diameter plus a cluster radius of slack) are detections
+        own = TrackerParams(
+            target_radius=sc.dynamic.radius,
+            max_extent=2 * sc.dynamic.radius + TrackerParams.cluster_radius,
+        )
+        m.own_trackers = [
+            MultiTargetTracker(own, dt=m.dt * sc.lidar.every_steps) for _ in range(m.n)
+        ]

@@ -222,6 +222,10 @@ def summary(m) -> dict:
         "tracking_error_rms_m": float(np.sqrt(np.mean(np.square(m.track_err))))
         if m.track_err
         else None,
+        # with control.obstacles: tracked, the error of the robots' own confirmed tracks
+        "own_tracking_error_rms_m": float(np.sqrt(np.mean(np.square(m.own_track_err))))
+        if m.own_track_err
+        else None,
         "tracks": None
         if m.tracker is None
         else {

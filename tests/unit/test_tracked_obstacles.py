@@ -1,0 +1,71 @@
+"""control.obstacles: tracked - the controllers get what the robot's own tracker estimates."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from chainscout.core.types import Command
+from chainscout.simulation.mission import Mission, policy
+from chainscout.simulation.scenario import resolve_scenario
+
+
+def _watching(point_memory: bool = False) -> Mission:
+    """A lone robot standing in the demo map, a disc walking towards it from 1.5 m ahead."""
+    sc = resolve_scenario("demo").with_overrides(
+        team={"n_robots": 1},
+        chain={"deploy": False},
+        dynamic={"count": 1, "behaviour": "indifferent", "speed": 0.2},
+        control={"obstacles": "tracked", "point_memory": point_memory},
+        sim={"max_time": 10.0},
+    )
+    m = Mission(sc, record_frames=False)
+    m.reset()
+    p = m.world.pose(0)
+    u = np.array([math.cos(p.theta), math.sin(p.theta)])
+    st = m.world.disc_states[0]
+    st.xy = p.xy + 1.5 * u
+    st.velocity = -0.2 * u
+    return m
+
+
+@pytest.mark.parametrize("point_memory", [False, True])
+def test_controller_gets_the_tracks_not_the_truth(point_memory):
+    m = _watching(point_memory)
+    for _ in range(12):  # 1.2 s: six scans, a confirmed track
+        m.step([Command.stop()])
+    tracks = [t for t in m.own_trackers[0].tracks if t.confirmed]
+    obs = policy.obstacles(m, 0)
+    # no teammates: the discs are the confirmed tracks, in order (a stub of wall seen before
+    # the map held it may be one too, standing)
+    assert obs.n_discs == len(tracks) >= 1
+    st = m.world.disc_states[0]
+    k = int(np.argmin([np.hypot(*(t.position - st.xy)) for t in tracks]))
+    tr = tracks[k]
+    age = m.t - m._own_track_time[0]
+    np.testing.assert_allclose(obs.centers[k], tr.position + age * tr.velocity)
+    np.testing.assert_allclose(obs.velocities[k], tr.velocity)
+    sd = math.sqrt(np.linalg.eigvalsh(np.asarray(tr.kf.P)[:2, :2]).max())
+    assert obs.radii[k] == pytest.approx(0.15 + 2.0 * sd) and obs.radii[k] > 0.15
+    # the estimate, not the truth: close to the disc, but off by the estimation error
+    err = float(np.hypot(*(obs.centers[k] - st.xy)))
+    assert 1e-4 < err < 0.3
+    assert float(np.hypot(*(obs.velocities[k] - st.velocity))) > 1e-4
+    # the disc's returns are the track's, not walls
+    if obs.n_points:
+        assert np.min(np.hypot(*(obs.points - st.xy).T)) > 0.15
+    s = m.summary()
+    assert s["own_tracking_error_rms_m"] is not None and s["own_tracking_error_rms_m"] < 0.3
+
+
+def test_tracked_mode_validated():
+    from chainscout.core.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="control.obstacles"):
+        resolve_scenario("demo").with_overrides(control={"obstacles": "psychic"})
+    with pytest.raises(ConfigError, match="control.track_sigmas"):
+        resolve_scenario("demo").with_overrides(control={"track_sigmas": -1.0})
+    with pytest.raises(ConfigError, match="point_memory"):
+        resolve_scenario("demo").with_overrides(control={"point_memory": True})
