@@ -3,9 +3,12 @@
 E2 is a configuration of the mission loop (:func:`e2_settings`): one robot that does not deploy
 (the paper's claims there are about the leader's planner and controller). All methods see the
 same seeded map, the same start/goal and the same moving discs, which start on the static
-shortest path so every run meets them and keep their course. The local controllers receive the
-discs' true centres and velocities (perfect tracking) and a local map of the static returns seen
-around the robot.
+shortest path so every run meets them and keep their course. The robot is the paper's mecanum
+base (``team.model: mecanum``; ``--set team.model=unicycle`` for a differential drive), allowed
+to back away at up to 0.3 m/s (``team.v_min: -0.3``, either model). Its local controllers see the
+discs as the robot's own tracker estimates them from its scans (``control.obstacles: tracked``;
+``--set control.obstacles=truth`` is the ablation of perfect tracking) and a local map of the
+static returns seen around the robot. The pure pursuit drives a mecanum base like a unicycle.
 """
 
 from __future__ import annotations
@@ -51,15 +54,19 @@ CONTROLLERS = ("pure-pursuit", "dwa-classic", "dwa", "mpc")
 def e2_settings(guidance: str, controller: str) -> dict[str, Any]:
     """The mission settings (dotted keys) that make a scenario an E2 run: one robot that does not
     deploy, guided by exploratory A* or by the static plan on the true map, driven by
-    ``controller`` every step and told the discs' true centres and velocities; the discs start
-    on the static plan and keep their course whatever is in the way."""
+    ``controller`` every step; a mecanum base that may reverse at 0.3 m/s (half its top speed
+    in the paper's scenarios: enough to back out of a disc's way, slow enough that the
+    controllers prefer going forward), seeing the discs through its own tracker; the discs
+    start on the static plan and keep their course whatever is in the way."""
     return {
         "team.n_robots": 1,
+        "team.model": "mecanum",
+        "team.v_min": -0.3,
         "chain.deploy": False,
         "exploration.planner": guidance,
         "control.local": controller,
         "control.every_steps": 1,
-        "control.obstacles": "truth",
+        "control.obstacles": "tracked",
         "control.point_memory": True,
         # the controllers are what E2 measures: no mission-level braking net under them
         "control.last_step_check": False,

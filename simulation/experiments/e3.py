@@ -1,5 +1,12 @@
 """E3: chain deployment from several entry directions against a greedy placement on the true
-map (Figs. 8 and 11 of the paper)."""
+map (Figs. 8 and 11 of the paper).
+
+The discs' behaviour is the scenario's (``dynamic.behaviour``, ``yield`` in the built-ins: they
+turn back from robots). ``chainscout paper E3 --set dynamic.behaviour=indifferent`` runs every
+job with discs that keep their course, so standing monitors get run over; the rows carry the
+behaviour and the contacts split into active and passive (a monitor hit while standing is
+passive).
+"""
 
 from __future__ import annotations
 
@@ -125,6 +132,9 @@ def run_e3(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
         "greedy_coverage_fraction": float(g_cov),
         "coverage_vs_greedy": m_cov / g_cov if g_cov > 0 else math.nan,
         "collisions": int(summary.get("collisions", 0)),
+        "behaviour": sc.dynamic.behaviour,
+        "contacts_active": int(summary["contacts_active"]),
+        "contacts_passive": int(summary["contacts_passive"]),
         "sim_time_s": float(summary["sim_time_s"]),
         "monitor_poses": json.dumps(np.round(poses, 3).tolist()),
         "greedy_positions": json.dumps(np.round(greedy, 3).tolist()),
