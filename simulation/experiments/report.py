@@ -141,10 +141,18 @@ def _e2_findings(groups) -> str:
             f"- Exploratory A* + improved DWA: {e.value:.2f} disc collisions per run "
             f"(95% CI {e.lo:.2f}-{e.hi:.2f})."
         )
-    r = _ratio(groups, "fused", "classic-dwa", "smoothness_per_step")
-    if math.isfinite(r):
-        lines.append(
-            f"- Smoothness cost per step, improved / classic DWA: {r:.2f} "
-            f"({100 * (1 - r):.0f}% lower; the paper reports about 50%)."
-        )
+    for base in ("classic-dwa", "classic-dwa-tuned"):
+        r = _ratio(groups, "fused", base, "smoothness_per_step")
+        if math.isfinite(r):
+            lines.append(
+                f"- Smoothness cost per step, improved DWA / {base}: {r:.2f} "
+                f"({100 * (1 - r):.0f}% lower; the paper reports about 50%)."
+            )
+    for label, g in groups.items():
+        a, p = g.metrics.get("contacts_active"), g.metrics.get("contacts_passive")
+        if a is not None and p is not None and math.isfinite(a.value) and math.isfinite(p.value):
+            lines.append(
+                f"- {label}: {a.value:.2f} active (the robot closed in) and {p.value:.2f} "
+                "passive (the disc ran into it) disc contacts per run."
+            )
     return "\n".join(lines)
