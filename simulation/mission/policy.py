@@ -138,7 +138,7 @@ def obstacle_points(m, i: int) -> np.ndarray:
     st = m.scans_static[i]
     if st is None:
         return np.empty((0, 2))
-    key = (i, id(st))
+    key = (i, m.scan_seq[i])
     if m._crop_cache.get(i, (None,))[0] != key:
         c = m.scenario.control
         xy = m.world.pose(i).xy

@@ -23,6 +23,8 @@ def reset(m) -> None:
     """No scan taken yet, no target tracked."""
     m.scans = [None] * m.n
     m.scans_static = [None] * m.n  # teammates' returns removed
+    # which scan each robot's static scan is (an object id can be reused once it is freed)
+    m.scan_seq = [0] * m.n
     m._pending_scans = []
     m.monitor_scans = {i: [] for i in range(m.n)}
     m._known_dist = None
@@ -43,6 +45,7 @@ def sense(m, force: bool = False) -> None:
             to_map = m.scans_static[i]
             if m.own_trackers is not None and not m.chain.is_monitor(i):
                 m.scans_static[i], to_map = track_own(m, i)
+            m.scan_seq[i] += 1
             m._pending_scans.append(to_map)
             if m.chain.is_monitor(i):
                 m.monitor_scans[i].append(s)

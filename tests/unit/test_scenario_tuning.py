@@ -49,7 +49,16 @@ def test_defaults_are_the_tuned_values():
         "n_omega": 15,
         "max_intrusion": 0.5 * 0.03,
     }
-    assert c.dwa_classic.overrides(0.03) == {"lookahead": 0.8, "max_intrusion": 0.5 * 0.03}
+    # the classic DWA's own sampling and gains, as published
+    assert c.dwa_classic.overrides(0.03) == {
+        "lookahead": 0.8,
+        "max_intrusion": 0.5 * 0.03,
+        "predict_time": 2.0,
+        "v_resolution": 0.05,
+        "omega_resolution": 0.05,
+        "path_gain": 0.0,
+        "obstacle_gain": 1.0,
+    }
     assert c.mpc.overrides(0.03) == {"lookahead": 0.8, "mu": 0.05, "lam": 0.08, "gamma": 0.3}
 
 
