@@ -32,7 +32,7 @@ SCENARIO_PACKAGE = "chainscout.scenarios"
 _CHECKOUT = Path(__file__).resolve().parents[1]
 
 LOCAL_CONTROLLERS = ("dwa", "dwa-classic", "mpc", "pure-pursuit")
-OBSTACLE_SOURCES = ("scan", "truth")
+OBSTACLE_SOURCES = ("scan", "truth", "tracked")
 DISC_BEHAVIOURS = ("yield", "indifferent")
 DISC_PLACEMENTS = ("random", "route")
 FOLLOWERS = ("lyapunov", "lqr", "mpc")
@@ -152,6 +152,9 @@ class TeamConfig:
         Robot disc radius, m.
     v_max : float
         Max forward speed, m/s.
+    v_min : float
+        Min forward speed, m/s, in ``[-v_max, 0]``: negative lets a robot back away (the
+        controllers sample reverse speeds down to it); 0 drives forward only.
     omega_max : float
         Max yaw rate, rad/s.
     vy_max : float
@@ -174,6 +177,7 @@ class TeamConfig:
     model: str = "unicycle"
     radius: float = 0.15
     v_max: float = 0.6
+    v_min: float = 0.0
     omega_max: float = 1.5
     vy_max: float = 0.4
     a_max: float = 1.0
@@ -188,6 +192,11 @@ class TeamConfig:
         for n in ("radius", "v_max", "omega_max", "a_max", "alpha_max", "spacing"):
             _pos(f"team.{n}", getattr(self, n))
         _pos("team.vy_max", self.vy_max, zero_ok=True)
+        _need(
+            np.isfinite(self.v_min) and -self.v_max <= self.v_min <= 0,
+            "team.v_min",
+            f"must be in [-team.v_max, 0] = [{-self.v_max}, 0] m/s, got {self.v_min!r}",
+        )
         _pos("team.safety_margin", self.safety_margin, zero_ok=True)
         _pos("team.passage_margin", self.passage_margin, zero_ok=True)
         _need(
@@ -203,7 +212,7 @@ class TeamConfig:
         return KinematicLimits(
             model=self.model,
             v_max=self.v_max,
-            v_min=0.0,
+            v_min=self.v_min,
             vy_max=self.vy_max if self.model == "mecanum" else 0.0,
             omega_max=self.omega_max,
             a_max=self.a_max,
@@ -378,6 +387,14 @@ class LocalTuning:
     """
 
     _where: typing.ClassVar[str] = "control"
+    # the fields that may be 0 (weights and fractions); every other number must be > 0
+    _zero_ok: typing.ClassVar[tuple[str, ...]] = (
+        "gamma",
+        "intrusion_fraction",
+        "path_vertex_spacing",
+        "path_gain",
+        "obstacle_gain",
+    )
     lookahead: float = 0.8
     path_vertex_spacing: float = 0.5
 
@@ -388,7 +405,7 @@ class LocalTuning:
                 _pos(
                     f"{self._where}.{f.name}",
                     v,
-                    zero_ok=f.name in ("gamma", "intrusion_fraction", "path_vertex_spacing"),
+                    zero_ok=f.name in self._zero_ok,
                 )
             else:
                 _int_least(f"{self._where}.{f.name}", v, 1)
@@ -408,17 +425,35 @@ class LocalTuning:
 
 @dataclass(frozen=True)
 class ClassicDWATuning(LocalTuning):
-    """``control.dwa_classic``: the classic DWA's mission tuning.
+    """``control.dwa_classic``: the classic DWA's mission tuning. The defaults of the sampling
+    and the gains are the controller's own, as published (PythonRobotics' cost: heading, speed
+    and inverse distance, no path term); E2's ``classic-dwa-tuned`` sets the path term and the
+    lower obstacle gain with which it finishes a course.
 
     Attributes
     ----------
     intrusion_fraction : float
         A robot found inside its safety margin may go at most this fraction of
         ``team.safety_margin`` deeper while it moves on, in [0, 1].
+    predict_time : float
+        Rollout horizon, s.
+    v_resolution : float
+        Speed sampling step of the window, m/s.
+    omega_resolution : float
+        Yaw-rate sampling step of the window, rad/s.
+    path_gain : float
+        Weight of the distance to the planned path, 1/m (>= 0; 0 is the classic cost).
+    obstacle_gain : float
+        Weight of the inverse-distance term, m (>= 0).
     """
 
     _where: typing.ClassVar[str] = "control.dwa_classic"
     intrusion_fraction: float = 0.5
+    predict_time: float = 2.0
+    v_resolution: float = 0.05
+    omega_resolution: float = 0.05
+    path_gain: float = 0.0
+    obstacle_gain: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -581,12 +616,27 @@ class ControlConfig:
         Critics by name for the local controller, passed to it as ``critics`` only when given.
     obstacles : str
         What the local controllers are told of moving discs: ``scan`` (their LiDAR returns, as
-        points like the walls') or ``truth`` (their true centres and velocities, the ablation of
-        perfect tracking; their returns then also stay out of the map, as teammates' do).
+        points like the walls'), ``tracked`` (each robot tracks what its own scans show that the
+        known map does not explain, :mod:`chainscout.estimation.tracking`, and its controllers
+        get the confirmed tracks as moving discs; the returns the tracks explain stay out of
+        the static points and the map) or ``truth`` (the discs' true centres and velocities,
+        the ablation of perfect tracking; their returns then also stay out of the map, as
+        teammates' do).
+    track_sigmas : float
+        With ``tracked``, a track's disc is ``dynamic.radius`` plus this many standard
+        deviations of its position (the square root of the largest eigenvalue of its position
+        covariance): an uncertain track is given a wider berth.
+    track_return_margin : float
+        With ``tracked``, returns within a confirmed track's disc radius plus this of its
+        centre are the track's, m (range noise and the centroid offset of a partly seen disc).
+    track_static_speed : float
+        With ``tracked``, a confirmed track slower than this stands: its returns enter the map
+        (a disc-sized pillar seen for the first time is tracked until then), m/s.
     point_memory : bool
         Keep the static returns seen around each robot (a local point map) instead of the
-        latest scan's alone, so a disc right at the robot cannot blind it; needs ``truth``
-        (static returns are told apart by knowing where the discs are).
+        latest scan's alone, so a disc right at the robot cannot blind it; needs ``truth`` or
+        ``tracked`` (static returns are told apart by knowing, or tracking, where the discs
+        are).
     last_step_check : bool
         The last one-step check (see ``brake_margin``) runs; ``false`` leaves each robot to
         its controller alone (experiments on the controllers themselves).
@@ -613,6 +663,9 @@ class ControlConfig:
     pursuit: PursuitTuning = field(default_factory=PursuitTuning)
     critics: tuple[CriticSpec, ...] | None = None
     obstacles: str = "scan"
+    track_sigmas: float = 2.0
+    track_return_margin: float = 0.1
+    track_static_speed: float = 0.05
     point_memory: bool = False
     last_step_check: bool = True
 
@@ -650,10 +703,14 @@ class ControlConfig:
             except ConfigError as e:
                 raise ConfigError(f"control.critics: {e}") from None
         _choice("control.obstacles", self.obstacles, OBSTACLE_SOURCES)
+        _pos("control.track_sigmas", self.track_sigmas, zero_ok=True)
+        _pos("control.track_return_margin", self.track_return_margin, zero_ok=True)
+        _pos("control.track_static_speed", self.track_static_speed, zero_ok=True)
         _need(
-            not self.point_memory or self.obstacles == "truth",
+            not self.point_memory or self.obstacles in ("truth", "tracked"),
             "control.point_memory",
-            "needs control.obstacles: truth (static returns are told apart by the discs' truth)",
+            "needs control.obstacles: truth or tracked (static returns are told apart by where "
+            "the discs are)",
         )
 
     def tuning(self, name: str | None = None) -> LocalTuning:
@@ -763,6 +820,13 @@ class SimConfig:
         rate (rad/s).
     survey_sigma : list of float
         Std of the surveyed tail pose, the chain's world anchor: position (m), heading (rad).
+    contact_window : float
+        A contact with a disc or a teammate counts as ``active`` when the robot closed on it
+        during this long before the contact began, s (see
+        :func:`~chainscout.simulation.mission.physics.classify_contact`).
+    contact_speed : float
+        Speed towards the obstacle above which the robot counts as closing on it, m/s; also
+        the speed below which a robot counts as standing for the time to collision.
     """
 
     dt: float = 0.1
@@ -773,6 +837,8 @@ class SimConfig:
     stall_distance: float = 0.2
     odometry_noise: tuple[float, float] = (0.02, 0.01)
     survey_sigma: tuple[float, float] = (0.01, 0.005)
+    contact_window: float = 0.3
+    contact_speed: float = 0.02
 
     def __post_init__(self):
         _need(0 < self.dt <= 1.0, "sim.dt", f"must be in (0, 1] s, got {self.dt}")
@@ -785,6 +851,8 @@ class SimConfig:
             _pos(f"sim.odometry_noise[{i}]", v, zero_ok=True)
         for i, v in enumerate(self.survey_sigma):
             _pos(f"sim.survey_sigma[{i}]", v)
+        _pos("sim.contact_window", self.contact_window, zero_ok=True)
+        _pos("sim.contact_speed", self.contact_speed, zero_ok=True)
 
 
 @dataclass(frozen=True)

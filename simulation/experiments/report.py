@@ -29,6 +29,7 @@ def write_experiment_report(
 
     out = Path(out_dir)
     notes = [f"**Claim.** {exp.claim}"] if exp.claim else []
+    notes.append(seeds_note(rows))
     groups = {g.label: g for g in aggregate(rows, exp.metrics, "variant.method")}
     if exp.name == "E1":
         notes.append(_e1_findings(rows))
@@ -61,6 +62,27 @@ def write_experiment_report(
         labels=exp.labels,
         notes="\n\n".join(n for n in notes if n),
     )
+
+
+def seed_ranges(seeds) -> str:
+    """``"0-4, 7, 10-11"``: sorted seeds as runs of consecutive values."""
+    s = sorted({int(x) for x in seeds})
+    parts, i = [], 0
+    while i < len(s):
+        j = i
+        while j + 1 < len(s) and s[j + 1] == s[j] + 1:
+            j += 1
+        parts.append(str(s[i]) if i == j else f"{s[i]}-{s[j]}")
+        i = j + 1
+    return ", ".join(parts)
+
+
+def seeds_note(rows: Sequence[Mapping[str, Any]]) -> str:
+    """Which seeds ran (held-out seeds show here: ``--first-seed``)."""
+    seeds = {r["seed"] for r in rows if r.get("seed") is not None}
+    if not seeds:
+        return ""
+    return f"**Seeds.** {seed_ranges(seeds)} ({len(seeds)} seed{'s' if len(seeds) != 1 else ''})."
 
 
 def _ratio(groups, a: str, b: str, metric: str) -> float:
@@ -119,10 +141,18 @@ def _e2_findings(groups) -> str:
             f"- Exploratory A* + improved DWA: {e.value:.2f} disc collisions per run "
             f"(95% CI {e.lo:.2f}-{e.hi:.2f})."
         )
-    r = _ratio(groups, "fused", "classic-dwa", "smoothness_per_step")
-    if math.isfinite(r):
-        lines.append(
-            f"- Smoothness cost per step, improved / classic DWA: {r:.2f} "
-            f"({100 * (1 - r):.0f}% lower; the paper reports about 50%)."
-        )
+    for base in ("classic-dwa", "classic-dwa-tuned"):
+        r = _ratio(groups, "fused", base, "smoothness_per_step")
+        if math.isfinite(r):
+            lines.append(
+                f"- Smoothness cost per step, improved DWA / {base}: {r:.2f} "
+                f"({100 * (1 - r):.0f}% lower; the paper reports about 50%)."
+            )
+    for label, g in groups.items():
+        a, p = g.metrics.get("contacts_active"), g.metrics.get("contacts_passive")
+        if a is not None and p is not None and math.isfinite(a.value) and math.isfinite(p.value):
+            lines.append(
+                f"- {label}: {a.value:.2f} active (the robot closed in) and {p.value:.2f} "
+                "passive (the disc ran into it) disc contacts per run."
+            )
     return "\n".join(lines)
