@@ -11,9 +11,9 @@ def register(sub) -> None:
         "paper",
         help="reproduce a claim of the paper (E1 exploratory A*, E2 DWA + moving obstacles, E3 chain)",
         description=(
-            "E1: exploratory A* vs full-map A* vs frontier (300x300, 25%%). E2: exploratory A* + "
+            "E1: exploratory A* vs full-map A* vs frontier (300x300, 25%). E2: exploratory A* + "
             "improved DWA vs A*-only tracking vs classic DWA (as published and tuned) vs NMPC "
-            "with moving obstacles (150x150, 45%%; a mecanum base tracking the discs itself). E3: chain deployment from several entry points vs a greedy "
+            "with moving obstacles (150x150, 45%; a mecanum base tracking the discs itself). E3: chain deployment from several entry points vs a greedy "
             "placement on the true map. Results go to DIR/results.csv (resumable) and DIR/report.md."
         ),
     )
