@@ -35,6 +35,9 @@ def test_disc_crossing_a_corridor(tmp_path, model, method):
     assert ttc is not None and ttc >= 0
     if r["collisions_dynamic"]:
         assert ttc == 0.0
+    if method == "fused":
+        # passive safety: the robot may be hit, never drive into the disc
+        assert r["contacts_active"] == 0
 
 
 def test_e3_indifferent_discs_through_the_cli(tmp_path, capsys):
@@ -48,3 +51,43 @@ def test_e3_indifferent_discs_through_the_cli(tmp_path, capsys):
         assert r["contacts_active"] >= 0 and r["contacts_passive"] >= 0
     text = (out / "report.md").read_text()
     assert "--set dynamic.behaviour=indifferent" in text and "**Seeds.** 2 (1 seed)." in text
+
+
+ROOM = """
+name: crossing
+map: {kind: random, rows: 30, cols: 60, coverage: 0.0, resolution: 0.1, seed: 0,
+      start: [0.5, 1.5], goal: [5.5, 1.5]}
+team: {radius: 0.15, v_max: 0.6}
+lidar: {max_range: 4.0, beams: 180}
+dynamic: {count: 1, radius: 0.2, speed: 0.35}
+sim: {max_time: 40.0}
+"""
+
+
+def _crossing(tmp_path, method: str, model: str):
+    import numpy as np
+
+    from chainscout.simulation.experiments import e2_scenario
+    from chainscout.simulation.mission import Mission
+
+    path = tmp_path / "crossing.yaml"
+    path.write_text(ROOM)
+    sc, *_ = e2_scenario(str(path), 0, {"method": method, "team.model": model})
+    m = Mission(sc, record_frames=False)
+    m.reset()
+    # the disc shuttles across the robot's straight route, wall to wall, just ahead of it
+    st = m.world.disc_states[0]
+    st.xy, st.velocity = np.array([2.2, 0.4]), np.array([0.0, 0.35])
+    return m.run()
+
+
+@pytest.mark.parametrize("model", ["mecanum", "unicycle"])
+def test_a_disc_shuttling_across_the_route_is_never_driven_into(tmp_path, model):
+    blind = _crossing(tmp_path, "astar-only", model)
+    fused = _crossing(tmp_path, "fused", model)
+    # the blind pursuit of the straight route meets the disc, driving
+    assert blind["contacts_active"] >= 1
+    # the fused planner reaches the goal and, if touched at all, only standing
+    assert fused["status"] == "reached"
+    assert fused["contacts_active"] == 0
+    assert fused["contacts_active"] + fused["contacts_passive"] == fused["collisions_dynamic"]
