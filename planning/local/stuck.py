@@ -227,13 +227,19 @@ def _towards(u, target, limits: KinematicLimits, dt: float) -> np.ndarray:
 
 
 def _safe(pose, u, obstacles, limits, dt, robot_radius, horizon_s: float = 1.0) -> bool:
-    """True if holding ``u`` for ``horizon_s`` and then braking keeps a positive gap."""
+    """True if holding ``u`` for ``horizon_s`` keeps a positive gap, and braking to rest after
+    one period of ``u`` stays clear of the walls and the predicted discs (the recovery keeps the
+    controllers' passive safety)."""
+    from chainscout.planning.local.passive import braking_check
+
     if obstacles.is_empty:
         return True
     n = max(1, int(round(horizon_s / dt)))
     controls = np.broadcast_to(u, (1, n, u.shape[0]))
     poses = rollout(pose, controls, dt, limits.model)
-    return bool(np.all(clearance(poses, obstacles, dt, robot_radius) > 0.0))
+    if not np.all(clearance(poses, obstacles, dt, robot_radius) > 0.0):
+        return False
+    return bool(braking_check(pose, u[None, :], limits, dt, obstacles, robot_radius).ok[0])
 
 
 def _freer_side(pose: np.ndarray, obstacles: Obstacles, robot_radius: float) -> float:

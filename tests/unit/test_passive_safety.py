@@ -186,3 +186,20 @@ def test_boxed_in_with_a_disc_coming_the_robot_brakes_at_the_limit(name):
     assert statuses[:5] == ["safe-stop"] * 5
     np.testing.assert_allclose(speed[:5], [0.4, 0.3, 0.2, 0.1, 0.0], atol=1e-9)
     assert np.all(rows[:, 7] > 0.0)  # the walls are never touched
+
+
+def test_stuck_recovery_backoff_keeps_passive_safety():
+    from chainscout.core.kinematics import KinematicLimits
+    from chainscout.planning.local import Obstacles
+    from chainscout.planning.local.stuck import _safe
+
+    lim = KinematicLimits(model="unicycle", v_max=0.6, v_min=-0.3, omega_max=1.5, a_max=1.0)
+    pose = np.array([0.0, 0.0, 0.0])
+    back = np.array([-0.2, 0.0])
+    # a disc 0.5 m behind, coming at 1 m/s: holding the backoff for one step keeps a gap, but
+    # the disc reaches the robot (about 0.13 s) before it can brake to rest after backing (0.2 s)
+    disc = Obstacles(centers=[[-0.5, 0.0]], velocities=[[1.0, 0.0]], radii=[0.2])
+    assert _safe(pose, back, disc, lim, 0.1, 0.15, horizon_s=0.1) is False
+    # the same disc moving away: the backoff is admitted
+    away = Obstacles(centers=[[-0.5, 0.0]], velocities=[[-1.0, 0.0]], radii=[0.2])
+    assert _safe(pose, back, away, lim, 0.1, 0.15, horizon_s=0.1) is True
