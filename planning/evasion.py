@@ -62,6 +62,24 @@ def _band_distance(xy: np.ndarray, disc_xy: np.ndarray, disc_vel: np.ndarray) ->
     return np.hypot(*(xy - foot).T)
 
 
+def _passable(grid: OccupancyGrid, p: EvasionParams, room: np.ndarray | None) -> np.ndarray:
+    """Cells with room for the robot: ``robot_radius + margin`` (m) from the surface of the
+    nearest occupied or unknown cell. ``room`` is the grid's clearance with unknown cells as
+    obstacles (:meth:`OccupancyGrid.distance_to_obstacles`), computed here when not given."""
+    if room is None:
+        room = grid.distance_to_obstacles(unknown_is_obstacle=True)
+    # cell-centre distances: half a cell more is the distance to the wall's surface
+    return room - 0.5 * grid.resolution >= p.robot_radius + p.margin
+
+
+def _free_grid(grid: OccupancyGrid, ok: np.ndarray, *cells) -> OccupancyGrid:
+    """``grid`` with the passable cells free and the rest occupied; ``cells`` let through."""
+    free = grid.with_data(np.where(ok, 0, 100).astype(np.int8))
+    for c in cells:
+        free.data[c] = 0
+    return free
+
+
 def find_pocket(
     grid: OccupancyGrid,
     robot_xy,
@@ -69,6 +87,7 @@ def find_pocket(
     disc_vel,
     disc_radius: float,
     params: EvasionParams | None = None,
+    room: np.ndarray | None = None,
 ) -> np.ndarray | None:
     """The nearest place off a moving disc's way that the robot reaches in time, or None.
 
@@ -87,6 +106,8 @@ def find_pocket(
         Disc radius, m.
     params : EvasionParams, optional
         Search parameters.
+    room : numpy.ndarray, optional
+        The grid's clearance with unknown cells as obstacles, m, when the caller keeps it.
 
     Returns
     -------
@@ -99,15 +120,12 @@ def find_pocket(
     robot_xy = np.asarray(robot_xy, dtype=float)[:2]
     disc_xy = np.asarray(disc_xy, dtype=float)[:2]
     disc_vel = np.asarray(disc_vel, dtype=float)[:2]
-    room = grid.distance_to_obstacles(unknown_is_obstacle=True)
-    # cell-centre distances: half a cell more is the distance to the wall's surface
-    ok = room - 0.5 * grid.resolution >= p.robot_radius + p.margin
+    ok = _passable(grid, p, room)
     rc = grid.world_to_cell(robot_xy)
     if not grid.in_bounds(rc):
         raise PlanningError(f"robot at {tuple(robot_xy)} m is outside the map")
-    free = grid.with_data(np.where(ok, 0, 100).astype(np.int8))
-    free.data[rc[0], rc[1]] = 0
-    cost = cost_to_go(free, (int(rc[0]), int(rc[1])), max_cost=p.max_distance / grid.resolution)
+    start = (int(rc[0]), int(rc[1]))
+    cost = cost_to_go(_free_grid(grid, ok, start), start, max_cost=p.max_distance / grid.resolution)
     cand = np.argwhere(np.isfinite(cost) & ok)
     if cand.size == 0:
         return None
@@ -132,16 +150,18 @@ def find_pocket(
     return xy[j]
 
 
-def pocket_route(grid: OccupancyGrid, robot_xy, pocket_xy, params: EvasionParams | None = None):
+def pocket_route(
+    grid: OccupancyGrid,
+    robot_xy,
+    pocket_xy,
+    params: EvasionParams | None = None,
+    room: np.ndarray | None = None,
+):
     """Shortest path (a :class:`~chainscout.core.types.Path`) from the robot to a pocket through
-    known free cells with room for the robot (see :func:`find_pocket`)."""
+    known free cells with room for the robot (see :func:`find_pocket`, also for ``room``)."""
     from chainscout.planning.astar import astar
 
     p = params if params is not None else EvasionParams()
-    room = grid.distance_to_obstacles(unknown_is_obstacle=True)
-    ok = room - 0.5 * grid.resolution >= p.robot_radius + p.margin
-    free = grid.with_data(np.where(ok, 0, 100).astype(np.int8))
     s = tuple(int(v) for v in grid.world_to_cell(robot_xy))
     g = tuple(int(v) for v in grid.world_to_cell(pocket_xy))
-    free.data[s] = free.data[g] = 0
-    return astar(free, s, g)
+    return astar(_free_grid(grid, _passable(grid, p, room), s, g), s, g)

@@ -115,10 +115,10 @@ def reference(m, i: int, state, ref, obs):
         time_margin=cfg.time_margin,
         max_distance=cfg.max_distance,
     )
-    pocket = find_pocket(m.known, xy, centres[k], vel[k], float(radii[k]), params)
+    pocket = find_pocket(m.known, xy, centres[k], vel[k], float(radii[k]), params, room)
     if pocket is None:
         return ref
-    path = pocket_route(m.known, xy, pocket, params).points
+    path = pocket_route(m.known, xy, pocket, params, room).points
     evasion = Evasion(m.t, pocket, Reference(goal=pocket, path=path if len(path) >= 2 else None))
     m.evading[i] = evasion
     m.evasions.append({"time_s": m.t, "robot": i, "pocket": [float(v) for v in pocket]})
