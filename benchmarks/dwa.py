@@ -16,6 +16,13 @@ Cases
     A* waypoints through a course of seven round pillars; ``smoothness`` is :func:`core.metrics.trajectory_metrics`'
     sum of squared command changes (the paper's Fig. 10 claims the improved DWA halves it), the
     classic DWA is the peer, so ``ratio`` = improved / classic.
+``disc-course``
+    The improved DWA on the pillar course while three discs (0.2 m, 0.4 m/s) cross it, bouncing
+    between the course's side walls: ``step_ms_median`` with the discs predicted in time and the
+    braking check of passive safety (the default), against the same controller handed the discs
+    at their current position with no braking check (the peer, the controller before passive
+    safety) on the same closed loop; ``ratio`` = predicted / static (target <= 1.3). Contacts of
+    each are reported beside.
 """
 
 from __future__ import annotations
@@ -213,6 +220,79 @@ def _smoothness_course(quick: bool) -> list[dict]:
     ]  # fmt: skip
 
 
+DISC_START = np.array([[3.0, -2.0], [5.5, 2.0], [7.5, -1.5]])
+DISC_VEL = np.array([[0.0, 0.4], [0.0, -0.4], [0.0, 0.4]])
+DISC_R = 0.2
+DISC_WALL = 2.5  # |y| at which a disc bounces, m
+
+
+def _disc_loop(ctrl, predicted: bool, steps: int):
+    """Closed loop on the pillar course with crossing discs; per-step times and contacts."""
+    from chainscout.core.kinematics import step
+    from chainscout.core.types import Pose2D, State
+    from chainscout.planning.local import Obstacles, Reference
+
+    a = np.linspace(0, 2 * np.pi, 36, endpoint=False)
+    ring = np.column_stack([np.cos(a), np.sin(a)]) * PILLAR_R
+    pts = np.vstack([c + ring for c in PILLARS])
+    ref = Reference(goal=(10.0, 0.0), path=_course_path(pts))
+    centers, vel = DISC_START.copy(), DISC_VEL.copy()
+    pose, u = np.zeros(3), np.zeros(3)
+    times, contacts, touching, reached = [], 0, False, False
+    for _ in range(steps):
+        obs = Obstacles(
+            points=pts,
+            centers=centers,
+            velocities=vel if predicted else np.zeros_like(vel),
+            radii=np.full(len(centers), DISC_R),
+        )
+        st = State(Pose2D.from_array(pose), v=u[0], vy=u[1], omega=u[2])
+        t0 = time.perf_counter()
+        res = ctrl.command(st, ref, obs)
+        times.append(time.perf_counter() - t0)
+        if res.status == "goal-reached":
+            reached = True
+            break
+        u = res.command.as_array()
+        pose = step(pose, u, ctrl.dt, "mecanum")
+        centers = centers + vel * ctrl.dt
+        flip = np.abs(centers[:, 1]) > DISC_WALL
+        vel[flip, 1] *= -1.0
+        gap = np.hypot(*(centers - pose[:2]).T) - DISC_R - 0.3
+        now = bool(np.any(gap < 0.0))
+        contacts += int(now and not touching)
+        touching = now
+    return np.array(times), contacts, reached
+
+
+def _disc_course(quick: bool) -> list[dict]:
+    from chainscout.core.kinematics import KinematicLimits
+    from chainscout.planning.local import make_controller
+    from chainscout.simulation.benchmarking import result
+
+    lim = KinematicLimits(
+        v_max=0.6, v_min=-0.3, vy_max=0.4, omega_max=1.5, a_max=1.0, alpha_max=3.0,
+        model="mecanum",
+    )  # fmt: skip
+    steps = 40 if quick else 400
+    fused = make_controller("dwa", lim, robot_radius=0.3)
+    static = make_controller("dwa", lim, robot_radius=0.3, passive_safety=False)
+    _disc_loop(fused, True, 3)  # warm the compiled braking check
+    tp, cp, rp = _disc_loop(fused, True, steps)
+    ts, cs, rs = _disc_loop(static, False, steps)
+    case = "disc-course"
+    return [
+        result(case, "step_ms_median", float(np.median(tp)) * 1e3, "ms",
+               peer="static-discs", peer_value=float(np.median(ts)) * 1e3, target=1.3),
+        result(case, "step_ms_p99", float(np.percentile(tp, 99)) * 1e3, "ms",
+               peer="static-discs", peer_value=float(np.percentile(ts, 99)) * 1e3),
+        result(case, "disc_contacts", cp, "events", peer="static-discs", peer_value=cs),
+        result(case, "reached_goal", bool(rp), "bool"),
+        result(case, "control_steps", len(tp), "steps", peer="static-discs",
+               peer_value=len(ts)),
+    ]  # fmt: skip
+
+
 def _demo(quick: bool):
     from chainscout.core.kinematics import step
     from chainscout.core.types import Pose2D, State
@@ -305,6 +385,7 @@ def run(args) -> list[dict]:
         return int(np.argmin(np.where(ok, total, np.inf)))
 
     rows += _smoothness_course(quick)
+    rows += _disc_course(quick)
 
     reps = 5 if quick else int(getattr(args, "repeats", 30))
     from chainscout.simulation.benchmarking import time_calls

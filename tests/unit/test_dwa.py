@@ -231,6 +231,11 @@ def test_benchmark_quick_run():
     assert by[("pythonrobotics-demo", "step_ms_median")]["value"] > 0
     assert by[("mppi-size", "samples")]["value"] == 2000
     assert by[("smoothness-course", "collisions")]["value"] == 0
+    disc = by[("disc-course", "step_ms_median")]
+    assert disc["peer"] == "static-discs" and disc["peer_value"] > 0
+    assert disc["ratio"] == pytest.approx(disc["value"] / disc["peer_value"])
+    # the passively safe controller never drives into a crossing disc on the course
+    assert by[("disc-course", "disc_contacts")]["value"] == 0
 
 
 @pytest.mark.parametrize("name", ["dwa-classic", "dwa"])
