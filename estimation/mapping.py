@@ -212,6 +212,25 @@ class OccupancyMapper:
             int(use.sum()),
         )
 
+    def forget_occupied(self, xy, radius: float) -> int:
+        """Return the occupied cells within ``radius`` (m) of ``xy`` (m) to unknown, so that the
+        next scans decide them afresh; a moving obstacle mapped while it stood still leaves no
+        wall behind it. Returns how many cells were forgotten."""
+        h, w = self.shape
+        g = to_grid_units(np.asarray(xy, dtype=float).reshape(1, 2), self.origin, self.resolution)
+        cx, cy = float(g[0, 0]), float(g[0, 1])
+        rad = radius / self.resolution
+        r0, r1 = max(int(math.floor(cy - rad)), 0), min(int(math.ceil(cy + rad)) + 1, h)
+        c0, c1 = max(int(math.floor(cx - rad)), 0), min(int(math.ceil(cx + rad)) + 1, w)
+        if r0 >= r1 or c0 >= c1:
+            return 0
+        rr, cc = np.mgrid[r0:r1, c0:c1]
+        near = np.hypot(cc + 0.5 - cx, rr + 0.5 - cy) <= rad
+        sub = self.log_odds[r0:r1, c0:c1]
+        gone = near & (sub > self.params.occ_threshold)
+        sub[gone] = 0.0
+        return int(gone.sum())
+
     def grid(self) -> OccupancyGrid:
         """The known map: free / occupied / unknown by the thresholds."""
         return OccupancyGrid(self._classes(self.log_odds), self.resolution, self.origin)

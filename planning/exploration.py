@@ -502,6 +502,14 @@ class GridExplorer(abc.ABC):
         self._index = 0
         self._local = (int(local[0]), int(local[1]))
 
+    def abandon_local_goal(self) -> None:
+        """The robot cannot get on along the path (its local controller gave up): forget the
+        path, and unless it leads to the goal itself, mark its local goal failed, so that the
+        next :meth:`step` plans again elsewhere."""
+        if self._local is not None and self._local != self._goal:
+            self._mark_failed(self._local)
+        self._path = None
+
     def _mark_failed(self, cell) -> None:
         if cell is not None:
             stamp(self._failed, np.array([cell]), self._fp_failed)

@@ -350,6 +350,17 @@ class ExplorationConfig:
         The goal counts as reached within this distance, m.
     local_tolerance : float
         A local goal counts as reached within this distance, m.
+    recoveries : int
+        Among moving obstacles, how often the leader may recover from a planner that finds the
+        goal unreachable (or nothing left to explore in ``goal-known`` mode) before the mission
+        accepts it: the leader holds for ``recovery_wait``, the occupied cells within
+        ``recovery_radius`` of it return to unknown (an obstacle mapped while it stood still,
+        e.g. a disc pressed against a wall, may have sealed a passage) and the planner starts
+        afresh (>= 0; 0 disables).
+    recovery_wait : float
+        Time the leader holds before the map is cleared, s (>= 0).
+    recovery_radius : float
+        Radius around the leader in which the map forgets its occupied cells, m (> 0).
     """
 
     mode: str = "goal-known"
@@ -357,6 +368,9 @@ class ExplorationConfig:
     inflation_margin: float = 0.0
     goal_tolerance: float = 0.3
     local_tolerance: float = 0.3
+    recoveries: int = 3
+    recovery_wait: float = 4.0
+    recovery_radius: float = 3.0
 
     def __post_init__(self):
         _choice("exploration.mode", self.mode, EXPLORATION_MODES)
@@ -364,6 +378,9 @@ class ExplorationConfig:
         _pos("exploration.inflation_margin", self.inflation_margin, zero_ok=True)
         _pos("exploration.goal_tolerance", self.goal_tolerance)
         _pos("exploration.local_tolerance", self.local_tolerance)
+        _int_least("exploration.recoveries", self.recoveries, 0)
+        _pos("exploration.recovery_wait", self.recovery_wait, zero_ok=True)
+        _pos("exploration.recovery_radius", self.recovery_radius)
 
 
 def _int_least(name: str, v: int, least: int) -> None:

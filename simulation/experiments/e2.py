@@ -37,6 +37,8 @@ E2_METHODS: dict[str, tuple[str, str]] = {
 # the path term and the lower obstacle gain with which it finishes a course (the tuning of the
 # conformance suite): without them it compares a controller that cannot reach the goal.
 E2_METHOD_SETTINGS: dict[str, dict[str, Any]] = {
+    # the static plan followed blind to the discs, as the paper's baseline: no evasion either
+    "astar-only": {"evasion.enabled": False},
     "classic-dwa-tuned": {
         "control.dwa_classic.path_gain": 0.5,
         # PythonRobotics' gain 1.0 suits a 1 m robot among sparse points; at 0.15 m it keeps

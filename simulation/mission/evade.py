@@ -45,15 +45,32 @@ def _room(m) -> np.ndarray:
     return m._known_room[1]
 
 
-def threat(points, centres, velocities, radii, robot_radius: float, margin: float, horizon: float):
+def threat(
+    points,
+    centres,
+    velocities,
+    radii,
+    robot_radius: float,
+    margin: float,
+    horizon: float,
+    head_on: bool = True,
+):
     """Index of the most urgent disc threatening ``points`` (the robot's position first, then its
     route ahead), or None.
 
     A disc threatens when it closes on the robot (its velocity has a component of more than
-    0.05 m/s towards ``points[0]``) and some point lies within its band (disc radius + robot
-    radius + margin) of its predicted ray, ahead of it, reached within ``horizon`` s.
+    0.05 m/s towards ``points[0]``) and, within ``horizon`` s, its band (disc radius + robot
+    radius + margin) around its predicted ray covers the robot, or covers a route point where it
+    comes head-on, against the route's direction (more than 60 degrees from square across it).
+    A disc that crosses the route ahead is left to the local controller: waiting for it to
+    pass costs less than retreating. With ``head_on=False`` any route point in the band counts
+    (the test for whether a threat that started an evasion has gone by).
     """
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    tangent = np.zeros_like(pts)
+    if len(pts) >= 2:
+        d = np.gradient(pts, axis=0)
+        tangent = d / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)[:, None]
     best, best_t = None, np.inf
     for k in range(len(centres)):
         c, v = np.asarray(centres[k]), np.asarray(velocities[k])
@@ -67,6 +84,8 @@ def threat(points, centres, velocities, radii, robot_radius: float, margin: floa
         along = (pts - c) @ u
         lateral = np.abs((pts - c) @ np.array([-u[1], u[0]]))
         hit = (along > -band) & (lateral < band)
+        if head_on:
+            hit[1:] &= tangent[1:] @ u < -0.5
         if not hit.any():
             continue
         t = float(np.min(np.maximum(along[hit] - band, 0.0))) / speed
@@ -92,13 +111,17 @@ def reference(m, i: int, state, ref, obs):
     r = sc.team.radius + sc.team.safety_margin
     xy = state.pose.xy
     route = ref.polyline()
-    k = threat(np.vstack([xy, route]), centres, vel, radii, r, cfg.margin, cfg.trigger_time)
+    pts = np.vstack([xy, route])
     ev = m.evading[i]
     if ev is not None:
+        # an evasion lasts until no disc threatens the way back at all (hysteresis: resuming
+        # as soon as the disc turns a little would send the robot back into its way)
+        k = threat(pts, centres, vel, radii, r, cfg.margin, cfg.trigger_time, head_on=False)
         if k is None or m.t - ev.start > cfg.max_time:
             m.evading[i] = None  # the disc has gone by (or it takes too long): resume
             return ref
         return ev.reference
+    k = threat(pts, centres, vel, radii, r, cfg.margin, cfg.trigger_time)
     if k is None:
         return ref
     room = _room(m)

@@ -19,6 +19,7 @@ from chainscout.core.kinematics import rollout
 from chainscout.core.kinematics import step as kin_step
 from chainscout.core.se2 import compose
 from chainscout.core.types import Command, Pose2D, State
+from chainscout.formation.chain import grid_line_of_sight
 from chainscout.simulation.mission import estimate, evade
 from chainscout.simulation.mission.constants import (
     STATUS_EXPLORED,
@@ -50,6 +51,8 @@ def reset(m) -> None:
     m.leader_path = None
     m.replans = 0
     m.planner_errors = []
+    m.planner_recoveries = []
+    m._recover_at = None
     m._replan_check = True
     m.local_status = {}
     m.follower_status = {}
@@ -70,10 +73,14 @@ def decide_leader(m) -> None:
     lead = m.n - 1
     if m.chain.is_monitor(lead) or m.leader_done_status is not None:
         return
+    sc = m.scenario
+    if m._recover_at is not None:
+        if m.t < m._recover_at:
+            return  # holding before the map is cleared
+        recover(m)
     if not (m._replan_check or m.decision is None):
         return
     m._replan_check = False
-    sc = m.scenario
     goal = m.goal_xy if sc.exploration.mode == "goal-known" else None
     t0 = _time.perf_counter()
     try:
@@ -94,12 +101,35 @@ def decide_leader(m) -> None:
         gc = m.known.world_to_cell(m.goal_xy)
         if m.known.is_free(gc):
             status = STATUS_REACHED
+    gave_up = status == STATUS_UNREACHABLE or (status == STATUS_EXPLORED and goal is not None)
+    if gave_up and m.world.discs and len(m.planner_recoveries) < sc.exploration.recoveries:
+        # among moving obstacles the known map can hold one that stood still: hold, then forget
+        # the occupied cells around the leader and plan afresh (Nav2's clear-costmap recovery)
+        m._recover_at = m.t + sc.exploration.recovery_wait
+        m.leader_path = None
+        m.planner_recoveries.append({"time_s": round(m.t, 3), "status": status})
+        return
     if status in (STATUS_REACHED, STATUS_EXPLORED, STATUS_UNREACHABLE):
         m.leader_done_status = status
         m.leader_done_time = m.t
     elif status == STATUS_TIMEOUT:
         m.leader_done_status = STATUS_TIMEOUT
         m.leader_done_time = m.t
+
+
+def recover(m) -> None:
+    """End a recovery hold: forget the occupied cells around the leader, plan afresh."""
+    sc = m.scenario
+    lead = m.n - 1
+    forgotten = m.mapper.forget_occupied(m.world.pose(lead).xy, sc.exploration.recovery_radius)
+    m.planner_recoveries[-1]["cells_forgotten"] = forgotten
+    m.known = m.mapper.grid()
+    m._known_dist = None
+    m._los = grid_line_of_sight(m.known, sc.chain.los_margin, sc.chain.unknown_blocks)
+    m.planner.reset()
+    m.decision = None
+    m._recover_at = None
+    m._replan_check = True
 
 
 def obstacles(m, i: int):
@@ -146,10 +176,15 @@ def obstacle_points(m, i: int) -> np.ndarray:
         radius = m._reach_radius + c.crop_margin
         if c.point_memory and c.obstacles == "tracked":
             # only what the known map explains is remembered: a return that may be a disc not
-            # yet confirmed as a track counts now but is not kept as a wall
+            # yet confirmed as a track counts now but is not kept as a wall. What the map
+            # explained once but no longer does (a disc mapped while it stood, since cleared
+            # by the beams through it) is forgotten.
             from chainscout.simulation.mission.sensing import map_explained
 
-            mem = np.vstack([m._point_memory[i], pts[map_explained(m, i, pts)]])
+            old = m._point_memory[i]
+            if len(old):
+                old = old[map_explained(m, i, old)]
+            mem = np.vstack([old, pts[map_explained(m, i, pts)]])
             m._point_memory[i] = crop_points(mem, xy, radius, c.obstacle_voxel)
             pts = np.vstack([m._point_memory[i], pts])
         elif c.point_memory:
@@ -193,6 +228,10 @@ def control(m) -> None:
                 res = m.local[i].command(state, ref, obs)
                 m.solve_times.append(res.solve_time_s)
                 m.local_status[res.status] = m.local_status.get(res.status, 0) + 1
+                if res.status == "replan-requested" and hasattr(m.planner, "abandon_local_goal"):
+                    # its recoveries made no progress: the planner chooses again
+                    m.planner.abandon_local_goal()
+                    m._replan_check = True
                 if res.status in ("ok", "goal-reached", "stuck-recovery") or not (
                     sc.control.last_step_check
                 ):

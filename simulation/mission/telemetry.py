@@ -243,6 +243,7 @@ def summary(m) -> dict:
         "local_controller_status": dict(m.local_status),
         "follower_status": dict(m.follower_status),
         "replans": m.replans,
+        "planner_recoveries": list(m.planner_recoveries),
         "disc_yields": m.disc_yields,
         "evasions": list(m.evasions),
         "stalls": m.stalls,

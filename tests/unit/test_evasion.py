@@ -52,3 +52,18 @@ def test_a_standing_disc_leaves_the_corridor_itself_free_away_from_it():
 def test_params_are_validated():
     with pytest.raises(ValueError, match="speed"):
         EvasionParams(speed=0.0)
+
+
+def test_threat_is_a_disc_head_on_along_the_route_or_at_the_robot_not_one_crossing_ahead():
+    from chainscout.simulation.mission.evade import threat
+
+    route = np.column_stack([np.linspace(0.0, 5.0, 26), np.zeros(26)])
+
+    def k(centre, velocity):
+        return threat(route, [centre], [velocity], [0.2], 0.15, 0.05, 8.0)
+
+    assert k((4.0, 0.0), (-0.3, 0.0)) == 0  # coming down the route
+    assert k((3.0, -1.5), (0.0, 0.3)) is None  # crossing the route ahead: the controller waits
+    assert k((0.0, -1.5), (0.0, 0.3)) == 0  # coming at the robot itself
+    assert k((4.0, 0.0), (0.3, 0.0)) is None  # going away
+    assert k((4.0, 0.0), (-0.3, 0.0)) == 0 and k((30.0, 0.0), (-0.3, 0.0)) is None  # too far

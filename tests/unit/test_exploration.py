@@ -228,3 +228,28 @@ def test_inflation_radius_keeps_the_clearance_to_wall_surfaces():
     assert inflation_radius(0.2, 0.2) == pytest.approx(0.3)
     with pytest.raises(ValueError, match="resolution"):
         inflation_radius(0.2, 0.0)
+
+
+def test_abandoning_a_local_goal_replans_elsewhere_but_never_fails_the_goal():
+    # goal unknown: explore the corridor; a controller that gives up on the local goal makes the
+    # planner mark it failed and choose another one
+    pl = ExploratoryAStar(_params())
+    data = _corridor()
+    start = (50, 50)
+    dec = pl.step(_grid(data), _pose(start), None)
+    first = dec.local_goal
+    assert dec.replanned and first is not None
+    pl.abandon_local_goal()
+    dec = pl.step(_grid(data), _pose(start), None)
+    assert dec.replanned and dec.local_goal != first
+    assert abs(dec.local_goal[1] - first[1]) > 10  # the other end of the corridor
+    # with the goal known, its path is dropped and replanned, the goal itself kept
+    pl = ExploratoryAStar(_params(scan_range=2.0))
+    free = np.zeros((60, 60), np.int8)
+    goal = (5.55, 0.55)
+    dec = pl.step(_grid(free), _pose((5, 5)), goal)
+    pl._local = pl._goal  # the local goal is the goal cell itself
+    pl.abandon_local_goal()
+    assert not pl._failed.any()
+    dec = pl.step(_grid(free), _pose((5, 5)), goal)
+    assert dec.replanned and dec.status == MOVING

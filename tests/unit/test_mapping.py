@@ -113,3 +113,23 @@ def test_hit_offset_keeps_noisy_walls_their_true_thickness():
         MappingParams(hit_offset=-0.1)
     with pytest.raises(ValueError, match="range_std"):
         MappingParams.for_range_noise(float("nan"), 0.1)
+
+
+def test_forget_occupied_returns_cells_near_a_point_to_unknown():
+    m = OccupancyMapper(_corridor())
+    for _ in range(3):
+        m.update(_scan(Pose2D(1.05, 1.05, 0.0), [1.95, 1.95], [0.0, 0.1]))
+    g = m.grid()
+    occ = np.argwhere(g.occupied_mask)
+    assert len(occ) >= 1 and g.free_mask[10, 15]
+    # too far from the wall: nothing forgotten
+    assert m.forget_occupied((1.0, 1.0), 1.0) == 0
+    n = m.forget_occupied((3.0, 1.05), 0.5)
+    assert n == len(occ)
+    g2 = m.grid()
+    assert not g2.occupied_mask.any()
+    assert g2.unknown_mask[tuple(occ[0])]
+    assert g2.free_mask[10, 15]  # free cells stay known
+    # the next scan maps the wall again
+    m.update(_scan(Pose2D(1.05, 1.05, 0.0), [1.95], [0.0]))
+    assert m.grid().occupied_mask[10, 30]
