@@ -84,21 +84,45 @@ class RelativeEKFParams:
     q_rot : float
         Turn variance per second regardless of motion, rad^2/s.
     range_sigma : float
-        Standard deviation of a detection's range, m.
+        Standard deviation of a detection's range at zero range, m.
+    range_sigma_per_m : float
+        Growth of the range standard deviation with the measured range ``r``, m/m: the range
+        variance is ``range_sigma^2 + (range_sigma_per_m r)^2`` (0 keeps it constant).
     bearing_sigma : float
         Standard deviation of a detection's bearing, rad.
     heading_sigma : float
         Standard deviation of a relative heading measurement, rad.
+    detection_correlation_time : float
+        Time over which detection errors stay correlated (the same geometry gives the same
+        error), s. A range/bearing detection that follows the last applied one of its kind by
+        ``dt < detection_correlation_time`` has its covariance multiplied by
+        ``detection_correlation_time / dt``, so a burst carries about one independent
+        detection per correlation time instead of one per sample. 0 treats detections as white.
     gate_probability : float
         Chi-square quantile of the NIS gate in (0, 1); 1.0 disables gating.
+    inflate_probability : float or None
+        Robust band inside the gate: an update whose NIS lies between this chi-square quantile
+        and the gate's is applied with its measurement covariance inflated (``lambda R``, the
+        ``lambda >= 1`` that brings the NIS down to this quantile), so one outlier moves the
+        estimate a little and barely shrinks the covariance. ``None`` disables the band.
     init_heading_sigma : float
         Heading standard deviation when a filter starts from a single detection, rad.
     reinit_after : int
         After this many consecutive gated detections of ``j`` by ``i`` the track counts as lost
         and restarts from the latest one (0 disables).
     reinit_heading_sigma : float
-        On such a restart the heading keeps its mean, its standard deviation becomes at least
-        this, rad.
+        On such a restart, unless a detection of ``i`` by ``j`` pairs with it (see
+        ``reinit_pair_window``), the heading keeps its mean and its standard deviation becomes at
+        least this, rad.
+    lost_after : int
+        After this many consecutive gated range/bearing detections of either kind the track
+        counts as lost (0 disables): the next detection of ``j`` by ``i`` re-initialises it
+        without the gate, and detections of ``i`` by ``j`` are held back until then (they cannot
+        place ``j``). ``reinit_after`` still restarts on a run of gated detections of ``j``.
+    reinit_pair_window : float
+        A re-initialisation takes the heading from the two-way pair (``i``'s detection of ``j``
+        and ``j``'s latest of ``i``) when the latter is at most this old, s; the heading
+        variance then adds the turn of both robots over the gap (held odometry). 0 disables.
     time_tolerance : float
         Times closer than this count as equal, s.
     """
@@ -110,24 +134,30 @@ class RelativeEKFParams:
     q_trans: float = 1e-6
     q_rot: float = 1e-6
     range_sigma: float = 0.05
+    range_sigma_per_m: float = 0.0
     bearing_sigma: float = 0.02
     heading_sigma: float = 0.1
+    detection_correlation_time: float = 0.0
     gate_probability: float = 0.997
+    inflate_probability: float | None = None
     init_heading_sigma: float = math.pi
     reinit_after: int = 3
     reinit_heading_sigma: float = 0.5
+    lost_after: int = 0
+    reinit_pair_window: float = 0.0
     time_tolerance: float = 1e-6
 
     def __post_init__(self):
         check_nonneg(
             self,
             *("alpha1", "alpha2", "alpha3", "alpha4", "q_trans", "q_rot", "time_tolerance"),
+            *("range_sigma_per_m", "reinit_pair_window", "detection_correlation_time"),
             error=ConfigError,
         )
-        if not (isinstance(self.reinit_after, int) and self.reinit_after >= 0):
-            raise ConfigError(
-                f"RelativeEKFParams.reinit_after must be an int >= 0, got {self.reinit_after!r}"
-            )
+        for name in ("reinit_after", "lost_after"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 0):
+                raise ConfigError(f"RelativeEKFParams.{name} must be an int >= 0, got {v!r}")
         check_positive(
             self,
             *("range_sigma", "bearing_sigma", "heading_sigma"),
@@ -137,6 +167,17 @@ class RelativeEKFParams:
         g = self.gate_probability
         if not (np.isfinite(g) and 0 < g <= 1):
             raise ConfigError(f"RelativeEKFParams.gate_probability must be in (0, 1], got {g!r}")
+        a = self.inflate_probability
+        if a is not None and not (np.isfinite(a) and 0 < a < g):
+            raise ConfigError(
+                f"RelativeEKFParams.inflate_probability must be in (0, gate_probability={g}), "
+                f"got {a!r}"
+            )
+
+    def inflate_gate(self, dof: int) -> float:
+        """NIS above which an update is inflated (``inf`` without the robust band)."""
+        a = self.inflate_probability
+        return math.inf if a is None else float(chi2.ppf(a, dof))
 
     def gate(self, dof: int) -> float:
         """NIS threshold for a measurement of ``dof`` dimensions (``inf`` when disabled)."""
@@ -144,9 +185,11 @@ class RelativeEKFParams:
             math.inf if self.gate_probability >= 1 else float(chi2.ppf(self.gate_probability, dof))
         )
 
-    def detection_cov(self) -> np.ndarray:
-        """Range/bearing covariance ``(2, 2)``, m^2 and rad^2."""
-        return np.diag([self.range_sigma**2, self.bearing_sigma**2])
+    def detection_cov(self, r: float = 0.0) -> np.ndarray:
+        """Range/bearing covariance ``(2, 2)`` of a detection at range ``r`` m, m^2 and rad^2."""
+        return np.diag(
+            [self.range_sigma**2 + (self.range_sigma_per_m * r) ** 2, self.bearing_sigma**2]
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -175,8 +218,9 @@ class UpdateResult:
     Attributes
     ----------
     status : str
-        ``accepted``, ``gated``, ``reinitialised`` (gated, and the track restarted from it),
-        ``stale``, ``duplicate`` or ``invalid``.
+        ``accepted``, ``inflated`` (applied with an inflated covariance, the robust band),
+        ``gated``, ``reinitialised`` (the track restarted from it), ``held`` (a detection of
+        ``i`` by ``j`` while the track is lost), ``stale``, ``duplicate`` or ``invalid``.
     nis : float
         Normalised innovation squared (NaN when not computed).
     """
@@ -186,8 +230,8 @@ class UpdateResult:
 
     @property
     def accepted(self) -> bool:
-        """The measurement was applied to the state."""
-        return self.status == "accepted"
+        """The measurement was applied to the state (also with an inflated covariance)."""
+        return self.status in ("accepted", "inflated")
 
 
 @dataclass
@@ -202,6 +246,9 @@ class FilterStats:
     invalid: int = 0
     stale_odometry: int = 0
     reinitialised: int = 0
+    inflated: int = 0  # applied in the robust band, covariance inflated
+    lost: int = 0  # times the track was declared lost (``lost_after``)
+    held: int = 0  # detections of i by j held back while lost
     nis: list = field(default_factory=list)  # NIS of accepted updates, in order
     nis_kind: list = field(default_factory=list)
 
@@ -367,7 +414,7 @@ def pose_from_detections(z_ij, z_ji=None, params: RelativeEKFParams | None = Non
     c, s = math.cos(b), math.sin(b)
     # d[x, y, theta] / d[r, b_ij, b_ji]
     J = np.array([[c, -r * s, 0.0], [s, r * c, 0.0], [0.0, 1.0, -1.0]])
-    Rm = np.diag([p.range_sigma**2, p.bearing_sigma**2, p.bearing_sigma**2])
+    Rm = np.diag([p.detection_cov(r)[0, 0], p.bearing_sigma**2, p.bearing_sigma**2])
     cov = J @ Rm @ J.T
     if z_ji is None:
         theta = 0.0
@@ -415,6 +462,11 @@ class _RelativeFilterBase:
         }
         self.initialised = False
         self._gated_run = 0
+        self._gated_any = 0
+        self.lost = False
+        self._back = None
+        self._applied = {}
+        self._inflate = {1: self.params.inflate_gate(1), 2: self.params.inflate_gate(2)}
         if pose is not None:
             self.set_prior(pose, cov, time)
 
@@ -474,16 +526,32 @@ class _RelativeFilterBase:
         return True
 
     def _restart(self, z, Rm) -> None:
-        """Lost track: position from the detection ``z``, heading mean kept, variance widened."""
+        """Lost track: position from ``i``'s detection ``z`` (covariance from its noise ``Rm``);
+        heading from the two-way pair when ``j``'s latest detection of ``i`` is recent enough
+        (``reinit_pair_window``), else the heading mean kept with its variance widened."""
         r, b = float(z[0]), float(z[1])
         c, s = math.cos(b), math.sin(b)
         J = np.array([[c, -r * s], [s, r * c]])
         P = np.zeros((3, 3))
         P[:2, :2] = J @ Rm @ J.T
+        theta = float(self.x[2])
         P[2, 2] = max(float(self.P[2, 2]), self.params.reinit_heading_sigma**2)
-        self.x = np.array([r * c, r * s, self.x[2]])
+        back = self._back
+        window = self.params.reinit_pair_window
+        if window > 0 and back is not None and 0 <= self.time - back[0] <= window:
+            gap = self.time - back[0]
+            # the pair is not simultaneous: both robots may have turned in between
+            turn = gap * (abs(self._u_hold[1]) + abs(self._u_hold[3]))
+            Rb = self._R[TARGET] if back[2] is None else back[2]
+            theta = wrap_angle(b + math.pi - float(back[1][1]))
+            P[2, 2] = Rm[1, 1] + Rb[1, 1] + turn**2
+            P[2, :2] = P[:2, 2] = -r * s * Rm[1, 1], r * c * Rm[1, 1]  # b_ij is shared
+        self.x = np.array([r * c, r * s, theta])
         self.P = P
+        self._applied = {OBSERVER: self.time}
         self._gated_run = 0
+        self._gated_any = 0
+        self.lost = False
         self.stats.reinitialised += 1
 
     # -- updates -------------------------------------------------------------------------------
@@ -547,37 +615,104 @@ class _RelativeFilterBase:
                     return UpdateResult("duplicate")
             if t > self.time:
                 self.propagate(*self._u_hold, t - self.time)
+        if R is None and dim == 2 and self.params.range_sigma_per_m > 0:
+            R = self.params.detection_cov(zl[0])
+        if kind == TARGET:
+            self._back = (self.time, z, R)  # the latest of j's detections of i, for a restart
         if not self.initialised:
             if kind != OBSERVER:
                 st.invalid += 1
                 return UpdateResult("invalid")
             self.initialise_from_detections(z, None, self.time)
-            self._last[kind] = (self.time, z)
+            self._last[kind] = (self.time, z, R)
             st.accepted += 1
             return UpdateResult("accepted", 0.0)
-        Rm = self._R[kind] if R is None else R
+        Rm = R0 = self._R[kind] if R is None else R
+        tau = self.params.detection_correlation_time
+        if tau > 0 and dim == 2:
+            gap = self.time - self._applied.get(kind, -math.inf)
+            if gap < tau:
+                Rm = Rm * (tau / max(gap, self.params.time_tolerance, 1e-3))
+        if self.lost:
+            if kind == TARGET:
+                st.held += 1
+                return UpdateResult("held")
+            if kind == OBSERVER:
+                self._restart(z, R0)
+                self._last[kind] = (self.time, z, R)
+                return UpdateResult("reinitialised")
         try:
             nis, ctx = self._prepare(kind, z, Rm)
         except ValueError:  # estimate at zero range: bearing undefined
             st.invalid += 1
             return UpdateResult("invalid")
         if nis > self._gates[dim]:
-            st.gated += 1
-            if kind == OBSERVER:
-                self._gated_run += 1
-                if self.params.reinit_after and self._gated_run >= self.params.reinit_after:
-                    self._restart(z, Rm)
-                    self._last[kind] = (self.time, z)
-                    return UpdateResult("reinitialised", nis)
-            return UpdateResult("gated", nis)
+            return self._gated(kind, z, R0, R, nis)
         if kind == OBSERVER:
             self._gated_run = 0
+        if dim == 2:
+            self._gated_any = 0
+        status = "accepted"
+        if nis > self._inflate[dim]:
+            lam = _inflation(self._prepare_parts(kind), z, Rm, self._inflate[dim])
+            _, ctx = self._prepare(kind, z, lam * Rm)
+            status = "inflated"
+            st.inflated += 1
+        else:
+            st.accepted += 1
+            st.nis.append(nis)
+            st.nis_kind.append(kind)
         self._commit(ctx)
-        self._last[kind] = (self.time, z)
-        st.accepted += 1
-        st.nis.append(nis)
-        st.nis_kind.append(kind)
-        return UpdateResult("accepted", nis)
+        self._last[kind] = (self.time, z, R)
+        self._applied[kind] = self.time
+        return UpdateResult(status, nis)
+
+    def _gated(self, kind, z, Rm, R, nis) -> UpdateResult:
+        """A measurement outside the gate: counted; a run of them restarts or loses the track."""
+        st = self.stats
+        st.gated += 1
+        if kind == HEADING:
+            return UpdateResult("gated", nis)
+        self._gated_any += 1
+        if kind == OBSERVER:
+            self._gated_run += 1
+        prm = self.params
+        lost = prm.lost_after and self._gated_any >= prm.lost_after
+        if kind == OBSERVER and (
+            lost or (prm.reinit_after and self._gated_run >= prm.reinit_after)
+        ):
+            self._restart(z, Rm)
+            self._last[kind] = (self.time, z, R)
+            return UpdateResult("reinitialised", nis)
+        if lost:
+            self.lost = True
+            st.lost += 1
+        return UpdateResult("gated", nis)
+
+    def _prepare_parts(self, kind):
+        """Predicted measurement, ``H P H^T`` and the measurement Jacobian (numpy)."""
+        zhat, H = measurement_model(kind, self.x)
+        return zhat, H @ self.P @ H.T
+
+
+def _inflation(parts, z, R, target: float) -> float:
+    """The ``lambda >= 1`` with ``y^T (H P H^T + lambda R)^-1 y = target`` (bisection in log)."""
+    zhat, A = parts
+    y = residual(z, zhat)
+
+    def nis(lam):
+        return float(y @ _inv_small(A + lam * R) @ y)
+
+    lo, hi = 0.0, 2.0  # log2 of lambda; the NIS falls monotonically as lambda grows
+    while nis(2.0**hi) > target and hi < 60:
+        lo, hi = hi, 2.0 * hi
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        if nis(2.0**mid) > target:
+            lo = mid
+        else:
+            hi = mid
+    return 2.0**hi
 
 
 class RelativeEKF(_RelativeFilterBase, ExtendedKalmanFilter):

@@ -15,6 +15,7 @@ backwards.
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -221,29 +222,37 @@ def load_mrclam(folder, robots=ROBOT_SUBJECTS) -> MrclamDataset:
 
 # --- evaluation of the relative EKF on a robot pair ---------------------------------------------
 
-#: Noise model used on MRCLAM for every pair, set once from all five robots of Dataset6, not per
-#: pair. Odometry: a least-squares fit of the squared errors of 1 s odometry steps against Vicon
-#: steps gives travel ~ 0.0003 m^2/m + 0.002 m^2/rad and turn ~ 0.015 rad^2/rad + 0.0008 rad^2/s
-#: (the logged odometry is the commanded velocity, so a robot "turns" even when told not to);
-#: the values below round these up, as errors over longer windows grow faster than a random walk
-#: (biases). Detections: robust spread of robot-robot detections against Vicon is 0.095 m and
-#: 0.007 rad with heavy tails (std 0.17 m, 0.09 rad); 0.1 m and 0.02 rad, with a 99.7% gate.
-#: Halving or doubling any one value moves the mean EKF RMSE over the 20 pairs by under 5%
-#: (0.97-1.02 m) and the EKF still beats dead reckoning on every pair.
+#: Noise model used on MRCLAM for every pair, calibrated on Dataset6 only (all five robots) by
+#: ``chainscout ekf --mrclam MRCLAM_Dataset6 --calibrate --out d6.json``
+#: (:func:`chainscout.estimation.calibration.calibrate`; rounded to three figures here). Odometry:
+#: the shape fitted on 1 s windows (4299), inflated for time-correlated errors to the 80 s
+#: horizon (the 90th percentile over time of the time since the last detection of a pair) by
+#: x10.2 (travel) and x3.0 (turn). Detections: range sd 4.5 % of the range, bearing sd 0.0107 rad
+#: (90 % quantile-matched), errors correlated over 3.9 s. Policies, not fits: a hard gate at
+#: the 0.999999 quantile with a robust band above the 0.95 quantile, a track lost after three
+#: gated detections in a row and restarted from the next detection of ``j`` (heading from a
+#: two-way pair within 1 s, else unknown).
 MRCLAM_PARAMS = RelativeEKFParams(
-    alpha1=0.001,
-    alpha2=0.003,
-    alpha3=0.001,
-    alpha4=0.02,
-    q_trans=1e-4,
-    q_rot=1e-3,
-    range_sigma=0.1,
-    bearing_sigma=0.02,
-    gate_probability=0.997,
+    alpha1=0.00218,
+    alpha2=0.0131,
+    alpha3=0.000824,
+    alpha4=0.0317,
+    q_trans=1.64e-6,
+    q_rot=1.23e-5,
+    range_sigma=0.0001,
+    range_sigma_per_m=0.0450,
+    bearing_sigma=0.0107,
+    detection_correlation_time=3.86,
+    gate_probability=0.999999,
+    inflate_probability=0.95,
+    lost_after=3,
+    reinit_heading_sigma=math.pi,
+    reinit_pair_window=1.0,
 )
 
-#: MRCLAM odometry logs commanded velocities; the robots follow them about 0.2 s later (the yaw-rate
-#: error against Vicon is smallest at this lag for all five robots of Dataset6), s.
+#: MRCLAM odometry logs commanded velocities; the robots follow them about 0.2 s later (the
+#: calibration's delay search: the median absolute turn error of 0.5 s windows against Vicon,
+#: over all five robots of Dataset6, is smallest at this lag on a 0.01 s grid), s.
 MRCLAM_ODOMETRY_DELAY = 0.2
 
 #: Standard deviations of the given prior (position m, heading rad): Vicon ground truth at the start.

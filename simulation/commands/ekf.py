@@ -33,6 +33,13 @@ def register(sub) -> None:
         help="lag from a logged command to the motion, s (default 0.2, measured on Dataset6)",
     )
     p.add_argument("--lean", action="store_true", help="use the lean filter (same maths, faster)")
+    p.add_argument(
+        "--calibrate",
+        action="store_true",
+        help="instead of running the filter, calibrate its noise model and the odometry delay "
+        "from residuals against the Vicon ground truth (estimation.calibration); with --out",
+    )
+    p.add_argument("--out", metavar="FILE.json", help="where --calibrate writes its result")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_run)
 
@@ -51,8 +58,12 @@ def _run(args: argparse.Namespace) -> int:
         raise CliError(f"--duration must be > 0, got {args.duration}")
     if not (math.isfinite(args.step) and args.step > 0):
         raise CliError(f"--step must be a finite number > 0 (s), got {args.step}")
+    if args.calibrate and not args.out:
+        raise CliError("--calibrate needs --out FILE.json")
     tic = time.perf_counter()
     ds = load_mrclam(args.mrclam)
+    if args.calibrate:
+        return _calibrate(ds, args.out)
     load_s = time.perf_counter() - tic
     pairs = robot_pairs(ds)
     if args.pair:
@@ -103,4 +114,19 @@ def _run(args: argparse.Namespace) -> int:
             f"  {r.ekf_heading_rmse_rad:12.3f} {r.odometry_heading_rmse_rad:12.3f}"
             f"  {r.nees_mean:5.2f}  {r.gated_fraction:5.3f}  {r.run_time_s:6.2f}"
         )
+    return 0
+
+
+def _calibrate(ds, out: str) -> int:
+    """Write the calibration of ``ds`` to ``out`` (JSON) and print its headline numbers."""
+    from pathlib import Path
+
+    from chainscout.estimation.calibration import calibrate_mrclam
+
+    cal = calibrate_mrclam(ds)
+    doc = {"dataset": ds.name, "command": f"chainscout ekf --mrclam DIR --calibrate --out {out}"}
+    doc.update(cal.as_dict())
+    Path(out).write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+    head = {k: v for k, v in cal.as_dict().items() if k != "diagnostics"}
+    print(json.dumps(head))
     return 0

@@ -166,9 +166,9 @@ def test_dataset6_counts(dataset6):
 
 @pytest.mark.parametrize(
     "pair, lean, ekf_bound",
-    # measured on the first 300 s: (5, 2) EKF 0.32 m vs dead reckoning 1.11 m;
-    # (1, 2) EKF 0.48 m vs 1.59 m
-    [((5, 2), False, 0.40), ((1, 2), True, 0.60)],
+    # measured on the first 300 s with the calibrated MRCLAM_PARAMS: (5, 2) EKF 0.54 m vs dead
+    # reckoning 1.11 m; (1, 2) EKF 0.40 m vs 1.59 m
+    [((5, 2), False, 0.65), ((1, 2), True, 0.50)],
 )
 def test_ekf_beats_dead_reckoning_on_a_real_slice(dataset6, pair, lean, ekf_bound):
     r = run_pair(dataset6, *pair, duration=300.0, lean=lean)
