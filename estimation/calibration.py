@@ -26,7 +26,8 @@ The procedure (:func:`calibrate`, run on MRCLAM by :func:`calibrate_mrclam` and 
 4. **Detections.** Range and bearing residuals of every robot-robot detection against the ground
    truth relative geometry at its time: per range bin (``range_bins`` equal-count bins) the
    quantile-matched spread about the median, then ``range_sigma^2 + (range_sigma_per_m r)^2``
-   fitted to the bins' variances (non-negative least squares); the bearing spread is pooled.
+   fitted to the bins' variances (non-negative least squares on relative errors); the bearing
+   spread is pooled.
 
 Everything is robust to the few wrong associations in real detection logs (0.1 % of MRCLAM's are
 metres off): medians, quantiles and trimming, never plain means of squares.
@@ -518,7 +519,8 @@ def fit_detection_noise(det: dict, bins: int = 6) -> tuple[float, float, float, 
         mid.append(rm)
         var.append(sig * sig)
     A = np.column_stack([np.ones(bins), np.square(mid)])
-    c, _ = nnls(A, np.asarray(var))
+    v = np.maximum(np.asarray(var), 1e-12)
+    c, _ = nnls(A / v[:, None], np.ones(bins))  # relative errors: every bin counts alike
     bearing = float(np.quantile(np.abs(eb - np.median(eb)), 0.9) / _Z90)
     return float(math.sqrt(max(c[0], 1e-8))), float(math.sqrt(c[1])), bearing, rows
 

@@ -227,7 +227,7 @@ def load_mrclam(folder, robots=ROBOT_SUBJECTS) -> MrclamDataset:
 #: (:func:`chainscout.estimation.calibration.calibrate`; rounded to three figures here). Odometry:
 #: the shape fitted on 1 s windows (4299), inflated for time-correlated errors to the 80 s
 #: horizon (the 90th percentile over time of the time since the last detection of a pair) by
-#: x10.2 (travel) and x3.0 (turn). Detections: range sd 4.5 % of the range, bearing sd 0.0107 rad
+#: x10.2 (travel) and x3.0 (turn). Detections: range sd 4.3 % of the range, bearing sd 0.0107 rad
 #: (90 % quantile-matched), errors correlated over 3.9 s. Policies, not fits: a hard gate at
 #: the 0.999999 quantile with a robust band above the 0.95 quantile, a track lost after three
 #: gated detections in a row and restarted from the next detection of ``j`` (heading from a
@@ -240,7 +240,7 @@ MRCLAM_PARAMS = RelativeEKFParams(
     q_trans=1.64e-6,
     q_rot=1.23e-5,
     range_sigma=0.0001,
-    range_sigma_per_m=0.0450,
+    range_sigma_per_m=0.0428,
     bearing_sigma=0.0107,
     detection_correlation_time=3.86,
     gate_probability=0.999999,
