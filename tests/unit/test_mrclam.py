@@ -239,3 +239,25 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
         assert main(["ekf", "--mrclam", str(folder), opt, value]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and opt in err, err
+
+
+@pytest.mark.parametrize(
+    "pair, duration",
+    # measured with the calibrated MRCLAM_PARAMS: (1, 2) 300 s NEES inside 0.997, mean 1.44;
+    # (3, 5) whole run 0.94, 2.9; (5, 3) whole run 0.97, 2.2
+    [((1, 2), 300.0), ((3, 5), None), ((5, 3), None)],
+)
+def test_calibrated_ekf_is_consistent_on_real_slices(dataset6, pair, duration):
+    r = run_pair(dataset6, *pair, duration=duration, lean=True)
+    assert r.nees_in_95_fraction >= 0.90 and r.nees_mean <= 6.0
+    assert r.ekf_position_rmse_m < r.odometry_position_rmse_m
+    assert r.ekf_heading_rmse_rad < r.odometry_heading_rmse_rad
+
+
+def test_cli_calibrate_needs_an_output(capsys):
+    from chainscout.simulation.cli import main
+
+    folder = data_path("mrclam", "MRCLAM_Dataset6")
+    assert main(["ekf", "--mrclam", str(folder), "--calibrate"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--out" in err

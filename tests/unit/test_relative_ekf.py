@@ -310,3 +310,162 @@ def test_update_measurement_rejects_an_unknown_kind():
     with pytest.raises(ValueError, match="unknown kind"):
         f.update_measurement("sonar", [1.0, 0.0])
     assert f.update_measurement(HEADING, 0.1).accepted
+
+
+# --- robust updates, track loss -----------------------------------------------------------------
+
+ROBUST = RelativeEKFParams(
+    range_sigma=0.01,
+    range_sigma_per_m=0.03,
+    detection_correlation_time=0.5,
+    gate_probability=0.999999,
+    inflate_probability=0.95,
+    lost_after=3,
+    reinit_heading_sigma=math.pi,
+    reinit_pair_window=1.0,
+)
+
+
+def test_lean_and_filterpy_agree_with_the_robust_policies():
+    rng = np.random.default_rng(8)
+    prior = ([2.0, 1.0, 0.5], np.diag([0.01, 0.01, 0.05]))
+    a, b = RelativeEKF(ROBUST, *prior), LeanRelativeEKF(ROBUST, *prior)
+    statuses = set()
+    for k in range(1200):
+        u = rng.normal(size=4) * [0.3, 0.5, 0.3, 0.5]
+        a.propagate(*u, 0.1)
+        b.propagate(*u, 0.1)
+        if k % 2 == 0:
+            kind = (OBSERVER, TARGET)[(k // 2) % 2]
+            z = measurement_model(kind, a.x)[0] + rng.normal(0, 0.03, 2)
+            if rng.uniform() < 0.08:  # outliers of every size: band, gate, loss
+                z = z + rng.normal(0, [1.0, 0.5])
+                z[0] = abs(z[0]) + 0.1
+            ra, rb = a.update_measurement(kind, z, a.time), b.update_measurement(kind, z, b.time)
+            assert ra.status == rb.status
+            statuses.add(ra.status)
+            assert np.allclose(a.x, b.x, atol=1e-8) and np.allclose(a.P, b.P, atol=1e-8)
+    assert {"accepted", "inflated", "gated"} <= statuses
+    assert a.stats.inflated == b.stats.inflated > 5
+
+
+def _sim_run(params, inject=None, steps=300, seed=2):
+    """Simulated pair (benchmark helpers); ``inject = (step, mahalanobis distance)`` replaces
+    the observer detection of that step by one that far from the prediction (a wrong
+    association). Returns per-step NEES, trace of P and the statuses of the injected update."""
+    from chainscout.simulation.benchmarking import load_benchmark
+
+    bench = load_benchmark("ekf")
+    sp = bench.sim_params()
+    sim = bench.simulate_pair(sp, np.random.default_rng(seed), steps=steps)
+    f = LeanRelativeEKF(params, sim["truth"][0], np.diag([0.05**2, 0.05**2, 0.05**2]))
+    by_step = {}
+    for k, kind, z in sim["meas"]:
+        by_step.setdefault(k, []).append((kind, z))
+    nees, trace, injected = [], [], None
+    for k in range(1, steps):
+        f.predict_to(k * sim["dt"], *sim["odometry"][k - 1, :4])
+        for kind, z in by_step.get(k, ()):
+            if inject and k == inject[0] and kind == OBSERVER:
+                zhat, S, _ = f.predicted_measurement(OBSERVER)
+                z = zhat + np.linalg.cholesky(S) @ np.array([inject[1], 0.0])
+                before = np.trace(f.P)
+                res = f.update_measurement(kind, z, k * sim["dt"])
+                injected = (res, before, float(np.trace(f.P)))
+                continue
+            f.update_measurement(kind, z, k * sim["dt"])
+        e = sim["truth"][k] - f.x
+        e[2] = math.remainder(e[2], 2 * math.pi)
+        nees.append(float(e @ np.linalg.solve(f.P, e)))
+        trace.append(float(np.trace(f.P)))
+    return np.array(nees), np.array(trace), injected
+
+
+def test_a_wrong_association_does_not_make_the_filter_inconsistent():
+    from dataclasses import replace
+
+    from chainscout.simulation.benchmarking import load_benchmark
+
+    sp = load_benchmark("ekf").sim_params()
+    robust = replace(sp, gate_probability=0.999999, inflate_probability=0.95)
+    plain = replace(sp, gate_probability=0.999999)
+    k0 = 100
+    bound = 7.815  # chi-square 95 %, 3 dof
+    clean, clean_trace, _ = _sim_run(robust)
+    nees, trace, (res, before, tr) = _sim_run(robust, inject=(k0, 4.5))
+    nees_p, trace_p, (res_p, _, tr_p) = _sim_run(plain, inject=(k0, 4.5))
+    assert res.status == "inflated" and res_p.status == "accepted"
+    # the inflated update shrinks the covariance less (floor: half the trace before it)
+    assert tr >= 0.5 * before and tr > 1.3 * tr_p
+    assert trace.min() >= 0.9 * clean_trace.min()  # no collapse below the clean run's floor
+    # back inside the bound within 10 steps (1 s, two detections) and consistent afterwards
+    after = nees[k0 - 1 :]
+    assert np.argmax(after <= bound) <= 10
+    assert np.mean(after[10:] <= bound) >= 0.9
+    assert np.mean(nees) < 1.3 * np.mean(clean)
+    # the plain filter, fooled by the same detection, ends up further from the truth
+    assert nees_p[k0 - 1] > nees[k0 - 1]
+    # a grossly wrong one is gated by the outer guard
+    _, _, (gross, _, _) = _sim_run(robust, inject=(k0, 30.0))
+    assert gross.status == "gated"
+
+
+@pytest.mark.parametrize("paired", [True, False])
+def test_reinitialisation_prior_contains_the_truth(paired):
+    """A track started far off is lost after three gated detections and restarts from the
+    next detection of j: the new prior holds the truth (NEES inside the 95 % bound about 95 %
+    of the time over random geometries), with the heading from the two-way pair or unknown."""
+    rng = np.random.default_rng(1 if paired else 2)
+    inside, sig_h = [], []
+    for _ in range(200):
+        true = np.r_[rng.uniform(-4, 4, 2), rng.uniform(-math.pi, math.pi)]
+        if math.hypot(*true[:2]) < 0.5:
+            continue
+        f = LeanRelativeEKF(ROBUST, true + [4.0, -4.0, 2.0], np.eye(3) * 1e-3)
+        R = ROBUST.detection_cov(math.hypot(*true[:2]))
+        sd = np.sqrt(np.diag(R))
+
+        def det(kind, t, true=true, sd=sd):
+            return measurement_model(kind, true)[0] + rng.normal(0, 1, 2) * sd
+
+        t = 0.0
+        for _ in range(20):  # j's detections of i: gated (a few may fall in the band) until lost
+            f.update_measurement(TARGET, det(TARGET, t), t)
+            t += 0.2
+            if f.lost:
+                break
+        if not f.lost:  # the robust band walked the estimate back instead: no loss to test
+            continue
+        assert f.stats.gated >= 3
+        assert f.update_measurement(TARGET, det(TARGET, t), t).status == "held"
+        if paired:
+            f.update_measurement(TARGET, det(TARGET, t), t + 0.1)  # still lost: held
+            t += 0.1
+        else:
+            t += 2.0  # the last detection of i is too old to pair
+            f.predict_to(t, 0, 0, 0, 0)
+        assert f.update_measurement(OBSERVER, det(OBSERVER, t), t).status == "reinitialised"
+        e = true - f.x
+        e[2] = math.remainder(e[2], 2 * math.pi)
+        inside.append(e @ np.linalg.solve(f.P, e) <= 7.815)
+        sig_h.append(math.sqrt(f.P[2, 2]))
+    assert len(inside) > 150 and np.mean(inside) >= 0.9
+    if paired:
+        assert np.median(sig_h) < 0.05
+    else:
+        assert min(sig_h) >= math.pi - 1e-9
+
+
+def test_range_noise_grows_with_range_and_bursts_are_discounted():
+    p = RelativeEKFParams(range_sigma=0.01, range_sigma_per_m=0.05, detection_correlation_time=2.0)
+    assert p.detection_cov(4.0)[0, 0] == pytest.approx(0.01**2 + 0.2**2)
+    pose, cov = pose_from_detections([4.0, 0.0], None, p)
+    assert cov[0, 0] == pytest.approx(0.01**2 + 0.2**2)
+    white = LeanRelativeEKF(RelativeEKFParams(), pose=[2, 0, 0], cov=np.eye(3) * 0.1)
+    burst = LeanRelativeEKF(
+        RelativeEKFParams(detection_correlation_time=2.0), pose=[2, 0, 0], cov=np.eye(3) * 0.1
+    )
+    for k in range(10):  # ten detections in one second: one correlated error, not ten
+        for f in (white, burst):
+            f.update_observer_detection([2.0, 0.0], time=0.1 * k + 0.1)
+    assert burst.P[0, 0] > 4 * white.P[0, 0]
