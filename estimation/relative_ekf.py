@@ -28,8 +28,18 @@ Policies
   first predicts forward, holding the last odometry (zero-order hold). Several measurements at the
   same time are all applied; an exact repeat (same kind, time and values) is dropped as a duplicate.
 - Invalid measurements (NaN, non-positive range) are rejected and counted, never raised.
+- Robust band (``inflate_probability``, off by default): an update whose NIS lies between the
+  band's quantile and the gate is applied with ``lambda R``, ``lambda`` chosen so that its NIS
+  falls to the band's quantile; counted as ``inflated``. The hard gate stays the outer guard.
+- Correlated detections (``detection_correlation_time``, off by default): a detection soon after
+  the last applied one of its kind has its covariance scaled up by ``tau / dt``.
 - Lost track: after ``reinit_after`` consecutive gated detections of ``j`` by ``i`` the filter
-  restarts its position from the latest detection (heading mean kept, variance widened).
+  restarts its position from the latest detection (heading mean kept, variance widened, or the
+  heading of a two-way pair within ``reinit_pair_window``). With ``lost_after`` a run of gated
+  detections of either kind marks the track lost: detections of ``i`` by ``j`` are held back
+  and the next detection of ``j`` by ``i`` restarts it. MRCLAM's calibrated parameters
+  (``estimation.datasets.mrclam.MRCLAM_PARAMS``, from :mod:`estimation.calibration`) turn all
+  of these on; the defaults keep the simulated missions' filter as it was.
 
 Two implementations share the models and the policies: :class:`RelativeEKF` runs the predict and
 update of filterpy's ``ExtendedKalmanFilter`` (the reference, Joseph-form covariance update) and
