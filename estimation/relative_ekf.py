@@ -108,6 +108,11 @@ class RelativeEKFParams:
         ``dt < detection_correlation_time`` has its covariance multiplied by
         ``detection_correlation_time / dt``, so a burst carries about one independent
         detection per correlation time instead of one per sample. 0 treats detections as white.
+    second_order : bool
+        Add the second-order term of the range/bearing model to the measurement covariance
+        (``R + 1/2 tr(H_a P H_b P)`` with ``H_a`` the Hessians over the position, as in the
+        Gaussian second-order filter): when the position is uncertain compared with the range
+        the linearised update would claim too much, most of all for a bearing.
     gate_probability : float
         Chi-square quantile of the NIS gate in (0, 1); 1.0 disables gating.
     inflate_probability : float or None
@@ -148,6 +153,7 @@ class RelativeEKFParams:
     bearing_sigma: float = 0.02
     heading_sigma: float = 0.1
     detection_correlation_time: float = 0.0
+    second_order: bool = False
     gate_probability: float = 0.997
     inflate_probability: float | None = None
     init_heading_sigma: float = math.pi
@@ -643,6 +649,8 @@ class _RelativeFilterBase:
             gap = self.time - self._applied.get(kind, -math.inf)
             if gap < tau:
                 Rm = Rm * (tau / max(gap, self.params.time_tolerance, 1e-3))
+        if self.params.second_order and dim == 2:
+            Rm = Rm + _second_order_term(self.x, self.P)
         if self.lost:
             if kind == TARGET:
                 st.held += 1
@@ -703,6 +711,25 @@ class _RelativeFilterBase:
         """Predicted measurement, ``H P H^T`` and the measurement Jacobian (numpy)."""
         zhat, H = measurement_model(kind, self.x)
         return zhat, H @ self.P @ H.T
+
+
+def _second_order_term(x, P) -> np.ndarray:
+    """``(2, 2)`` second-order covariance of ``[range, bearing]`` under the position covariance
+    (the Hessians are the same for both detection kinds: the heading enters linearly)."""
+    px, py = float(x[0]), float(x[1])
+    r2 = px * px + py * py
+    if r2 < 1e-18:
+        return np.zeros((2, 2))
+    r = math.sqrt(r2)
+    ux, uy = px / r, py / r
+    Hr = np.array([[1 - ux * ux, -ux * uy], [-ux * uy, 1 - uy * uy]]) / r
+    Hb = np.array([[2 * px * py, py * py - px * px], [py * py - px * px, -2 * px * py]]) / (r2 * r2)
+    A = np.asarray(P, dtype=float)[:2, :2]
+    HrA, HbA = Hr @ A, Hb @ A
+    rr = 0.5 * float(np.sum(HrA * HrA.T))
+    rb = 0.5 * float(np.sum(HrA * HbA.T))
+    bb = 0.5 * float(np.sum(HbA * HbA.T))
+    return np.array([[rr, rb], [rb, bb]])
 
 
 def _inflation(parts, z, R, target: float) -> float:

@@ -228,7 +228,8 @@ def load_mrclam(folder, robots=ROBOT_SUBJECTS) -> MrclamDataset:
 #: the shape fitted on 1 s windows (4299), inflated for time-correlated errors to the 80 s
 #: horizon (the 90th percentile over time of the time since the last detection of a pair) by
 #: x10.2 (travel) and x3.0 (turn). Detections: range sd 4.3 % of the range, bearing sd 0.0107 rad
-#: (90 % quantile-matched), errors correlated over 3.9 s. Policies, not fits: a hard gate at
+#: (90 % quantile-matched), errors correlated over 3.9 s. Policies, not fits: the second-order
+#: term of the range/bearing model added to the detection covariance, a hard gate at
 #: the 0.999999 quantile with a robust band above the 0.95 quantile, a track lost after three
 #: gated detections in a row and restarted from the next detection of ``j`` (heading from a
 #: two-way pair within 1 s, else unknown).
@@ -243,6 +244,7 @@ MRCLAM_PARAMS = RelativeEKFParams(
     range_sigma_per_m=0.0428,
     bearing_sigma=0.0107,
     detection_correlation_time=3.86,
+    second_order=True,
     gate_probability=0.999999,
     inflate_probability=0.95,
     lost_after=3,

@@ -166,9 +166,9 @@ def test_dataset6_counts(dataset6):
 
 @pytest.mark.parametrize(
     "pair, lean, ekf_bound",
-    # measured on the first 300 s with the calibrated MRCLAM_PARAMS: (5, 2) EKF 0.54 m vs dead
+    # measured on the first 300 s with the calibrated MRCLAM_PARAMS: (5, 2) EKF 0.46 m vs dead
     # reckoning 1.11 m; (1, 2) EKF 0.40 m vs 1.59 m
-    [((5, 2), False, 0.65), ((1, 2), True, 0.50)],
+    [((5, 2), False, 0.55), ((1, 2), True, 0.50)],
 )
 def test_ekf_beats_dead_reckoning_on_a_real_slice(dataset6, pair, lean, ekf_bound):
     r = run_pair(dataset6, *pair, duration=300.0, lean=lean)
@@ -243,9 +243,9 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
 
 @pytest.mark.parametrize(
     "pair, duration",
-    # measured with the calibrated MRCLAM_PARAMS: (1, 2) 300 s NEES inside 0.997, mean 1.44;
-    # (3, 5) whole run 0.94, 2.9; (5, 3) whole run 0.97, 2.2
-    [((1, 2), 300.0), ((3, 5), None), ((5, 3), None)],
+    # measured with the calibrated MRCLAM_PARAMS: (1, 2) 300 s NEES inside 0.997, mean 1.26;
+    # (5, 2) 300 s 1.00, 1.55; (3, 5) whole run 0.98, 1.7; (5, 3) whole run 1.00, 1.4
+    [((1, 2), 300.0), ((5, 2), 300.0), ((3, 5), None), ((5, 3), None)],
 )
 def test_calibrated_ekf_is_consistent_on_real_slices(dataset6, pair, duration):
     r = run_pair(dataset6, *pair, duration=duration, lean=True)

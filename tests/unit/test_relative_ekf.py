@@ -315,6 +315,7 @@ def test_update_measurement_rejects_an_unknown_kind():
 # --- robust updates, track loss -----------------------------------------------------------------
 
 ROBUST = RelativeEKFParams(
+    second_order=True,
     range_sigma=0.01,
     range_sigma_per_m=0.03,
     detection_correlation_time=0.5,
@@ -469,3 +470,43 @@ def test_range_noise_grows_with_range_and_bursts_are_discounted():
         for f in (white, burst):
             f.update_observer_detection([2.0, 0.0], time=0.1 * k + 0.1)
     assert burst.P[0, 0] > 4 * white.P[0, 0]
+
+
+def test_second_order_term_matches_monte_carlo():
+    """The term is the covariance of the quadratic part of the range/bearing expansion,
+    ``1/2 d^T H_a d``, for a Gaussian position error ``d``: checked with Hessians taken by
+    finite differences and 2e5 Monte-Carlo samples (to 5 %)."""
+    from chainscout.estimation.relative_ekf import _second_order_term
+
+    rng = np.random.default_rng(0)
+    x = np.array([1.6, 1.2, 0.4])
+    P = np.array([[0.09, 0.03, 0.01], [0.03, 0.06, 0.0], [0.01, 0.0, 0.1]])
+    eps = 1e-4
+
+    def hess(k):
+        def grad(p):
+            return numeric_jacobian(lambda q: measurement_model(OBSERVER, q)[0], p)[k, :2]
+
+        return np.column_stack(
+            [(grad(x + e) - grad(x - e)) / (2 * eps) for e in (np.r_[eps, 0, 0], np.r_[0, eps, 0])]
+        )
+
+    Hs = [hess(0), hess(1)]
+    d = rng.multivariate_normal(np.zeros(2), P[:2, :2], size=200_000)
+    q = np.column_stack([0.5 * np.einsum("ti,ij,tj->t", d, H, d) for H in Hs])
+    term = _second_order_term(x, P)
+    assert np.allclose(np.cov(q.T), term, rtol=0.05, atol=1e-6)
+    # the target kind has the same Hessians over the position (the heading enters linearly)
+    assert np.allclose(
+        numeric_jacobian(lambda q: measurement_model(TARGET, q)[0], x + [0.01, 0, 0])[:, :2]
+        - numeric_jacobian(lambda q: measurement_model(TARGET, q)[0], x)[:, :2],
+        numeric_jacobian(lambda q: measurement_model(OBSERVER, q)[0], x + [0.01, 0, 0])[:, :2]
+        - numeric_jacobian(lambda q: measurement_model(OBSERVER, q)[0], x)[:, :2],
+        atol=1e-6,
+    )
+    f = LeanRelativeEKF(RelativeEKFParams(second_order=True), pose=x, cov=P)
+    g = LeanRelativeEKF(RelativeEKFParams(), pose=x, cov=P)
+    z = measurement_model(OBSERVER, x)[0] + [0.05, 0.02]
+    f.update_observer_detection(z, 0.0)
+    g.update_observer_detection(z, 0.0)
+    assert np.trace(f.P) > np.trace(g.P)  # the wide prior's update claims less
