@@ -230,9 +230,11 @@ def load_mrclam(folder, robots=ROBOT_SUBJECTS) -> MrclamDataset:
 #: x10.2 (travel) and x3.0 (turn). Detections: range sd 4.3 % of the range, bearing sd 0.0107 rad
 #: (90 % quantile-matched), errors correlated over 3.9 s. Policies, not fits: the second-order
 #: term of the range/bearing model added to the detection covariance, a hard gate at
-#: the 0.999999 quantile with a robust band above the 0.95 quantile, a track lost after three
-#: gated detections in a row and restarted from the next detection of ``j`` (heading from a
-#: two-way pair within 1 s, else unknown).
+#: the 0.999999 quantile with a robust band above the 0.95 quantile, and a track restarted
+#: from the third gated detection of ``j`` in a row (heading from a two-way pair within 1 s,
+#: else unknown). ``lost_after`` stays off: holding back ``j``'s detections of ``i`` while lost
+#: made pairs 2-3 and 4-2 worse (they carry the heading), NEES inside 0.92 -> 0.83 and
+#: 0.93 -> 0.82.
 MRCLAM_PARAMS = RelativeEKFParams(
     alpha1=0.00218,
     alpha2=0.0131,
@@ -247,7 +249,6 @@ MRCLAM_PARAMS = RelativeEKFParams(
     second_order=True,
     gate_probability=0.999999,
     inflate_probability=0.95,
-    lost_after=3,
     reinit_heading_sigma=math.pi,
     reinit_pair_window=1.0,
 )
