@@ -33,6 +33,9 @@ Policies
   falls to the band's quantile; counted as ``inflated``. The hard gate stays the outer guard.
 - Correlated detections (``detection_correlation_time``, off by default): a detection soon after
   the last applied one of its kind has its covariance scaled up by ``tau / dt``.
+- Second-order detection term (``second_order``, off by default): ``1/2 tr(H_a P H_b P)`` of the
+  range/bearing Hessians is added to the detection covariance, so an update from a wide
+  position prior does not claim more than the curved model gives.
 - Lost track: after ``reinit_after`` consecutive gated detections of ``j`` by ``i`` the filter
   restarts its position from the latest detection (heading mean kept, variance widened, or the
   heading of a two-way pair within ``reinit_pair_window``). With ``lost_after`` a run of gated
