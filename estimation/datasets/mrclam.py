@@ -255,8 +255,13 @@ class PairResult:
     """Relative EKF versus odometry-only dead reckoning for one ordered robot pair.
 
     Errors are taken at every filter step (``step`` s apart plus every detection time) against the
-    Vicon relative pose interpolated to that time. Both runs start from the ground-truth relative
+    Vicon relative pose interpolated to that time. All runs start from the ground-truth relative
     pose at the first time both robots have ground truth and odometry (a given prior).
+    ``*_position_rmse_m`` is evo's APE translation RMSE and ``*_heading_rmse_rad`` its APE
+    rotation-angle RMSE (see :mod:`estimation.trajectory_metrics`); ``batch_*`` score the batch
+    MAP smoother (:mod:`estimation.smoother`) over the same data. ``evo`` holds, per estimator
+    (``ekf``, ``batch``, ``odometry``), ``ape_trans_rmse_m``, ``ape_rot_rmse_rad``,
+    ``rpe_trans_rmse_m`` and ``rpe_rot_rmse_rad``, with ``rpe_delta_s``.
     """
 
     observer: int
@@ -277,6 +282,13 @@ class PairResult:
     gated: int
     stale: int
     run_time_s: float
+    batch_position_rmse_m: float | None = None  # None when the batch smoother did not run
+    batch_heading_rmse_rad: float | None = None
+    batch_nees_mean: float | None = None
+    batch_nees_in_95_fraction: float | None = None
+    batch_downweighted: int | None = None  # detections the robust loss weighs below 0.5
+    batch_time_s: float | None = None
+    evo: dict = field(default_factory=dict)  # evo APE/RPE per estimator, see run_pair
 
     def as_dict(self) -> dict:
         """The fields as a JSON-ready dict."""
@@ -360,6 +372,9 @@ def run_pair(
     start_offset: float = 0.0,
     return_traces: bool = False,
     odometry_delay: float | None = None,
+    batch: bool = True,
+    smoother_options=None,
+    rpe_delta: float = 1.0,
 ):
     """Run the relative EKF of robot ``j`` in robot ``i``'s frame and score it.
 
@@ -383,6 +398,12 @@ def run_pair(
     odometry_delay : float, optional
         Time from a logged command to the motion it causes, s; defaults to
         :data:`MRCLAM_ODOMETRY_DELAY`. Dead reckoning uses the same shifted odometry.
+    batch : bool
+        Also run the batch MAP smoother over the same odometry, detections, noise and prior.
+    smoother_options : SmootherParams, optional
+        Options of the smoother (robust Huber loss on detections by default).
+    rpe_delta : float
+        Time between the poses of each evo RPE pair, s.
 
     Returns
     -------
@@ -392,7 +413,6 @@ def run_pair(
 
     from scipy.stats import chi2
 
-    from chainscout.core.angles import wrap_angle
     from chainscout.core.se2 import relative
     from chainscout.estimation.relative_ekf import OBSERVER, TARGET, LeanRelativeEKF, RelativeEKF
 
@@ -455,12 +475,30 @@ def run_pair(
     dr = relative(
         dead_reckon(gi[0], ui[:, 0], ui[:, 1], dt), dead_reckon(gj[0], uj[:, 0], uj[:, 1], dt)
     )
-    err = np.column_stack([truth[:, :2] - xs[:, :2], wrap_angle(truth[:, 2] - xs[:, 2])])
-    nees = np.einsum("ti,ti->t", err, np.linalg.solve(Ps, err[:, :, None])[:, :, 0])
-    dr_pos = np.linalg.norm(truth[:, :2] - dr[:, :2], axis=1)
-    dr_head = wrap_angle(truth[:, 2] - dr[:, 2])
+    bx = None
+    if batch:
+        from chainscout.estimation.smoother import smooth
+
+        odo = np.column_stack([ui, uj, dt])
+        meas = zip(ev_idx, ev_kind, ev_z, strict=True)
+        sm = smooth(odo, meas, truth[0], prior_cov, p, smoother_options, initial=xs)
+        bx = sm.x
+    evo = _evo_scores(grid, truth, {"ekf": xs, "batch": bx, "odometry": dr}, rpe_delta)
+    nees = _nees(truth, xs, Ps)
     st = f.stats
     tried = st.accepted + st.gated
+    bound = chi2.ppf(0.95, 3)
+    batch_fields = {}
+    if batch:
+        bnees = _nees(truth, sm.x, sm.cov)
+        batch_fields = {
+            "batch_position_rmse_m": evo["batch"]["ape_trans_rmse_m"],
+            "batch_heading_rmse_rad": evo["batch"]["ape_rot_rmse_rad"],
+            "batch_nees_mean": float(np.mean(bnees)),
+            "batch_nees_in_95_fraction": float(np.mean(bnees <= bound)),
+            "batch_downweighted": sm.downweighted,
+            "batch_time_s": float(sm.solve_time_s),
+        }
     res = PairResult(
         observer=int(i),
         target=int(j),
@@ -468,18 +506,20 @@ def run_pair(
         reverse_detections=len(zji),
         duration_s=float(t1 - t0),
         steps=int(T),
-        ekf_position_rmse_m=_rms(np.linalg.norm(err[:, :2], axis=1)),
-        ekf_heading_rmse_rad=_rms(err[:, 2]),
-        odometry_position_rmse_m=_rms(dr_pos),
-        odometry_heading_rmse_rad=_rms(dr_head),
+        ekf_position_rmse_m=evo["ekf"]["ape_trans_rmse_m"],
+        ekf_heading_rmse_rad=evo["ekf"]["ape_rot_rmse_rad"],
+        odometry_position_rmse_m=evo["odometry"]["ape_trans_rmse_m"],
+        odometry_heading_rmse_rad=evo["odometry"]["ape_rot_rmse_rad"],
         nees_mean=float(np.mean(nees)),
-        nees_in_95_fraction=float(np.mean(nees <= chi2.ppf(0.95, 3))),
+        nees_in_95_fraction=float(np.mean(nees <= bound)),
         nis_mean=float(np.mean(st.nis)) if st.nis else float("nan"),
         gated_fraction=float(st.gated / tried) if tried else 0.0,
         accepted=st.accepted,
         gated=st.gated,
         stale=st.stale,
         run_time_s=float(run_time),
+        evo=evo,
+        **batch_fields,
     )
     if return_traces:
         return res, {
@@ -489,13 +529,29 @@ def run_pair(
             "truth": truth,
             "odometry": dr,
             "nees": nees,
+            "batch": bx,
+            "batch_cov": sm.cov if batch else None,
         }
     return res
 
 
-def _rms(a) -> float:
-    a = np.asarray(a, dtype=float)
-    return float(np.sqrt(np.mean(a * a))) if a.size else float("nan")
+def _nees(truth, x, P) -> np.ndarray:
+    """3-dof NEES per step with the heading error wrapped."""
+    from chainscout.core.angles import wrap_angle
+
+    err = np.column_stack([truth[:, :2] - x[:, :2], wrap_angle(truth[:, 2] - x[:, 2])])
+    return np.einsum("ti,ti->t", err, np.linalg.solve(P, err[:, :, None])[:, :, 0])
+
+
+def _evo_scores(t, truth, estimates: dict, rpe_delta: float) -> dict:
+    """evo APE/RPE of each estimate (``None`` entries are left out) against the truth."""
+    from chainscout.estimation.trajectory_metrics import pose_errors
+
+    out = {"rpe_delta_s": float(rpe_delta)}
+    for name, x in estimates.items():
+        if x is not None:
+            out[name] = pose_errors(t, truth, x, rpe_delta)
+    return out
 
 
 def robot_pairs(ds: MrclamDataset) -> list[tuple[int, int]]:

@@ -15,8 +15,8 @@ def register(sub) -> None:
         description=(
             "Runs the relative EKF (pose of the target robot in the observer's frame) for every "
             "ordered robot pair with robot-robot detections, from the Vicon pose at the first "
-            "common time, and scores it and odometry-only dead reckoning against the Vicon "
-            "relative pose."
+            "common time, and scores it, the batch MAP smoother over the same data and "
+            "odometry-only dead reckoning against the Vicon relative pose (evo APE and RPE)."
         ),
     )
     p.add_argument("--mrclam", required=True, metavar="DIR", help="MRCLAM dataset folder")
@@ -33,6 +33,18 @@ def register(sub) -> None:
         help="lag from a logged command to the motion, s (default 0.2, measured on Dataset6)",
     )
     p.add_argument("--lean", action="store_true", help="use the lean filter (same maths, faster)")
+    p.add_argument(
+        "--no-batch",
+        action="store_true",
+        help="skip the batch MAP smoother (the reference; about 1-8 s a pair)",
+    )
+    p.add_argument(
+        "--rpe-delta",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="time between the two poses of each evo RPE pair, s (1.0)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_run)
 
@@ -51,6 +63,8 @@ def _run(args: argparse.Namespace) -> int:
         raise CliError(f"--duration must be > 0, got {args.duration}")
     if not (math.isfinite(args.step) and args.step > 0):
         raise CliError(f"--step must be a finite number > 0 (s), got {args.step}")
+    if not (math.isfinite(args.rpe_delta) and args.rpe_delta > 0):
+        raise CliError(f"--rpe-delta must be a finite number > 0 (s), got {args.rpe_delta}")
     tic = time.perf_counter()
     ds = load_mrclam(args.mrclam)
     load_s = time.perf_counter() - tic
@@ -73,6 +87,8 @@ def _run(args: argparse.Namespace) -> int:
             duration=args.duration,
             lean=args.lean,
             odometry_delay=delay,
+            batch=not args.no_batch,
+            rpe_delta=args.rpe_delta,
         )
         for i, j in pairs
     ]
@@ -90,17 +106,29 @@ def _run(args: argparse.Namespace) -> int:
             "ekf_beats_odometry_on_all_pairs": all(
                 r.ekf_position_rmse_m < r.odometry_position_rmse_m for r in results
             ),
+            "batch": None
+            if args.no_batch
+            else "MAP smoother over the same data, noise and prior (robust Huber loss)",
+            "rpe_delta_s": args.rpe_delta,
             "pairs": [r.as_dict() for r in results],
         }
         print(json.dumps(out))
         return 0
     print(f"{ds.name}: {len(results)} pairs, skipped rows {ds.skipped}, {total_s:.1f} s")
-    print(" i  j  dets  rev   EKF pos m  DR pos m  EKF head rad  DR head rad  NEES  gated  time s")
+    print(
+        " i  j  dets  rev  pos m: EKF  batch     DR  head rad: EKF  batch     DR"
+        f"  RPE {args.rpe_delta:g}s m: EKF  batch     DR   NEES  gated  time s"
+    )
+    nan = float("nan")
     for r in results:
+        b_pos = nan if r.batch_position_rmse_m is None else r.batch_position_rmse_m
+        b_head = nan if r.batch_heading_rmse_rad is None else r.batch_heading_rmse_rad
+        rpe = [r.evo.get(k, {}).get("rpe_trans_rmse_m", nan) for k in ("ekf", "batch", "odometry")]
         print(
             f"{r.observer:2d} {r.target:2d} {r.detections:5d} {r.reverse_detections:4d}"
-            f"  {r.ekf_position_rmse_m:9.3f} {r.odometry_position_rmse_m:9.3f}"
-            f"  {r.ekf_heading_rmse_rad:12.3f} {r.odometry_heading_rmse_rad:12.3f}"
+            f"  {r.ekf_position_rmse_m:10.3f} {b_pos:6.3f} {r.odometry_position_rmse_m:6.3f}"
+            f"  {r.ekf_heading_rmse_rad:13.3f} {b_head:6.3f} {r.odometry_heading_rmse_rad:6.3f}"
+            f"  {rpe[0]:14.3f} {rpe[1]:6.3f} {rpe[2]:6.3f}"
             f"  {r.nees_mean:5.2f}  {r.gated_fraction:5.3f}  {r.run_time_s:6.2f}"
         )
     return 0
