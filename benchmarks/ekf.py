@@ -1,5 +1,11 @@
 """Relative EKF: predict+update cost (lean path vs filterpy), Monte-Carlo NEES/NIS, RMSE vs noise.
 
+The time peer is filterpy's ``ExtendedKalmanFilter`` used as its documentation shows
+(:class:`FilterpyPeer`): ``predict_x`` overridden with the nonlinear motion model and setting ``F``
+and ``Q`` for the step, then ``predict(u)`` and ``update(z, HJacobian, Hx, R=..., residual=...)``,
+with the same models and data as the project's lean filter and none of the project's policy layer
+(time keeping, validation, gating, counters), which the lean filter pays for inside its time.
+
 The simulated pairs follow the filter's own motion and measurement models with known noise, so the
 filter should be consistent: the run-averaged NEES (3 dof) and NIS (2 dof) at each time should lie
 inside their two-sided 95% chi-square bounds about 95% of the time. Helpers here
@@ -142,6 +148,86 @@ def simulate_pair(
     }
 
 
+def filterpy_peer_class():
+    """:class:`FilterpyPeer` (built on first use: filterpy is imported lazily)."""
+    global FilterpyPeer
+    if FilterpyPeer is None:
+        from filterpy.kalman import ExtendedKalmanFilter
+
+        from chainscout.estimation.relative_ekf import motion_model, motion_noise
+
+        class _Peer(ExtendedKalmanFilter):
+            """filterpy's EKF with the relative-pose models, driven as filterpy documents it.
+
+            ``u = (v_i, omega_i, v_j, omega_j, dt, params)``; ``predict_x`` sets ``F`` and ``Q`` at
+            the pre-step state, as ``ExtendedKalmanFilter.predict`` then applies them to ``P``.
+            """
+
+            def predict_x(self, u=0):
+                x_new, F, G = motion_model(self.x, u[:5])
+                self.F = F
+                self.Q = G @ motion_noise(u[:5], u[5]) @ G.T
+                self.x = x_new
+
+        FilterpyPeer = _Peer
+    return FilterpyPeer
+
+
+#: filterpy's ``ExtendedKalmanFilter`` subclass of :func:`filterpy_peer_class` (None until built).
+FilterpyPeer = None
+
+
+def peer_hx(x, kind):
+    """``Hx`` for filterpy's ``update``: predicted measurement of ``kind``."""
+    from chainscout.estimation.relative_ekf import measurement_model
+
+    return measurement_model(kind, x)[0]
+
+
+def peer_hjacobian(x, kind):
+    """``HJacobian`` for filterpy's ``update``: measurement Jacobian of ``kind``."""
+    from chainscout.estimation.relative_ekf import measurement_model
+
+    return measurement_model(kind, x)[1]
+
+
+def make_peer(params, pose, cov):
+    """A :class:`FilterpyPeer` at ``pose``/``cov`` with the detection noise of ``params``."""
+    f = filterpy_peer_class()(dim_x=3, dim_z=2)
+    f.x = np.array(pose, dtype=float)
+    f.P = np.array(cov, dtype=float)
+    f.R = params.detection_cov()
+    return f
+
+
+def run_peer(sim: dict, params, prior_sigma=(0.05, 0.05)):
+    """:func:`run_filter` with filterpy's EKF driven as documented (no gating); ``x``, ``P``."""
+    truth, odo, dt = sim["truth"], sim["odometry"], sim["dt"]
+    cov0 = np.diag([prior_sigma[0] ** 2, prior_sigma[0] ** 2, prior_sigma[1] ** 2])
+    f = make_peer(params, truth[0], cov0)
+    T = len(truth)
+    xs, Ps = np.empty((T, 3)), np.empty((T, 3, 3))
+    xs[0], Ps[0] = f.x, f.P
+    by_step = {}
+    for k, kind, z in sim["meas"]:
+        by_step.setdefault(k, []).append((kind, z))
+    for k in range(1, T):
+        u = (*odo[k - 1, :4], dt)
+        f.predict(u=(*u, params))
+        for kind, z in by_step.get(k, ()):
+            peer_step_update(f, kind, z)
+        xs[k], Ps[k] = f.x, f.P
+    return {"x": xs, "P": Ps, "filter": f}
+
+
+def peer_step_update(f, kind, z):
+    """filterpy ``update`` of one detection of ``kind``, heading wrapped after it."""
+    from chainscout.estimation.relative_ekf import residual
+
+    f.update(z, peer_hjacobian, peer_hx, args=(kind,), hx_args=(kind,), residual=residual)
+    f.x[2] = (f.x[2] + math.pi) % (2 * math.pi) - math.pi
+
+
 def run_filter(sim: dict, params, lean: bool = True, prior_sigma=(0.05, 0.05)):
     """Run a relative filter over a simulated pair from the true start with ``prior_sigma``.
 
@@ -249,7 +335,12 @@ def monte_carlo(
 
 
 def run(args) -> list[dict]:
-    from chainscout.estimation.relative_ekf import LeanRelativeEKF, RelativeEKF, RelativeEKFParams
+    from chainscout.estimation.relative_ekf import (
+        OBSERVER,
+        LeanRelativeEKF,
+        RelativeEKF,
+        RelativeEKFParams,
+    )
     from chainscout.simulation.benchmarking import result, time_calls
 
     quick = bool(getattr(args, "quick", False))
@@ -257,37 +348,58 @@ def run(args) -> list[dict]:
     runs = getattr(args, "runs", None) or (10 if quick else 100)
     rows = []
     # --- cost of one predict + one update, one neighbour -------------------------------------
-    p = RelativeEKFParams(gate_probability=1.0)
+    p = RelativeEKFParams(gate_probability=1.0)  # the peer does not gate
     n = 300 if quick else 3000
     reps = 3 if quick else 7
     z = np.array([2.2, 0.45])
+    u = (0.3, 0.1, 0.25, -0.1, 0.1)
     per = {}
-    for name, cls in (("lean", LeanRelativeEKF), ("filterpy", RelativeEKF)):
+    for name, cls in (("lean", LeanRelativeEKF), ("project filterpy", RelativeEKF)):
         f = cls(p, [2.0, 1.0, 0.3], np.eye(3) * 0.01, 0.0)
 
         def cycle(f=f):
             for _ in range(n):
-                f.propagate(0.3, 0.1, 0.25, -0.1, 0.1)
+                f.propagate(*u[:4], u[4])
                 f.update_observer_detection(z, f.time)
 
         def predict_only(f=f):
             for _ in range(n):
-                f.propagate(0.3, 0.1, 0.25, -0.1, 0.1)
+                f.propagate(*u[:4], u[4])
 
         per[name] = (
             float(np.min(time_calls(cycle, reps, 1))) / n * 1e6,
             float(np.min(time_calls(predict_only, reps, 1))) / n * 1e6,
         )
+    peer = make_peer(p, [2.0, 1.0, 0.3], np.eye(3) * 0.01)
+    up = (*u, p)
+
+    def peer_cycle(f=peer):
+        for _ in range(n):
+            f.predict(u=up)
+            peer_step_update(f, OBSERVER, z)
+
+    def peer_predict(f=peer):
+        for _ in range(n):
+            f.predict(u=up)
+
+    per["peer"] = (
+        float(np.min(time_calls(peer_cycle, reps, 1))) / n * 1e6,
+        float(np.min(time_calls(peer_predict, reps, 1))) / n * 1e6,
+    )
+    peer_name = "filterpy ExtendedKalmanFilter, as documented"
+    ratio = per["lean"][0] / per["peer"][0]
     rows.append(
         result(
             "predict+update, 1 neighbour",
             "time_per_update",
             per["lean"][0],
             "us",
-            "filterpy ExtendedKalmanFilter",
-            per["filterpy"][0],
+            peer_name,
+            per["peer"][0],
+            target_ratio=0.3,
+            meets_target=ratio <= 0.3,
             target_us=50.0,
-            meets_target=per["lean"][0] <= 50.0,
+            meets_target_us=per["lean"][0] <= 50.0,
         )
     )
     rows.append(
@@ -296,8 +408,19 @@ def run(args) -> list[dict]:
             "time_per_predict",
             per["lean"][1],
             "us",
-            "filterpy ExtendedKalmanFilter",
-            per["filterpy"][1],
+            peer_name,
+            per["peer"][1],
+        )
+    )
+    rows.append(
+        result(
+            "predict+update, project class",
+            "time_per_update",
+            per["project filterpy"][0],
+            "us",
+            peer_name,
+            per["peer"][0],
+            note="the project's RelativeEKF (filterpy core plus the policy layer)",
         )
     )
     # --- consistency and accuracy against the noise level ------------------------------------
