@@ -45,6 +45,11 @@ def register(sub) -> None:
         metavar="S",
         help="time between the two poses of each evo RPE pair, s (1.0)",
     )
+    p.add_argument(
+        "--plot",
+        metavar="PNG",
+        help="with --pair: draw dead reckoning, EKF and batch against the Vicon truth into PNG",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_run)
 
@@ -74,6 +79,8 @@ def _run(args: argparse.Namespace) -> int:
         if (i, j) not in pairs:
             raise CliError(f"--pair {i} {j}: robot {i} never detects robot {j} in {ds.name}")
         pairs = [(i, j)]
+    if args.plot and not args.pair:
+        raise CliError("--plot needs --pair I J (one pair a figure)")
     delay = MRCLAM_ODOMETRY_DELAY if args.odometry_delay is None else args.odometry_delay
     if not (0.0 <= delay <= 5.0):
         raise CliError(f"--odometry-delay must be in [0, 5] s, got {delay}")
@@ -89,9 +96,14 @@ def _run(args: argparse.Namespace) -> int:
             odometry_delay=delay,
             batch=not args.no_batch,
             rpe_delta=args.rpe_delta,
+            return_traces=True,
         )
         for i, j in pairs
     ]
+    traces = [tr for _, tr in results]
+    results = [r for r, _ in results]
+    if args.plot:
+        _plot_pair(args.plot, ds.name, results[0], traces[0])
     total_s = time.perf_counter() - tic
     if args.json:
         out = {
@@ -132,3 +144,45 @@ def _run(args: argparse.Namespace) -> int:
             f"  {r.nees_mean:5.2f}  {r.gated_fraction:5.3f}  {r.run_time_s:6.2f}"
         )
     return 0
+
+
+def _plot_pair(path: str, dataset: str, r, tr) -> None:
+    """Relative trajectory (target in the observer's frame) and position error over time."""
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    t = tr["time"] - tr["time"][0]
+    truth = tr["truth"]
+    runs = [("dead reckoning", tr["odometry"], "tab:gray"), ("EKF", tr["ekf"], "tab:blue")]
+    if tr.get("batch") is not None:
+        runs.append(("batch MAP", tr["batch"], "tab:red"))
+    fig, (ax, ae) = plt.subplots(1, 2, figsize=(12, 5.2), gridspec_kw={"width_ratios": [1, 1.4]})
+    ax.plot(truth[:, 0], truth[:, 1], color="k", lw=1.6, label="Vicon truth")
+    for name, x, c in runs:
+        ax.plot(x[:, 0], x[:, 1], color=c, lw=0.8, alpha=0.85, label=name)
+    ax.plot(0.0, 0.0, marker="^", color="k", ms=9)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x in observer frame (m)")
+    ax.set_ylabel("y in observer frame (m)")
+    ax.set_title(f"robot {r.target} seen from robot {r.observer}")
+    ax.legend(loc="best", fontsize=8)
+    for name, x, c in runs:
+        ae.plot(t, np.linalg.norm(x[:, :2] - truth[:, :2], axis=1), color=c, lw=0.8, label=name)
+    ae.set_xlabel("time (s)")
+    ae.set_ylabel("position error (m)")
+    ae.set_yscale("log")
+    batch = "" if r.batch_position_rmse_m is None else f", batch {r.batch_position_rmse_m:.2f}"
+    ae.set_title(
+        f"{dataset}: RMSE DR {r.odometry_position_rmse_m:.2f}, EKF {r.ekf_position_rmse_m:.2f}"
+        f"{batch} m"
+    )
+    ae.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

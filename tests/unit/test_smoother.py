@@ -266,3 +266,28 @@ def test_batch_on_a_dataset6_slice_beats_dead_reckoning():
     assert r.evo["ekf"]["ape_trans_rmse_m"] == r.ekf_position_rmse_m
     off = run_pair(ds, 5, 2, duration=60.0, lean=True, batch=False)
     assert off.batch_position_rmse_m is None and "batch" not in off.evo
+
+
+def test_cli_plot_and_no_batch(tmp_path, capsys):
+    import json
+
+    from chainscout.simulation.cli import main
+
+    folder = str(data_path("mrclam", "MRCLAM_Dataset6"))
+    png = tmp_path / "fig" / "pair.png"
+    args = ["ekf", "--mrclam", folder, "--pair", "5", "2", "--duration", "40", "--lean"]
+    assert main([*args, "--plot", str(png), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    p = out["pairs"][0]
+    assert p["batch_position_rmse_m"] < p["odometry_position_rmse_m"]
+    assert out["rpe_delta_s"] == 1.0 and p["evo"]["batch"]["rpe_pairs"] == 40
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+    assert main([*args, "--no-batch", "--json"]) == 0
+    p = json.loads(capsys.readouterr().out)["pairs"][0]
+    assert p["batch_position_rmse_m"] is None and set(p["evo"]) == {
+        "rpe_delta_s",
+        "ekf",
+        "odometry",
+    }
+    assert main(["ekf", "--mrclam", folder, "--plot", str(png)]) == 2
+    assert "--plot needs --pair" in capsys.readouterr().err
