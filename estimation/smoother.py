@@ -104,7 +104,7 @@ class SmootherParams:
     loss_scale: float = 2.45
     max_iterations: int = 100
     max_rounds: int = 1
-    tolerance: float = 1e-8
+    tolerance: float = 1e-6
     step_tolerance: float = 1e-4
     variance_floor: float = 1e-12
     solver: str = "banded"
