@@ -21,8 +21,8 @@ Factors (all Gaussian, with the covariances of :class:`~estimation.relative_ekf.
   (robot ``i``'s turn moves ``j`` by its lever arm), so ``Q_k`` is evaluated at the current estimate
   and held fixed while the cost is minimised. Given the EKF's estimates as the starting point, these
   are the very covariances the EKF used (its ``G`` is taken at its own estimate). Re-evaluating
-  ``Q`` at the solution and minimising again (``max_rounds > 1``) settles within a round or two on
-  simulated runs, but on Dataset6 pairs with long stretches without detections the estimate then
+  ``Q`` at the solution and minimising again (``max_rounds > 1``) settles in three rounds on
+  simulated runs, moving the estimate by under 3 mm, but on Dataset6 pairs with long stretches without detections the estimate then
   moves by up to metres from round to round without settling (each ``Q`` defines a different
   cost, and there the cost is flat), so one round is the default;
 - detections at their steps: observer range/bearing, target range/bearing and relative heading,
@@ -37,11 +37,12 @@ is block tridiagonal (3 x 3 blocks, scalar bandwidth 5). Levenberg-Marquardt ste
 costs O(T) and is exact. ``scipy.optimize.least_squares`` with the analytic sparse Jacobian
 (:func:`jacobian` below, ``x_scale='jac'``) reaches the same minimum and is kept as a cross-check
 (``solver='scipy'``), but its sparse trust-region steps come from LSMR, an iterative solver that
-needs thousands of products on a 15 000-step chain whose conditioning grows with its length: on a
-full Dataset6 pair it is about two orders of magnitude slower than the banded solve. GTSAM (on the
-package index) was not chosen: the relative-pose factors are not among its built-in ones, and
-Python ``CustomFactor`` callbacks for tens of thousands of factors per pair would dominate the run,
-while the chain structure already gives an exact O(T) solver in scipy.
+needs many products per step on a long chain whose conditioning grows with its length: on a
+300-step simulated run it took 6.9 s against 0.06 s for the banded solve, to the same minimum (a
+Dataset6 pair has 7 700-9 500 steps). GTSAM (on the package index) was not chosen: the
+relative-pose factors are not among its built-in ones, Python ``CustomFactor`` callbacks for the
+tens of thousands of factors of a pair would dominate the run, and the chain structure already
+gives an exact O(T) solver with scipy's LAPACK wrappers.
 
 Marginal covariances
 --------------------
