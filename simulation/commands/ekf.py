@@ -15,8 +15,8 @@ def register(sub) -> None:
         description=(
             "Runs the relative EKF (pose of the target robot in the observer's frame) for every "
             "ordered robot pair with robot-robot detections, from the Vicon pose at the first "
-            "common time, and scores it and odometry-only dead reckoning against the Vicon "
-            "relative pose."
+            "common time, and scores it, the batch MAP smoother over the same data and "
+            "odometry-only dead reckoning against the Vicon relative pose (evo APE and RPE)."
         ),
     )
     p.add_argument("--mrclam", required=True, metavar="DIR", help="MRCLAM dataset folder")
@@ -40,6 +40,22 @@ def register(sub) -> None:
         "from residuals against the Vicon ground truth (estimation.calibration); with --out",
     )
     p.add_argument("--out", metavar="FILE.json", help="where --calibrate writes its result")
+        "--no-batch",
+        action="store_true",
+        help="skip the batch MAP smoother (the reference; about 1-8 s a pair)",
+    )
+    p.add_argument(
+        "--rpe-delta",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="time between the two poses of each evo RPE pair, s (1.0)",
+    )
+    p.add_argument(
+        "--plot",
+        metavar="PNG",
+        help="with --pair: draw dead reckoning, EKF and batch against the Vicon truth into PNG",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_run)
 
@@ -60,6 +76,8 @@ def _run(args: argparse.Namespace) -> int:
         raise CliError(f"--step must be a finite number > 0 (s), got {args.step}")
     if args.calibrate and not args.out:
         raise CliError("--calibrate needs --out FILE.json")
+    if not (math.isfinite(args.rpe_delta) and args.rpe_delta > 0):
+        raise CliError(f"--rpe-delta must be a finite number > 0 (s), got {args.rpe_delta}")
     tic = time.perf_counter()
     ds = load_mrclam(args.mrclam)
     if args.calibrate:
@@ -71,6 +89,8 @@ def _run(args: argparse.Namespace) -> int:
         if (i, j) not in pairs:
             raise CliError(f"--pair {i} {j}: robot {i} never detects robot {j} in {ds.name}")
         pairs = [(i, j)]
+    if args.plot and not args.pair:
+        raise CliError("--plot needs --pair I J (one pair a figure)")
     delay = MRCLAM_ODOMETRY_DELAY if args.odometry_delay is None else args.odometry_delay
     if not (0.0 <= delay <= 5.0):
         raise CliError(f"--odometry-delay must be in [0, 5] s, got {delay}")
@@ -84,9 +104,16 @@ def _run(args: argparse.Namespace) -> int:
             duration=args.duration,
             lean=args.lean,
             odometry_delay=delay,
+            batch=not args.no_batch,
+            rpe_delta=args.rpe_delta,
+            return_traces=True,
         )
         for i, j in pairs
     ]
+    traces = [tr for _, tr in results]
+    results = [r for r, _ in results]
+    if args.plot:
+        _plot_pair(args.plot, ds.name, results[0], traces[0])
     total_s = time.perf_counter() - tic
     if args.json:
         out = {
@@ -101,17 +128,29 @@ def _run(args: argparse.Namespace) -> int:
             "ekf_beats_odometry_on_all_pairs": all(
                 r.ekf_position_rmse_m < r.odometry_position_rmse_m for r in results
             ),
+            "batch": None
+            if args.no_batch
+            else "MAP smoother over the same data, noise and prior (robust Huber loss)",
+            "rpe_delta_s": args.rpe_delta,
             "pairs": [r.as_dict() for r in results],
         }
         print(json.dumps(out))
         return 0
     print(f"{ds.name}: {len(results)} pairs, skipped rows {ds.skipped}, {total_s:.1f} s")
-    print(" i  j  dets  rev   EKF pos m  DR pos m  EKF head rad  DR head rad  NEES  gated  time s")
+    print(
+        " i  j  dets  rev  pos m: EKF  batch     DR  head rad: EKF  batch     DR"
+        f"  RPE {args.rpe_delta:g}s m: EKF  batch     DR   NEES  gated  time s"
+    )
+    nan = float("nan")
     for r in results:
+        b_pos = nan if r.batch_position_rmse_m is None else r.batch_position_rmse_m
+        b_head = nan if r.batch_heading_rmse_rad is None else r.batch_heading_rmse_rad
+        rpe = [r.evo.get(k, {}).get("rpe_trans_rmse_m", nan) for k in ("ekf", "batch", "odometry")]
         print(
             f"{r.observer:2d} {r.target:2d} {r.detections:5d} {r.reverse_detections:4d}"
-            f"  {r.ekf_position_rmse_m:9.3f} {r.odometry_position_rmse_m:9.3f}"
-            f"  {r.ekf_heading_rmse_rad:12.3f} {r.odometry_heading_rmse_rad:12.3f}"
+            f"  {r.ekf_position_rmse_m:10.3f} {b_pos:6.3f} {r.odometry_position_rmse_m:6.3f}"
+            f"  {r.ekf_heading_rmse_rad:13.3f} {b_head:6.3f} {r.odometry_heading_rmse_rad:6.3f}"
+            f"  {rpe[0]:14.3f} {rpe[1]:6.3f} {rpe[2]:6.3f}"
             f"  {r.nees_mean:5.2f}  {r.gated_fraction:5.3f}  {r.run_time_s:6.2f}"
         )
     return 0
@@ -130,3 +169,43 @@ def _calibrate(ds, out: str) -> int:
     head = {k: v for k, v in cal.as_dict().items() if k != "diagnostics"}
     print(json.dumps(head))
     return 0
+def _plot_pair(path: str, dataset: str, r, tr) -> None:
+    """Relative trajectory (target in the observer's frame) and position error over time."""
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    t = tr["time"] - tr["time"][0]
+    truth = tr["truth"]
+    runs = [("dead reckoning", tr["odometry"], "tab:gray"), ("EKF", tr["ekf"], "tab:blue")]
+    if tr.get("batch") is not None:
+        runs.append(("batch MAP", tr["batch"], "tab:red"))
+    fig, (ax, ae) = plt.subplots(1, 2, figsize=(12, 5.2), gridspec_kw={"width_ratios": [1, 1.4]})
+    ax.plot(truth[:, 0], truth[:, 1], color="k", lw=1.6, label="Vicon truth")
+    for name, x, c in runs:
+        ax.plot(x[:, 0], x[:, 1], color=c, lw=0.8, alpha=0.85, label=name)
+    ax.plot(0.0, 0.0, marker="^", color="k", ms=9)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x in observer frame (m)")
+    ax.set_ylabel("y in observer frame (m)")
+    ax.set_title(f"robot {r.target} seen from robot {r.observer}")
+    ax.legend(loc="best", fontsize=8)
+    for name, x, c in runs:
+        ae.plot(t, np.linalg.norm(x[:, :2] - truth[:, :2], axis=1), color=c, lw=0.8, label=name)
+    ae.set_xlabel("time (s)")
+    ae.set_ylabel("position error (m)")
+    ae.set_yscale("log")
+    batch = "" if r.batch_position_rmse_m is None else f", batch {r.batch_position_rmse_m:.2f}"
+    ae.set_title(
+        f"{dataset}: RMSE DR {r.odometry_position_rmse_m:.2f}, EKF {r.ekf_position_rmse_m:.2f}"
+        f"{batch} m"
+    )
+    ae.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
