@@ -350,6 +350,11 @@ class ExplorationConfig:
         The goal counts as reached within this distance, m.
     local_tolerance : float
         A local goal counts as reached within this distance, m.
+    unknown : str
+        How the route to a known goal treats unknown cells: ``free`` (optimistic) or
+        ``penalised`` (each unknown cell costs ``1 + unknown_cost`` times a known free one).
+    unknown_cost : float
+        Extra cost of an unknown cell with ``unknown: penalised`` (>= 0).
     recoveries : int
         Among moving obstacles, how often the leader may recover from a planner that finds the
         goal unreachable (or nothing left to explore in ``goal-known`` mode) before the mission
@@ -368,6 +373,8 @@ class ExplorationConfig:
     inflation_margin: float = 0.0
     goal_tolerance: float = 0.3
     local_tolerance: float = 0.3
+    unknown: str = "free"
+    unknown_cost: float = 1.0
     recoveries: int = 3
     recovery_wait: float = 4.0
     recovery_radius: float = 3.0
@@ -378,6 +385,8 @@ class ExplorationConfig:
         _pos("exploration.inflation_margin", self.inflation_margin, zero_ok=True)
         _pos("exploration.goal_tolerance", self.goal_tolerance)
         _pos("exploration.local_tolerance", self.local_tolerance)
+        _choice("exploration.unknown", self.unknown, ("free", "penalised"))
+        _pos("exploration.unknown_cost", self.unknown_cost, zero_ok=True)
         _int_least("exploration.recoveries", self.recoveries, 0)
         _pos("exploration.recovery_wait", self.recovery_wait, zero_ok=True)
         _pos("exploration.recovery_radius", self.recovery_radius)

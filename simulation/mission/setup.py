@@ -261,6 +261,8 @@ def make_planner(sc: Scenario, grid: OccupancyGrid, route=None):
         ),
         goal_tolerance=sc.exploration.goal_tolerance,
         local_tolerance=sc.exploration.local_tolerance,
+        unknown=sc.exploration.unknown,
+        unknown_cost=sc.exploration.unknown_cost,
     )
     if sc.exploration.planner == "frontier":
         return FrontierExplorer(params)
