@@ -6,14 +6,13 @@ Malformed files raise :class:`core.errors.MapFormatError` naming the file and li
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path as FsPath
 
 import numpy as np
 import yaml
 
+from chainscout.core.atomic import atomic_write_bytes, atomic_write_text
 from chainscout.core.errors import MapFormatError
 from chainscout.core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
@@ -89,12 +88,11 @@ def read_pgm(path) -> np.ndarray:
 
 
 def write_pgm(path, img: np.ndarray) -> None:
-    """Write a ``(H, W)`` uint8 array as binary PGM (P5), top row first."""
+    """Write a ``(H, W)`` uint8 array as binary PGM (P5), top row first (atomically)."""
     img = np.asarray(img, dtype=np.uint8)
     h, w = img.shape
-    with open(path, "wb") as f:
-        f.write(f"P5\n# chainscout\n{w} {h}\n255\n".encode("ascii"))
-        f.write(img.tobytes())
+    header = f"P5\n# chainscout\n{w} {h}\n255\n".encode("ascii")
+    atomic_write_bytes(path, header + img.tobytes())
 
 
 # ------------------------------------------------------------------------------------------------
@@ -226,22 +224,9 @@ def save_ros_map(grid: OccupancyGrid, yaml_path, image_name: str | None = None) 
         "occupied_thresh": 0.65,
         "free_thresh": 0.196,
     }
-    _atomic_write(pgm_path, lambda p: write_pgm(p, img[::-1]))
-    _atomic_write(yaml_path, lambda p: FsPath(p).write_text(yaml.safe_dump(meta, sort_keys=False)))
+    write_pgm(pgm_path, img[::-1])
+    atomic_write_text(yaml_path, yaml.safe_dump(meta, sort_keys=False))
     return str(yaml_path), str(pgm_path)
-
-
-def _atomic_write(path: FsPath, writer) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    os.close(fd)
-    try:
-        writer(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 # ------------------------------------------------------------------------------------------------

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
+from chainscout.core.atomic import atomic_savefig
 from chainscout.core.errors import OutsideMap
 from chainscout.core.grid import OccupancyGrid
 from chainscout.core.raycast import visible_cells
@@ -204,5 +205,4 @@ def write_coverage_png(path, grid: OccupancyGrid, result: CoverageResult, monito
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    return path
+    return atomic_savefig(fig, path, dpi=110)

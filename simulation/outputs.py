@@ -1,43 +1,24 @@
 """Mission outputs on disk: ``summary.json`` and ``trajectories.csv``, each written atomically.
 
 A reader never sees a half-written file: every file goes to a temporary sibling first and is then
-renamed over the target (``os.replace`` is atomic on one file system).
+renamed over the target (``os.replace`` is atomic on one file system); see
+:mod:`chainscout.core.atomic`.
 """
 
 from __future__ import annotations
 
 import csv
-import io
 import json
 import math
-import os
-import tempfile
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from chainscout.core.atomic import atomic_write, atomic_write_text
+
+__all__ = ["atomic_write", "read_trajectories", "write_summary", "write_trajectories"]
+
 TRAJECTORY_COLUMNS = ("t", "robot", "x", "y", "theta", "v", "vy", "omega", "role")
-
-
-def atomic_write(path, write: Callable[[io.IOBase], None], binary: bool = False) -> Path:
-    """Write a file through ``write(fileobj)`` into a temporary sibling, then rename it over
-    ``path``. Returns the final path."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "wb" if binary else "w", newline=None if binary else "") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; outputs are ordinary readable files
-        os.replace(tmp, p)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return p
 
 
 def _jsonable(o):
@@ -60,7 +41,7 @@ def _jsonable(o):
 def write_summary(path, summary: dict) -> Path:
     """``summary.json``: the metrics dict, non-finite numbers as ``null``, keys in insertion order."""
     text = json.dumps(_jsonable(summary), indent=2)
-    return atomic_write(path, lambda f: f.write(text + "\n"))
+    return atomic_write_text(path, text + "\n")
 
 
 def write_trajectories(path, times, states, roles=None) -> Path:

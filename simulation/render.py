@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from chainscout.simulation.outputs import atomic_write
+from chainscout.core.atomic import atomic_open, atomic_savefig
 
 ROBOT_COLOURS = np.array(
     [
@@ -176,12 +176,9 @@ def write_animation(
             step = int(np.ceil(max(img.shape[:2]) / frame_size))
             img = img[::step, ::step]
         images.append(img)
-    p = Path(path)
-
-    def write(f):
+    with atomic_open(path, "wb") as f:
         imageio.mimsave(f, images, format="GIF", duration=1000.0 / fps, loop=0)
-
-    return atomic_write(p, write, binary=True)
+    return Path(path)
 
 
 def write_map_png(
@@ -278,10 +275,7 @@ def write_map_png(
     ax.legend(loc="best", fontsize=6, framealpha=0.8)
     fig.tight_layout()
 
-    def write(f):
-        fig.savefig(f, format="png")
-
     try:
-        return atomic_write(path, write, binary=True)
+        return atomic_savefig(fig, path, format="png")
     finally:
         plt.close(fig)

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from chainscout.core.atomic import atomic_savefig, atomic_write_text
 from chainscout.core.errors import ConfigError
 
 REPORT_FILE = "report.md"
@@ -331,9 +332,7 @@ def plot_boxplots(
         ax.set_xticks(range(1, len(names) + 1), names, rotation=20, ha="right", fontsize=8)
         ax.set_title(labels.get(m, m), fontsize=9)
         ax.grid(axis="y", alpha=0.3)
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    return path
+    return atomic_savefig(fig, path, dpi=110)
 
 
 def plot_success(groups: Sequence[GroupStats], path: str | Path) -> Path:
@@ -350,9 +349,7 @@ def plot_success(groups: Sequence[GroupStats], path: str | Path) -> Path:
     ax.set_ylim(0, 105)
     ax.set_ylabel("success rate, % (95% CI)")
     ax.grid(axis="y", alpha=0.3)
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    return path
+    return atomic_savefig(fig, path, dpi=110)
 
 
 def plot_mean_curves(
@@ -418,9 +415,7 @@ def plot_mean_curves(
             ax.set_ylim(bottom=floor)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    return path
+    return atomic_savefig(fig, path, dpi=110)
 
 
 def write_report(
@@ -506,7 +501,7 @@ def write_report(
         plot_success(groups, out / "success.png")
         parts.append("\n![box plots](boxplots.png)\n\n![success rates](success.png)\n")
     report = out / REPORT_FILE
-    report.write_text("\n".join(parts))
+    atomic_write_text(report, "\n".join(parts))
     agg = [
         {
             "label": g.label,
@@ -519,5 +514,5 @@ def write_report(
         }
         for g in groups
     ]
-    (out / AGGREGATE_FILE).write_text(json.dumps(agg, indent=2, default=str) + "\n")
+    atomic_write_text(out / AGGREGATE_FILE, json.dumps(agg, indent=2, default=str) + "\n")
     return report

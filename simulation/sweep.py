@@ -21,9 +21,7 @@ import io
 import itertools
 import json
 import math
-import os
 import sys
-import tempfile
 import time
 import traceback
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -33,6 +31,7 @@ from typing import Any
 
 import yaml
 
+from chainscout.core.atomic import atomic_write_text
 from chainscout.core.errors import ConfigError
 
 RESULTS_FILE = "results.csv"
@@ -455,16 +454,7 @@ class ResultsTable:
         writer.writeheader()
         for r in self.rows.values():
             writer.writerow({k: _encode(r.get(k)) for k in self.columns})
-        fd, tmp = tempfile.mkstemp(prefix=".results-", suffix=".csv.tmp", dir=self.path.parent)
-        try:
-            with os.fdopen(fd, "w", newline="") as f:
-                f.write(buf.getvalue())
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, self.path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        atomic_write_text(self.path, buf.getvalue())
 
 
 def load_rows(out_dir: str | Path) -> list[dict[str, Any]]:
@@ -476,11 +466,7 @@ def load_rows(out_dir: str | Path) -> list[dict[str, Any]]:
 
 
 def _write_json_atomic(path: Path, data: Any) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".sweep-", suffix=".json.tmp", dir=path.parent)
-    with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=2, sort_keys=True, default=str)
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps(data, indent=2, sort_keys=True, default=str) + "\n")
 
 
 # ---------------------------------------------------------------------------------- execution

@@ -6,20 +6,22 @@ from pathlib import Path
 
 import numpy as np
 
+from chainscout.core.atomic import atomic_path, atomic_savefig
 from chainscout.estimation.fusion.types import FusionResult
 
 
 def write_cloud(points: np.ndarray, path) -> Path:
-    """Write ``(N, 3)`` points as PLY or PCD (chosen by the suffix) with Open3D."""
+    """Write ``(N, 3)`` points as PLY or PCD (chosen by the suffix) with Open3D, atomically."""
     import open3d as o3d
 
     path = Path(path)
     if path.suffix.lower() not in (".ply", ".pcd"):
         raise ValueError(f"write_cloud: suffix must be .ply or .pcd, got {path.name!r}")
-    path.parent.mkdir(parents=True, exist_ok=True)
     pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=float)))
-    if not o3d.io.write_point_cloud(str(path), pc):
-        raise OSError(f"Open3D could not write {path}")
+    # Open3D writes by name: a temporary name with the same suffix, renamed once complete
+    with atomic_path(path) as tmp:
+        if not o3d.io.write_point_cloud(str(tmp), pc):
+            raise OSError(f"Open3D could not write {path}")
     return path
 
 
@@ -29,7 +31,6 @@ def write_top_down_png(result: FusionResult, path, title: str = "", reference=No
     from matplotlib.figure import Figure
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     fig = Figure(figsize=(12, 6))
     axes = fig.subplots(1, 2, sharex=True, sharey=True)
     for ax, cloud, poses, label in (
@@ -49,8 +50,7 @@ def write_top_down_png(result: FusionResult, path, title: str = "", reference=No
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    return path
+    return atomic_savefig(fig, path, dpi=120)
 
 
 def write_outputs(result: FusionResult, out_dir, stem: str = "fused", reference=None) -> dict:

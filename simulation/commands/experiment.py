@@ -17,6 +17,7 @@ import json
 from dataclasses import fields
 from pathlib import Path as FsPath
 
+from chainscout.core.atomic import atomic_write_text
 from chainscout.simulation.astar_experiment import (
     METHODS,
     AstarExperimentParams,
@@ -119,10 +120,7 @@ def _runner(run, show):
     def main(args) -> int:
         rep = run(args)
         if args.json:
-            out = FsPath(args.json)
-            if out.parent and not out.parent.exists():
-                out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(json.dumps(rep, indent=1))
+            atomic_write_text(FsPath(args.json), json.dumps(rep, indent=1))
         show(rep)
         return 0
 

@@ -94,6 +94,7 @@ def write_outputs(out: FsPath, run: RunResult, true_grid) -> dict:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from chainscout.core.atomic import atomic_savefig
     from chainscout.core.mapio import save_ros_map
 
     out.mkdir(parents=True, exist_ok=True)
@@ -107,7 +108,7 @@ def write_outputs(out: FsPath, run: RunResult, true_grid) -> dict:
     ax.grid(alpha=0.3)
     fig.tight_layout()
     cov_png = out / "coverage.png"
-    fig.savefig(cov_png, dpi=120)
+    atomic_savefig(fig, cov_png, dpi=120)
     plt.close(fig)
     known = run.known
     img = np.full(known.shape + (3,), 0.55)
@@ -126,7 +127,7 @@ def write_outputs(out: FsPath, run: RunResult, true_grid) -> dict:
     ax.set_ylabel("y (m)")
     fig.tight_layout()
     map_png = out / "known_map.png"
-    fig.savefig(map_png, dpi=120)
+    atomic_savefig(fig, map_png, dpi=120)
     plt.close(fig)
     yaml_path, pgm_path = save_ros_map(known, out / "known_map.yaml")
     return {

@@ -211,6 +211,8 @@ def _draw(grid, path, out: str, movingai: bool) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
+    from chainscout.core.atomic import atomic_savefig
+
     img = np.full(grid.shape, 1.0)
     img[grid.unknown_mask] = 0.6
     img[grid.occupied_mask] = 0.0
@@ -233,6 +235,6 @@ def _draw(grid, path, out: str, movingai: bool) -> None:
         ax.set_title(f"length {path.length_m:.2f} m, {path.expanded} expanded")
         ax.legend(loc="upper right", fontsize=7)
         fig.tight_layout()
-        fig.savefig(out)
+        atomic_savefig(fig, out)
     finally:
         plt.close(fig)
