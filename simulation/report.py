@@ -14,6 +14,7 @@ import numpy as np
 
 from chainscout.core.atomic import atomic_savefig, atomic_write_text
 from chainscout.core.errors import ConfigError
+from chainscout.simulation.sweep import is_failed
 
 REPORT_FILE = "report.md"
 AGGREGATE_FILE = "aggregate.json"
@@ -81,7 +82,7 @@ class GroupStats:
     n_runs : int
         Rows in the group (failed runs included).
     n_errors : int
-        Rows whose run raised.
+        Rows without a result (the run raised, its process died or it hit the job timeout).
     success : Estimate
         Success rate (fraction) with its interval.
     metrics : dict of str to Estimate
@@ -158,7 +159,7 @@ def bootstrap_ci(
 
 def is_success(row: Mapping[str, Any]) -> bool:
     """A row's success: its ``success`` column when present, else its status."""
-    if row.get("status") == "error":
+    if is_failed(row):
         return False
     s = row.get("success")
     if isinstance(s, bool):
@@ -250,7 +251,7 @@ def aggregate(
         succ = bootstrap_ci([float(is_success(r)) for r in members], rng, n_boot, level)
         stats, medians = {}, {}
         for m in metrics:
-            vals = np.array([_number(r.get(m)) for r in members if r.get("status") != "error"])
+            vals = np.array([_number(r.get(m)) for r in members if not is_failed(r)])
             stats[m] = bootstrap_ci(vals, rng, n_boot, level)
             finite = vals[np.isfinite(vals)] if vals.size else vals
             medians[m] = float(np.median(finite)) if finite.size else math.nan
@@ -259,7 +260,7 @@ def aggregate(
                 label=group_label(key),
                 key=key,
                 n_runs=len(members),
-                n_errors=sum(r.get("status") == "error" for r in members),
+                n_errors=sum(is_failed(r) for r in members),
                 success=succ,
                 metrics=stats,
                 medians=medians,
@@ -324,7 +325,7 @@ def plot_boxplots(
                 [
                     _number(r.get(m))
                     for r in rows
-                    if str(r.get(group_by, "")) == g.key and r.get("status") != "error"
+                    if str(r.get(group_by, "")) == g.key and not is_failed(r)
                 ]
             )
             data.append(vals[np.isfinite(vals)])
@@ -484,7 +485,7 @@ def write_report(
         f"Cells: mean [95% bootstrap CI, {n_boot} resamples, seed {seed}].\n"
     )
     parts.append(markdown_table(groups, metrics, labels))
-    errors = [r for r in rows if r.get("status") == "error"]
+    errors = [r for r in rows if is_failed(r)]
     if errors:
         parts.append("\nFailed runs:\n")
         for r in errors[:20]:

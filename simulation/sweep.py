@@ -9,6 +9,13 @@ runner, so a re-run of the same sweep finds the rows it already has and skips th
 Rows are appended to ``results.csv`` in the output folder; the file is rewritten atomically (temp
 file + :func:`os.replace`) after each completed run, so a crash or Ctrl-C loses at most the runs in
 flight. A failing run becomes a row with ``status = "error"`` and its error string.
+
+With a job timeout every job runs in a child process of its own (a fresh interpreter, started by
+:func:`execute_isolated`, in its own process group): a job still running when the timeout expires
+is killed with SIGKILL, with any process it started, and recorded with ``status = "timeout"`` and
+the error text; the sweep goes on. A child whose parent dies (the sweep killed, a Dask worker lost)
+exits by itself. On a Dask cluster a worker lost mid-run is replaced by the nanny and the scheduler
+gives its job to another worker; rows stay keyed by run id, so no job has two rows.
 """
 
 from __future__ import annotations
@@ -21,7 +28,12 @@ import io
 import itertools
 import json
 import math
+import os
+import pickle
+import signal
+import subprocess
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -138,9 +150,12 @@ class SweepOutcome:
     rows : list of dict
         Every row of the results table after the sweep (old and new).
     n_run, n_skipped, n_failed : int
-        Jobs executed now, jobs skipped as already done, executed jobs that failed.
+        Jobs executed now, jobs skipped as already done, executed jobs that failed (an error or
+        the job timeout).
     path : Path
         The results table.
+    n_timeout : int
+        Executed jobs stopped by the job timeout (counted in ``n_failed`` too).
     """
 
     rows: list[dict[str, Any]]
@@ -148,6 +163,7 @@ class SweepOutcome:
     n_skipped: int
     n_failed: int
     path: Path
+    n_timeout: int = 0
 
 
 # ----------------------------------------------------------------------------------- job set-up
@@ -357,15 +373,15 @@ def _error_string(e: BaseException) -> str:
     return " ".join(f"{type(e).__name__}: {e}".split()) + tail
 
 
-def error_row(job: Job, message: str) -> dict[str, Any]:
-    """The row of a job whose worker died before it could return one."""
+def error_row(job: Job, message: str, status: str = "error") -> dict[str, Any]:
+    """The row of a job that returned none: its worker or process died, or it timed out."""
     row = {
         "run_id": job.run_id,
         "scenario": job.scenario,
         "seed": job.seed,
         "variant": job.variant_label,
         "runner": job.runner,
-        "status": "error",
+        "status": status,
         "error": " ".join(message.split()),
         "job_wall_time_s": float("nan"),
         "scenario_sha": job.scenario_sha,
@@ -374,6 +390,167 @@ def error_row(job: Job, message: str) -> dict[str, Any]:
     for k, v in job.variant:
         row[f"variant.{k}"] = _scalar(v)
     return row
+
+
+def is_failed(row: Mapping[str, Any]) -> bool:
+    """A row without a result: the job raised, its process died, or it hit the job timeout.
+
+    A mission that ran out of simulated time (its own ``status = "timeout"``, no error text) is a
+    result, not a failure.
+    """
+    return row.get("status") == "error" or bool(row.get("error"))
+
+
+def is_job_timeout(row: Mapping[str, Any]) -> bool:
+    """A row of a job killed by the sweep's job timeout."""
+    return row.get("status") == "timeout" and bool(row.get("error"))
+
+
+# The child's whole program: read (sys.path, job) pickled on stdin, write the row pickled on stdout.
+_CHILD = "from chainscout.simulation.sweep import _child_main; _child_main()"
+# How often a child checks that its parent is still there, s.
+_ORPHAN_POLL_S = 0.5
+_live: set[subprocess.Popen] = set()
+_live_lock = threading.Lock()
+
+
+def execute_isolated(job: Job, timeout_s: float | None = None) -> dict[str, Any]:
+    """Run one job in a child process and return its row; kill the child after ``timeout_s``.
+
+    The child is a fresh interpreter (``sys.executable``) in a process group of its own, so it
+    can be started from a daemonic Dask worker and killed with whatever it started. The timeout
+    counts from the child's start (its imports included: about 1-2 s for a mission). Never
+    raises for a failing run: a timeout gives ``status = "timeout"``, a child that dies without
+    a row (a crash, the OOM killer) gives ``status = "error"``; both carry the error text.
+
+    Parameters
+    ----------
+    job : Job
+        The run.
+    timeout_s : float or None
+        Wall-clock limit of the child, s; None waits for ever.
+    """
+    if timeout_s is not None and not timeout_s > 0:
+        raise ConfigError(f"job timeout must be > 0 s, got {timeout_s!r}")
+    t0 = time.perf_counter()
+    payload = pickle.dumps((list(sys.path), job))
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _CHILD],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
+    with _live_lock:
+        _live.add(proc)
+    # Readers drain both pipes; the child's end is reached only once every process holding it
+    # (the child and anything it started) is gone, which the group kill below guarantees.
+    out, err = bytearray(), bytearray()
+    readers = [
+        threading.Thread(target=_drain, args=(proc.stdout, out, None), daemon=True),
+        threading.Thread(target=_drain, args=(proc.stderr, err, 65536), daemon=True),
+    ]
+    for r in readers:
+        r.start()
+    timed_out = False
+    try:
+        try:
+            proc.stdin.write(payload)
+            proc.stdin.close()
+        except BrokenPipeError:
+            pass  # the child died at once; its exit status tells why
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        while not _exited(proc.pid):
+            if deadline is not None and time.monotonic() > deadline:
+                timed_out = True
+                break
+            time.sleep(0.02)
+    finally:
+        # the child is a zombie or still running, so its group id cannot have been reused:
+        # kill whatever of the group is left (a timed-out job, processes a job left behind)
+        _kill_group(proc)
+        for r in readers:
+            r.join()
+        with _live_lock:
+            _live.discard(proc)
+    wall = time.perf_counter() - t0
+    if timed_out:
+        row = error_row(
+            job, f"job timeout: still running after {timeout_s:g} s, killed", status="timeout"
+        )
+    elif proc.returncode == 0:
+        try:
+            return pickle.loads(bytes(out))
+        except Exception as e:  # noqa: BLE001 - a garbled reply is the job's failure
+            row = error_row(job, f"job process returned no row: {type(e).__name__}: {e}")
+    else:
+        rc = proc.returncode
+        how = f"killed by signal {-rc}" if rc < 0 else f"exit code {rc}"
+        last = bytes(err).decode(errors="replace").strip().splitlines()[-1:] or [""]
+        row = error_row(job, f"job process died ({how}) {last[0]}")
+    row["job_wall_time_s"] = wall
+    return row
+
+
+def _drain(pipe, buf: bytearray, keep: int | None) -> None:
+    """Read a pipe to its end into ``buf``, keeping only the last ``keep`` bytes if given."""
+    with pipe:
+        while chunk := pipe.read1(65536):
+            buf += chunk
+            if keep is not None and len(buf) > keep:
+                del buf[:-keep]
+
+
+def _exited(pid: int) -> bool:
+    """True once the child has exited; it is left unreaped (a zombie) for the group kill."""
+    try:
+        return os.waitid(os.P_PID, pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is not None
+    except ChildProcessError:  # already reaped
+        return True
+
+
+def _kill_group(proc: subprocess.Popen) -> None:
+    """SIGKILL a child's process group (the child leads it), then reap the child."""
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+    proc.wait()
+
+
+def kill_live_children() -> None:
+    """Kill every job child still running (the sweep is being interrupted)."""
+    with _live_lock:
+        procs = list(_live)
+    for p in procs:
+        # the thread waiting on the child reaps it; here only the signal is sent
+        if p.returncode is None:
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+
+
+def _watch_parent(parent: int) -> None:
+    while True:
+        time.sleep(_ORPHAN_POLL_S)
+        if os.getppid() != parent:  # re-parented: the sweep or the worker is gone
+            os._exit(70)
+
+
+def _child_main() -> None:
+    """Entry of a job's child process (see :func:`execute_isolated`)."""
+    threading.Thread(target=_watch_parent, args=(os.getppid(),), daemon=True).start()
+    path, job = pickle.loads(sys.stdin.buffer.read())
+    sys.path[:] = path
+    # the reply pipe is kept aside: whatever the job prints (Python or C) goes to stderr
+    reply = os.dup(1)
+    os.dup2(2, 1)
+    sys.stdout = sys.stderr
+    data = pickle.dumps(execute(job))
+    while data:
+        data = data[os.write(reply, data) :]
+    os.close(reply)
 
 
 # ------------------------------------------------------------------------------ results table
@@ -431,8 +608,9 @@ class ResultsTable:
                     self.rows[str(row["run_id"])] = row
 
     def done_ids(self, include_failed: bool = True) -> set[str]:
-        """Run ids with a row (optionally leaving out failed runs, so they are retried)."""
-        return {rid for rid, r in self.rows.items() if include_failed or r.get("status") != "error"}
+        """Run ids with a row (optionally leaving out failed and timed-out runs, so they are
+        retried)."""
+        return {rid for rid, r in self.rows.items() if include_failed or not is_failed(r)}
 
     def add(self, row: Mapping[str, Any]) -> None:
         """Insert or replace the row of one run (not yet saved)."""
@@ -481,6 +659,7 @@ def run_sweep(
     retry_failed: bool = False,
     spec: Mapping[str, Any] | None = None,
     connect_timeout_s: float = 10.0,
+    job_timeout_s: float | None = None,
 ) -> SweepOutcome:
     """Run the jobs not yet in ``out_dir/results.csv`` and append their rows.
 
@@ -503,6 +682,11 @@ def run_sweep(
         Description of the sweep saved as ``sweep.json`` (command, scenario, vary, ...).
     connect_timeout_s : float
         How long to wait for the Dask scheduler, s.
+    job_timeout_s : float, optional
+        Wall-clock limit of one job, s. Each job then runs in a child process of its own
+        (:func:`execute_isolated`, also under Dask), killed when over the limit and recorded
+        with ``status = "timeout"``; without it jobs run in this process, the pool's worker
+        processes or the Dask workers themselves.
 
     Returns
     -------
@@ -510,6 +694,14 @@ def run_sweep(
     """
     if workers < 1:
         raise ConfigError(f"workers must be >= 1, got {workers}")
+    if job_timeout_s is not None and not (
+        isinstance(job_timeout_s, (int, float))
+        and math.isfinite(job_timeout_s)
+        and job_timeout_s > 0
+    ):
+        raise ConfigError(
+            f"job timeout must be a finite number of seconds > 0, got {job_timeout_s!r}"
+        )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     table = ResultsTable(out / RESULTS_FILE)
@@ -518,27 +710,36 @@ def run_sweep(
     n_skipped = len(jobs) - len(todo)
     if spec is not None:
         _write_json_atomic(out / SPEC_FILE, {**spec, "n_jobs": len(jobs)})
-    n_failed = 0
+    n_failed = n_timeout = 0
 
     def record(row: dict[str, Any]) -> None:
-        nonlocal n_failed
-        n_failed += row.get("status") == "error"
+        nonlocal n_failed, n_timeout
+        n_failed += is_failed(row)
+        n_timeout += is_job_timeout(row)
         table.add(row)
         table.save()
 
     if todo:
         if scheduler:
-            _run_dask(todo, scheduler, record, progress, connect_timeout_s)
+            _run_dask(todo, scheduler, record, progress, connect_timeout_s, job_timeout_s)
         elif workers == 1:
-            with _bar(len(todo), progress, n_skipped) as bar:
-                for job in todo:
-                    record(execute(job))
-                    bar.update(1)
+            try:
+                with _bar(len(todo), progress, n_skipped) as bar:
+                    for job in todo:
+                        if job_timeout_s is None:
+                            record(execute(job))
+                        else:
+                            record(execute_isolated(job, job_timeout_s))
+                        bar.update(1)
+            finally:
+                kill_live_children()
         else:
-            _run_pool(todo, workers, record, progress, n_skipped)
+            _run_pool(todo, workers, record, progress, n_skipped, job_timeout_s)
         table.reorder([j.run_id for j in jobs])
         table.save()
-    return SweepOutcome(list(table.rows.values()), len(todo), n_skipped, n_failed, table.path)
+    return SweepOutcome(
+        list(table.rows.values()), len(todo), n_skipped, n_failed, table.path, n_timeout
+    )
 
 
 def _bar(total: int, enabled: bool, skipped: int = 0):
@@ -548,15 +749,30 @@ def _bar(total: int, enabled: bool, skipped: int = 0):
     return tqdm(total=total, desc=desc, unit="run", file=sys.stderr, disable=not enabled)
 
 
-def _run_pool(todo: Sequence[Job], workers: int, record, progress: bool, skipped: int) -> None:
+def _run_pool(
+    todo: Sequence[Job],
+    workers: int,
+    record,
+    progress: bool,
+    skipped: int,
+    job_timeout_s: float | None = None,
+) -> None:
     import multiprocessing as mp
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
 
-    # fork: workers inherit the imported modules (fast start); the pool starts before any thread.
-    ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx)
+    n = min(workers, len(todo))
+    if job_timeout_s is None:
+        # fork: workers inherit the imported modules (fast start); the pool starts before any
+        # thread.
+        ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+        pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx)
+        run = execute
+    else:
+        # each job is a child process of its own; a thread per slot waits on it
+        pool = ThreadPoolExecutor(max_workers=n, thread_name_prefix="sweep-job")
+        run = functools.partial(execute_isolated, timeout_s=job_timeout_s)
     try:
-        pending = {pool.submit(execute, j): j for j in todo}
+        pending = {pool.submit(run, j): j for j in todo}
         with _bar(len(todo), progress, skipped) as bar:
             while pending:
                 finished, _ = wait(pending, return_when=FIRST_COMPLETED)
@@ -570,11 +786,26 @@ def _run_pool(todo: Sequence[Job], workers: int, record, progress: bool, skipped
                     bar.update(1)
     except BaseException:
         pool.shutdown(wait=False, cancel_futures=True)
+        kill_live_children()
         raise
     pool.shutdown(wait=True)
 
 
-def _run_dask(todo: Sequence[Job], address: str, record, progress: bool, timeout_s: float) -> None:
+def _run_dask(
+    todo: Sequence[Job],
+    address: str,
+    record,
+    progress: bool,
+    timeout_s: float,
+    job_timeout_s: float | None = None,
+) -> None:
+    """Submit the jobs to a Dask scheduler and record each row as it arrives.
+
+    A worker lost mid-run (killed, out of memory) is replaced by its nanny and the scheduler
+    gives the job to a live worker; only a job that has brought down more workers than the
+    cluster allows (``distributed.scheduler.allowed-failures``) comes back as ``KilledWorker``
+    and becomes an error row. Each job's future is recorded exactly once.
+    """
     from dask.distributed import Client, as_completed
 
     try:
@@ -584,7 +815,11 @@ def _run_dask(todo: Sequence[Job], address: str, record, progress: bool, timeout
     futures = []
     try:
         by_key = {f"chainscout-run-{j.run_id}": j for j in todo}
-        futures = client.map(execute, list(todo), key=list(by_key), pure=False, retries=0)
+        if job_timeout_s is None:
+            fn, kwargs = execute, {}
+        else:
+            fn, kwargs = execute_isolated, {"timeout_s": job_timeout_s}
+        futures = client.map(fn, list(todo), key=list(by_key), pure=False, retries=0, **kwargs)
         with _bar(len(todo), progress) as bar:
             for fut in as_completed(futures):
                 job = by_key[fut.key]

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import shlex
 
+from chainscout.simulation.commands.sweep import add_job_timeout_option
+
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -42,6 +44,7 @@ def register(sub) -> None:
         "`experiment astar` option for E1 (rows=100)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_job_timeout_option(p)
     p.set_defaults(func=run)
 
 
@@ -71,6 +74,8 @@ def run(args: argparse.Namespace) -> int:
         parts += ["--scenario", args.scenario]
     for item in args.set:
         parts += ["--set", item]
+    if args.job_timeout is not None:
+        parts += ["--job-timeout", f"{args.job_timeout:g}"]
     report = run_experiment(
         exp.name,
         args.out,
@@ -83,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
         scenario=args.scenario,
         overrides=overrides,
         first_seed=args.first_seed,
+        job_timeout_s=args.job_timeout,
     )
     print(report.read_text())
     return 0

@@ -34,7 +34,10 @@ def register(sub) -> None:
         help="submit to a running Dask scheduler, e.g. tcp://host:8786",
     )
     p.add_argument("--out", required=True, help="output folder (results.csv, sweep.json)")
-    p.add_argument("--retry-failed", action="store_true", help="run failed runs again")
+    p.add_argument(
+        "--retry-failed", action="store_true", help="run failed and timed-out runs again"
+    )
+    add_job_timeout_option(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
         "--runner",
@@ -43,6 +46,18 @@ def register(sub) -> None:
         help="function fn(scenario, seed, params) -> dict run per job (default: the mission)",
     )
     p.set_defaults(func=run)
+
+
+def add_job_timeout_option(p) -> None:
+    """``--job-timeout S``, shared by ``sweep`` and ``paper``."""
+    p.add_argument(
+        "--job-timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="wall-clock limit of one run, s: each run gets a child process of its own, killed "
+        "when over the limit and recorded with status 'timeout' (default: no limit)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -69,9 +84,11 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         retry_failed=args.retry_failed,
         spec=spec,
+        job_timeout_s=args.job_timeout,
     )
+    timed_out = f", {outcome.n_timeout} of them timed out" if outcome.n_timeout else ""
     print(
-        f"{len(jobs)} runs: {outcome.n_run} executed ({outcome.n_failed} failed), "
+        f"{len(jobs)} runs: {outcome.n_run} executed ({outcome.n_failed} failed{timed_out}), "
         f"{outcome.n_skipped} already done -> {outcome.path}"
     )
     return 0
@@ -86,5 +103,7 @@ def _command_line(args: argparse.Namespace) -> str:
         parts += ["--vary", v]
     if args.runner:
         parts += ["--runner", args.runner]
+    if args.job_timeout is not None:
+        parts += ["--job-timeout", f"{args.job_timeout:g}"]
     parts += ["--out", args.out]
     return " ".join(shlex.quote(p) for p in parts)

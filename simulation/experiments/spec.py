@@ -243,11 +243,13 @@ def run_experiment(
     scenario: str | None = None,
     overrides: Mapping[str, Any] | None = None,
     first_seed: int = 0,
+    job_timeout_s: float | None = None,
 ) -> Path:
     """Run (or resume) one experiment into ``out_dir`` and write its report; returns report.md.
 
     ``scenario``, ``first_seed`` and ``overrides`` are passed to :func:`experiment_jobs`; the
-    report lists the seeds that ran.
+    report lists the seeds that ran. ``job_timeout_s`` (s) limits each run (see
+    :func:`chainscout.simulation.sweep.run_sweep`).
     """
     from chainscout.simulation.sweep import run_sweep
 
@@ -264,7 +266,13 @@ def run_experiment(
         "methods": list(exp.methods),
     }
     out = run_sweep(
-        jobs, out_dir, workers=workers, scheduler=scheduler, progress=progress, spec=spec
+        jobs,
+        out_dir,
+        workers=workers,
+        scheduler=scheduler,
+        progress=progress,
+        spec=spec,
+        job_timeout_s=job_timeout_s,
     )
     ids = {j.run_id for j in jobs}
     rows = [r for r in out.rows if r["run_id"] in ids]

@@ -34,8 +34,22 @@ RUNNER = "tests.unit.test_sweep:toy_runner"
 
 
 def toy_runner(scenario: str, seed: int, params: dict) -> dict:
-    """A seeded stand-in for a mission: a noisy mean, optional sleep and optional failure."""
+    """A seeded stand-in for a mission: a noisy mean, optional sleep and optional failure.
+
+    With ``mark_dir`` it leaves ``SEED-PID.start`` and ``SEED-PID.done`` files there (which
+    process ran it, and whether it finished); with ``grandchild`` it starts a ``sleep`` process
+    of its own first and records its pid in ``SEED-PID.child``.
+    """
+    marks = Path(params["mark_dir"]) if params.get("mark_dir") else None
+    if marks is not None:
+        (marks / f"{seed}-{os.getpid()}.start").touch()
+        if params.get("grandchild"):
+            child = subprocess.Popen(["sleep", "120"])
+            (marks / f"{seed}-{os.getpid()}.child").touch()
+            (marks / f"{seed}-{os.getpid()}.child").write_text(str(child.pid))
     time.sleep(float(params.get("sleep", 0.0)))
+    if marks is not None:
+        (marks / f"{seed}-{os.getpid()}.done").touch()
     if params.get("fail_odd") and seed % 2 == 1:
         raise RuntimeError(f"seed {seed} is odd")
     rng = np.random.default_rng(seed)
@@ -232,3 +246,97 @@ def test_resume_after_interrupted_pool_sweep_has_no_duplicates_and_no_gaps(tmp_p
     final = ResultsTable(table).rows
     for rid, row in partial.items():  # rows written before the kill are kept, not re-run
         assert final[rid]["job_wall_time_s"] == row["job_wall_time_s"]
+
+
+def _alive(pid: int) -> bool:
+    """True while ``pid`` runs (a zombie waiting for its parent counts as gone)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, IndexError):
+        return False
+    return state not in ("Z", "X")
+
+
+def test_job_timeout_kills_the_run_and_its_children_records_it_and_goes_on(tmp_path):
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    fixed = {"mark_dir": str(marks), "grandchild": True}
+    jobs = expand_jobs("toy", [0], {"sleep": [0.0, 120.0]}, runner=RUNNER, fixed=fixed)
+    t0 = time.monotonic()
+    out = run_sweep(jobs, tmp_path / "out", progress=False, job_timeout_s=5.0)
+    took = time.monotonic() - t0
+    assert (out.n_run, out.n_failed, out.n_timeout) == (2, 1, 1)
+    fast, slow = (out.rows[0], out.rows[1]) if out.rows[0]["variant.sleep"] == 0 else out.rows[::-1]
+    assert fast["status"] in ("success", "timeout") and not fast["error"]
+    assert isinstance(fast["value"], float)
+    assert slow["status"] == "timeout" and "job timeout" in slow["error"] and "5 s" in slow["error"]
+    assert 5.0 <= slow["job_wall_time_s"] < 15.0 and took < 40.0
+    # the job's process and the process it started are both gone
+    starts = sorted(marks.glob("*.start"))
+    assert len(starts) == 2 and len(list(marks.glob("*.done"))) == 1
+    slow_pid = next(
+        int(p.stem.split("-")[1]) for p in starts if not p.with_suffix(".done").exists()
+    )
+    grandchild = int((marks / f"0-{slow_pid}.child").read_text())
+    assert not _alive(slow_pid) and not _alive(grandchild)
+    # resumable: the timed-out row is kept (one row per job) and only retried on request
+    table = ResultsTable(tmp_path / "out" / RESULTS_FILE)
+    assert len(table.rows) == 2 and table.done_ids(include_failed=False) == {fast["run_id"]}
+    again = run_sweep(jobs, tmp_path / "out", progress=False, job_timeout_s=5.0)
+    assert (again.n_run, again.n_skipped) == (0, 2)
+
+
+def test_cli_job_timeout_on_a_pool_sweep(tmp_path):
+    cmd = [
+        str(REPO / ".venv" / "bin" / "chainscout"),
+        "sweep",
+        "toy",
+        "--seeds",
+        "1",
+        "--vary",
+        "sleep=0,120",
+        "--runner",
+        RUNNER,
+        "--workers",
+        "2",
+        "--job-timeout",
+        "5",
+        "--no-progress",
+        "--out",
+        str(tmp_path),
+    ]
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    t0 = time.monotonic()
+    done = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=90)
+    assert done.returncode == 0, done.stderr
+    assert time.monotonic() - t0 < 60
+    assert "2 runs: 2 executed (1 failed, 1 of them timed out)" in done.stdout
+    rows = load_rows(tmp_path)
+    assert sorted(
+        (r["variant.sleep"], r["status"] == "timeout" and bool(r["error"])) for r in rows
+    ) == [
+        (0, False),
+        (120, True),
+    ]
+    spec = json.loads((tmp_path / "sweep.json").read_text())
+    assert "--job-timeout 5" in spec["command"]
+
+
+def test_a_mission_out_of_time_is_a_result_a_job_timeout_is_a_failure():
+    from chainscout.simulation.report import is_success
+    from chainscout.simulation.sweep import is_failed, is_job_timeout
+
+    mission_timeout = {"status": "timeout", "error": None, "value": 1.0}
+    job_timeout = {"status": "timeout", "error": "job timeout: still running after 5 s, killed"}
+    crashed = {"status": "error", "error": "RuntimeError: x"}
+    assert not is_failed(mission_timeout) and not is_job_timeout(mission_timeout)
+    assert is_failed(job_timeout) and is_job_timeout(job_timeout)
+    assert is_failed(crashed) and not is_job_timeout(crashed)
+    assert not any(is_success(r) for r in (mission_timeout, job_timeout, crashed))
+
+
+def test_job_timeout_must_be_positive(tmp_path):
+    jobs = expand_jobs("toy", 1, runner=RUNNER)
+    for bad in (0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ConfigError, match="job timeout"):
+            run_sweep(jobs, tmp_path, progress=False, job_timeout_s=bad)
