@@ -60,10 +60,19 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         Where the block must write. It exists (empty) on entry; on error it is removed.
     """
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(
-        prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}", dir=target.parent
-    )
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(
+            prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}", dir=target.parent
+        )
+    except OSError as e:
+        # name the file the caller asked for, not the folder or the temporary name
+        err = (
+            "parent is not a folder"
+            if target.parent.exists() and not target.parent.is_dir()
+            else e.strerror
+        )
+        raise type(e)(e.errno, err, str(target)) from e
     os.close(fd)
     tmp = Path(name)
     try:
