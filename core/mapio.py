@@ -102,8 +102,39 @@ def write_pgm(path, img: np.ndarray) -> None:
 _ROS_KEYS = {"image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh", "mode"}
 
 
+def _read_text(path: FsPath, what: str) -> str:
+    """A text file's content; unreadable or non-UTF-8 files are format errors (with the line of
+    the first bad byte)."""
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise MapFormatError(path, None, f"cannot read {what}: {e.strerror or e}") from e
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = data[: e.start].count(b"\n") + 1
+        raise MapFormatError(path, line, f"not UTF-8 text (byte {data[e.start]:#04x})") from None
+
+
+def _lines(text: str) -> list[str]:
+    """Lines split at ``\n`` only (``\r\n`` ends too), numbered as editors number them;
+    :meth:`str.splitlines` would also break at form feeds and other separators."""
+    lines = [ln[:-1] if ln.endswith("\r") else ln for ln in text.split("\n")]
+    return lines[:-1] if lines and lines[-1] == "" else lines
+
+
+def _one_line(text: object) -> str:
+    return " ".join(str(text).split())
+
+
+def _short(v: object) -> str:
+    """``repr`` of a value cut to one short line (a mutated file can hold anything)."""
+    r = _one_line(repr(v))
+    return r if len(r) <= 60 else r[:57] + "..."
+
+
 def _yaml_line(text: str, key: str) -> int | None:
-    for i, ln in enumerate(text.splitlines(), 1):
+    for i, ln in enumerate(_lines(text), 1):
         if ln.lstrip().startswith(f"{key}:"):
             return i
     return None
@@ -118,16 +149,14 @@ def load_ros_map(yaml_path) -> OccupancyGrid:
     as they are. The image's top row becomes the grid's last row (y up).
     """
     yaml_path = FsPath(yaml_path)
-    try:
-        text = yaml_path.read_text()
-    except OSError as e:
-        raise MapFormatError(yaml_path, None, f"cannot read map YAML: {e.strerror or e}") from e
+    text = _read_text(yaml_path, "map YAML")
     try:
         meta = yaml.safe_load(text)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         line = mark.line + 1 if mark is not None else None
-        raise MapFormatError(yaml_path, line, f"invalid YAML: {getattr(e, 'problem', e)}") from e
+        problem = getattr(e, "problem", None) or getattr(e, "reason", None) or e
+        raise MapFormatError(yaml_path, line, f"invalid YAML: {_one_line(problem)}") from e
     if not isinstance(meta, dict):
         raise MapFormatError(yaml_path, None, "map YAML must be a mapping")
     for key in meta:
@@ -141,9 +170,9 @@ def load_ros_map(yaml_path) -> OccupancyGrid:
         v = meta.get(key, default)
         try:
             v = float(v)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise MapFormatError(
-                yaml_path, _yaml_line(text, key), f"'{key}' must be a number, got {v!r}"
+                yaml_path, _yaml_line(text, key), f"'{key}' must be a number, got {_short(v)}"
             ) from None
         if not math.isfinite(v):
             raise MapFormatError(yaml_path, _yaml_line(text, key), f"'{key}' must be finite")
@@ -159,10 +188,12 @@ def load_ros_map(yaml_path) -> OccupancyGrid:
         )
     try:
         origin = tuple(float(v) for v in origin)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise MapFormatError(
             yaml_path, _yaml_line(text, "origin"), "'origin' must be numbers"
         ) from None
+    if not all(math.isfinite(v) for v in origin):
+        raise MapFormatError(yaml_path, _yaml_line(text, "origin"), "'origin' must be finite")
     negate = int(num("negate", 0))
     occ_t = num("occupied_thresh", 0.65)
     free_t = num("free_thresh", 0.196)
@@ -176,7 +207,10 @@ def load_ros_map(yaml_path) -> OccupancyGrid:
     if mode not in ("trinary", "scale", "raw"):
         raise MapFormatError(yaml_path, _yaml_line(text, "mode"), f"unknown mode '{mode}'")
 
-    img_path = FsPath(str(meta["image"]))
+    image = meta["image"]
+    if not isinstance(image, str) or not image.strip() or "\x00" in image:
+        raise MapFormatError(yaml_path, _yaml_line(text, "image"), "'image' must be a file name")
+    img_path = FsPath(image)
     if not img_path.is_absolute():
         img_path = yaml_path.parent / img_path
     if img_path.suffix.lower() in (".pgm", ".pnm"):
@@ -187,8 +221,12 @@ def load_ros_map(yaml_path) -> OccupancyGrid:
 
             with Image.open(img_path) as im:
                 img = np.asarray(im.convert("L"), dtype=np.int32)
-        except OSError as e:
-            raise MapFormatError(img_path, None, f"cannot read image: {e}") from e
+        # Pillow reports a damaged image as OSError, SyntaxError (broken PNG), ValueError,
+        # struct/zlib errors or a DecompressionBombError: every one is a bad image file
+        except Exception as e:  # noqa: BLE001
+            raise MapFormatError(img_path, None, f"cannot read image: {_one_line(e)}") from e
+    if img.ndim != 2 or img.size == 0:
+        raise MapFormatError(img_path, None, f"image has shape {img.shape}, expected a 2-D map")
 
     img = img[::-1]  # top row of the image is the largest y
     if mode == "raw":
@@ -244,12 +282,7 @@ def load_movingai_map(path, resolution: float = 1.0) -> OccupancyGrid:
     index the grid directly as ``(row, col) = (y, x)``.
     """
     path = FsPath(path)
-    try:
-        lines = path.read_text().splitlines()
-    except OSError as e:
-        raise MapFormatError(path, None, f"cannot read map: {e.strerror or e}") from e
-    except UnicodeDecodeError:
-        raise MapFormatError(path, None, "not a text file") from None
+    lines = _lines(_read_text(path, "map"))
     header: dict[str, str] = {}
     header_line: dict[str, int] = {}
     i = 0
@@ -285,7 +318,8 @@ def load_movingai_map(path, resolution: float = 1.0) -> OccupancyGrid:
     body = lines[i : i + h]
     if len(body) < h:
         raise MapFormatError(path, len(lines), f"expected {h} map rows, found {len(body)}")
-    occ = np.zeros((h, w), dtype=bool)
+    # rows are checked before anything is allocated: a header can claim any size
+    occ = []
     for r, row in enumerate(body):
         row = row.rstrip("\r\n")
         lineno = i + r + 1
@@ -295,8 +329,8 @@ def load_movingai_map(path, resolution: float = 1.0) -> OccupancyGrid:
         bad = set(row) - _MOVINGAI_FREE - _MOVINGAI_BLOCKED
         if bad:
             raise MapFormatError(path, lineno, f"unknown terrain character {sorted(bad)[0]!r}")
-        occ[r] = np.isin(chars, [c.encode() for c in _MOVINGAI_BLOCKED])
-    return OccupancyGrid.from_occupied(occ, resolution, (0.0, 0.0, 0.0))
+        occ.append(np.isin(chars, [c.encode() for c in _MOVINGAI_BLOCKED]))
+    return OccupancyGrid.from_occupied(np.array(occ), resolution, (0.0, 0.0, 0.0))
 
 
 @dataclass(frozen=True)
@@ -333,10 +367,7 @@ _SCEN_FIELDS = (
 def load_movingai_scen(path) -> list[ScenarioQuery]:
     """Parse a MovingAI ``.scen`` file (version 1)."""
     path = FsPath(path)
-    try:
-        lines = path.read_text().splitlines()
-    except OSError as e:
-        raise MapFormatError(path, None, f"cannot read scenario file: {e.strerror or e}") from e
+    lines = _lines(_read_text(path, "scenario file"))
     out: list[ScenarioQuery] = []
     for n, ln in enumerate(lines, 1):
         if not ln.strip():

@@ -10,6 +10,7 @@ skipped and counted; ``#`` lines are comments.
 from __future__ import annotations
 
 import gzip
+import zlib
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -115,8 +116,10 @@ def _open_text(path: Path):
     with open(path, "rb") as fh:
         magic = fh.read(2)
     if magic == b"\x1f\x8b":
-        return gzip.open(path, "rt", encoding="ascii", errors="replace")
-    return open(path, encoding="ascii", errors="replace")
+        return gzip.open(path, "rt", encoding="ascii", errors="replace", newline="\n")
+    # newline="\n": lines end at "\n" only, so line numbers are an editor's (a stray "\r" does
+    # not start a line)
+    return open(path, encoding="ascii", errors="replace", newline="\n")
 
 
 def read_carmen(
@@ -171,7 +174,8 @@ def read_carmen(
                 ranges.append(r)
                 nums.append(v)
                 lines.append(lineno)
-        except (OSError, EOFError) as e:  # truncated or corrupt gzip stream
+        # a truncated or corrupt gzip stream (bad header, CRC, length or deflate data)
+        except (OSError, EOFError, zlib.error) as e:
             raise DatasetFormatError(path, None, f"cannot decompress: {e}") from e
     v = np.array(nums, dtype=float).reshape(-1, 7)
     return CarmenLog(

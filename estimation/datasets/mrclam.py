@@ -110,7 +110,8 @@ def read_table(path, ncols: int) -> np.ndarray:
             return data.reshape(-1, ncols)
     except ValueError:
         pass
-    lines = path.read_text(encoding="utf-8", errors="replace").splitlines()
+    # split at "\n" only, so line numbers are an editor's (splitlines also breaks at \x0c etc.)
+    lines = path.read_bytes().decode("utf-8", errors="replace").split("\n")
     tokens = []
     numbers = []
     for lineno, line in enumerate(lines, start=1):
