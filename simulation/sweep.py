@@ -470,7 +470,8 @@ def execute_isolated(job: Job, timeout_s: float | None = None) -> dict[str, Any]
         # kill whatever of the group is left (a timed-out job, processes a job left behind)
         _kill_group(proc)
         for r in readers:
-            r.join()
+            # bounded: a process the job moved into a session of its own may keep a pipe open
+            r.join(timeout=5.0)
         with _live_lock:
             _live.discard(proc)
     wall = time.perf_counter() - t0
