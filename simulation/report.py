@@ -12,7 +12,9 @@ from typing import Any
 
 import numpy as np
 
+from chainscout.core.atomic import atomic_savefig, atomic_write_text
 from chainscout.core.errors import ConfigError
+from chainscout.simulation.sweep import is_failed
 
 REPORT_FILE = "report.md"
 AGGREGATE_FILE = "aggregate.json"
@@ -80,7 +82,7 @@ class GroupStats:
     n_runs : int
         Rows in the group (failed runs included).
     n_errors : int
-        Rows whose run raised.
+        Rows without a result (the run raised, its process died or it hit the job timeout).
     success : Estimate
         Success rate (fraction) with its interval.
     metrics : dict of str to Estimate
@@ -157,7 +159,7 @@ def bootstrap_ci(
 
 def is_success(row: Mapping[str, Any]) -> bool:
     """A row's success: its ``success`` column when present, else its status."""
-    if row.get("status") == "error":
+    if is_failed(row):
         return False
     s = row.get("success")
     if isinstance(s, bool):
@@ -249,7 +251,7 @@ def aggregate(
         succ = bootstrap_ci([float(is_success(r)) for r in members], rng, n_boot, level)
         stats, medians = {}, {}
         for m in metrics:
-            vals = np.array([_number(r.get(m)) for r in members if r.get("status") != "error"])
+            vals = np.array([_number(r.get(m)) for r in members if not is_failed(r)])
             stats[m] = bootstrap_ci(vals, rng, n_boot, level)
             finite = vals[np.isfinite(vals)] if vals.size else vals
             medians[m] = float(np.median(finite)) if finite.size else math.nan
@@ -258,7 +260,7 @@ def aggregate(
                 label=group_label(key),
                 key=key,
                 n_runs=len(members),
-                n_errors=sum(r.get("status") == "error" for r in members),
+                n_errors=sum(is_failed(r) for r in members),
                 success=succ,
                 metrics=stats,
                 medians=medians,
@@ -323,7 +325,7 @@ def plot_boxplots(
                 [
                     _number(r.get(m))
                     for r in rows
-                    if str(r.get(group_by, "")) == g.key and r.get("status") != "error"
+                    if str(r.get(group_by, "")) == g.key and not is_failed(r)
                 ]
             )
             data.append(vals[np.isfinite(vals)])
@@ -331,9 +333,7 @@ def plot_boxplots(
         ax.set_xticks(range(1, len(names) + 1), names, rotation=20, ha="right", fontsize=8)
         ax.set_title(labels.get(m, m), fontsize=9)
         ax.grid(axis="y", alpha=0.3)
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    return path
+    return atomic_savefig(fig, path, dpi=110)
 
 
 def plot_success(groups: Sequence[GroupStats], path: str | Path) -> Path:
@@ -350,9 +350,7 @@ def plot_success(groups: Sequence[GroupStats], path: str | Path) -> Path:
     ax.set_ylim(0, 105)
     ax.set_ylabel("success rate, % (95% CI)")
     ax.grid(axis="y", alpha=0.3)
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    return path
+    return atomic_savefig(fig, path, dpi=110)
 
 
 def plot_mean_curves(
@@ -418,9 +416,7 @@ def plot_mean_curves(
             ax.set_ylim(bottom=floor)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    return path
+    return atomic_savefig(fig, path, dpi=110)
 
 
 def write_report(
@@ -489,7 +485,7 @@ def write_report(
         f"Cells: mean [95% bootstrap CI, {n_boot} resamples, seed {seed}].\n"
     )
     parts.append(markdown_table(groups, metrics, labels))
-    errors = [r for r in rows if r.get("status") == "error"]
+    errors = [r for r in rows if is_failed(r)]
     if errors:
         parts.append("\nFailed runs:\n")
         for r in errors[:20]:
@@ -506,7 +502,7 @@ def write_report(
         plot_success(groups, out / "success.png")
         parts.append("\n![box plots](boxplots.png)\n\n![success rates](success.png)\n")
     report = out / REPORT_FILE
-    report.write_text("\n".join(parts))
+    atomic_write_text(report, "\n".join(parts))
     agg = [
         {
             "label": g.label,
@@ -519,5 +515,5 @@ def write_report(
         }
         for g in groups
     ]
-    (out / AGGREGATE_FILE).write_text(json.dumps(agg, indent=2, default=str) + "\n")
+    atomic_write_text(out / AGGREGATE_FILE, json.dumps(agg, indent=2, default=str) + "\n")
     return report
