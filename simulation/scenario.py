@@ -819,7 +819,8 @@ class SimConfig:
         Wheel-odometry noise fed to the relative EKFs: relative std of the speed, std of the yaw
         rate (rad/s).
     survey_sigma : list of float
-        Std of the surveyed tail pose, the chain's world anchor: position (m), heading (rad).
+        Std of the surveyed start pose of the tail (robot 0), the chain's world anchor, from
+        which the tail dead-reckons: position (m), heading (rad).
     contact_window : float
         A contact with a disc or a teammate counts as ``active`` when the robot closed on it
         during this long before the contact began, s (see

@@ -1,5 +1,8 @@
 """Estimation: each follower's relative EKF of its predecessor, predicted from both robots' noisy
-wheel odometry and updated from LiDAR detections, and the chain's world poses composed from it.
+wheel odometry and updated from LiDAR detections, and the chain's world poses: the tail's
+dead-reckoned pose from its surveyed start composed through the links, refined as a pose graph with
+the ranges monitors measure to monitors further along the chain, and their errors and NEES against
+the truth at every step.
 
 Functions over a :class:`~chainscout.simulation.mission.Mission` ``m``; the state they keep on it
 is set by :func:`reset`.
@@ -20,6 +23,7 @@ def reset(m) -> None:
     m.detections_used = 0
     m.ekf_err = []
     make_estimators(m)
+    reset_chain(m)
 
 
 def make_estimators(m):
@@ -53,26 +57,31 @@ def estimate(m) -> None:
         return
     P = m.true_states()
     sv, sw = m.scenario.sim.odometry_noise
-    odo = [
-        (
-            P[i, 3] * (1 + sv * m._rng_odom.standard_normal()),
-            P[i, 5] + sw * m._rng_odom.standard_normal(),
-        )
-        for i in range(m.n)
+    # one scale error per robot and step on both body velocities (wheel slip and radius), one
+    # additive error on the yaw rate
+    scale = [
+        (1 + sv * m._rng_odom.standard_normal(), sw * m._rng_odom.standard_normal())
+        for _ in range(m.n)
     ]
+    odo = [(P[i, 3] * scale[i][0], P[i, 5] + scale[i][1]) for i in range(m.n)]
+    dead_reckon_tail(m, (P[0, 3] * scale[0][0], P[0, 4] * scale[0][0], odo[0][1]))
     scanned = m.k % (m.scenario.lidar.every_steps * m.scenario.control.detect_every) == 0
     for i in range(m.n - 1):
         loc = m.ekf[i]
-        if loc is None or (m.chain.is_monitor(i) and m.chain.is_monitor(i + 1)):
+        if loc is None:
             continue
+        # a link between two monitors keeps filtering: a monitor turns on the spot to face
+        # its successor, which a frozen link would miss
         loc.predict(m.dt, odo[i], {i + 1: odo[i + 1]})
         if scanned:
             detect_update(m, i, loc)
         est = loc.estimates().get(i + 1)
-        if est is not None:
+        if est is not None and not (m.chain.is_monitor(i) and m.chain.is_monitor(i + 1)):
             truth = relative(P[i, :3], P[i + 1, :3])
             pose = np.asarray(est.pose)
             m.ekf_err.append(float(np.hypot(*(pose[:2] - truth[:2]))))
+    if m.k % m.scenario.lidar.every_steps == 0:
+        loop_detections(m)
 
 
 def detect_update(m, i: int, loc) -> None:
@@ -112,33 +121,207 @@ def detect_update(m, i: int, loc) -> None:
         m.detections_used += int(r.accepted)
 
 
-def chain_pose_estimates(m, with_covariance: bool = False):
-    """World poses of the robots as the chain knows them: the tail's true pose (the entrance
-    is surveyed) composed link by link with the relative EKF estimates (truth in the
-    ablation).
+def _filtered(m) -> bool:
+    """The chain's links are relative EKFs (not the ``truth`` ablation, not a lone robot)."""
+    return m.n > 1 and m.ekf[0] is not None
 
-    With ``with_covariance``, also their ``(n, 3, 3)`` covariances, propagated link by link
-    to first order (``J_a C_i J_a^T + J_b R_i J_b^T`` of the composition, ``R_i`` the EKF's
-    covariance of the link; ``sim.survey_sigma`` for the tail and the truth links)."""
-    P = m.true_poses()
-    est = P.copy()
+
+def reset_chain(m) -> None:
+    """The chain's anchor: the tail's start pose as surveyed (the truth plus one draw of
+    ``sim.survey_sigma``), from which the tail dead-reckons; no loop ranges yet."""
     sxy, sth = m.scenario.sim.survey_sigma
-    survey = np.diag([sxy**2, sxy**2, sth**2])
-    cov = np.repeat(survey[None], m.n, axis=0)
+    m.survey_cov = np.diag([sxy**2, sxy**2, sth**2])
+    # a child generator of its own, spawned after the mission's four, leaves their streams as
+    # they were
+    (rng,) = m.rng.spawn(1)
+    m.tail_pose = m.true_poses()[0] + rng.multivariate_normal(np.zeros(3), m.survey_cov)
+    m.tail_cov = m.survey_cov.copy()
+    m.loop_ranges = {}
+    m.chain_log = {}
+    m._chain_cache = None
+
+
+def dead_reckon_tail(m, odo) -> None:
+    """Advance the tail's pose in the world frame by one step of its noisy odometry
+    ``(v, vy, omega)`` (m/s, m/s, rad/s), with first-order covariance under the simulated noise
+    model (``sim.odometry_noise``: a relative scale error on ``(v, vy)``, an additive error on
+    ``omega``)."""
+    from chainscout.estimation.chain_poses import compose_jacobians
+
+    sv, sw = m.scenario.sim.odometry_noise
+    vx, vy, w = (float(a) for a in odo)
+    dt = m.dt
+    h = 0.5 * w * dt
+    c, s_ = math.cos(h), math.sin(h)
+    inc = np.array([(vx * c - vy * s_) * dt, (vx * s_ + vy * c) * dt, w * dt])
+    # d inc / d (scale error, yaw-rate error)
+    G = np.array(
+        [
+            [sv * inc[0], 0.5 * dt * sw * -inc[1]],
+            [sv * inc[1], 0.5 * dt * sw * inc[0]],
+            [0.0, sw * dt],
+        ]
+    )
+    Ja, Jb = compose_jacobians(m.tail_pose, inc)
+    m.tail_cov = Ja @ m.tail_cov @ Ja.T + Jb @ (G @ G.T) @ Jb.T
+    m.tail_pose = compose(m.tail_pose, inc)
+    m._chain_cache = None
+
+
+def chain_links(m) -> tuple[np.ndarray, np.ndarray]:
+    """``(n - 1, 3)`` link estimates (robot ``i + 1`` in robot ``i``'s frame) and their
+    covariances: the relative EKFs, or the truth with the survey covariance in the ablation."""
+    P = m.true_poses()
+    rels = np.empty((m.n - 1, 3))
+    covs = np.empty((m.n - 1, 3, 3))
     for i in range(m.n - 1):
         loc = m.ekf[i]
         e = loc.estimates().get(i + 1) if loc is not None else None
-        rel = np.asarray(e.pose) if e is not None else relative(P[i], P[i + 1])
-        R = np.asarray(e.cov) if e is not None else survey
-        est[i + 1] = compose(est[i], rel)
-        c, s_ = math.cos(est[i, 2]), math.sin(est[i, 2])
-        Ja = np.array(
-            [
-                [1.0, 0.0, -s_ * rel[0] - c * rel[1]],
-                [0.0, 1.0, c * rel[0] - s_ * rel[1]],
-                [0.0, 0.0, 1.0],
+        rels[i] = np.asarray(e.pose) if e is not None else relative(P[i], P[i + 1])
+        covs[i] = np.asarray(e.cov) if e is not None else m.survey_cov
+    return rels, covs
+
+
+def chain_poses(m):
+    """World poses of all robots as the chain knows them, with covariances
+    (:class:`~chainscout.estimation.chain_poses.ChainPoses`): the tail's dead-reckoned pose from
+    its surveyed start composed link by link with the relative EKF estimates, refined as a pose
+    graph with the ranges monitors measured to monitors further along the chain
+    (:func:`loop_detections`). In the ``truth`` ablation: the true poses with the survey
+    covariance. Cached per step."""
+    from chainscout.estimation.chain_poses import (
+        ChainPoses,
+        RangeFactor,
+        chain_factors,
+        compose_chain,
+        refine_chain,
+    )
+
+    if m._chain_cache is not None and m._chain_cache[0] == m.k:
+        return m._chain_cache[1]
+    if not _filtered(m):
+        P = m.true_poses()
+        cov = np.repeat(m.survey_cov[None], m.n, axis=0)
+        joint = np.kron(np.eye(m.n), m.survey_cov)
+        out = ChainPoses(P, cov, joint)
+    else:
+        rels, covs = chain_links(m)
+        out = compose_chain(m.tail_pose, m.tail_cov, rels, covs)
+        if m.loop_ranges:
+            loops = [
+                RangeFactor(i, j, r, var) for (i, j), (r, var) in sorted(m.loop_ranges.items())
             ]
+            out = refine_chain(
+                m.tail_pose, m.tail_cov, [*chain_factors(rels, covs), *loops], initial=out.poses
+            )
+    m._chain_cache = (m.k, out)
+    return out
+
+
+def loop_detections(m) -> None:
+    """Ranges between monitors that are not neighbours in the chain, from the monitors' latest
+    scans: detections associated (gated, global nearest neighbour) against every other robot's
+    predicted range and bearing from the chain poses, kept for the pairs of monitors two or more
+    links apart (the latest per ordered pair). Monitors stand still, so a range stays valid
+    while they turn on the spot; a bearing would not."""
+    from chainscout.estimation.chain_poses import relative_jacobians
+    from chainscout.estimation.detection import associate, detect_robots
+    from chainscout.estimation.relative_ekf import OBSERVER, measurement_model
+
+    mons = m.chain.monitors
+    if len(mons) < 3 or m._detector is None or not _filtered(m):
+        return
+    cp = chain_poses(m)
+    if m._known_dist is None:
+        m._known_dist = m.known.distance_to_obstacles()
+    gate = m.ekf[0].params.gate_probability
+    changed = False
+    for i in mons:
+        far = [j for j in mons if abs(i - j) >= 2]
+        s = m.scans[i]
+        if not far or s is None:
+            continue
+        dets = detect_robots(s, m._detector, grid=m.known, distance_field=m._known_dist)
+        if not dets:
+            continue
+        preds = {}
+        for j in range(m.n):
+            if j == i:
+                continue
+            u, Ja, Jb = relative_jacobians(cp.poses[i], cp.poses[j])
+            J = np.hstack([Ja, Jb])
+            idx = np.r_[3 * i : 3 * i + 3, 3 * j : 3 * j + 3]
+            C = J @ cp.joint[np.ix_(idx, idx)] @ J.T
+            try:
+                zhat, H = measurement_model(OBSERVER, u)
+            except ValueError:
+                continue
+            preds[j] = (zhat, H @ C @ H.T)
+        for k, j in associate(dets, preds, gate):
+            if j in far:
+                m.loop_ranges[(i, j)] = (float(dets[k].range), float(dets[k].cov[0, 0]))
+                changed = True
+    if changed:
+        m._chain_cache = None
+
+
+def record_chain_poses(m) -> None:
+    """Errors and NEES of every monitor's chain pose against the truth at this step."""
+    from chainscout.estimation.chain_poses import nees, pose_errors
+
+    if not _filtered(m):
+        return
+    mons = m.chain.monitors
+    if not mons:
+        return
+    cp = chain_poses(m)
+    P = m.true_poses()
+    e = pose_errors(cp.poses[mons], P[mons])
+    q = nees(cp.poses[mons], P[mons], cp.covs[mons])
+    for r, ei, qi in zip(mons, e, q, strict=True):
+        m.chain_log.setdefault(r, []).append(
+            (float(np.hypot(ei[0], ei[1])), abs(float(ei[2])), float(qi))
         )
-        Jb = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
-        cov[i + 1] = Ja @ cov[i] @ Ja.T + Jb @ R @ Jb.T
-    return (est, cov) if with_covariance else est
+
+
+def chain_summary(m) -> dict | None:
+    """The chain poses' report of the summary (``None`` without relative EKFs): per monitor,
+    the final position and heading error of its chain pose, their RMS and the NEES over the
+    steps it stood as a monitor (mean, fraction inside the 95 % chi-square bound of 3 dof), and
+    the same figures as lists by chain index (``None`` where a robot never stood)."""
+    from chainscout.estimation.chain_poses import NEES_BOUND_95
+
+    if not m.chain_log:
+        return None
+    rows = []
+    for r in sorted(m.chain_log):
+        a = np.array(m.chain_log[r])
+        rows.append(
+            {
+                "robot": r,
+                "chain_index": r,
+                "steps": len(a),
+                "position_error_m": float(a[-1, 0]),
+                "heading_error_rad": float(a[-1, 1]),
+                "position_error_rms_m": float(np.sqrt(np.mean(a[:, 0] ** 2))),
+                "heading_error_rms_rad": float(np.sqrt(np.mean(a[:, 1] ** 2))),
+                "nees_mean": float(np.mean(a[:, 2])),
+                "nees_inside_fraction": float(np.mean(a[:, 2] <= NEES_BOUND_95)),
+            }
+        )
+    by = {r["chain_index"]: r for r in rows}
+    keys = ("position_error_m", "heading_error_rad", "nees_mean", "nees_inside_fraction")
+    return {
+        "nees_bound": NEES_BOUND_95,
+        "loop_ranges": len(m.loop_ranges),
+        "monitors": rows,
+        "by_chain_index": {k: [by[i][k] if i in by else None for i in range(m.n)] for k in keys},
+        "nees_inside_fraction_min": min(r["nees_inside_fraction"] for r in rows),
+    }
+
+
+def chain_pose_estimates(m, with_covariance: bool = False):
+    """World poses ``(n, 3)`` of the robots as the chain knows them (see :func:`chain_poses`),
+    with their marginal covariances ``(n, 3, 3)`` when ``with_covariance``."""
+    cp = chain_poses(m)
+    return (cp.poses.copy(), cp.covs.copy()) if with_covariance else cp.poses.copy()

@@ -45,6 +45,7 @@ def record(m) -> None:
         m.disc_tracks.append(np.array([st.xy for st in m.world.disc_states]))
     links = m.chain.links(S[:, :3], partial(true_los, m))
     m.link_log.append([None if ls is None else ls.ok for ls in links])
+    estimate.record_chain_poses(m)
 
     for i in range(m.n - 1):
         if not m.chain.is_monitor(i) and not m.chain.is_monitor(i + 1):
@@ -238,6 +239,8 @@ def summary(m) -> dict:
             {"time_s": e.time, "robot": e.robot, "reason": e.reason, "pose": list(e.pose)}
             for e in m.chain.events
         ],
+        # every monitor's chain pose against the truth (see estimate.chain_summary)
+        "chain_poses": estimate.chain_summary(m),
         "fusion": fin["fusion_summary"],
         "control_modes": dict(m.mode_counts),
         "local_controller_status": dict(m.local_status),
