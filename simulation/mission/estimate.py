@@ -10,8 +10,6 @@ is set by :func:`reset`.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from chainscout.core.se2 import compose, relative
@@ -143,25 +141,18 @@ def reset_chain(m) -> None:
 
 def dead_reckon_tail(m, odo) -> None:
     """Advance the tail's pose in the world frame by one step of its noisy odometry
-    ``(v, vy, omega)`` (m/s, m/s, rad/s), with first-order covariance under the simulated noise
-    model (``sim.odometry_noise``: a relative scale error on ``(v, vy)``, an additive error on
-    ``omega``)."""
+    ``(v, vy, omega)`` (m/s, m/s, rad/s) with the simulator's kinematics (one Euler step: the
+    body velocities along the heading at the start of the step), with first-order covariance
+    under the simulated noise model (``sim.odometry_noise``: one relative scale error on
+    ``(v, vy)``, an additive error on ``omega``)."""
     from chainscout.estimation.chain_poses import compose_jacobians
 
     sv, sw = m.scenario.sim.odometry_noise
     vx, vy, w = (float(a) for a in odo)
     dt = m.dt
-    h = 0.5 * w * dt
-    c, s_ = math.cos(h), math.sin(h)
-    inc = np.array([(vx * c - vy * s_) * dt, (vx * s_ + vy * c) * dt, w * dt])
+    inc = np.array([vx * dt, vy * dt, w * dt])
     # d inc / d (scale error, yaw-rate error)
-    G = np.array(
-        [
-            [sv * inc[0], 0.5 * dt * sw * -inc[1]],
-            [sv * inc[1], 0.5 * dt * sw * inc[0]],
-            [0.0, sw * dt],
-        ]
-    )
+    G = np.array([[sv * inc[0], 0.0], [sv * inc[1], 0.0], [0.0, sw * dt]])
     Ja, Jb = compose_jacobians(m.tail_pose, inc)
     m.tail_cov = Ja @ m.tail_cov @ Ja.T + Jb @ (G @ G.T) @ Jb.T
     m.tail_pose = compose(m.tail_pose, inc)
