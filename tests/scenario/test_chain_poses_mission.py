@@ -7,6 +7,7 @@ import json
 import math
 
 import numpy as np
+import pytest
 
 from chainscout.simulation.mission import Mission
 from tests.scenario.test_mission import open_room
@@ -58,13 +59,25 @@ def test_small_mission_reports_chain_poses():
         assert np.all(np.linalg.eigvalsh(cov[i]) > 0)
 
 
-def test_loop_ranges_tighten_the_chain():
-    m, s = _chain_run()
-    assert s["chain_poses"]["loop_ranges"] > 0
+@pytest.mark.slow
+def test_loop_ranges_refine_the_chain():
+    """paper-150-dynamic, seed 10 (a tuning seed): monitors see monitors two links away; the pose
+    graph with those ranges tightens the far monitors' covariances without moving them away
+    from the truth."""
     from chainscout.estimation.chain_poses import compose_chain
     from chainscout.simulation.mission.estimate import chain_links
 
-    refined = m.chain_pose_estimates(with_covariance=True)[1]
-    composed = compose_chain(m.tail_pose, m.tail_cov, *chain_links(m)).covs
-    far = m.n - 1
-    assert np.trace(refined[far][:2, :2]) < np.trace(composed[far][:2, :2])
+    m = Mission("paper-150-dynamic", seed=10, record_frames=False)
+    s = m.run()
+    assert s["chain_poses"]["loop_ranges"] > 0
+    est, refined = m.chain_pose_estimates(with_covariance=True)
+    comp = compose_chain(m.tail_pose, m.tail_cov, *chain_links(m))
+    P = m.true_poses()
+    far = [j for i, j in m.loop_ranges if j > i]
+    assert far
+    for j in far:
+        assert np.trace(refined[j][:2, :2]) < np.trace(comp.covs[j][:2, :2])
+    err_ref = np.hypot(*(est[:, :2] - P[:, :2]).T)
+    err_comp = np.hypot(*(comp.poses[:, :2] - P[:, :2]).T)
+    assert np.all(err_ref <= err_comp + 0.01)
+    assert s["chain_poses"]["nees_inside_fraction_min"] >= 0.9

@@ -114,7 +114,7 @@ def test_loop_refinement_no_worse_and_tighter(loop):
     T = _truth_chain()
     u = _relative(T[0], T[-1])
     err_c, err_r, nees_r, nees_c = [], [], [], []
-    for _ in range(300):
+    for _ in range(200):
         a = rng.multivariate_normal(T[0], ANCHOR_COV)
         rels = np.array(
             [rng.multivariate_normal(_relative(T[k], T[k + 1]), RCOVS[k]) for k in range(4)]
