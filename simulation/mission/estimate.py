@@ -10,6 +10,8 @@ is set by :func:`reset`.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from chainscout.core.se2 import compose, relative
@@ -70,6 +72,8 @@ def estimate(m) -> None:
             continue
         # a link between two monitors keeps filtering: a monitor turns on the spot to face
         # its successor, which a frozen link would miss
+        if m.limits.model == "mecanum":
+            lateral_step(m, loc, i, P[i, 4] * scale[i][0], P[i + 1, 4] * scale[i + 1][0])
         loc.predict(m.dt, odo[i], {i + 1: odo[i + 1]})
         if scanned:
             detect_update(m, i, loc)
@@ -80,6 +84,38 @@ def estimate(m) -> None:
             m.ekf_err.append(float(np.hypot(*(pose[:2] - truth[:2]))))
     if m.k % m.scenario.lidar.every_steps == 0:
         loop_detections(m)
+
+
+def lateral_step(m, loc, i: int, vy_i: float, vy_j: float) -> None:
+    """Move link ``i``'s relative estimate by both robots' sideways odometry (m/s) over one
+    step, before its unicycle prediction: the relative EKF's motion model has no lateral
+    velocity, and mecanum robots move sideways. The body-frame translations ``a = (0, vy_i dt)``
+    and ``b = (0, vy_j dt)`` give ``s' = (-)a (+) s (+) b``; the noise follows the filter's own
+    model per metre travelled (``alpha1`` on the travel, ``alpha3`` on the heading)."""
+    f = loc.filters.get(i + 1)
+    if f is None or not f.initialised:
+        return
+    di, dj = vy_i * m.dt, vy_j * m.dt
+    if di == 0.0 and dj == 0.0:
+        return
+    x, y, th = (float(v) for v in f.x)
+    c, s_ = math.cos(th), math.sin(th)
+    # s (+) b, then (-)a (a pure translation: no rotation of the result)
+    nx, ny = x - s_ * dj, y + c * dj - di
+    F = np.array([[1.0, 0.0, -c * dj], [0.0, 1.0, -s_ * dj], [0.0, 0.0, 1.0]])
+    # columns: travel of i, turn of i, travel of j, turn of j
+    G = np.array(
+        [
+            [0.0, ny, -s_, 0.0],
+            [-1.0, -nx, c, 0.0],
+            [0.0, -1.0, 0.0, 1.0],
+        ]
+    )
+    prm = f.params
+    Q = np.diag(
+        [prm.alpha1 * abs(di), prm.alpha3 * abs(di), prm.alpha1 * abs(dj), prm.alpha3 * abs(dj)]
+    )
+    f.set_prior([nx, ny, th], F @ f.P @ F.T + G @ Q @ G.T)
 
 
 def detect_update(m, i: int, loc) -> None:
