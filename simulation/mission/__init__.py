@@ -38,7 +38,8 @@ One tick (``sim.dt``)
    deviations into the wall cell they hit). Monitors' detections are tracked.
 5. Each follower's relative EKF predicts from both robots' noisy wheel odometry and, every
    ``control.detect_every`` scans, updates from LiDAR detections of its predecessor (also once
-   both stand as monitors: a monitor turns to face its successor). The chain's world poses are
+   both stand as monitors: a monitor turns to face its successor; mecanum robots' sideways
+   odometry moves the link before each prediction). The chain's world poses are
    the tail's dead reckoning from its surveyed start composed through these links, refined as a
    pose graph with the ranges monitors measure to monitors two or more links away
    (:mod:`estimation.chain_poses`); each monitor's error and NEES are recorded.
