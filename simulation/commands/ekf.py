@@ -40,6 +40,7 @@ def register(sub) -> None:
         "from residuals against the Vicon ground truth (estimation.calibration); with --out",
     )
     p.add_argument("--out", metavar="FILE.json", help="where --calibrate writes its result")
+    p.add_argument(
         "--no-batch",
         action="store_true",
         help="skip the batch MAP smoother (the reference; about 1-8 s a pair)",
@@ -158,22 +159,23 @@ def _run(args: argparse.Namespace) -> int:
 
 def _calibrate(ds, out: str) -> int:
     """Write the calibration of ``ds`` to ``out`` (JSON) and print its headline numbers."""
-    from pathlib import Path
-
+    from chainscout.core.atomic import atomic_write_text
     from chainscout.estimation.calibration import calibrate_mrclam
 
     cal = calibrate_mrclam(ds)
     doc = {"dataset": ds.name, "command": f"chainscout ekf --mrclam DIR --calibrate --out {out}"}
     doc.update(cal.as_dict())
-    Path(out).write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+    atomic_write_text(out, json.dumps(doc, indent=1) + "\n")
     head = {k: v for k, v in cal.as_dict().items() if k != "diagnostics"}
     print(json.dumps(head))
     return 0
+
+
 def _plot_pair(path: str, dataset: str, r, tr) -> None:
     """Relative trajectory (target in the observer's frame) and position error over time."""
-    from pathlib import Path
-
     import matplotlib
+
+    from chainscout.core.atomic import atomic_savefig
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -206,6 +208,5 @@ def _plot_pair(path: str, dataset: str, r, tr) -> None:
     )
     ae.legend(loc="best", fontsize=8)
     fig.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    atomic_savefig(fig, path, dpi=110)
     plt.close(fig)

@@ -71,11 +71,18 @@ def test_sigkill_during_write_leaves_no_file_or_a_whole_one(tmp_path, how):
             stdout=subprocess.PIPE,
             env=env,
         )
-        # the first trials kill the very first write (no file must appear), later ones a rewrite
-        time.sleep(float(rng.uniform(0.3, 1.5)) if trial else 0.05)
+        # the first trial kills the very first write (no file must appear), later ones a
+        # rewrite: they wait for one whole write to be reported (however loaded the machine),
+        # then kill at a random moment of the next ones
+        first = b""
+        if trial:
+            first = proc.stdout.readline()
+            time.sleep(float(rng.uniform(0.0, 0.5)))
+        else:
+            time.sleep(0.05)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
-        versions_done = proc.stdout.read().split()
+        versions_done = (first + proc.stdout.read()).split()
         proc.stdout.close()
         v = _check_whole(target)
         if trial == 0:
