@@ -43,6 +43,12 @@ def register(sub) -> None:
         help="override a setting: a dotted scenario key for E2/E3 (sim.max_time=60), an "
         "`experiment astar` option for E1 (rows=100)",
     )
+    p.add_argument(
+        "--methods",
+        default=None,
+        metavar="A,B",
+        help="run only these methods of the experiment, comma-separated (default: all)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_job_timeout_option(p)
     p.set_defaults(func=run)
@@ -76,6 +82,10 @@ def run(args: argparse.Namespace) -> int:
         parts += ["--set", item]
     if args.job_timeout is not None:
         parts += ["--job-timeout", f"{args.job_timeout:g}"]
+    methods = None
+    if args.methods is not None:
+        methods = [x.strip() for x in args.methods.split(",") if x.strip()]
+        parts += ["--methods", ",".join(methods)]
     report = run_experiment(
         exp.name,
         args.out,
@@ -89,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
         overrides=overrides,
         first_seed=args.first_seed,
         job_timeout_s=args.job_timeout,
+        methods=methods,
     )
     print(report.read_text())
     return 0

@@ -190,6 +190,7 @@ def experiment_jobs(
     quick: bool = False,
     scenario: str | None = None,
     first_seed: int = 0,
+    methods=None,
     **overrides,
 ):
     """The sweep jobs of an experiment: ``method`` x seeds with its fixed settings.
@@ -207,6 +208,8 @@ def experiment_jobs(
     first_seed : int
         The seeds are ``first_seed .. first_seed + seeds - 1`` (a later block of seeds holds
         out runs the settings were not tuned on).
+    methods : sequence of str, optional
+        Run only these of the experiment's methods (default: all).
     **overrides
         Settings added to the fixed ones (dotted scenario keys for E2/E3, ``experiment astar``
         options for E1).
@@ -215,6 +218,12 @@ def experiment_jobs(
 
     if isinstance(first_seed, bool) or not isinstance(first_seed, int) or first_seed < 0:
         raise ConfigError(f"first seed must be an integer >= 0, got {first_seed!r}")
+    chosen = list(exp.methods) if methods is None else list(methods)
+    bad = [x for x in chosen if x not in exp.methods]
+    if bad or not chosen:
+        raise ConfigError(
+            f"{exp.name} methods must be among {', '.join(exp.methods)}, got {chosen!r}"
+        )
     n = seeds if seeds is not None else (exp.quick_seeds if quick else exp.seeds)
     fixed = {**exp.fixed, **(exp.quick_fixed if quick else {}), **overrides}
     default = exp.quick_scenario if quick else exp.scenario
@@ -224,7 +233,7 @@ def experiment_jobs(
     return expand_jobs(
         label,
         n,
-        {"method": list(exp.methods)},
+        {"method": chosen},
         runner=exp.runner,
         fixed=fixed,
         first_seed=first_seed,
@@ -244,17 +253,21 @@ def run_experiment(
     overrides: Mapping[str, Any] | None = None,
     first_seed: int = 0,
     job_timeout_s: float | None = None,
+    methods=None,
 ) -> Path:
     """Run (or resume) one experiment into ``out_dir`` and write its report; returns report.md.
 
-    ``scenario``, ``first_seed`` and ``overrides`` are passed to :func:`experiment_jobs`; the
+    ``scenario``, ``first_seed``, ``methods`` and ``overrides`` are passed to
+    :func:`experiment_jobs`; the
     report lists the seeds that ran. ``job_timeout_s`` (s) limits each run (see
     :func:`chainscout.simulation.sweep.run_sweep`).
     """
     from chainscout.simulation.sweep import run_sweep
 
     exp = experiment(name)
-    jobs = experiment_jobs(exp, seeds, quick, scenario, first_seed, **dict(overrides or {}))
+    jobs = experiment_jobs(
+        exp, seeds, quick, scenario, first_seed, methods=methods, **dict(overrides or {})
+    )
     spec = {
         "command": command,
         "experiment": exp.name,
@@ -263,7 +276,7 @@ def run_experiment(
         "seeds": len({j.seed for j in jobs}),
         "first_seed": first_seed,
         "fixed": dict(jobs[0].fixed),
-        "methods": list(exp.methods),
+        "methods": sorted({j.params["method"] for j in jobs}, key=list(exp.methods).index),
     }
     out = run_sweep(
         jobs,

@@ -105,6 +105,11 @@ def test_experiment_jobs_and_bad_input():
     assert main(["paper", "E2", "--first-seed", "-1", "--out", "/tmp/never"]) == 2
     with pytest.raises(ValueError, match="first seed"):
         experiment_jobs(experiment("E2"), seeds=1, first_seed=-3)
+    some = experiment_jobs(experiment("E2"), seeds=2, quick=True, methods=["nmpc", "fused"])
+    assert len(some) == 4 and {dict(j.variant)["method"] for j in some} == {"nmpc", "fused"}
+    with pytest.raises(ValueError, match="methods must be among"):
+        experiment_jobs(experiment("E2"), seeds=1, methods=["fused", "teleport"])
+    assert main(["paper", "E2", "--methods", "warp", "--out", "/tmp/never"]) == 2
 
 
 @pytest.mark.parametrize("name", ["E1", "E2", "E3"])
