@@ -23,6 +23,12 @@ The procedure (:func:`calibrate`, run on MRCLAM by :func:`calibrate_mrclam` and 
    the filter typically runs on odometry alone), and the base coefficients are inflated by the
    ratio (never deflated): a variance per unit time valid at the horizon rather than per sample.
    The ratio at every length of ``window_ladder`` is reported.
+3b. **Heading drift over long gaps.** Past the horizon the turn variance still grows faster
+   than linearly (a turn-rate error that holds for minutes). On windows of the *long horizon*
+   ``W_L`` (the ``long_horizon_quantile`` quantile of the time since the last detection, the
+   long gaps) the turn residual is quantile-matched once more against the inflated model plus
+   ``heading_drift W_L^2`` (the variance of a constant turn-rate error over the window),
+   solving for ``heading_drift >= 0`` (0 when the inflated model already covers them).
 4. **Detections.** Range and bearing residuals of every robot-robot detection against the ground
    truth relative geometry at its time: per range bin (``range_bins`` equal-count bins) the
    quantile-matched spread about the median, then ``range_sigma^2 + (range_sigma_per_m r)^2``
@@ -75,6 +81,9 @@ class CalibrationSettings:
         Quantile of the time since the last detection that sets the horizon, in (0, 1).
     correlation_lags : tuple of float
         Lags at which the autocorrelation of detection residuals is measured, s (increasing).
+    long_horizon_quantile : float
+        Quantile of the time since the last detection that sets the long horizon of the heading
+        drift fit, in (``horizon_quantile``, 1).
     """
 
     delay_grid: tuple = tuple(round(0.01 * k, 2) for k in range(51))
@@ -86,6 +95,7 @@ class CalibrationSettings:
     horizon: float | None = None
     horizon_quantile: float = 0.9
     correlation_lags: tuple = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
+    long_horizon_quantile: float = 0.99
 
     def __post_init__(self):
         for name in ("delay_window", "base_window", "substep"):
@@ -100,6 +110,11 @@ class CalibrationSettings:
             raise ConfigError(
                 f"CalibrationSettings.horizon_quantile must be in (0, 1), got "
                 f"{self.horizon_quantile!r}"
+            )
+        if not (self.horizon_quantile < self.long_horizon_quantile < 1):
+            raise ConfigError(
+                "CalibrationSettings.long_horizon_quantile must be in (horizon_quantile, 1), got "
+                f"{self.long_horizon_quantile!r}"
             )
         if not (isinstance(self.range_bins, int) and self.range_bins >= 2):
             raise ConfigError("CalibrationSettings.range_bins must be an int >= 2")
@@ -125,6 +140,10 @@ class Calibration:
         Integral time scale of the detection residuals' autocorrelation, s.
     horizon : float
         Odometry horizon used for the inflation, s.
+    heading_drift : float
+        Variance of a robot's turn-rate error that holds over long gaps, (rad/s)^2.
+    long_horizon : float
+        Window of the heading drift fit, s.
     diagnostics : dict
         Samples used, delay curve, base coefficients, variance growth over the ladder, detection
         residual spreads per range bin (JSON-ready).
@@ -142,6 +161,8 @@ class Calibration:
     bearing_sigma: float
     detection_correlation_time: float
     horizon: float
+    heading_drift: float = 0.0
+    long_horizon: float = math.nan
     diagnostics: dict = field(default_factory=dict, compare=False)
 
     def apply(self, params):
@@ -158,6 +179,7 @@ class Calibration:
             range_sigma_per_m=self.range_sigma_per_m,
             bearing_sigma=self.bearing_sigma,
             detection_correlation_time=self.detection_correlation_time,
+            heading_drift=self.heading_drift,
         )
 
     def as_dict(self) -> dict:
@@ -364,6 +386,15 @@ def calibrate(
     )
     (g_d, g_p), n_h = growth(horizon)
     k_d, k_p = max(1.0, g_d), max(1.0, g_p)
+    # 3b. heading drift on the long gaps
+    long_h = (
+        detection_horizon(detections, t_range, s.long_horizon_quantile)
+        if s.horizon is None
+        else s.horizon * 2.5
+    )
+    r_long = pooled(long_h, stride=long_h / 4)
+    e_l, A_l = _design(r_long, False)
+    drift = heading_drift_fit(e_l, np.maximum(A_l @ (c_p * k_p), 1e-300), long_h)
     ladder = {}
     for w in s.window_ladder:
         (a, b), n = growth(w)
@@ -382,6 +413,10 @@ def calibrate(
         "base_turn_coefficients": [float(x) for x in c_p],
         "horizon_windows": n_h,
         "horizon_inflation": {"travel": k_d, "turn": k_p},
+        "long_horizon_windows": int(len(e_l)),
+        "long_horizon_turn_ratio": quantile_scale(
+            e_l / np.sqrt(np.maximum(A_l @ (c_p * k_p), 1e-300))
+        ),
         "variance_growth_over_base": ladder,
         "detections": int(len(det["e_r"])),
         "detection_bias": {
@@ -404,8 +439,39 @@ def calibrate(
         bearing_sigma=b_sig,
         detection_correlation_time=tau,
         horizon=float(horizon),
+        heading_drift=float(drift),
+        long_horizon=float(long_h),
         diagnostics=diag,
     )
+
+
+def heading_drift_fit(e: np.ndarray, v: np.ndarray, window: float) -> float:
+    """The ``q >= 0`` with 90 % of ``e / sqrt(v + q window^2)`` inside the unit 90 % interval.
+
+    Parameters
+    ----------
+    e : numpy.ndarray
+        Turn residuals of windows of length ``window``, rad.
+    v : numpy.ndarray
+        Their variance under the (inflated) white model, rad^2.
+    window : float
+        Window length, s.
+
+    Returns
+    -------
+    float
+        Turn-rate error variance, (rad/s)^2; 0 when the white model already covers them.
+    """
+    if len(e) == 0 or quantile_scale(e / np.sqrt(v)) <= 1.0:
+        return 0.0
+    lo, hi = 0.0, float(np.quantile(e * e, 0.9)) / window**2 / _Z90**2 * 4 + 1e-12
+    for _ in range(60):  # the quantile ratio falls monotonically as q grows
+        mid = 0.5 * (lo + hi)
+        if quantile_scale(e / np.sqrt(v + mid * window**2)) > 1.0:
+            lo = mid
+        else:
+            hi = mid
+    return hi
 
 
 def detection_horizon(

@@ -141,6 +141,22 @@ class RelativeEKFParams:
         A re-initialisation takes the heading from the two-way pair (``i``'s detection of ``j``
         and ``j``'s latest of ``i``) when the latter is at most this old, s; the heading
         variance then adds the turn of both robots over the gap (held odometry). 0 disables.
+    heading_drift : float
+        Variance of each robot's slowly varying turn-rate error, (rad/s)^2 (0 disables). The
+        white turn noise above grows the heading variance linearly in time; a turn-rate error
+        that holds over a detection gap grows it with the square of the gap, so the relative
+        heading variance gains ``2 heading_drift ((t + dt)^2 - t^2)`` over a step, ``t`` the
+        time since the heading was last observed (an applied detection of ``i`` by ``j``, a
+        heading measurement or a restart).
+    restart_misassociation_probability : float
+        Prior probability, in [0, 1), that the gated burst which restarts a track is a wrong
+        association rather than a lost track (0 replaces the old track outright). Otherwise the
+        old track is kept as a second hypothesis with this weight; both are predicted and
+        updated, the weights follow each detection's likelihood under each, and the filter
+        reports their moment-matched mixture (so the disagreement widens the covariance) until
+        one falls below ``hypothesis_prune`` and is dropped.
+    hypothesis_prune : float
+        Weight below which a restart hypothesis is dropped, in (0, 0.5).
     time_tolerance : float
         Times closer than this count as equal, s.
     """
@@ -164,6 +180,9 @@ class RelativeEKFParams:
     reinit_heading_sigma: float = 0.5
     lost_after: int = 0
     reinit_pair_window: float = 0.0
+    heading_drift: float = 0.0
+    restart_misassociation_probability: float = 0.0
+    hypothesis_prune: float = 1e-3
     time_tolerance: float = 1e-6
 
     def __post_init__(self):
@@ -171,8 +190,17 @@ class RelativeEKFParams:
             self,
             *("alpha1", "alpha2", "alpha3", "alpha4", "q_trans", "q_rot", "time_tolerance"),
             *("range_sigma_per_m", "reinit_pair_window", "detection_correlation_time"),
+            "heading_drift",
             error=ConfigError,
         )
+        m = self.restart_misassociation_probability
+        if not (math.isfinite(m) and 0 <= m < 1):
+            raise ConfigError(
+                f"RelativeEKFParams.restart_misassociation_probability must be in [0, 1), got {m!r}"
+            )
+        h = self.hypothesis_prune
+        if not (math.isfinite(h) and 0 < h < 0.5):
+            raise ConfigError(f"RelativeEKFParams.hypothesis_prune must be in (0, 0.5), got {h!r}")
         for name in ("reinit_after", "lost_after"):
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= 0):
@@ -268,6 +296,7 @@ class FilterStats:
     inflated: int = 0  # applied in the robust band, covariance inflated
     lost: int = 0  # times the track was declared lost (``lost_after``)
     held: int = 0  # detections of i by j held back while lost
+    reverted: int = 0  # restarts undone: the kept old hypothesis won
     nis: list = field(default_factory=list)  # NIS of accepted updates, in order
     nis_kind: list = field(default_factory=list)
 
@@ -486,6 +515,8 @@ class _RelativeFilterBase:
         self._back = None
         self._applied = {}
         self._inflate = {1: self.params.inflate_gate(1), 2: self.params.inflate_gate(2)}
+        self._hyp = None  # [[x, P, log weight], ...] while a restart is unconfirmed
+        self._heading_seen = self.time
         if pose is not None:
             self.set_prior(pose, cov, time)
 
@@ -503,6 +534,8 @@ class _RelativeFilterBase:
         if time is not None:
             self.time = float(time)
         self.initialised = True
+        self._hyp = None
+        self._heading_seen = self.time
 
     def initialise_from_detections(self, z_ij, z_ji=None, time: float | None = None) -> None:
         """Start from a detection of ``j`` (and optionally one of ``i`` by ``j``)."""
@@ -527,9 +560,51 @@ class _RelativeFilterBase:
         if dt == 0:
             return
         if self.initialised:
-            self._predict_core((*u, dt))
+            if self._hyp is None:
+                self._predict_one((*u, dt))
+            else:
+                for h in self._hyp:
+                    self.x, self.P = h[0], h[1]
+                    self._predict_one((*u, dt))
+                    h[0], h[1] = self.x, self.P
+                self._mix()
         self.time += dt
         self.stats.predictions += 1
+
+    def _predict_one(self, u) -> None:
+        """One prediction of the current state, with the heading drift term."""
+        self._predict_core(u)
+        q = self.params.heading_drift
+        if q > 0:
+            t = max(self.time - self._heading_seen, 0.0)
+            P = self.P.copy()
+            P[2, 2] += 2.0 * q * ((t + u[4]) ** 2 - t * t)
+            self.P = P
+
+    def _mix(self) -> None:
+        """Moment-matched mixture of the restart hypotheses into ``x``, ``P``."""
+        lw = np.array([h[2] for h in self._hyp])
+        w = np.exp(lw - lw.max())
+        w /= w.sum()
+        ref = self._hyp[int(np.argmax(w))][0]
+        d = np.array([h[0] - ref for h in self._hyp])
+        d[:, 2] = wrap_angle(d[:, 2])
+        mean_d = w @ d
+        x = ref + mean_d
+        x[2] = wrap_angle(x[2])
+        e = d - mean_d
+        P = sum(wk * (h[1] + np.outer(ek, ek)) for wk, h, ek in zip(w, self._hyp, e, strict=True))
+        self.x, self.P = x, 0.5 * (P + P.T)
+
+    def _collapse(self) -> None:
+        """Keep only the most likely restart hypothesis."""
+        if self._hyp is None:
+            return
+        best = max(range(len(self._hyp)), key=lambda k: self._hyp[k][2])
+        if best != 0:
+            self.stats.reverted += 1
+        self.x, self.P = self._hyp[best][0], self._hyp[best][1]
+        self._hyp = None
 
     def predict_to(self, time: float, v_i: float, w_i: float, v_j: float, w_j: float) -> bool:
         """Predict up to ``time`` with odometry held since the filter time.
@@ -547,7 +622,10 @@ class _RelativeFilterBase:
     def _restart(self, z, Rm) -> None:
         """Lost track: position from ``i``'s detection ``z`` (covariance from its noise ``Rm``);
         heading from the two-way pair when ``j``'s latest detection of ``i`` is recent enough
-        (``reinit_pair_window``), else the heading mean kept with its variance widened."""
+        (``reinit_pair_window``), else the heading mean kept with its variance widened. With
+        ``restart_misassociation_probability`` the old track stays as a second hypothesis."""
+        self._collapse()
+        old = (self.x.copy(), self.P.copy())
         r, b = float(z[0]), float(z[1])
         c, s = math.cos(b), math.sin(b)
         J = np.array([[c, -r * s], [s, r * c]])
@@ -567,11 +645,16 @@ class _RelativeFilterBase:
             P[2, :2] = P[:2, 2] = -r * s * Rm[1, 1], r * c * Rm[1, 1]  # b_ij is shared
         self.x = np.array([r * c, r * s, theta])
         self.P = P
+        self._heading_seen = self.time
         self._applied = {OBSERVER: self.time}
         self._gated_run = 0
         self._gated_any = 0
         self.lost = False
         self.stats.reinitialised += 1
+        m = self.params.restart_misassociation_probability
+        if m > 0:
+            self._hyp = [[self.x, self.P, math.log(1.0 - m)], [old[0], old[1], math.log(m)]]
+            self._mix()
 
     # -- updates -------------------------------------------------------------------------------
     def predicted_measurement(self, kind: str = OBSERVER, R=None):
@@ -652,6 +735,8 @@ class _RelativeFilterBase:
             gap = self.time - self._applied.get(kind, -math.inf)
             if gap < tau:
                 Rm = Rm * (tau / max(gap, self.params.time_tolerance, 1e-3))
+        if self._hyp is not None and not self.lost:
+            return self._update_mixture(kind, z, R0, R, Rm, dim)
         if self.params.second_order and dim == 2:
             Rm = Rm + _second_order_term(self.x, self.P)
         if self.lost:
@@ -686,6 +771,72 @@ class _RelativeFilterBase:
         self._commit(ctx)
         self._last[kind] = (self.time, z, R)
         self._applied[kind] = self.time
+        if kind != OBSERVER:
+            self._heading_seen = self.time
+        return UpdateResult(status, nis)
+
+    def _update_mixture(self, kind, z, R0, R, Rm, dim) -> UpdateResult:
+        """Update every restart hypothesis with ``z``, reweight them by its likelihood (a gated
+        one at the gate's), prune, and report the mixture; counted once, as the most likely
+        hypothesis saw it."""
+        st = self.stats
+        gate = self._gates[dim]
+        outcome = []
+        for h in self._hyp:
+            self.x, self.P = h[0], h[1]
+            Rh = (
+                Rm + _second_order_term(self.x, self.P)
+                if self.params.second_order and dim == 2
+                else Rm
+            )
+            try:
+                nis, ctx = self._prepare(kind, z, Rh)
+                _, A = self._prepare_parts(kind)
+            except ValueError:  # this hypothesis puts the robots together
+                outcome.append(("invalid", math.nan))
+                h[2] += -0.5 * gate
+                continue
+            logdet = math.log(max(float(np.linalg.det(A + Rh)), 1e-300))
+            h[2] += -0.5 * min(nis, gate) - 0.5 * logdet
+            status = "gated"
+            if nis <= gate:
+                status = "accepted"
+                if nis > self._inflate[dim]:
+                    lam = _inflation(self._prepare_parts(kind), z, Rh, self._inflate[dim])
+                    _, ctx = self._prepare(kind, z, lam * Rh)
+                    status = "inflated"
+                self._commit(ctx)
+                h[0], h[1] = self.x, self.P
+            outcome.append((status, nis))
+        best = max(range(len(self._hyp)), key=lambda k: self._hyp[k][2])
+        status, nis = outcome[best]
+        lw = np.array([h[2] for h in self._hyp])
+        lw -= lw.max() + math.log(np.sum(np.exp(lw - lw.max())))
+        for h, v in zip(self._hyp, lw, strict=True):
+            h[2] = float(v)
+        if np.exp(lw).min() < self.params.hypothesis_prune:
+            self._collapse()
+        else:
+            self._mix()
+        if status == "gated":
+            return self._gated(kind, z, R0, R, nis)
+        if status == "invalid":
+            st.invalid += 1
+            return UpdateResult("invalid")
+        if kind == OBSERVER:
+            self._gated_run = 0
+        if dim == 2:
+            self._gated_any = 0
+        if status == "inflated":
+            st.inflated += 1
+        else:
+            st.accepted += 1
+            st.nis.append(nis)
+            st.nis_kind.append(kind)
+        self._last[kind] = (self.time, z, R)
+        self._applied[kind] = self.time
+        if kind != OBSERVER:
+            self._heading_seen = self.time
         return UpdateResult(status, nis)
 
     def _gated(self, kind, z, Rm, R, nis) -> UpdateResult:
@@ -706,6 +857,7 @@ class _RelativeFilterBase:
             self._last[kind] = (self.time, z, R)
             return UpdateResult("reinitialised", nis)
         if lost:
+            self._collapse()
             self.lost = True
             st.lost += 1
         return UpdateResult("gated", nis)

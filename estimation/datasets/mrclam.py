@@ -251,6 +251,8 @@ MRCLAM_PARAMS = RelativeEKFParams(
     inflate_probability=0.95,
     reinit_heading_sigma=math.pi,
     reinit_pair_window=1.0,
+    heading_drift=9.59e-6,
+    restart_misassociation_probability=0.5,
 )
 
 #: MRCLAM odometry logs commanded velocities; the robots follow them about 0.2 s later (the

@@ -510,3 +510,121 @@ def test_second_order_term_matches_monte_carlo():
     f.update_observer_detection(z, 0.0)
     g.update_observer_detection(z, 0.0)
     assert np.trace(f.P) > np.trace(g.P)  # the wide prior's update claims less
+
+
+# --- restart hypotheses, heading drift ---------------------------------------------------------
+
+
+def _burst_run(misassociation, seed=3, steps=600, k0=200, quiet=300, burst=3):
+    """Simulated pair: from step ``k0`` three detections of j by i read j at a wrong place
+    (consistent with each other, 60 % of the range, 1 rad off in bearing), then only j's
+    detections of i arrive for ``quiet`` steps (i does not see j), then both again."""
+    from dataclasses import replace
+
+    from chainscout.simulation.benchmarking import load_benchmark
+
+    bench = load_benchmark("ekf")
+    sp = bench.sim_params()
+    p = replace(
+        sp,
+        gate_probability=0.999999,
+        inflate_probability=0.95,
+        second_order=True,
+        reinit_heading_sigma=math.pi,
+        restart_misassociation_probability=misassociation,
+    )
+    sim = bench.simulate_pair(sp, np.random.default_rng(seed), steps=steps)
+    f = LeanRelativeEKF(p, sim["truth"][0], np.diag([0.05**2, 0.05**2, 0.05**2]))
+    by_step = {}
+    for k, kind, z in sim["meas"]:
+        by_step.setdefault(k, []).append((kind, z))
+    nees, wrong = [], 0
+    for k in range(1, steps):
+        f.predict_to(k * sim["dt"], *sim["odometry"][k - 1, :4])
+        for kind, z in by_step.get(k, ()):
+            if kind == OBSERVER and k >= k0 and wrong < burst:
+                r, b = np.hypot(*sim["truth"][k][:2]), math.atan2(*sim["truth"][k][1::-1])
+                z = np.array([0.6 * r, b + 1.0])
+                wrong += 1
+            elif kind == OBSERVER and k0 <= k < k0 + quiet:
+                continue
+            f.update_measurement(kind, z, k * sim["dt"])
+        e = sim["truth"][k] - f.x
+        e[2] = math.remainder(e[2], 2 * math.pi)
+        nees.append(float(e @ np.linalg.solve(f.P, e)))
+    return np.array(nees), f.stats
+
+
+@pytest.mark.parametrize("seed", [3, 4, 5])
+def test_a_wrong_detection_burst_does_not_give_a_confident_wrong_estimate(seed):
+    """Three consistent misreads restart the track; kept as a second hypothesis, the old track
+    survives (j's detections of i favour it) and the NEES stays bounded, where replacing the
+    track outright leaves a confident wrong estimate until i sees j again."""
+    nees, st = _burst_run(0.5, seed)
+    nees0, st0 = _burst_run(0.0, seed)
+    clean, _ = _burst_run(0.5, seed, burst=0)  # the same quiet spell without the misreads
+    assert st.reinitialised >= 1 and st0.reinitialised >= 1
+    assert st.reverted >= 1  # the old hypothesis won
+    after, after_clean = nees[199:499], clean[199:499]
+    assert np.max(after) < max(30.0, 1.5 * np.max(after_clean))
+    assert np.mean(after <= 7.815) >= np.mean(after_clean <= 7.815) - 0.05
+    assert np.median(nees0[199:499]) > 100.0  # the plain restart: confidently wrong
+
+
+def test_restart_hypotheses_agree_between_lean_and_filterpy():
+    from dataclasses import replace
+
+    p = replace(ROBUST, lost_after=0, restart_misassociation_probability=0.3, heading_drift=1e-5)
+    prior = ([2.0, 1.0, 0.5], np.diag([0.01, 0.01, 0.05]))
+    a, b = RelativeEKF(p, *prior), LeanRelativeEKF(p, *prior)
+    rng = np.random.default_rng(4)
+    for k in range(400):
+        u = rng.normal(size=4) * [0.3, 0.3, 0.3, 0.3]
+        a.propagate(*u, 0.1)
+        b.propagate(*u, 0.1)
+        if k % 3 == 0:
+            kind = (OBSERVER, TARGET)[(k // 3) % 2]
+            z = measurement_model(kind, a.x)[0] + rng.normal(0, 0.03, 2)
+            if 100 <= k < 130 and kind == OBSERVER:
+                z = np.array([z[0] + 2.0, z[1] + 1.0])
+            ra, rb = a.update_measurement(kind, z, a.time), b.update_measurement(kind, z, b.time)
+            assert ra.status == rb.status
+            assert np.allclose(a.x, b.x, atol=1e-7) and np.allclose(a.P, b.P, atol=1e-7)
+    assert a.stats.reinitialised == b.stats.reinitialised >= 1
+
+
+def _gap_run(drift, seed, gap=150.0, dt=0.1):
+    """Both robots drive the same commands; each truly turns with a constant rate error drawn
+    from N(0, 1e-5 (rad/s)^2) (plus small white noise). No detections for ``gap`` s: heading
+    NEES of the relative pose at the end."""
+    from chainscout.core.se2 import relative
+
+    rng = np.random.default_rng(seed)
+    q = 1e-5
+    p = RelativeEKFParams(alpha3=1e-4, alpha4=1e-3, q_rot=1e-6, heading_drift=drift)
+    f = LeanRelativeEKF(p, [2.0, 0.0, 0.0], np.diag([1e-4, 1e-4, 1e-4]))
+    bias = rng.normal(0, math.sqrt(q), 2)
+    poses = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+    n = int(round(gap / dt))
+    for k in range(n):
+        v, w = 0.2, 0.1 * math.sin(0.05 * k * dt)
+        f.propagate(v, w, v, w, dt)
+        for r in range(2):
+            wt = w + bias[r] + rng.normal(0, 1e-3)
+            dx, dy, dth = increment(v, wt, dt)
+            poses[r] = compose(poses[r], np.array([dx, dy, dth]))
+    truth = relative(poses[0], poses[1])
+    e = math.remainder(truth[2] - f.x[2], 2 * math.pi)
+    return e * e / f.P[2, 2]
+
+
+def test_long_gap_heading_variance_covers_a_turn_rate_error():
+    """Over a 150 s gap a constant turn-rate error grows the heading error with the square of
+    time: with ``heading_drift`` at its variance the heading NEES at the end of the gap is
+    inside the 95 % bound (chi-square 1 dof) about 95 % of the time; without, far less."""
+    bound = 3.841
+    with_drift = np.array([_gap_run(1e-5, s) for s in range(60)])
+    without = np.array([_gap_run(0.0, s) for s in range(60)])
+    assert np.mean(with_drift <= bound) >= 0.88
+    assert np.mean(without <= bound) <= 0.6
+    assert 0.5 < np.mean(with_drift) < 1.6
