@@ -36,6 +36,14 @@ Policies
 - Second-order detection term (``second_order``, off by default): ``1/2 tr(H_a P H_b P)`` of the
   range/bearing Hessians is added to the detection covariance, so an update from a wide
   position prior does not claim more than the curved model gives.
+- Heading drift (``heading_drift``, off by default): the heading variance also grows with the
+  square of the time since the heading was last observed (a turn-rate error that holds over a
+  long detection gap). Second-order motion term (``second_order_motion``, off by default): the
+  radial spread a heading error gives ``j``'s displacement since then, which the linearised
+  prediction leaves out.
+- Restart hypotheses (``restart_misassociation_probability``, off by default): a restart keeps
+  the old track as a second hypothesis, weighted by each later detection's likelihood; the
+  filter reports their moment-matched mixture until one is pruned.
 - Lost track: after ``reinit_after`` consecutive gated detections of ``j`` by ``i`` the filter
   restarts its position from the latest detection (heading mean kept, variance widened, or the
   heading of a two-way pair within ``reinit_pair_window``). With ``lost_after`` a run of gated
@@ -148,6 +156,14 @@ class RelativeEKFParams:
         heading variance gains ``2 heading_drift ((t + dt)^2 - t^2)`` over a step, ``t`` the
         time since the heading was last observed (an applied detection of ``i`` by ``j``, a
         heading measurement or a restart).
+    second_order_motion : bool
+        Add the radial spread a heading error gives ``j``'s own displacement ``D`` since the
+        heading was last seen: rotated by a Gaussian error of variance ``v`` (``P[2, 2]``) the
+        displacement's spread along itself is ``|D|^2 (1/2 (1 + e^{-2v}) - e^{-v})`` (about
+        ``v^2 |D|^2 / 2``, bounded by ``|D|^2 / 2``), which the linearised prediction, keeping
+        only the spread across ``D``, leaves out; its growth is added to the position
+        covariance along ``D``. Matters once the heading is uncertain to tenths of a radian
+        over metres of travel (long one-way gaps).
     restart_misassociation_probability : float
         Prior probability, in [0, 1), that the gated burst which restarts a track is a wrong
         association rather than a lost track (0 replaces the old track outright). Otherwise the
@@ -181,6 +197,7 @@ class RelativeEKFParams:
     lost_after: int = 0
     reinit_pair_window: float = 0.0
     heading_drift: float = 0.0
+    second_order_motion: bool = False
     restart_misassociation_probability: float = 0.0
     hypothesis_prune: float = 1e-3
     time_tolerance: float = 1e-6
@@ -517,6 +534,7 @@ class _RelativeFilterBase:
         self._inflate = {1: self.params.inflate_gate(1), 2: self.params.inflate_gate(2)}
         self._hyp = None  # [[x, P, log weight], ...] while a restart is unconfirmed
         self._heading_seen = self.time
+        self._D, self._so = (0.0, 0.0), 0.0  # shared by the restart hypotheses
         if pose is not None:
             self.set_prior(pose, cov, time)
 
@@ -536,6 +554,7 @@ class _RelativeFilterBase:
         self.initialised = True
         self._hyp = None
         self._heading_seen = self.time
+        self._D, self._so = (0.0, 0.0), 0.0
 
     def initialise_from_detections(self, z_ij, z_ji=None, time: float | None = None) -> None:
         """Start from a detection of ``j`` (and optionally one of ``i`` by ``j``)."""
@@ -572,13 +591,38 @@ class _RelativeFilterBase:
         self.stats.predictions += 1
 
     def _predict_one(self, u) -> None:
-        """One prediction of the current state, with the heading drift term."""
+        """One prediction of the current state, with the heading drift and the second-order
+        motion terms. ``_D`` is ``j``'s own displacement since the heading was last seen, in
+        ``i``'s current frame; ``_so`` the radial variance already added for it."""
+        so = self.params.second_order_motion
+        if so:
+            th = float(self.x[2])
+            dj, pj, pi_ = u[2] * u[4], u[3] * u[4], u[1] * u[4]
+            bx, by = dj * math.cos(0.5 * pj), dj * math.sin(0.5 * pj)
+            ct, st = math.cos(th), math.sin(th)
+            Dx, Dy = self._D
+            Dx, Dy = Dx + ct * bx - st * by, Dy + st * bx + ct * by
+            ca, sa = math.cos(pi_), math.sin(pi_)
+            self._D = (ca * Dx + sa * Dy, -sa * Dx + ca * Dy)
         self._predict_core(u)
         q = self.params.heading_drift
-        if q > 0:
-            t = max(self.time - self._heading_seen, 0.0)
+        if q > 0 or so:
             P = self.P.copy()
-            P[2, 2] += 2.0 * q * ((t + u[4]) ** 2 - t * t)
+            if q > 0:
+                t = max(self.time - self._heading_seen, 0.0)
+                P[2, 2] += 2.0 * q * ((t + u[4]) ** 2 - t * t)
+            if so:
+                v = float(P[2, 2])
+                Dx, Dy = self._D
+                d2 = Dx * Dx + Dy * Dy
+                rad = d2 * (0.5 * (1 + math.exp(-2 * v)) - math.exp(-v))
+                inc = rad - self._so
+                if inc > 0 and d2 > 0:
+                    P[0, 0] += inc * Dx * Dx / d2
+                    P[0, 1] += inc * Dx * Dy / d2
+                    P[1, 0] += inc * Dx * Dy / d2
+                    P[1, 1] += inc * Dy * Dy / d2
+                    self._so = rad
             self.P = P
 
     def _mix(self) -> None:
@@ -646,6 +690,7 @@ class _RelativeFilterBase:
         self.x = np.array([r * c, r * s, theta])
         self.P = P
         self._heading_seen = self.time
+        self._D, self._so = (0.0, 0.0), 0.0
         self._applied = {OBSERVER: self.time}
         self._gated_run = 0
         self._gated_any = 0
@@ -731,12 +776,14 @@ class _RelativeFilterBase:
             return UpdateResult("accepted", 0.0)
         Rm = R0 = self._R[kind] if R is None else R
         tau = self.params.detection_correlation_time
+        share = 1.0  # independent information carried, for the hypothesis weights
         if tau > 0 and dim == 2:
             gap = self.time - self._applied.get(kind, -math.inf)
             if gap < tau:
                 Rm = Rm * (tau / max(gap, self.params.time_tolerance, 1e-3))
+                share = max(gap, 0.0) / tau
         if self._hyp is not None and not self.lost:
-            return self._update_mixture(kind, z, R0, R, Rm, dim)
+            return self._update_mixture(kind, z, R0, R, Rm, dim, share)
         if self.params.second_order and dim == 2:
             Rm = Rm + _second_order_term(self.x, self.P)
         if self.lost:
@@ -773,12 +820,14 @@ class _RelativeFilterBase:
         self._applied[kind] = self.time
         if kind != OBSERVER:
             self._heading_seen = self.time
+            self._D, self._so = (0.0, 0.0), 0.0
         return UpdateResult(status, nis)
 
-    def _update_mixture(self, kind, z, R0, R, Rm, dim) -> UpdateResult:
+    def _update_mixture(self, kind, z, R0, R, Rm, dim, share=1.0) -> UpdateResult:
         """Update every restart hypothesis with ``z``, reweight them by its likelihood (a gated
-        one at the gate's), prune, and report the mixture; counted once, as the most likely
-        hypothesis saw it."""
+        one at the gate's) raised to ``share`` (a correlated detection soon after the last one
+        carries that fraction of an independent one), prune, and report the mixture; counted
+        once, as the most likely hypothesis saw it."""
         st = self.stats
         gate = self._gates[dim]
         outcome = []
@@ -794,10 +843,10 @@ class _RelativeFilterBase:
                 _, A = self._prepare_parts(kind)
             except ValueError:  # this hypothesis puts the robots together
                 outcome.append(("invalid", math.nan))
-                h[2] += -0.5 * gate
+                h[2] += -0.5 * gate * share
                 continue
             logdet = math.log(max(float(np.linalg.det(A + Rh)), 1e-300))
-            h[2] += -0.5 * min(nis, gate) - 0.5 * logdet
+            h[2] += share * (-0.5 * min(nis, gate) - 0.5 * logdet)
             status = "gated"
             if nis <= gate:
                 status = "accepted"
@@ -837,6 +886,7 @@ class _RelativeFilterBase:
         self._applied[kind] = self.time
         if kind != OBSERVER:
             self._heading_seen = self.time
+            self._D, self._so = (0.0, 0.0), 0.0
         return UpdateResult(status, nis)
 
     def _gated(self, kind, z, Rm, R, nis) -> UpdateResult:

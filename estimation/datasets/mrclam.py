@@ -252,6 +252,7 @@ MRCLAM_PARAMS = RelativeEKFParams(
     reinit_heading_sigma=math.pi,
     reinit_pair_window=1.0,
     heading_drift=9.59e-6,
+    second_order_motion=True,
     restart_misassociation_probability=0.5,
 )
 

@@ -168,3 +168,17 @@ def test_dataset6_first_half_calibration_is_close_to_the_shipped_one():
     for name in ("range_sigma_per_m", "bearing_sigma", "alpha4", "detection_correlation_time"):
         ratio = getattr(cal, name) / getattr(MRCLAM_PARAMS, name)
         assert 0.5 < ratio < 2.0, (name, ratio)
+
+
+def test_heading_drift_fit_recovers_a_turn_rate_error():
+    """Windows of 150 s whose turn error is white (known variance) plus a constant rate error
+    of variance q: the quantile match finds q; no rate error gives 0."""
+    from chainscout.estimation.calibration import heading_drift_fit
+
+    rng = np.random.default_rng(5)
+    W, q = 150.0, 1e-5
+    v = rng.uniform(0.02, 0.08, 4000)
+    white = rng.normal(0, np.sqrt(v))
+    e = white + W * rng.normal(0, math.sqrt(q), v.size)
+    assert heading_drift_fit(e, v, W) == pytest.approx(q, rel=0.15)
+    assert heading_drift_fit(white, v, W) < 0.05 * q

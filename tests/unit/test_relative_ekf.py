@@ -574,7 +574,13 @@ def test_a_wrong_detection_burst_does_not_give_a_confident_wrong_estimate(seed):
 def test_restart_hypotheses_agree_between_lean_and_filterpy():
     from dataclasses import replace
 
-    p = replace(ROBUST, lost_after=0, restart_misassociation_probability=0.3, heading_drift=1e-5)
+    p = replace(
+        ROBUST,
+        lost_after=0,
+        restart_misassociation_probability=0.3,
+        heading_drift=1e-5,
+        second_order_motion=True,
+    )
     prior = ([2.0, 1.0, 0.5], np.diag([0.01, 0.01, 0.05]))
     a, b = RelativeEKF(p, *prior), LeanRelativeEKF(p, *prior)
     rng = np.random.default_rng(4)
@@ -628,3 +634,30 @@ def test_long_gap_heading_variance_covers_a_turn_rate_error():
     assert np.mean(with_drift <= bound) >= 0.88
     assert np.mean(without <= bound) <= 0.6
     assert 0.5 < np.mean(with_drift) < 1.6
+
+
+def _banana_run(second_order, seed, sigma=0.8):
+    """Robot i stands still; j, whose relative heading is known to ``sigma`` rad, drives 6 m
+    along a gentle curve with no detections: position NEES (2 dof) at the end."""
+    rng = np.random.default_rng(seed)
+    p = RelativeEKFParams(alpha1=1e-5, alpha3=1e-6, alpha4=1e-5, second_order_motion=second_order)
+    th0 = rng.normal(0.0, sigma)
+    f = LeanRelativeEKF(p, [1.0, 0.0, 0.0], np.diag([1e-4, 1e-4, sigma**2]))
+    truth = np.array([1.0, 0.0, th0])
+    for _ in range(300):
+        f.propagate(0.0, 0.0, 0.2, 0.05, 0.1)
+        truth = compose(truth, np.array(increment(0.2, 0.05, 0.1)))
+    e = truth[:2] - f.x[:2]
+    return float(e @ np.linalg.solve(f.P[:2, :2], e))
+
+
+def test_second_order_motion_term_covers_the_heading_banana():
+    """An uncertain heading bends j's displacement onto an arc; the linearised prediction only
+    spreads it across the displacement. With the radial term the position NEES is inside the
+    95 % bound (2 dof) about 90 % of the time (the filter keeps the arc's mode, not its
+    shrunk mean) with a mean near 2; without it, far less."""
+    bound = 5.991
+    with_so = np.array([_banana_run(True, s) for s in range(200)])
+    without = np.array([_banana_run(False, s) for s in range(200)])
+    assert np.mean(with_so <= bound) >= 0.85 and np.mean(with_so) < 3.0
+    assert np.mean(without <= bound) <= 0.5
