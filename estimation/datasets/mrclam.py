@@ -228,11 +228,15 @@ def load_mrclam(folder, robots=ROBOT_SUBJECTS) -> MrclamDataset:
 #: the shape fitted on 1 s windows (4299), inflated for time-correlated errors to the 80 s
 #: horizon (the 90th percentile over time of the time since the last detection of a pair) by
 #: x10.2 (travel) and x3.0 (turn). Detections: range sd 4.3 % of the range, bearing sd 0.0107 rad
-#: (90 % quantile-matched), errors correlated over 3.9 s. Policies, not fits: the second-order
+#: (90 % quantile-matched), errors correlated over 3.9 s. Heading drift: a turn-rate error of
+#: variance 9.59e-6 (rad/s)^2 quantile-matched on the 159 s windows of the long horizon (the
+#: 99th percentile of the time since a detection). Policies, not fits: the second-order
 #: term of the range/bearing model added to the detection covariance, a hard gate at
 #: the 0.999999 quantile with a robust band above the 0.95 quantile, and a track restarted
 #: from the third gated detection of ``j`` in a row (heading from a two-way pair within 1 s,
-#: else unknown). ``lost_after`` stays off: holding back ``j``'s detections of ``i`` while lost
+#: else unknown) that keeps the old track as a second hypothesis (a gated burst is taken as
+#: likely a misread as a lost track, 0.5), and the second-order motion term (the radial spread
+#: a heading error gives the displacement since the heading was seen). ``lost_after`` stays off: holding back ``j``'s detections of ``i`` while lost
 #: made pairs 2-3 and 4-2 worse (they carry the heading), NEES inside 0.92 -> 0.83 and
 #: 0.93 -> 0.82.
 MRCLAM_PARAMS = RelativeEKFParams(
@@ -292,6 +296,8 @@ class PairResult:
     gated: int
     stale: int
     run_time_s: float
+    inflated: int = 0  # updates applied in the robust band
+    reinitialised: int = 0  # track restarts
 
     def as_dict(self) -> dict:
         """The fields as a JSON-ready dict."""
@@ -495,6 +501,8 @@ def run_pair(
         gated=st.gated,
         stale=st.stale,
         run_time_s=float(run_time),
+        inflated=st.inflated,
+        reinitialised=st.reinitialised,
     )
     if return_traces:
         return res, {
