@@ -166,7 +166,7 @@ def test_dataset6_counts(dataset6):
 
 @pytest.mark.parametrize(
     "pair, lean, ekf_bound",
-    # measured on the first 300 s with the calibrated MRCLAM_PARAMS: (5, 2) EKF 0.46 m vs dead
+    # measured on the first 300 s with the calibrated MRCLAM_PARAMS: (5, 2) EKF 0.45 m vs dead
     # reckoning 1.11 m; (1, 2) EKF 0.40 m vs 1.59 m
     [((5, 2), False, 0.55), ((1, 2), True, 0.50)],
 )
@@ -243,15 +243,46 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
 
 @pytest.mark.parametrize(
     "pair, duration",
-    # measured with the calibrated MRCLAM_PARAMS: (1, 2) 300 s NEES inside 0.997, mean 1.26;
-    # (5, 2) 300 s 1.00, 1.55; (3, 5) whole run 0.98, 1.7; (5, 3) whole run 1.00, 1.4
-    [((1, 2), 300.0), ((5, 2), 300.0), ((3, 5), None), ((5, 3), None)],
+    # measured with the calibrated MRCLAM_PARAMS: (1, 2) 300 s NEES inside 0.997, mean 0.9;
+    # (5, 2) 300 s 1.00, 1.2; whole runs (3, 5) 0.997, 1.0; (5, 3) 0.997, 1.1; the pairs the
+    # heading drift, second-order motion term and restart hypotheses closed: (2, 4) 0.943,
+    # 3.2; (3, 1) 0.943, 2.5; (3, 2) 0.986, 1.8
+    [
+        ((1, 2), 300.0),
+        ((5, 2), 300.0),
+        ((3, 5), None),
+        ((5, 3), None),
+        ((2, 4), None),
+        ((3, 1), None),
+        ((3, 2), None),
+    ],
 )
 def test_calibrated_ekf_is_consistent_on_real_slices(dataset6, pair, duration):
     r = run_pair(dataset6, *pair, duration=duration, lean=True)
     assert r.nees_in_95_fraction >= 0.90 and r.nees_mean <= 6.0
     assert r.ekf_position_rmse_m < r.odometry_position_rmse_m
     assert r.ekf_heading_rmse_rad < r.odometry_heading_rmse_rad
+
+
+def test_misread_burst_is_undone_on_real_data(dataset6):
+    """Pair 3-2: robot 3 reads robot 2 at 3.0 m where it is at 4.7 m three times in a row and
+    the track restarts; kept as a second hypothesis the old track wins on robot 2's detections
+    of robot 3. Replacing the track outright leaves it confidently wrong for two minutes."""
+    from dataclasses import replace
+
+    from chainscout.estimation.datasets.mrclam import MRCLAM_PARAMS
+
+    r = run_pair(dataset6, 3, 2, lean=True)
+    plain = run_pair(
+        dataset6,
+        3,
+        2,
+        lean=True,
+        params=replace(MRCLAM_PARAMS, restart_misassociation_probability=0),
+    )
+    assert r.reinitialised >= 1 and plain.reinitialised >= 1
+    assert r.nees_mean < 3.0 and plain.nees_mean > 50.0
+    assert r.ekf_position_rmse_m < 0.7 * plain.ekf_position_rmse_m
 
 
 def test_cli_calibrate_needs_an_output(capsys):
