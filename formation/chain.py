@@ -44,6 +44,7 @@ REASON_EXPLORATION = "exploration-ended"
 REASON_CHAIN_LIMIT = "chain-limit"
 REASON_SETTLED = "settled"
 REASON_BLOCKED = "blocked"
+REASON_REPAIR = "repair"
 
 LineOfSight = Callable[[np.ndarray, np.ndarray], bool]
 """``los(a_xy, b_xy) -> bool``: True when the segment a-b is unobstructed (with margin)."""
@@ -302,9 +303,12 @@ class ChainSupervisor:
         self.reset()
 
     def reset(self) -> None:
-        """Everyone moving again."""
+        """Everyone moving again, in index order."""
         self.roles = [MOVING] * self.n
         self.events: list[ChainEvent] = []
+        # the chain from the tail: index order until a lost robot is dropped (:meth:`drop`)
+        # or a robot is moved into another place (:meth:`move_to`)
+        self.order = list(range(self.n))
 
     # -- queries ------------------------------------------------------------------------------
     @property
@@ -316,11 +320,42 @@ class ChainSupervisor:
 
     @property
     def lowest_moving(self) -> int | None:
-        """Index of the rearmost robot still moving (``None`` when all stopped)."""
-        for i, r in enumerate(self.roles):
-            if r == MOVING:
+        """Index of the rearmost robot of the chain still moving (``None`` when all stopped)."""
+        for i in self.order:
+            if self.roles[i] == MOVING:
                 return i
         return None
+
+    def predecessor(self, i: int) -> int | None:
+        """The robot behind ``i`` in the chain (``None`` for the tail or a dropped robot)."""
+        if i not in self.order:
+            return None
+        j = self.order.index(i)
+        return self.order[j - 1] if j > 0 else None
+
+    def successor(self, i: int) -> int | None:
+        """The robot in front of ``i`` in the chain (``None`` for the last or a dropped one)."""
+        if i not in self.order:
+            return None
+        j = self.order.index(i)
+        return self.order[j + 1] if j + 1 < len(self.order) else None
+
+    def drop(self, i: int) -> tuple[int | None, int | None]:
+        """Take robot ``i`` out of the chain (it was lost): its predecessor and successor become
+        neighbours. Returns them (``None`` where there is none)."""
+        a, b = self.predecessor(i), self.successor(i)
+        if i in self.order:
+            self.order.remove(i)
+        return a, b
+
+    def move_to(self, i: int, after: int | None, time_s: float, pose) -> ChainEvent:
+        """Robot ``i`` took the place behind ``after``'s successor (``None``: at the tail) and
+        stands there as a monitor (a repair)."""
+        if i in self.order:
+            self.order.remove(i)
+        j = 0 if after is None else self.order.index(after) + 1
+        self.order.insert(j, i)
+        return self._stop(i, time_s, REASON_REPAIR, pose)
 
     @property
     def all_stopped(self) -> bool:
@@ -374,22 +409,24 @@ class ChainSupervisor:
         k = self.lowest_moving
         if k is None or not self.params.deploy:
             return out
-        if k == 0:
+        behind = self.predecessor(k)
+        if behind is None:
             # The tail stops when its trigger holds AND it would see the robot in front of it now
             # and over that robot's predicted steps; otherwise the first link would be born broken.
-            if tail_triggered(self.params, P[0, :2], float(np.asarray(travelled)[0]), time_s):
+            if tail_triggered(self.params, P[k, :2], float(np.asarray(travelled)[k]), time_s):
+                f = self.successor(k)
                 nxt = (
                     np.vstack(
-                        [P[1, :2][None], np.asarray(predictions[1], dtype=float).reshape(-1, 2)]
+                        [P[f, :2][None], np.asarray(predictions[f], dtype=float).reshape(-1, 2)]
                     )
-                    if self.n > 1
+                    if f is not None
                     else None
                 )
-                if nxt is None or link_holds(P[0], nxt, self.params, los):
-                    out.append(self._stop(0, time_s, REASON_TRIGGER, P[0]))
+                if nxt is None or link_holds(P[k], nxt, self.params, los):
+                    out.append(self._stop(k, time_s, REASON_TRIGGER, P[k]))
             return out
         pred = np.vstack([P[k, :2][None], np.asarray(predictions[k], dtype=float).reshape(-1, 2)])
-        if not link_holds(P[k - 1], pred, self.params, los):
+        if not link_holds(P[behind], pred, self.params, los):
             reason = REASON_CHAIN_LIMIT if k == lead else REASON_VIEW
             out.append(self._stop(k, time_s, reason, P[k]))
         return out
@@ -412,22 +449,23 @@ class ChainSupervisor:
         ]
 
     def links(self, poses, los: LineOfSight) -> list[LinkState | None]:
-        """Link states ``monitor i-1 -> robot i`` for ``i = 1..n-1`` (``None`` where robot
-        ``i - 1`` is not a monitor). Margins are not applied: this is what holds, not a forecast."""
+        """Link states ``monitor -> robot in front`` along the chain (``i - 1 -> i`` for
+        ``i = 1..n-1`` until a robot is dropped or moved; ``None`` where the robot behind is
+        not a monitor). Margins are not applied: this is what holds, not a forecast."""
         P = np.asarray(poses, dtype=float).reshape(self.n, 3)
         out: list[LinkState | None] = []
-        for i in range(1, self.n):
-            if not self.is_monitor(i - 1):
+        for a, i in zip(self.order[:-1], self.order[1:], strict=True):
+            if not self.is_monitor(a):
                 out.append(None)
                 continue
-            a_ok, d_ok = in_view(P[i - 1], P[i, :2], self.params.theta_view, self.params.d_robot)
+            a_ok, d_ok = in_view(P[a], P[i, :2], self.params.theta_view, self.params.d_robot)
             out.append(
                 LinkState(
                     angle_ok=bool(a_ok),
                     distance_ok=bool(d_ok),
-                    los_ok=bool(los(P[i - 1, :2], P[i, :2])),
-                    distance=float(np.hypot(*(P[i, :2] - P[i - 1, :2]))),
-                    bearing=float(relative_bearing(P[i - 1], P[i, :2])),
+                    los_ok=bool(los(P[a, :2], P[i, :2])),
+                    distance=float(np.hypot(*(P[i, :2] - P[a, :2]))),
+                    bearing=float(relative_bearing(P[a], P[i, :2])),
                 )
             )
         return out

@@ -2,7 +2,7 @@
 
 A scenario file has one top-level mapping whose sections match the dataclasses below
 (``map``, ``team``, ``lidar``, ``mapping``, ``dynamic``, ``exploration``, ``control``, ``follow``,
-``chain``, ``sim``, ``output``) plus ``name`` and ``description``; ``control`` nests one tuning
+``chain``, ``sim``, ``output``, ``faults``) plus ``name`` and ``description``; ``control`` nests one tuning
 section per local controller (``dwa``, ``dwa_classic``, ``mpc``) and an optional ``critics`` list.
 Every section is optional and falls back to its defaults. Unknown keys, wrong types and
 out-of-range values raise :class:`ConfigError` naming the field and the file, e.g.
@@ -26,6 +26,7 @@ import numpy as np
 
 from chainscout.core.errors import ConfigError
 from chainscout.formation.chain import ChainParams
+from chainscout.simulation.faults import FaultEvent, FaultsConfig
 
 SCENARIO_PACKAGE = "chainscout.scenarios"
 # the source checkout, when the package runs from one (editable install): its parent holds shared/
@@ -912,6 +913,7 @@ class Scenario:
     chain: ChainParams = field(default_factory=ChainParams)
     sim: SimConfig = field(default_factory=SimConfig)
     output: OutputConfig = field(default_factory=OutputConfig)
+    faults: FaultsConfig = field(default_factory=FaultsConfig)
     source: str | None = field(default=None, compare=False)
     """The file the scenario was read from (for relative paths and messages)."""
 
@@ -930,6 +932,7 @@ class Scenario:
             "exploration.mode",
             "a static plan and discs placed on the route need a known goal (goal-known)",
         )
+        self.faults.check_robots(self.team.n_robots)
 
     def with_overrides(self, **sections) -> Scenario:
         """A copy with fields of sections replaced: ``s.with_overrides(sim={"seed": 3})``."""
@@ -962,7 +965,7 @@ def _asdict(obj) -> dict:
 
 def _plain(v):
     """A field value as YAML/JSON-friendly data: nested sections as dicts, tuples as lists."""
-    if isinstance(v, CriticSpec):
+    if isinstance(v, (CriticSpec, FaultEvent)):
         return v.as_dict()
     if is_dataclass(v):
         return _asdict(v)
@@ -999,6 +1002,8 @@ def _check_type(name: str, value, hint):
         return _check_type(name, value, inner[0])
     if hint is CriticSpec:
         return value if isinstance(value, CriticSpec) else CriticSpec.from_mapping(value, name)
+    if hint is FaultEvent:
+        return value if isinstance(value, FaultEvent) else FaultEvent.from_mapping(value, name)
     if isinstance(hint, type) and is_dataclass(hint):
         return value if isinstance(value, hint) else _build(hint, value, name)
     if origin is tuple and typing.get_args(hint)[1:] == (Ellipsis,):
@@ -1058,6 +1063,8 @@ def scenario_from_dict(data, source: str | None = None) -> Scenario:
             if key in ("name", "description"):
                 kwargs[key] = _check_type(key, value, str)
             elif key in _SECTIONS:
+                if key == "faults" and isinstance(value, list):
+                    value = {"events": value}  # a bare list of events
                 kwargs[key] = _build(types_[key], value if value is not None else {}, key)
             else:
                 allowed = ", ".join(["name", "description", *_SECTIONS])

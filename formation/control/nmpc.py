@@ -218,6 +218,9 @@ class NMPCFollower(FollowerBase):
 
     name = "mpc"
 
+    inject_failure = False
+    """Fault injection: while True every solve reports failure (the fallback answers)."""
+
     def __init__(self, limits: KinematicLimits, params: FollowerNMPCParams | None = None):
         self.params = params or FollowerNMPCParams()
         super().__init__(limits, self.params.accel_limits, self.params.leader_filter_tau)
@@ -318,6 +321,8 @@ class NMPCFollower(FollowerBase):
             if good and (best is None or cost < best[2]):
                 ok, best = True, (xs, us, cost)
         info["starts"] = len(guesses)
+        if self.inject_failure:
+            ok, info["solver_status"] = False, "injected failure"
         if ok:
             xs, us, info["cost"] = best
         solve_time = time.perf_counter() - t0

@@ -251,6 +251,9 @@ class NMPCController(GuardedController):
 
     name = "mpc"
 
+    inject_failure = False
+    """Fault injection: while True every solve reports failure (the fallback answers)."""
+
     def __init__(self, params: NMPCParams | None = None, critics=None, fallback=None):
         import casadi as ca
 
@@ -453,6 +456,8 @@ class NMPCController(GuardedController):
         except RuntimeError as e:  # CasADi raises on evaluation errors (NaN in callbacks)
             x, success, iters, ret = None, False, 0, f"exception: {e}"
         solve_s = time.perf_counter() - t_s
+        if self.inject_failure:
+            success, ret = False, "injected failure"
 
         info = {
             "solver": p.solver,

@@ -17,15 +17,20 @@ def register(sub) -> None:
             "placement on the true map. Results go to DIR/results.csv (resumable) and DIR/report.md."
         ),
     )
-    p.add_argument("experiment", metavar="E", help="E1, E2 or E3")
+    p.add_argument(
+        "experiment",
+        metavar="E",
+        help="E1, E2, E3 or faults (every fault kind on the team mission beside no fault)",
+    )
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--seeds", type=int, default=None, help="seeds (default: the experiment's)")
     p.add_argument(
         "--first-seed",
         type=int,
-        default=0,
+        default=None,
         metavar="N",
-        help="run seeds N .. N+seeds-1 (default 0; a later block holds out runs not tuned on)",
+        help="run seeds N .. N+seeds-1 (default 0, faults: 1000; a later block holds out runs "
+        "not tuned on)",
     )
     p.add_argument("--quick", action="store_true", help="tiny settings (seconds; for tests)")
     p.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
@@ -56,6 +61,8 @@ def run(args: argparse.Namespace) -> int:
         if not sep or not key.strip():
             raise ValueError(f"--set expects KEY=VALUE, got {item!r}")
         overrides[key.strip()] = parse_value(value.strip())
+    if args.first_seed is None:
+        args.first_seed = exp.first_seed
     if args.seeds is not None and args.seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
     if args.first_seed < 0:

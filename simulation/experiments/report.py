@@ -35,6 +35,10 @@ def write_experiment_report(
         notes.append(_e1_findings(rows))
     if exp.name == "E3":
         notes.append(_e3_findings(groups))
+    if exp.name == "FAULTS":
+        from chainscout.simulation.experiments.faults import faults_findings
+
+        notes.append(faults_findings(rows))
     if exp.name == "E2":
         notes.append(_e2_findings(groups))
         curves = {}

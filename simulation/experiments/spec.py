@@ -12,6 +12,7 @@ from chainscout.core.errors import ConfigError
 from chainscout.simulation.experiments.e1 import E1_METHODS
 from chainscout.simulation.experiments.e2 import E2_METHODS
 from chainscout.simulation.experiments.e3 import E3_ENTRIES
+from chainscout.simulation.experiments.faults import FAULT_METHODS
 from chainscout.simulation.experiments.report import write_experiment_report
 
 
@@ -46,6 +47,8 @@ class Experiment:
     scenario, quick_scenario : str
         Scenario (built-in name or file) of the runs, full and ``--quick``; empty for
         experiments that build their own maps (the job's scenario is then a label).
+    first_seed : int
+        Default first seed (``--first-seed``).
     """
 
     name: str
@@ -61,6 +64,7 @@ class Experiment:
     claim: str = ""
     scenario: str = ""
     quick_scenario: str = ""
+    first_seed: int = 0
 
 
 E2 = Experiment(
@@ -173,7 +177,53 @@ E3 = Experiment(
     quick_scenario="demo",
 )
 
-EXPERIMENTS: dict[str, Experiment] = {"E1": E1, "E2": E2, "E3": E3}
+FAULTS = Experiment(
+    name="FAULTS",
+    title="FAULTS: every fault kind on the team mission (paper-150-dynamic), beside no fault",
+    runner="chainscout.simulation.experiments.faults:run_faults",
+    methods=FAULT_METHODS,
+    seeds=20,
+    fixed={"output.animation": False},
+    quick_seeds=1,
+    quick_fixed={"output.animation": False, "sim.max_time": 6.0},
+    metrics=(
+        "crash",
+        "reached",
+        "contacts_active",
+        "collisions_static",
+        "links_restored",
+        "time_to_restore_s",
+        "stale_during",
+        "nees_back_s",
+        "nees_back_5s",
+        "fallbacks",
+        "sim_time_s",
+    ),
+    labels={
+        "crash": "crashes",
+        "reached": "goal reached",
+        "contacts_active": "active contacts",
+        "collisions_static": "wall contacts",
+        "links_restored": "links restored",
+        "time_to_restore_s": "time to restore (s)",
+        "stale_during": "stale while cut",
+        "nees_back_s": "NEES back after (s)",
+        "nees_back_5s": "NEES back in 5 s",
+        "fallbacks": "fallbacks",
+        "sim_time_s": "time (s)",
+    },
+    claim=(
+        "Issue targets (200 missions per kind): no crash, hang or active contact; a lost "
+        "monitor's links restored in >= 95 % of runs; a 10 s link cut flagged stale and the NEES "
+        "back in bound within 5 s of the return; 30 % missing beams with 1 % NaN/inf leave the "
+        "goal status as without the fault in >= 90 % of runs."
+    ),
+    scenario="paper-150-dynamic",
+    quick_scenario="demo",
+    first_seed=1000,
+)
+
+EXPERIMENTS: dict[str, Experiment] = {"E1": E1, "E2": E2, "E3": E3, "FAULTS": FAULTS}
 
 
 def experiment(name: str) -> Experiment:

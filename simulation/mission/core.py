@@ -13,6 +13,7 @@ from chainscout.core.types import Command
 from chainscout.simulation.mission import (
     estimate,
     evade,
+    faults,
     outputs,
     physics,
     policy,
@@ -103,6 +104,7 @@ class Mission:
         sensing.reset(self)
         estimate.reset(self)
         supervise.reset(self)
+        faults.reset(self)
         telemetry.reset(self)
         physics.count_contacts(self)
         sensing.sense(self, force=True)
@@ -147,6 +149,7 @@ class Mission:
         if not self.done:
             w0 = _time.perf_counter()
             self.k += 1
+            faults.tick(self)
             policy.decide_leader(self)
             if action is not None:
                 self.cmds = action

@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from chainscout.core.se2 import compose, relative
+from chainscout.simulation.mission import faults
 
 
 def reset(m) -> None:
@@ -60,14 +61,23 @@ def estimate(m) -> None:
         )
         for i in range(m.n)
     ]
+    odo = faults.odometry(m, odo)
     scanned = m.k % (m.scenario.lidar.every_steps * m.scenario.control.detect_every) == 0
     for i in range(m.n - 1):
         loc = m.ekf[i]
-        if loc is None or (m.chain.is_monitor(i) and m.chain.is_monitor(i + 1)):
+        if loc is None or (
+            m.chain.is_monitor(i) and m.chain.is_monitor(i + 1) and not faults.keep_estimating(m, i)
+        ):
             continue
-        loc.predict(m.dt, odo[i], {i + 1: odo[i + 1]})
-        if scanned:
-            detect_update(m, i, loc)
+        if faults.link_cut(m, i):
+            faults.predict_cut(m, i, loc, odo[i])
+        else:
+            loc.predict(m.dt, odo[i], {i + 1: odo[i + 1]})
+            if scanned:
+                used = m.detections_used
+                detect_update(m, i, loc)
+                faults.updated(m, i, m.detections_used > used)
+        faults.check_estimate(m, i, loc, P)
         est = loc.estimates().get(i + 1)
         if est is not None:
             truth = relative(P[i, :3], P[i + 1, :3])

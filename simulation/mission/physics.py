@@ -25,6 +25,7 @@ import numpy as np
 from chainscout.core.grid import OccupancyGrid
 from chainscout.core.kinematics import step as kin_step
 from chainscout.core.types import Pose2D, State
+from chainscout.simulation.mission import faults
 
 
 def reset(m) -> None:
@@ -59,7 +60,7 @@ def move(m) -> None:
     spacing = m.scenario.follow.trail_spacing
     for i in range(m.n):
         s = m.world.robots[i]
-        c = m.cmds[i]
+        c = faults.applied_command(m, i)
         p = kin_step(s.pose.as_array(), c.as_array(), m.dt, model)
         m.travelled[i] += math.hypot(p[0] - s.pose.x, p[1] - s.pose.y)
         # the world velocity of this step (forwards, backwards or sideways alike)

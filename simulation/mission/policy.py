@@ -19,7 +19,7 @@ from chainscout.core.kinematics import rollout
 from chainscout.core.kinematics import step as kin_step
 from chainscout.core.se2 import compose
 from chainscout.core.types import Command, Pose2D, State
-from chainscout.simulation.mission import estimate, evade
+from chainscout.simulation.mission import estimate, evade, faults
 from chainscout.simulation.mission.constants import (
     STATUS_EXPLORED,
     STATUS_REACHED,
@@ -172,6 +172,10 @@ def control(m) -> None:
     spacing = sc.control.tuning().path_vertex_spacing
     waiting = waiting_robots(m)
     for i in range(m.n):
+        if faults.repairing(m, i):
+            obs = obstacles(m, i)
+            m.cmds[i] = brake(m, i, faults.repair_command(m, i, obs), obs)
+            continue
         if m.chain.is_monitor(i):
             m.cmds[i] = face_successor(m, i)
             continue
@@ -190,10 +194,10 @@ def control(m) -> None:
                 seg = path_window(path, state.pose.xy, sc.control.path_window, spacing)
                 ref = Reference(goal=seg[-1], path=seg if len(seg) >= 2 else None)
                 ref = evade.reference(m, i, state, ref, obs)
-                res = m.local[i].command(state, ref, obs)
+                res = faults.solved(m, i, "local", m.local[i].command(state, ref, obs))
                 m.solve_times.append(res.solve_time_s)
                 m.local_status[res.status] = m.local_status.get(res.status, 0) + 1
-                if res.status in ("ok", "goal-reached", "stuck-recovery") or not (
+                if res.status in ("ok", "goal-reached", "stuck-recovery", faults.FAILED) or not (
                     sc.control.last_step_check
                 ):
                     # a recovery turns in place or rejoins the path with its own clearance
@@ -236,10 +240,11 @@ def face_successor(m, i: int) -> Command:
     """A monitor stands where it stopped but turns on the spot (within its yaw-rate and
     yaw-acceleration limits) to keep the robot it watches, ``i + 1``, in the middle of its
     field of view: Eq. 23 then binds only while the successor moves faster than it can turn."""
-    if i + 1 >= m.n:
+    j = m.chain.successor(i)  # i + 1 unless the chain was repaired around a lost robot
+    if j is None:
         return Command.stop()
     P = m.true_poses()
-    d = P[i + 1, :2] - P[i, :2]
+    d = P[j, :2] - P[i, :2]
     err = wrap_angle(math.atan2(d[1], d[0]) - P[i, 2])
     lim = m.limits
     w_now = m.world.robots[i].omega
@@ -275,12 +280,13 @@ def follow(m, i: int, state: State, obs) -> Command:
     lead_true = m.world.robots[j]
     lead_state = State(Pose2D(*ref_pose), lead_true.v, lead_true.omega, lead_true.vy)
     res = m.followers[i].command(state, lead_state, m.cmds[j], m.offset, m.dt_control, obs.points)
+    res = faults.solved(m, i, "follower", res)
     m.follower_status[res.status] = m.follower_status.get(res.status, 0) + 1
     cmd = res.command
     far = math.hypot(*(virt[:2] - state.pose.xy)) > sc.follow.tolerance
     # A unicycle tracking law cannot close a lateral gap to a standing reference ("leader-slow"):
     # then the local controller drives to the virtual robot instead.
-    law_ok = res.status != "leader-slow" or not far
+    law_ok = (res.status != "leader-slow" or not far) and res.status != faults.FAILED
     if law_ok and rollout_clear(m, i, cmd, obs):
         m.mode_counts["follower-law"] += 1
         return cmd
@@ -295,8 +301,10 @@ def follow(m, i: int, state: State, obs) -> Command:
     from chainscout.planning.local import Reference
 
     ref = Reference(goal=virt[:2], path=seg if len(seg) >= 2 else None)
-    res = m.local[i].command(state, ref, obs)
+    res = faults.solved(m, i, "local", m.local[i].command(state, ref, obs))
     m.local_status[res.status] = m.local_status.get(res.status, 0) + 1
+    if res.status == faults.FAILED:
+        return res.command  # a braking stop
     # any motion counts, backwards or (mecanum) sideways too
     if res.status in ("ok", "goal-reached") and math.hypot(res.command.v, res.command.vy) >= 0.02:
         m.mode_counts["local"] += 1

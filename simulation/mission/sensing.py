@@ -17,6 +17,7 @@ import numpy as np
 
 from chainscout.core.types import LidarScan
 from chainscout.formation.chain import grid_line_of_sight
+from chainscout.simulation.mission import faults
 
 
 def reset(m) -> None:
@@ -40,12 +41,16 @@ def sense(m, force: bool = False) -> None:
     if force or m.k % sc.lidar.every_steps == 0:
         for i in range(m.n):
             s = m.lidar.scan(m.world, i, m._rng_lidar, m.t)
+            # a failing LiDAR's output, then what the robot's software accepts of it
+            s = faults.sanitise(m, i, faults.corrupt_scan(m, i, s))
             m.scans[i] = s
             m.scans_static[i] = mappable(m, s, i)
             to_map = m.scans_static[i]
             if m.own_trackers is not None and not m.chain.is_monitor(i):
                 m.scans_static[i], to_map = track_own(m, i)
             m.scan_seq[i] += 1
+            if faults.silent(m, i):
+                continue  # a lost robot's scans reach nobody
             m._pending_scans.append(to_map)
             if m.chain.is_monitor(i):
                 m.monitor_scans[i].append(s)

@@ -15,6 +15,7 @@ import numpy as np
 from chainscout.core.angles import wrap_angle
 from chainscout.core.kinematics import rollout
 from chainscout.core.types import Command, State
+from chainscout.simulation.mission import faults
 from chainscout.simulation.mission.constants import STATUS_CHAIN_LIMIT, STATUS_TIMEOUT
 
 
@@ -44,7 +45,13 @@ def predictions(m) -> list[np.ndarray]:
 def supervise(m) -> None:
     P = m.true_poses()
     leader_done = m.leader_done_status is not None
-    events = m.chain.update(m.t, P, predictions(m), m.travelled, m._los, leader_done)
+    # while a repairer drives back to a lost monitor's place, nobody else deploys
+    repairing = faults.repair_active(m)
+    events = (
+        []
+        if repairing
+        else m.chain.update(m.t, P, predictions(m), m.travelled, m._los, leader_done)
+    )
     for ev in events:
         m.cmds[ev.robot] = Command.stop()
         # the robot stands now: its body velocity is zero from this instant
@@ -52,7 +59,9 @@ def supervise(m) -> None:
         m.world.set_state(ev.robot, State(s.pose, 0.0, 0.0, 0.0))
         if m.scans[ev.robot] is not None:
             m.monitor_scans[ev.robot].append(m.scans[ev.robot])
-    check_stall(m, P)
+    if not repairing:
+        check_stall(m, P)
+    faults.supervise(m)
     if leader_done and not m.chain.all_stopped:
         if m.t - m.leader_done_time >= m.scenario.sim.settle_time:
             for ev in m.chain.stop_all(m.t, P):
@@ -112,8 +121,9 @@ def turning_monitors(m) -> bool:
     """True while some monitor does not yet have its successor inside its field of view."""
     P = m.true_poses()
     tv = m.scenario.chain.theta_view
-    for i in range(m.n - 1):
-        d = P[i + 1, :2] - P[i, :2]
+    order = m.chain.order
+    for i, j in zip(order[:-1], order[1:], strict=True):
+        d = P[j, :2] - P[i, :2]
         if abs(wrap_angle(math.atan2(d[1], d[0]) - P[i, 2])) >= tv:
             return True
     return False

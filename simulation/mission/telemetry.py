@@ -13,7 +13,7 @@ from functools import partial
 import numpy as np
 
 from chainscout.formation.chain import MONITOR
-from chainscout.simulation.mission import estimate, sensing
+from chainscout.simulation.mission import estimate, faults, sensing
 from chainscout.simulation.mission.controllers import trail_virtual
 from chainscout.simulation.render import Frame
 
@@ -112,6 +112,13 @@ def finish(m) -> dict:
     sc = m.scenario
     out = {"coverage": None, "coverage_mask": None, "fusion": None, "fusion_summary": None}
     mons = m.chain.monitors
+    refused = []
+    if m.faults_on:
+        # a lost robot monitors nothing; views placed through a stale link are refused
+        mons = [i for i in mons if i not in m.lost]
+        stale = faults.stale_views(m)
+        refused = [i for i in mons if i in stale]
+    out["views_refused"] = refused
     P = m.true_poses()
     if mons:
         cov = coverage(
@@ -125,6 +132,7 @@ def finish(m) -> dict:
         out["coverage_mask"] = cov.seen
     est, est_cov = estimate.chain_pose_estimates(m, with_covariance=True)
     views = []
+    mons = [j for j in mons if j not in refused]
     for i in mons:
         s = sensing.mappable(m, m.lidar.scan(m.world, i, m._rng_lidar, m.t), i)
         views.append(
@@ -249,4 +257,6 @@ def summary(m) -> dict:
         "planning_time_s": m.planning_time,
         "control_time_s": m.control_time,
         "robots": robots,
+        **faults.summary(m),
+        "views_refused_stale": fin["views_refused"],
     }

@@ -1,0 +1,678 @@
+"""Faults in the mission: when the events of ``faults`` are active, what they do to the robots,
+their sensors and links, and how the team notices and handles them.
+
+* ``robot-loss``: the robot's commands are replaced by a stop (it stands dead), its scans reach
+  neither the map nor its teammates and every relative estimate it is part of gets no update.
+  Its teammates notice: each robot reports over its chain links every tick, and a robot from
+  which no chain neighbour (the robots before and after it in the chain) has heard for
+  ``faults.lost_window`` s is declared lost (:func:`notice`). A lost monitor is dropped from the
+  chain and the chain repairs itself (:func:`start_repair`): when the robot in front of it is
+  still moving it is the repairer, otherwise the rearmost moving robot is; it drives on the known
+  map to a free place near the lost robot from which the robot behind sees it and it sees the
+  robot in front (line of sight with ``chain.los_margin``, within ``chain.d_robot``), and stands
+  there as a monitor in the lost robot's place. The repair is done once every link of the chain
+  holds on the true geometry (:meth:`formation.chain.ChainSupervisor.links`); its time is
+  counted from the loss.
+* ``link-loss`` (and a lost robot's links): the follower's filter is predicted with its own
+  odometry only, the predecessor's held, and its position covariance grows by the motion the
+  predecessor could have made (``team.v_max`` and ``omega_max`` over the step, as a variance of
+  a third of it). The filter is kept running while the link is stale, also between two standing
+  monitors, so detections bring it back once the link returns.
+* Staleness (:func:`check_estimate`): an estimate is stale when its filter has had no accepted
+  update for ``faults.stale_after`` s while predicted, or the trace of its position covariance
+  exceeds ``faults.stale_trace``. With faults configured, the fusion refuses the views of
+  monitors whose chain pose passes through a stale link.
+* ``lidar-dropout``: :func:`corrupt_scan` removes bursts of beams, writes NaN/+inf ranges and
+  spurious no-returns; :func:`sanitise` (on every scan, at the sensing boundary) drops every
+  beam whose range is not finite, and while the LiDAR is suspect (a non-finite range within
+  ``faults.suspect_window`` s) also drops its no-returns, so the mapper clears space only along
+  beams that returned (a spurious max-range return would otherwise clear cells behind a wall).
+* ``odometry-slip``: the odometry the filters receive is scaled and biased.
+* ``solver-failure``: an NMPC (local or follower) has ``inject_failure`` set and falls back;
+  another controller's answer is replaced by a failed solve (the mission's own fallback: the
+  follower law yields to the local controller, the local controller to path pursuit with the
+  last-step check). Each control tick of an affected robot counts one fallback.
+* ``stall``: the robot does not move whatever it is commanded; the controllers' stuck monitors
+  and the convoy's deadlock logic (:func:`~chainscout.simulation.mission.supervise.check_stall`)
+  handle it.
+
+Functions over a :class:`~chainscout.simulation.mission.Mission` ``m``; the state they keep on it
+is set by :func:`reset`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from chainscout.core.types import Command, LidarScan
+from chainscout.simulation.faults import (
+    LIDAR_DROPOUT,
+    LINK_LOSS,
+    ODOMETRY_SLIP,
+    ROBOT_LOSS,
+    SOLVER_FAILURE,
+    STALL,
+    stale,
+)
+
+NEES_BOUND = 11.34
+"""Chi-square 99 % quantile with 3 degrees of freedom: the NEES bound of a relative pose."""
+
+FAILED = "solver-failure"
+"""Status a failed solve of a controller without a solver is given."""
+
+
+def reset(m) -> None:
+    """The events of the scenario, none active yet; every link fresh."""
+    cfg = m.scenario.faults
+    m.fault_cfg = cfg
+    m.faults_on = cfg.enabled
+    m.fault_log = [
+        {"event": ev, "begun_s": None, "ended_s": None, "counts": {}} for ev in cfg.expanded()
+    ]
+    m._fault_rng = np.random.default_rng([m.scenario.sim.seed, 0xFA17])
+    m.lost = set()  # robots silent and standing dead now
+    m.lost_noticed = {}  # robot -> time its loss was noticed
+    m._heard = np.zeros(m.n)  # when each robot was last heard by a chain neighbour
+    m._stalled = set()
+    m._cut = set()  # links i (robot i's filter of i + 1) with no data now
+    m._slip = {}  # robot -> event
+    m._dropout = {}  # robot -> event
+    m._failing = {}  # robot -> event
+    m._suspect_until = np.full(m.n, -math.inf)
+    m.fallbacks = 0
+    m._fallback_ticks = set()
+    m.repairs = []
+    m._repair = None
+    n_links = max(m.n - 1, 0)
+    m._last_update = np.zeros(n_links)
+    m.stale_now = [False] * n_links
+    m.stale_log = []  # per stale episode: link, start, end
+    m._stale_since = [None] * n_links
+    m._recovering = set()  # links kept estimating after a cut until fresh again
+    m._cut_since = {}  # link -> when its current cut began
+    m._linkloss = set()  # links cut by a link-loss (not by a lost robot)
+    watched = {ev.robots[0] for ev in m.scenario.faults.expanded() if ev.kind == LINK_LOSS}
+    watched |= {min(ev.robots) for ev in m.scenario.faults.expanded() if ev.kind == LINK_LOSS}
+    m.nees_log = {i: [] for i in sorted(watched) if i < n_links}
+
+
+def _on(m, kind: str, i: int) -> bool:
+    return any(e["event"].kind == kind and i in e["event"].robots and _live(e) for e in m.fault_log)
+
+
+def _live(e) -> bool:
+    return e["begun_s"] is not None and e["ended_s"] is None
+
+
+def tick(m) -> None:
+    """Begin and end the events at this step's time; set the solver flags."""
+    if not m.faults_on:
+        return
+    t = m.k * m.dt
+    for e in m.fault_log:
+        ev = e["event"]
+        if e["begun_s"] is None and ev.start <= t < ev.end:
+            if ev.kind == ROBOT_LOSS and ev.once_monitor and not m.chain.is_monitor(ev.robots[0]):
+                continue
+            e["begun_s"] = t
+        elif _live(e) and t >= ev.end:
+            e["ended_s"] = t
+    m.lost = {
+        r
+        for e in m.fault_log
+        if e["event"].kind == ROBOT_LOSS and _live(e)
+        for r in e["event"].robots
+    }
+    m._stalled = {
+        r for e in m.fault_log if e["event"].kind == STALL and _live(e) for r in e["event"].robots
+    }
+    m._cut = set()
+    for e in m.fault_log:
+        ev = e["event"]
+        if ev.kind == LINK_LOSS and _live(e) and abs(ev.robots[0] - ev.robots[1]) == 1:
+            m._cut.add(min(ev.robots))
+    for r in m.lost:
+        m._cut.update(i for i in (r - 1, r) if 0 <= i < m.n - 1)
+    m._linkloss = set(m._cut) - {i for r in m.lost for i in (r - 1, r)}
+    for i in list(m._cut_since):
+        if i not in m._cut:
+            del m._cut_since[i]
+    m._slip = _by_robot(m, ODOMETRY_SLIP)
+    m._dropout = _by_robot(m, LIDAR_DROPOUT)
+    m._failing = _by_robot(m, SOLVER_FAILURE)
+    for i in range(m.n):
+        ev = m._failing.get(i)
+        if hasattr(m.local[i], "inject_failure"):
+            m.local[i].inject_failure = ev is not None and ev.solver in ("local", "both")
+        if hasattr(m.followers[i], "inject_failure"):
+            m.followers[i].inject_failure = ev is not None and ev.solver in ("follower", "both")
+
+
+def _by_robot(m, kind: str) -> dict:
+    return {
+        r: e["event"]
+        for e in m.fault_log
+        if e["event"].kind == kind and _live(e)
+        for r in e["event"].robots
+    }
+
+
+def _count(m, kind: str, robot: int, what: str, n: int = 1) -> None:
+    for e in m.fault_log:
+        if e["event"].kind == kind and robot in e["event"].robots and _live(e):
+            e["counts"][what] = e["counts"].get(what, 0) + n
+
+
+# -- physics -------------------------------------------------------------------------------------
+def applied_command(m, i: int) -> Command:
+    """The command robot ``i``'s wheels execute: none while it is lost or stalled."""
+    if m.faults_on and (i in m.lost or i in m._stalled):
+        return Command.stop()
+    return m.cmds[i]
+
+
+# -- sensing -------------------------------------------------------------------------------------
+def corrupt_scan(m, i: int, s: LidarScan) -> LidarScan:
+    """Robot ``i``'s scan as a failing LiDAR delivers it (``lidar-dropout``): bursts of beams
+    missing, NaN/+inf ranges and spurious no-returns at the maximum range."""
+    ev = m._dropout.get(i) if m.faults_on else None
+    if ev is None:
+        return s
+    rng = m._fault_rng
+    B = len(s.ranges)
+    keep = np.ones(B, dtype=bool)
+    n_miss = int(round(ev.missing * B))
+    if n_miss:
+        sizes = np.full(ev.bursts, n_miss // ev.bursts)
+        sizes[: n_miss % ev.bursts] += 1
+        for size in sizes:
+            a = int(rng.integers(B))
+            keep[(a + np.arange(size)) % B] = False
+    ranges = s.ranges.astype(float).copy()
+    hits = s.hits.copy()
+    idx = np.flatnonzero(keep)
+    k_bad = int(round(ev.nan_inf * B))
+    k_spur = int(round(ev.spurious * B))
+    pick = rng.permutation(idx)[: k_bad + k_spur]
+    bad, spur = pick[:k_bad], pick[k_bad:]
+    ranges[bad] = np.where(rng.random(len(bad)) < 0.5, np.nan, np.inf)
+    ranges[spur] = s.max_range
+    hits[spur] = False
+    _count(m, LIDAR_DROPOUT, i, "beams_missing", int((~keep).sum()))
+    _count(m, LIDAR_DROPOUT, i, "ranges_nan_inf", len(bad))
+    _count(m, LIDAR_DROPOUT, i, "spurious_no_returns", len(spur))
+    labels = None if s.labels is None else s.labels[keep]
+    return LidarScan(ranges[keep], s.angles[keep], hits[keep], s.pose, s.max_range, s.time, labels)
+
+
+def sanitise(m, i: int, s: LidarScan) -> LidarScan:
+    """The scan as the robot's software accepts it: beams with a non-finite (or negative) range
+    dropped, and while the LiDAR is suspect its no-returns too (see the module docstring). A
+    clean scan of a healthy LiDAR is returned as it is."""
+    r = s.ranges
+    bad = ~np.isfinite(r)
+    if bad.any():
+        bad |= ~bad & (np.where(bad, 0.0, r) < 0)
+        m._suspect_until[i] = m.t + m.fault_cfg.suspect_window
+    elif not (r < 0).any() and m.t >= m._suspect_until[i]:
+        return s
+    else:
+        bad = r < 0
+    drop = bad | (~s.hits if m.t < m._suspect_until[i] else False)
+    keep = ~drop
+    labels = None if s.labels is None else s.labels[keep]
+    return LidarScan(r[keep], s.angles[keep], s.hits[keep], s.pose, s.max_range, s.time, labels)
+
+
+def silent(m, i: int) -> bool:
+    """Robot ``i``'s data reach nobody (it is lost)."""
+    return m.faults_on and i in m.lost
+
+
+# -- estimation ----------------------------------------------------------------------------------
+def odometry(m, odo: list) -> list:
+    """The odometry the filters receive, with ``odometry-slip`` applied."""
+    if not m.faults_on or not m._slip:
+        return odo
+    out = list(odo)
+    for i, ev in m._slip.items():
+        v, w = out[i]
+        out[i] = (ev.scale * v + ev.bias_v, ev.scale * w + ev.bias_omega)
+    return out
+
+
+def link_cut(m, i: int) -> bool:
+    """No data flow on link ``i`` (robot ``i``'s filter of ``i + 1``) now."""
+    return m.faults_on and i in m._cut
+
+
+def keep_estimating(m, i: int) -> bool:
+    """Keep link ``i``'s filter running although both robots are monitors: it is cut, not yet
+    fresh after a cut, or one of them moves in a chain repair."""
+    return m.faults_on and (
+        i in m._cut or i in m._recovering or repairing(m, i) or repairing(m, i + 1)
+    )
+
+
+def predict_cut(m, i: int, loc, odo_i) -> None:
+    """Predict link ``i``'s filter without its predecessor's odometry and grow its covariance
+    by the motion the predecessor could have made.
+
+    The predecessor is predicted standing; its unknown displacement after ``tau`` s of silence
+    is taken as a zero-mean error of standard deviation ``v_max tau / 2`` per axis (heading
+    ``omega_max tau / 2``, at most pi): it grows linearly in time, as a drift does, not as a
+    random walk."""
+    loc.predict(m.dt, odo_i, {i + 1: (0.0, 0.0)})
+    f = loc.filters.get(i + 1)
+    if f is None or not f.initialised:
+        return
+    if i not in m._cut_since:
+        m._cut_since[i] = m.t - m.dt
+    tau = m.t - m._cut_since[i]
+    grow = tau**2 - max(tau - m.dt, 0.0) ** 2
+    lim = m.limits
+    P = np.array(f.P, dtype=float)
+    P[0, 0] += (lim.v_max / 2) ** 2 * grow
+    P[1, 1] += (lim.v_max / 2) ** 2 * grow
+    P[2, 2] = min(P[2, 2] + (lim.omega_max / 2) ** 2 * grow, math.pi**2)
+    f.P = P
+    m._recovering.add(i)
+
+
+def updated(m, i: int, accepted: bool) -> None:
+    """Link ``i``'s filter took (or did not take) a detection this round."""
+    if accepted:
+        m._last_update[i] = m.t
+
+
+def check_estimate(m, i: int, loc, P) -> None:
+    """Flag link ``i`` stale or fresh (see the module docstring) and log its NEES when it is
+    watched."""
+    f = loc.filters.get(i + 1)
+    if f is None or not f.initialised:
+        return
+    cov = np.asarray(f.P)
+    now = stale(m.t - m._last_update[i], float(cov[0, 0] + cov[1, 1]), m.fault_cfg)
+    if now and not m.stale_now[i]:
+        m._stale_since[i] = m.t
+    elif not now and m.stale_now[i]:
+        m.stale_log.append({"link": [i, i + 1], "from_s": m._stale_since[i], "to_s": m.t})
+        m._stale_since[i] = None
+    m.stale_now[i] = now
+    if not now and not link_cut(m, i):
+        m._recovering.discard(i)
+    if i in m.nees_log:
+        from chainscout.core.se2 import relative
+
+        truth = relative(P[i, :3], P[i + 1, :3])
+        e = truth - np.asarray(f.x, dtype=float)
+        e[2] = (e[2] + math.pi) % (2 * math.pi) - math.pi
+        try:
+            nees = float(e @ np.linalg.solve(cov, e))
+        except np.linalg.LinAlgError:
+            nees = math.inf
+        m.nees_log[i].append((m.t, nees, now))
+
+
+def stale_views(m) -> set:
+    """Monitors whose chain pose passes through a stale link (composed from the tail)."""
+    out, broken = set(), False
+    for i in range(m.n):
+        if i > 0 and m.stale_now[i - 1]:
+            broken = True
+        if broken:
+            out.add(i)
+    return out
+
+
+# -- control -------------------------------------------------------------------------------------
+def solved(m, i: int, which: str, res):
+    """A controller's answer for robot ``i`` under ``solver-failure`` (``which``: ``local`` or
+    ``follower``): an NMPC already fell back (its flag is set); another controller's answer
+    becomes a failed solve. Counts one fallback per control tick of the robot."""
+    ev = m._failing.get(i) if m.faults_on else None
+    if ev is None or ev.solver not in (which, "both"):
+        return res
+    if (m.k, i) not in m._fallback_ticks:
+        m._fallback_ticks.add((m.k, i))
+        m.fallbacks += 1
+        _count(m, SOLVER_FAILURE, i, "fallbacks")
+    if getattr(m.local[i] if which == "local" else m.followers[i], "inject_failure", False):
+        return res
+    from dataclasses import replace
+
+    from chainscout.simulation.mission.policy import stop_command
+
+    # no solution: brake (what an NMPC does when its fallback finds nothing either)
+    return replace(res, command=stop_command(m, i), status=FAILED)
+
+
+def repairing(m, i: int) -> bool:
+    """Robot ``i`` is driving to its place in a chain repair."""
+    rep = m._repair if m.faults_on else None
+    return rep is not None and rep["arrived_s"] is None and rep["robots"][rep["move"]] == i
+
+
+def repair_command(m, i: int, obs) -> Command:
+    """The repairer's command: the local controller along its path to the repair place
+    (path pursuit when the controller has no admissible answer)."""
+    from chainscout.planning.local import Reference
+    from chainscout.simulation.mission.controllers import path_window, pursue
+
+    state = m.world.robots[i]
+    path = m._repair["path"]
+    seg = path_window(path, state.pose.xy, m.scenario.control.path_window, 0.5)
+    look = m.scenario.follow.trail_lookahead
+    chase = pursue(state.pose.as_array(), seg, m.limits, look)
+    if chase.v < 0.5 * min(m.limits.v_max, 0.3):
+        # the path starts behind or beside the robot: turn towards it first (the local
+        # controllers' heading terms hold a robot facing away from its goal)
+        return chase
+    ref = Reference(goal=seg[-1], path=seg if len(seg) >= 2 else None)
+    res = m.local[i].command(state, ref, obs)
+    if res.status in ("ok", "goal-reached") and abs(res.command.v) >= 0.02:
+        return res.command
+    return chase
+
+
+# -- supervision ---------------------------------------------------------------------------------
+def supervise(m) -> None:
+    """Notice lost robots, start and finish chain repairs, measure when the chain holds."""
+    if not m.faults_on:
+        return
+    for r in range(m.n):
+        if r not in m.lost and not _isolated(m, r):
+            m._heard[r] = m.t
+    notice(m)
+    if m._repair is not None:
+        step_repair(m)
+
+
+def _isolated(m, r: int) -> bool:
+    """Every link of ``r`` to a chain neighbour is cut by a ``link-loss`` (so nobody hears it;
+    a lost neighbour does not silence it: its reports reach the robots beyond over the
+    radio)."""
+    links = [i for i in (r - 1, r) if 0 <= i < m.n - 1]
+    return bool(links) and all(i in m._linkloss for i in links)
+
+
+def notice(m) -> None:
+    """Declare robots lost that no chain neighbour heard for ``faults.lost_window`` s; a lost
+    monitor starts a repair."""
+    for r in range(m.n):
+        if r in m.lost_noticed or m.t - m._heard[r] < m.fault_cfg.lost_window:
+            continue
+        m.lost_noticed[r] = m.t
+        for e in m.fault_log:
+            if (
+                e["event"].kind == ROBOT_LOSS
+                and r in e["event"].robots
+                and e["begun_s"] is not None
+            ):
+                e["noticed_s"] = m.t
+        if m.chain.is_monitor(r) and r in m.chain.order:
+            start_repair(m, r)
+        elif r in m.chain.order:
+            m.chain.drop(r)
+            m.repairs.append(
+                {"lost": r, "noticed_s": m.t, "repairer": None, "note": "lost while moving"}
+            )
+
+
+def start_repair(m, r: int) -> None:
+    """Drop lost monitor ``r`` from the chain and plan the repair: the chain contracts by one
+    place. The robot in front of ``r`` moves back to a place near ``r`` that the robot behind
+    ``r`` sees; each monitor in front of it moves into the place its predecessor left, and the
+    rearmost moving robot (if any) into the place of the last monitor, where it stands as a
+    monitor. Every robot moves back along space the team has just travelled and seen, one chain
+    hop at most, and one at a time, so none has to pass another."""
+    a, b = m.chain.drop(r)
+    rep = {
+        "lost": r,
+        "lost_s": _loss_time(m, r),
+        "noticed_s": m.t,
+        "behind": a,
+        "ahead": b,
+        "repairer": None,
+        "arrived_s": None,
+        "restored_s": None,
+    }
+    m.repairs.append(rep)
+    if b is None:
+        rep["note"] = "the lost robot was the front of the chain: no link to restore"
+        return
+    order = m.chain.order
+    seq = []
+    for x in order[order.index(b) :]:
+        seq.append(x)
+        if not m.chain.is_monitor(x):
+            break
+    P = m.true_poses()
+    nxt = P[seq[0], :2] if len(seq) > 1 else None
+    first = repair_place(m, r, a, nxt, seq[0])
+    if first is None:
+        rep["note"] = "no place near the lost robot keeps both links"
+        return
+    goals = [first] + [P[x, :2].copy() for x in seq[:-1]]
+    rep.update(
+        repairer=seq[0],
+        robots=list(seq),
+        goal=[float(first[0]), float(first[1])],
+        goals=goals,
+        move=0,
+        path=None,
+        started_s=m.t,
+    )
+    m._repair = rep
+    _plan_move(m)
+
+
+def _plan_move(m) -> None:
+    rep = m._repair
+    k, goal = rep["robots"][rep["move"]], rep["goals"][rep["move"]]
+    rep["path"] = repair_path(m, k, goal)
+    if rep["path"] is None:
+        rep["path"] = np.vstack([m.world.pose(k).xy, goal])  # straight; the checks still apply
+
+
+def _loss_time(m, r: int):
+    for e in m.fault_log:
+        if e["event"].kind == ROBOT_LOSS and r in e["event"].robots and e["begun_s"] is not None:
+            return e["begun_s"]
+    return None
+
+
+def repair_place(m, r: int, behind, ahead_xy, k: int):
+    """A free known cell near lost robot ``r`` (within ``chain.d_robot`` of it) that robot
+    ``behind`` sees and that sees the point ``ahead_xy`` (line of sight on the known map with
+    the chain's margin, within ``chain.d_robot`` less its margin), with room for a robot and
+    clear of the other robots: the nearest to ``r``, then to robot ``k``. None when there is
+    none."""
+    from chainscout.simulation.mission.setup import clearance_with_border
+
+    sc = m.scenario
+    P = m.true_poses()
+    g = m.known
+    clear = clearance_with_border(g)
+    room = sc.team.radius + sc.team.safety_margin + sc.team.passage_margin
+    cells = np.argwhere(g.free_mask & (clear > room))
+    if len(cells) == 0:
+        return None
+    xy = g.cell_to_world(cells)
+    d_r = np.hypot(*(xy - P[r, :2]).T)
+    others = [j for j in range(m.n) if j != k]
+    d_o = np.min(np.hypot(xy[:, None, 0] - P[others, 0], xy[:, None, 1] - P[others, 1]), axis=1)
+    reach = sc.chain.d_robot - sc.chain.distance_margin
+    ok = (d_r < sc.chain.d_robot) & (d_o > 2 * sc.team.radius + sc.team.safety_margin + 0.1)
+    if behind is not None:
+        ok &= np.hypot(*(xy - P[behind, :2]).T) < reach
+    if ahead_xy is not None:
+        ok &= np.hypot(*(xy - np.asarray(ahead_xy)).T) < reach
+    idx = np.flatnonzero(ok)
+    if len(idx) == 0:
+        return None
+    order = idx[np.lexsort((np.hypot(*(xy[idx] - P[k, :2]).T), np.round(d_r[idx], 1)))]
+    for c in order[:400]:
+        p = xy[c]
+        if behind is not None and not m._los(P[behind, :2], p):
+            continue
+        if ahead_xy is not None and not m._los(p, np.asarray(ahead_xy)):
+            continue
+        return p
+    return None
+
+
+def repair_path(m, k: int, goal):
+    """The way back for robot ``k`` to ``goal``: its own trail retraced from where it stands to
+    the trail point nearest ``goal``, then the goal (the convoy came this way: the places of
+    the robots behind a robot lie on its trail); when the trail does not pass within
+    ``0.5 m`` of the goal, the shortest path on the known map through cells with room for a
+    robot (unknown cells count as walls). None when neither exists."""
+    from chainscout.core.errors import PlanningError
+    from chainscout.planning.static_route import shortest_route
+    from chainscout.simulation.mission.setup import clearance_with_border
+
+    here = m.world.pose(k).xy
+    goal = np.asarray(goal, dtype=float)
+    trail = np.asarray(m.trails[k], dtype=float)
+    d = np.hypot(*(trail - goal).T)
+    j = int(np.argmin(d))
+    if d[j] <= 0.5:
+        return np.vstack([here[None], trail[j:][::-1], goal[None]])
+    sc = m.scenario
+    clear = clearance_with_border(m.known)
+    room = sc.team.radius + sc.exploration.inflation_margin
+    try:
+        path = shortest_route(m.known, clear, here, goal, room)
+    except PlanningError:
+        return None
+    return np.vstack([np.asarray(path.points, dtype=float), goal[None]])
+
+
+def step_repair(m) -> None:
+    """Advance the repair: a robot at its place (within ``max(control.goal_tolerance,
+    0.15 m)``) stands, the next one sets off; the rearmost mover stands as a monitor. The
+    repair is done when every chain link holds on the true geometry."""
+    from functools import partial
+
+    from chainscout.core.types import State
+    from chainscout.simulation.mission.telemetry import true_los
+
+    rep = m._repair
+    if rep["arrived_s"] is None:
+        k, goal = rep["robots"][rep["move"]], rep["goals"][rep["move"]]
+        d = math.hypot(*(m.world.pose(k).xy - np.asarray(goal)))
+        if d <= max(m.scenario.control.goal_tolerance, 0.15):
+            m.cmds[k] = Command.stop()
+            m.world.set_state(k, State(m.world.pose(k)))
+            if not m.chain.is_monitor(k):
+                m.chain.move_to(k, m.chain.predecessor(k), m.t, m.world.pose(k).as_array())
+            rep["move"] += 1
+            if rep["move"] == len(rep["robots"]):
+                rep["arrived_s"] = m.t
+            else:
+                _plan_move(m)
+                return
+        elif m.t - rep["noticed_s"] > m.fault_cfg.repair_timeout:
+            rep["note"] = "repair timed out"
+            m._repair = None
+            return
+        else:
+            return
+    links = m.chain.links(m.true_poses(), partial(true_los, m))
+    if all(ls is None or ls.ok for ls in links):
+        rep["restored_s"] = m.t
+        m._repair = None
+    elif m.t - rep["noticed_s"] > m.fault_cfg.repair_timeout:
+        rep["note"] = "links not restored in time"
+        m._repair = None
+
+
+# -- report --------------------------------------------------------------------------------------
+def summary(m) -> dict:
+    """The summary's fault fields: ``faults`` (events as run, with what happened),
+    ``chain_repairs``, ``stale_estimates`` and ``fallbacks``."""
+    events = []
+    for e in m.fault_log:
+        ev = e["event"]
+        d = ev.as_dict()
+        d["end"] = None if math.isinf(ev.end) else ev.end
+        d.update(
+            begun_s=e["begun_s"],
+            ended_s=e["ended_s"],
+            **{k: v for k, v in e["counts"].items()},
+        )
+        if ev.kind == ROBOT_LOSS:
+            d["noticed_s"] = e.get("noticed_s")
+            rep = next((r for r in m.repairs if r["lost"] in ev.robots), None)
+            if rep is not None:
+                d["repair"] = _repair_dict(rep)
+        if ev.kind == LINK_LOSS:
+            d.update(_link_loss_outcome(m, ev, e))
+        events.append(d)
+    done = [r for r in m.repairs if r.get("restored_s") is not None and r.get("lost_s") is not None]
+    open_stale = [
+        {"link": [i, i + 1], "from_s": m._stale_since[i], "to_s": None}
+        for i in range(len(m.stale_now))
+        if m.stale_now[i]
+    ]
+    return {
+        "faults": events,
+        "chain_repairs": {
+            "count": len(done),
+            "times_s": [r["restored_s"] - r["lost_s"] for r in done],
+            "attempts": [_repair_dict(r) for r in m.repairs],
+        },
+        "stale_estimates": {
+            "episodes": len(m.stale_log) + len(open_stale),
+            "stale_at_end": [s["link"] for s in open_stale],
+            "log": m.stale_log + open_stale,
+        },
+        "fallbacks": m.fallbacks,
+    }
+
+
+def _repair_dict(r: dict) -> dict:
+    keys = ("lost", "lost_s", "noticed_s", "robots", "goal", "started_s", "arrived_s")
+    out = {k: r.get(k) for k in keys}
+    out["restored_s"] = r.get("restored_s")
+    out["time_to_repair_s"] = (
+        r["restored_s"] - r["lost_s"]
+        if r.get("restored_s") is not None and r.get("lost_s") is not None
+        else None
+    )
+    if "note" in r:
+        out["note"] = r["note"]
+    return out
+
+
+def _link_loss_outcome(m, ev, e) -> dict:
+    """Stale during the cut; time after the link returned until the NEES was back in bound
+    (:data:`NEES_BOUND`) and stayed there for a second."""
+    i = min(ev.robots)
+    log = m.nees_log.get(i, [])
+    if e["begun_s"] is None or not log:
+        return {"stale_during": None, "nees_back_s": None}
+    t0, t1 = e["begun_s"], e["ended_s"] if e["ended_s"] is not None else math.inf
+    during = [s for t, _, s in log if t0 <= t < t1]
+    out = {"stale_during": bool(during) and any(during)}
+    if math.isinf(t1):
+        out["nees_back_s"] = None
+        return out
+    after = [(t, v) for t, v, _ in log if t >= t1]
+    back = None
+    for j, (t, v) in enumerate(after):
+        if v <= NEES_BOUND and all(w <= NEES_BOUND for tt, w in after[j:] if tt <= t + 1.0):
+            back = t - t1
+            break
+    out["nees_back_s"] = back
+    out["nees_max_after"] = max((v for t, v in after if t <= t1 + 5.0), default=None)
+    return out
+
+
+def repair_active(m) -> bool:
+    """A repairer is on its way (or the links it restores do not hold yet)."""
+    return m.faults_on and m._repair is not None and m._repair.get("arrived_s") is None
