@@ -186,10 +186,14 @@ def corrupt_scan(m, i: int, s: LidarScan) -> LidarScan:
     keep = np.ones(B, dtype=bool)
     n_miss = int(round(ev.missing * B))
     if n_miss:
+        # bursts of neighbouring beams, one in each of ``bursts`` equal sectors from a random
+        # offset (they never overlap, so exactly ``missing`` of the beams go)
         sizes = np.full(ev.bursts, n_miss // ev.bursts)
         sizes[: n_miss % ev.bursts] += 1
-        for size in sizes:
-            a = int(rng.integers(B))
+        sector = B // ev.bursts
+        a0 = int(rng.integers(B))
+        for j, size in enumerate(sizes):
+            a = a0 + j * sector + int(rng.integers(max(sector - size, 0) + 1))
             keep[(a + np.arange(size)) % B] = False
     ranges = s.ranges.astype(float).copy()
     hits = s.hits.copy()
@@ -427,7 +431,8 @@ def start_repair(m, r: int) -> None:
     place. The robot in front of ``r`` moves back to a place near ``r`` that the robot behind
     ``r`` sees; each monitor in front of it moves into the place its predecessor left, and the
     rearmost moving robot (if any) into the place of the last monitor, where it stands as a
-    monitor. Every robot moves back along space the team has just travelled and seen, one chain
+    monitor; the moving robot in front of that one takes the place it left and moves on with
+    the convoy from there. Every robot moves back along space the team has just travelled and seen, one chain
     hop at most, and one at a time, so none has to pass another."""
     a, b = m.chain.drop(r)
     rep = {
@@ -450,6 +455,11 @@ def start_repair(m, r: int) -> None:
         seq.append(x)
         if not m.chain.is_monitor(x):
             break
+    # the moving robot in front of the last one to stand takes the place that one left, so the
+    # convoy resumes in view of the new last monitor (it stays a moving robot)
+    onward = not m.chain.is_monitor(seq[-1]) and m.chain.successor(seq[-1]) is not None
+    if onward:
+        seq.append(m.chain.successor(seq[-1]))
     P = m.true_poses()
     nxt = P[seq[0], :2] if len(seq) > 1 else None
     first = repair_place(m, r, a, nxt, seq[0])
@@ -462,6 +472,7 @@ def start_repair(m, r: int) -> None:
         robots=list(seq),
         goal=[float(first[0]), float(first[1])],
         goals=goals,
+        onward=onward,
         move=0,
         path=None,
         started_s=m.t,
@@ -565,12 +576,33 @@ def step_repair(m) -> None:
     if rep["arrived_s"] is None:
         k, goal = rep["robots"][rep["move"]], rep["goals"][rep["move"]]
         d = math.hypot(*(m.world.pose(k).xy - np.asarray(goal)))
-        if d <= max(m.scenario.control.goal_tolerance, 0.15):
+        last = rep["move"] == len(rep["robots"]) - 1
+        there = d <= max(m.scenario.control.goal_tolerance, 0.15)
+        if last and rep["onward"] and not there:
+            # the robot that moves on only has to be back in view of the last monitor
+            from chainscout.formation.chain import link_holds
+
+            behind = m.chain.predecessor(k)
+            P = m.true_poses()
+            there = behind is not None and link_holds(
+                P[behind], P[k, :2][None], m.scenario.chain, m._los, with_margins=False
+            )
+        if not there:
+            # a robot that has not come 5 cm closer for 5 s stands where it is (the supervisor
+            # and the link check judge the result)
+            best = rep.setdefault("best", (d, m.t))
+            if d < best[0] - 0.05:
+                rep["best"] = (d, m.t)
+            elif m.t - best[1] > 5.0:
+                there = True
+                rep.setdefault("gave_up", []).append(k)
+        if there:
             m.cmds[k] = Command.stop()
             m.world.set_state(k, State(m.world.pose(k)))
-            if not m.chain.is_monitor(k):
+            if not m.chain.is_monitor(k) and not (last and rep["onward"]):
                 m.chain.move_to(k, m.chain.predecessor(k), m.t, m.world.pose(k).as_array())
             rep["move"] += 1
+            rep.pop("best", None)
             if rep["move"] == len(rep["robots"]):
                 rep["arrived_s"] = m.t
             else:

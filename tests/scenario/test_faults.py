@@ -1,0 +1,188 @@
+"""One seeded scenario per fault kind on the small ``demo`` map: each fault does what it says and
+the team handles it (numbers from the mission, not from the fault module's own bookkeeping)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from chainscout.core.se2 import relative
+from chainscout.simulation.mission import Mission
+from chainscout.simulation.mission import faults as mf
+from chainscout.simulation.scenario import resolve_scenario
+
+
+def _mission(events, max_time: float, seed: int = 0, **sections) -> Mission:
+    sc = resolve_scenario("demo").with_overrides(
+        faults={"events": events}, sim={"max_time": max_time, "seed": seed}, **sections
+    )
+    m = Mission(sc, record_frames=False)
+    m.reset()
+    return m
+
+
+def test_robot_loss_of_the_tail_is_noticed_and_the_chain_repaired():
+    m = _mission(
+        [{"kind": "robot-loss", "robots": 0, "start": 0.0, "end": ".inf", "once_monitor": True}],
+        30.0,
+    )
+    lost_at, pose = None, None
+    while not m.done:
+        m.step()
+        if lost_at is None and 0 in m.lost:
+            lost_at, pose = m.t, m.world.pose(0).as_array()
+    s = m.summary()
+    ev = s["faults"][0]
+    assert lost_at is not None and ev["begun_s"] == pytest.approx(lost_at)
+    # it stood dead from then on, and its scans stopped reaching the map
+    np.testing.assert_allclose(m.world.pose(0).as_array(), pose, atol=1e-12)
+    # noticed after the documented window of silence, not before
+    window = m.scenario.faults.lost_window
+    # (heard last at the step before the loss)
+    assert window - m.dt - 1e-9 <= ev["noticed_s"] - ev["begun_s"] <= window + 0.25
+    assert s["chain_repairs"]["count"] >= 1
+    rep = ev["repair"]
+    assert rep["robots"][0] == 1 and rep["time_to_repair_s"] > 0
+    # robot 1 took the tail's place: the chain no longer holds robot 0 and every link holds
+    assert 0 not in m.chain.order and m.chain.order[0] == 1
+    assert math.hypot(*(m.world.pose(1).xy - pose[:2])) < m.scenario.chain.d_robot
+    assert m.link_log[-1] and all(ok is None or ok for ok in m.link_log[-1])
+    assert s["contacts_active"] == 0
+
+
+def test_link_loss_makes_the_estimate_stale_and_it_recovers_after():
+    m = _mission([{"kind": "link-loss", "robots": [1, 2], "start": 4.0, "end": 9.0}], 14.0)
+    trace, stale, nees = [], [], []
+    while not m.done:
+        m.step()
+        f = m.ekf[1].filters[2]
+        trace.append((m.t, float(f.P[0, 0] + f.P[1, 1])))
+        stale.append((m.t, m.stale_now[1]))
+        P = m.true_poses()
+        e = relative(P[1], P[2]) - np.asarray(f.x)
+        e[2] = (e[2] + math.pi) % (2 * math.pi) - math.pi
+        nees.append((m.t, float(e @ np.linalg.solve(f.P, e))))
+    during = [tr for t, tr in trace if 4.5 <= t < 9.0]
+    before = [tr for t, tr in trace if t < 4.0]
+    # no update: the covariance grows through the cut, far beyond what detections keep
+    assert min(during[-5:]) > 100 * max(before) and np.all(np.diff(during) > 0)
+    assert all(s for t, s in stale if 6.5 <= t < 9.0)
+    assert not any(s for t, s in stale if t < 4.0)
+    ev = m.summary()["faults"][0]
+    assert ev["stale_during"] and ev["nees_back_s"] is not None and ev["nees_back_s"] <= 5.0
+    # the NEES (recomputed here from the truth) is in bound for a whole second from then on
+    t_back = 9.0 + ev["nees_back_s"]
+    second = [v for t, v in nees if t_back - 1e-9 <= t <= t_back + 1.0]
+    assert len(second) >= 10 and max(second) <= mf.NEES_BOUND
+    # while cut, the grown covariance kept the estimate consistent too
+    assert max(v for t, v in nees if 4.0 <= t < 9.0) <= mf.NEES_BOUND
+    assert not any(s for t, s in stale if t_back <= t <= t_back + 1.0)
+
+
+def test_lidar_dropout_never_puts_nan_in_the_map_or_the_controllers():
+    m = _mission(
+        [{"kind": "lidar-dropout", "robots": 3, "start": 0.5, "end": 10.0, "nan_inf": 0.05}], 8.0
+    )
+    from chainscout.simulation.mission import policy
+
+    n_points = 0
+    while not m.done:
+        m.step()
+        s = m.scans[3]
+        assert np.all(np.isfinite(s.ranges))
+        if m.t >= 0.7:
+            # the failing LiDAR is suspect: its no-returns are dropped, so nothing clears space
+            # along a beam that did not return
+            assert s.hits.all()
+            assert len(s.ranges) < m.scenario.lidar.beams * 0.7 + 1
+        pts = policy.obstacles(m, 3).points
+        assert np.all(np.isfinite(pts))
+        n_points += len(pts)
+    ev = m.summary()["faults"][0]
+    assert ev["ranges_nan_inf"] > 0 and ev["spurious_no_returns"] > 0 and ev["beams_missing"] > 0
+    assert np.all(np.isfinite(m.mapper.log_odds))
+    assert n_points > 0
+    assert m.summary()["contacts_active"] == 0
+
+
+def test_sanitise_drops_nan_inf_and_a_suspect_lidars_no_returns():
+    from chainscout.core.types import LidarScan, Pose2D
+
+    m = _mission([], 1.0)
+    r = np.array([1.0, np.nan, 2.0, np.inf, 3.0, 3.0])
+    hits = np.array([True, True, True, True, False, True])
+    s = LidarScan(r, np.linspace(-1, 1, 6), hits, Pose2D(0, 0, 0), 3.0, 0.0)
+    out = mf.sanitise(m, 0, s)
+    # NaN and inf gone; the no-return (index 4) is dropped too, as the LiDAR is now suspect
+    np.testing.assert_array_equal(out.ranges, [1.0, 2.0, 3.0])
+    clean = LidarScan(np.array([1.0, 3.0]), np.zeros(2), np.array([True, False]), s.pose, 3.0)
+    assert len(mf.sanitise(m, 0, clean).ranges) == 1  # still suspect
+    m.t += m.scenario.faults.suspect_window + 0.1
+    assert mf.sanitise(m, 0, clean) is clean  # healthy again: unchanged
+
+
+def test_odometry_slip_biases_the_filter_that_uses_that_odometry():
+    ev = {"kind": "odometry-slip", "robots": 2, "start": 1.0, "end": 6.0, "scale": 0.5}
+    slipped = _mission([{**ev, "bias_omega": 0.3}], 6.0, control={"detect_every": 1000})
+    clean = _mission([], 6.0, control={"detect_every": 1000})
+    for m in (slipped, clean):
+        while not m.done:
+            m.step()
+    # without detections only odometry moves the estimates: a slipping robot 2 corrupts the
+    # estimates that use its odometry (robot 1's of robot 2, robot 2's of robot 3)
+    err = [
+        np.hypot(*(m.ekf[1].estimates()[2].pose[:2] - relative(*m.true_poses()[[1, 2]])[:2]))
+        for m in (slipped, clean)
+    ]
+    assert err[0] > 3 * err[1] and err[0] > 0.05
+
+
+def test_solver_failure_counts_one_fallback_per_control_tick():
+    m = _mission([{"kind": "solver-failure", "robots": 3, "start": 1.0, "end": 3.0}], 4.0)
+    ticks = 0
+    every = m.scenario.control.every_steps
+    while not m.done:
+        k = m.k + 1
+        m.step()
+        t_tick = k * m.dt
+        ran = (k - 1) % every == 0 and not m.chain.is_monitor(3) and not m._waiting[3]
+        if ran and 1.0 - 1e-9 <= t_tick < 3.0 - 1e-9:
+            ticks += 1
+    s = m.summary()
+    assert ticks > 5
+    assert s["fallbacks"] == ticks == s["faults"][0]["fallbacks"]
+    assert s["local_controller_status"].get(mf.FAILED, 0) == ticks
+
+
+def test_solver_failure_makes_the_nmpc_fall_back():
+    from chainscout.core.types import Pose2D, State
+    from chainscout.planning.local import Obstacles, Reference, make_controller
+    from chainscout.simulation.scenario import TeamConfig
+
+    ctrl = make_controller("mpc", TeamConfig().limits())
+    state, ref = State(Pose2D(0, 0, 0)), Reference(goal=np.array([2.0, 0.0]))
+    obs = Obstacles(points=np.array([[1.0, 1.0]]))
+    assert ctrl.command(state, ref, obs).status == "ok"
+    ctrl.inject_failure = True
+    res = ctrl.command(state, ref, obs)
+    assert res.status == "fallback-dwa" and res.info["return_status"] == "injected failure"
+    assert res.command.v > 0
+
+
+def test_stall_holds_the_robot_and_the_run_goes_on():
+    m = _mission([{"kind": "stall", "robots": 1, "start": 2.0, "end": 7.0}], 16.0)
+    at = {}
+    while not m.done:
+        m.step()
+        if 2.05 <= m.t < 7.0 - 1e-9:
+            at.setdefault("start", m.world.pose(1).as_array())
+            np.testing.assert_allclose(m.world.pose(1).as_array(), at["start"], atol=1e-12)
+            assert m.world.robots[1].v == 0.0
+    s = m.summary()
+    moved_after = s["robots"][1]["path_length_m"]
+    assert s["faults"][0]["ended_s"] == pytest.approx(7.0)
+    assert moved_after > 0 and s["contacts_active"] == 0
+    # the convoy noticed: the robots behind and in front waited or deployed
+    assert s["control_modes"]["wait"] > 0 or s["stalls"] > 0
