@@ -6,17 +6,16 @@ their sensors and links, and how the team notices and handles them.
   Its teammates notice: each robot reports over its chain links every tick, and a robot from
   which no chain neighbour (the robots before and after it in the chain) has heard for
   ``faults.lost_window`` s is declared lost (:func:`notice`). A lost monitor is dropped from the
-  chain and the chain repairs itself (:func:`start_repair`): when the robot in front of it is
-  still moving it is the repairer, otherwise the rearmost moving robot is; it drives on the known
-  map to a free place near the lost robot from which the robot behind sees it and it sees the
-  robot in front (line of sight with ``chain.los_margin``, within ``chain.d_robot``), and stands
-  there as a monitor in the lost robot's place. The repair is done once every link of the chain
-  holds on the true geometry (:meth:`formation.chain.ChainSupervisor.links`); its time is
-  counted from the loss.
+  chain and the chain contracts by one place (:func:`start_repair`): the robot in front of it
+  drives back along its own trail to a free place near the lost robot that the robot behind sees
+  (line of sight with ``chain.los_margin``, within ``chain.d_robot``); each monitor in front moves
+  into the place its predecessor left, the rearmost moving robot stands as a monitor in the last
+  monitor's old place and the next moving robot comes back into view. The repair is done once
+  every link of the chain holds on the true geometry
+  (:meth:`formation.chain.ChainSupervisor.links`); its time is counted from the loss.
 * ``link-loss`` (and a lost robot's links): the follower's filter is predicted with its own
-  odometry only, the predecessor's held, and its position covariance grows by the motion the
-  predecessor could have made (``team.v_max`` and ``omega_max`` over the step, as a variance of
-  a third of it). The filter is kept running while the link is stale, also between two standing
+  odometry only, the predecessor standing, and its covariance grows by the motion the
+  predecessor could have made (:func:`predict_cut`). The filter is kept running while the link is stale, also between two standing
   monitors, so detections bring it back once the link returns.
 * Staleness (:func:`check_estimate`): an estimate is stale when its filter has had no accepted
   update for ``faults.stale_after`` s while predicted, or the trace of its position covariance
