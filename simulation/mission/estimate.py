@@ -75,7 +75,8 @@ def estimate(m) -> None:
             loc.predict(m.dt, odo[i], {i + 1: odo[i + 1]})
             if scanned:
                 used = m.detections_used
-                detect_update(m, i, loc)
+                if not faults.reacquire(m, i, loc):
+                    detect_update(m, i, loc)
                 faults.updated(m, i, m.detections_used > used)
         faults.check_estimate(m, i, loc, P)
         est = loc.estimates().get(i + 1)

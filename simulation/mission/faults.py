@@ -285,6 +285,58 @@ def predict_cut(m, i: int, loc, odo_i) -> None:
     m._recovering.add(i)
 
 
+def reacquire(m, i: int, loc) -> bool:
+    """After a cut, restart link ``i``'s widely uncertain filter from a mutual detection.
+
+    With the covariance a cut leaves, the usual association would take whatever detection
+    comes first (another robot, a disc) and lock onto it. Instead, while the filter's position
+    covariance trace exceeds ``faults.stale_trace``, the filter waits for a pair of detections
+    that agree: one of robot ``i + 1`` in robot ``i``'s scan and one of robot ``i`` in robot
+    ``i + 1``'s (shared again now), with ranges within 0.15 m of each other and the relative
+    pose they give inside the filter's 99.7 % region; the nearest-agreeing pair restarts the
+    filter (:meth:`~chainscout.estimation.relative_ekf.LeanRelativeEKF.initialise_from_detections`).
+    Returns True when the filter was restarted or is still waiting (no ordinary update then)."""
+    if not m.faults_on or i not in m._recovering or i in m._cut:
+        return False
+    f = loc.filters.get(i + 1)
+    if f is None or not f.initialised or float(f.P[0, 0] + f.P[1, 1]) <= m.fault_cfg.stale_trace:
+        return False
+    from chainscout.estimation.detection import DetectorParams, detect_robots
+    from chainscout.estimation.relative_ekf import pose_from_detections
+
+    s, s2 = m.scans[i], m.scans[i + 1]
+    if s is None or s2 is None:
+        return True
+    if m._detector is None:
+        sc = m.scenario
+        m._detector = DetectorParams(
+            robot_radius=sc.team.radius, scan_range_sigma=max(sc.lidar.noise_std, 1e-3)
+        )
+    if m._known_dist is None:
+        m._known_dist = m.known.distance_to_obstacles()
+    dets = detect_robots(s, m._detector, grid=m.known, distance_field=m._known_dist)
+    back = detect_robots(s2, m._detector, grid=m.known, distance_field=m._known_dist)
+    best = None
+    Pinv = np.linalg.inv(np.asarray(f.P, dtype=float))
+    for a in dets:
+        for b in back:
+            dr = abs(float(a.z[0]) - float(b.z[0]))
+            if dr > 0.15:
+                continue
+            pose, _ = pose_from_detections(a.z, b.z, loc.params)
+            e = np.asarray(pose, dtype=float) - np.asarray(f.x, dtype=float)
+            e[2] = (e[2] + math.pi) % (2 * math.pi) - math.pi
+            if float(e @ Pinv @ e) > 14.16 or (best is not None and dr >= best[0]):
+                continue
+            best = (dr, a, b)
+    if best is None:
+        return True
+    f.initialise_from_detections(best[1].z, best[2].z, time=m.t)
+    m.detections_used += 2
+    _count(m, LINK_LOSS, i, "reacquired")
+    return True
+
+
 def updated(m, i: int, accepted: bool) -> None:
     """Link ``i``'s filter took (or did not take) a detection this round."""
     if accepted:
@@ -681,8 +733,8 @@ def _repair_dict(r: dict) -> dict:
 
 
 def _link_loss_outcome(m, ev, e) -> dict:
-    """Stale during the cut; time after the link returned until the NEES was back in bound
-    (:data:`NEES_BOUND`) and stayed there for a second."""
+    """Stale during the cut; time after the link returned until the estimate was fresh again
+    with its NEES in bound (:data:`NEES_BOUND`), and stayed so for a second."""
     i = min(ev.robots)
     log = m.nees_log.get(i, [])
     if e["begun_s"] is None or not log:
@@ -693,14 +745,14 @@ def _link_loss_outcome(m, ev, e) -> dict:
     if math.isinf(t1):
         out["nees_back_s"] = None
         return out
-    after = [(t, v) for t, v, _ in log if t >= t1]
+    after = [(t, v, s) for t, v, s in log if t >= t1]
     back = None
-    for j, (t, v) in enumerate(after):
-        if v <= NEES_BOUND and all(w <= NEES_BOUND for tt, w in after[j:] if tt <= t + 1.0):
+    for j, (t, _v, _s) in enumerate(after):
+        if all(w <= NEES_BOUND and not st for tt, w, st in after[j:] if tt <= t + 1.0):
             back = t - t1
             break
     out["nees_back_s"] = back
-    out["nees_max_after"] = max((v for t, v in after if t <= t1 + 5.0), default=None)
+    out["nees_max_after"] = max((v for t, v, _ in after if t <= t1 + 5.0), default=None)
     return out
 
 
