@@ -173,7 +173,7 @@ def _frac(xs) -> str:
 
 
 def _median(xs) -> str:
-    v = sorted(float(x) for x in xs if x is not None and math.isfinite(float(x)))
+    v = sorted(float(x) for x in xs if x not in (None, "") and math.isfinite(float(x)))
     if not v:
         return "-"
     k = len(v) // 2
@@ -183,13 +183,15 @@ def _median(xs) -> str:
 def _target(kind: str, rs, base) -> str:
     ok = [r for r in rs if not r.get("crash")]
     if kind == "robot-loss":
-        begun = [r for r in ok if r.get("fault_begun")]
+        # the loss must have been noticed before the mission ended to be repairable
+        begun = [r for r in ok if r.get("noticed_after_s") not in (None, "")]
+        late = sum(1 for r in ok if r.get("fault_begun") and r not in begun)
         times = [r.get("time_to_restore_s") for r in begun]
-        mx = max((t for t in times if t is not None), default=None)
+        mx = max((float(t) for t in times if t not in (None, "")), default=None)
         return (
             f"links restored {_frac(r.get('links_restored') for r in begun)} of the runs that "
-            f"lost a monitor; time to restore median {_median(times)} s, max "
-            f"{'-' if mx is None else f'{mx:.1f}'} s"
+            f"lost a monitor and noticed it ({late} more lost it as the mission ended); time "
+            f"to restore median {_median(times)} s, max {'-' if mx is None else f'{mx:.1f}'} s"
         )
     if kind == "link-loss":
         ret = [r for r in ok if r.get("link_returned")]
