@@ -186,3 +186,29 @@ def test_stall_holds_the_robot_and_the_run_goes_on():
     assert moved_after > 0 and s["contacts_active"] == 0
     # the convoy noticed: the robots behind and in front waited or deployed
     assert s["control_modes"]["wait"] > 0 or s["stalls"] > 0
+
+
+def test_faults_experiment_runner_and_findings():
+    from chainscout.simulation.experiments import experiment
+    from chainscout.simulation.experiments.faults import faults_findings, run_faults
+
+    assert experiment("faults").first_seed == 1000
+    row = run_faults("demo", 3, {"method": "link-loss", "sim.max_time": 8.0})
+    assert row["crash"] == 0 and row["outputs_complete"] and row["stale_during"] is True
+    assert row["method"] == "link-loss" and row["status"] == "timeout"
+    rows = [
+        {"variant.method": "none", "seed": 1, "status": "reached", "crash": 0},
+        {"variant.method": "none", "seed": 2, "status": "timeout", "crash": 0},
+        {"variant.method": "lidar-dropout", "seed": 1, "status": "reached", "crash": 0},
+        {"variant.method": "lidar-dropout", "seed": 2, "status": "reached", "crash": 0},
+        {"variant.method": "robot-loss", "seed": 1, "status": "chain-limit", "crash": 0,
+         "fault_begun": True, "noticed_after_s": 3.0, "links_restored": True,
+         "time_to_restore_s": 12.0},
+        {"variant.method": "robot-loss", "seed": 2, "status": "crash", "crash": 1},
+    ]  # fmt: skip
+    table = faults_findings(rows)
+    assert (
+        "| lidar-dropout | 2 | 0 | reached 2 | 0 | goal status as without the fault 1/2 |" in table
+    )
+    assert "| robot-loss | 2 | 1 |" in table and "links restored 1/1" in table
+    assert "median 12.0 s, max 12.0 s" in table
