@@ -513,7 +513,16 @@ def start_repair(m, r: int) -> None:
         seq.append(m.chain.successor(seq[-1]))
     P = m.true_poses()
     nxt = P[seq[0], :2] if len(seq) > 1 else None
+    # no such place: relax, in turn, the view of the next robot's place, the line of sight's
+    # margin (a monitor stopped as blocked may stand closer to a wall than it) and the view
+    # from behind; the final link check on the true geometry judges the result
     first = repair_place(m, r, a, nxt, seq[0])
+    if first is None and nxt is not None:
+        first = repair_place(m, r, a, None, seq[0])
+    if first is None:
+        first = repair_place(m, r, a, None, seq[0], los_margin=0.0)
+    if first is None:
+        first = repair_place(m, r, None, None, seq[0])
     if first is None:
         rep["note"] = "no place near the lost robot keeps both links"
         return
@@ -547,12 +556,12 @@ def _loss_time(m, r: int):
     return None
 
 
-def repair_place(m, r: int, behind, ahead_xy, k: int):
+def repair_place(m, r: int, behind, ahead_xy, k: int, los_margin: float | None = None):
     """A free known cell near lost robot ``r`` (within ``chain.d_robot`` of it) that robot
     ``behind`` sees and that sees the point ``ahead_xy`` (line of sight on the known map with
     the chain's margin, within ``chain.d_robot`` less its margin), with room for a robot and
     clear of the other robots: the nearest to ``r``, then to robot ``k``. None when there is
-    none."""
+    none. ``los_margin`` (m) replaces ``chain.los_margin``."""
     from chainscout.simulation.mission.setup import clearance_with_border
 
     sc = m.scenario
@@ -577,11 +586,16 @@ def repair_place(m, r: int, behind, ahead_xy, k: int):
     if len(idx) == 0:
         return None
     order = idx[np.lexsort((np.hypot(*(xy[idx] - P[k, :2]).T), np.round(d_r[idx], 1)))]
+    los = m._los
+    if los_margin is not None:
+        from chainscout.formation.chain import grid_line_of_sight
+
+        los = grid_line_of_sight(g, los_margin, sc.chain.unknown_blocks)
     for c in order[:400]:
         p = xy[c]
-        if behind is not None and not m._los(P[behind, :2], p):
+        if behind is not None and not los(P[behind, :2], p):
             continue
-        if ahead_xy is not None and not m._los(p, np.asarray(ahead_xy)):
+        if ahead_xy is not None and not los(p, np.asarray(ahead_xy)):
             continue
         return p
     return None
