@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 from chainscout.core.se2 import compose, relative
+from chainscout.simulation.mission import faults
 
 
 def reset(m) -> None:
@@ -64,7 +65,8 @@ def estimate(m) -> None:
         for _ in range(m.n)
     ]
     odo = [(P[i, 3] * scale[i][0], P[i, 5] + scale[i][1]) for i in range(m.n)]
-    dead_reckon_tail(m, (P[0, 3] * scale[0][0], P[0, 4] * scale[0][0], odo[0][1]))
+    odo = faults.odometry(m, odo)
+    dead_reckon_tail(m, (odo[0][0], P[0, 4] * scale[0][0], odo[0][1]))
     scanned = m.k % (m.scenario.lidar.every_steps * m.scenario.control.detect_every) == 0
     for i in range(m.n - 1):
         loc = m.ekf[i]
@@ -72,11 +74,18 @@ def estimate(m) -> None:
             continue
         # a link between two monitors keeps filtering: a monitor turns on the spot to face
         # its successor, which a frozen link would miss
-        if m.limits.model == "mecanum":
-            lateral_step(m, loc, i, P[i, 4] * scale[i][0], P[i + 1, 4] * scale[i + 1][0])
-        loc.predict(m.dt, odo[i], {i + 1: odo[i + 1]})
-        if scanned:
-            detect_update(m, i, loc)
+        if faults.link_cut(m, i):
+            faults.predict_cut(m, i, loc, odo[i])
+        else:
+            if m.limits.model == "mecanum":
+                lateral_step(m, loc, i, P[i, 4] * scale[i][0], P[i + 1, 4] * scale[i + 1][0])
+            loc.predict(m.dt, odo[i], {i + 1: odo[i + 1]})
+            if scanned:
+                used = m.detections_used
+                if not faults.reacquire(m, i, loc):
+                    detect_update(m, i, loc)
+                faults.updated(m, i, m.detections_used > used)
+        faults.check_estimate(m, i, loc, P)
         est = loc.estimates().get(i + 1)
         if est is not None and not (m.chain.is_monitor(i) and m.chain.is_monitor(i + 1)):
             truth = relative(P[i, :3], P[i + 1, :3])
