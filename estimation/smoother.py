@@ -280,9 +280,10 @@ class _Problem:
             raise ValueError("smooth: prior covariance must be positive definite") from None
         self.M = motion_noise_batch(self.U, params)
         self.groups = self._group(measurements)
+        self.heading_extra = self._heading_drift()
 
     def _group(self, measurements):
-        """``{kind: (steps (n,), z (n, m), R_inv (m, m), R_inv_sqrt (m, m))}``."""
+        """``{kind: (steps (n,), z (n, m), R_inv (n, m, m), R_inv_sqrt (n, m, m))}``, by step."""
         by = {k: ([], []) for k in KINDS}
         for step, kind, z in measurements:
             if kind not in KINDS:
@@ -296,17 +297,54 @@ class _Problem:
             by[kind][0].append(k)
             by[kind][1].append(zz)
         p = self.params
-        Rs = {
-            OBSERVER: np.diag([p.range_sigma**2, p.bearing_sigma**2]),
-            TARGET: np.diag([p.range_sigma**2, p.bearing_sigma**2]),
-            HEADING: np.array([[p.heading_sigma**2]]),
-        }
+        times = np.concatenate([[0.0], np.cumsum(self.U[:, 4])])
         out = {}
         for kind, (steps, zs) in by.items():
-            if steps:
-                Ri = np.linalg.inv(Rs[kind])
-                out[kind] = (np.array(steps), np.array(zs), Ri, np.linalg.cholesky(Ri).T)
+            if not steps:
+                continue
+            order = np.argsort(np.array(steps), kind="stable")
+            steps = np.array(steps)[order]
+            zs = np.array(zs)[order]
+            if kind == HEADING:
+                R = np.full((len(steps), 1, 1), p.heading_sigma**2)
+            else:
+                # the EKF's detection noise: range variance growing with the range, and a
+                # detection soon after the last of its kind carrying only its share of
+                # independent information (its covariance scaled by tau / gap)
+                R = np.zeros((len(steps), 2, 2))
+                R[:, 0, 0] = p.range_sigma**2 + (p.range_sigma_per_m * zs[:, 0]) ** 2
+                R[:, 1, 1] = p.bearing_sigma**2
+                tau = p.detection_correlation_time
+                if tau > 0:
+                    t = times[steps]
+                    gap = np.diff(t, prepend=-np.inf)
+                    close = gap < tau
+                    floor = max(p.time_tolerance, 1e-3)
+                    R[close] *= (tau / np.maximum(gap[close], floor))[:, None, None]
+            Ri = np.linalg.inv(R)
+            out[kind] = (steps, zs, Ri, np.transpose(np.linalg.cholesky(Ri), (0, 2, 1)))
         return out
+
+    def _heading_drift(self) -> np.ndarray:
+        """Extra heading variance of each odometry factor, rad^2: the EKF's ``heading_drift``
+        term ``2 q ((t + dt)^2 - t^2)``, ``t`` the time since the heading was last observed
+        (a detection of ``i`` by ``j`` or a heading measurement; the start counts). Spread over
+        independent factors it gives the same growth of the heading variance over a gap as
+        the filter's; the correlation between the steps of a gap is not modelled."""
+        q = self.params.heading_drift
+        dt = self.U[:, 4]
+        if q <= 0:
+            return np.zeros(len(dt))
+        times = np.concatenate([[0.0], np.cumsum(dt)])
+        seen = np.zeros(self.T, dtype=bool)
+        seen[0] = True
+        for kind in (TARGET, HEADING):
+            if kind in self.groups:
+                seen[self.groups[kind][0]] = True
+        idx = np.where(seen, np.arange(self.T), 0)
+        last = np.maximum.accumulate(idx)[:-1]
+        t = times[:-1] - times[last]
+        return 2.0 * q * ((t + dt) ** 2 - t * t)
 
     # -- odometry whitening, held fixed within a round ----------------------------------------
     def set_linearisation(self, X):
@@ -314,6 +352,7 @@ class _Problem:
         _, _, G = motion_batch(X[:-1], self.U)
         Q = np.einsum("nij,nj,nkj->nik", G, self.M, G)
         Q += self.options.variance_floor * np.eye(3)
+        Q[:, 2, 2] += self.heading_extra
         L = np.linalg.cholesky(Q)
         Linv = np.linalg.inv(L)
         self.W_sqrt = Linv  # r = L^{-1} e
@@ -333,7 +372,7 @@ class _Problem:
             zhat, H = measurement_batch(kind, X[steps])
             e = zhat - z
             e[:, -1] = wrap_angle(e[:, -1])
-            d2 = np.einsum("ni,ij,nj->n", e, Ri, e)
+            d2 = np.einsum("ni,nij,nj->n", e, Ri, e)
             out[kind] = (steps, e, H, d2)
         return out
 
@@ -389,7 +428,7 @@ class _Problem:
             Ri = self.groups[kind][2]
             rho, w = self.robust(d2)
             cost += float(np.sum(rho))
-            RiH = np.einsum("ij,njk->nik", Ri, H)
+            RiH = np.einsum("nij,njk->nik", Ri, H)
             np.add.at(D, steps, w[:, None, None] * np.einsum("nji,njk->nik", H, RiH))
             np.add.at(g, steps, w[:, None] * np.einsum("nji,nj->ni", RiH, em))
             weights[kind] = w
@@ -404,7 +443,7 @@ class _Problem:
         e, _ = self._odo_error(X)
         parts.append(np.einsum("nij,nj->ni", self.W_sqrt, e).ravel())
         for kind, (_, em, _, _) in self._meas_errors(X).items():
-            parts.append((em @ self.groups[kind][3].T).ravel())
+            parts.append(np.einsum("nij,nj->ni", self.groups[kind][3], em).ravel())
         return np.concatenate(parts)
 
 
@@ -439,8 +478,8 @@ def jacobian(problem: _Problem, xflat: np.ndarray):
     row0 = 3 + 3 * n
     for kind, (steps, _, H, _) in problem._meas_errors(X).items():
         S = problem.groups[kind][3]
-        m = S.shape[0]
-        JH = np.einsum("ij,njk->nik", S, H)
+        m = S.shape[1]
+        JH = np.einsum("nij,njk->nik", S, H)
         rr = row0 + m * np.arange(len(steps))[:, None, None] + np.arange(m)[None, :, None]
         rr = rr * np.ones((1, 1, 3), dtype=int)
         cc = 3 * steps[:, None, None] + np.arange(3)[None, None, :] * np.ones((1, m, 1), int)

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from chainscout.core.errors import DatasetFormatError
+from chainscout.core.errors import DatasetFormatError, SolverFailed
 from chainscout.estimation.relative_ekf import RelativeEKFParams
 
 ROBOT_SUBJECTS = (1, 2, 3, 4, 5)
@@ -310,6 +310,7 @@ class PairResult:
     batch_nees_in_95_fraction: float | None = None
     batch_downweighted: int | None = None  # detections the robust loss weighs below 0.5
     batch_time_s: float | None = None
+    batch_error: str | None = None  # why the batch smoother gave no estimate, when it failed
     evo: dict = field(default_factory=dict)  # evo APE/RPE per estimator, see run_pair
 
     def as_dict(self) -> dict:
@@ -498,19 +499,23 @@ def run_pair(
         dead_reckon(gi[0], ui[:, 0], ui[:, 1], dt), dead_reckon(gj[0], uj[:, 0], uj[:, 1], dt)
     )
     bx = None
+    batch_error = None
     if batch:
         from chainscout.estimation.smoother import smooth
 
         odo = np.column_stack([ui, uj, dt])
         meas = zip(ev_idx, ev_kind, ev_z, strict=True)
-        sm = smooth(odo, meas, truth[0], prior_cov, p, smoother_options, initial=xs)
-        bx = sm.x
+        try:
+            sm = smooth(odo, meas, truth[0], prior_cov, p, smoother_options, initial=xs)
+            bx = sm.x
+        except SolverFailed as e:  # reported on the pair, the EKF's figures stand
+            batch, batch_error = False, str(e)
     evo = _evo_scores(grid, truth, {"ekf": xs, "batch": bx, "odometry": dr}, rpe_delta)
     nees = _nees(truth, xs, Ps)
     st = f.stats
     tried = st.accepted + st.gated
     bound = chi2.ppf(0.95, 3)
-    batch_fields = {}
+    batch_fields = {"batch_error": batch_error}
     if batch:
         bnees = _nees(truth, sm.x, sm.cov)
         batch_fields = {

@@ -266,6 +266,24 @@ def test_batch_on_a_dataset6_slice_beats_dead_reckoning():
     assert r.evo["ekf"]["ape_trans_rmse_m"] == r.ekf_position_rmse_m
     off = run_pair(ds, 5, 2, duration=60.0, lean=True, batch=False)
     assert off.batch_position_rmse_m is None and "batch" not in off.evo
+    assert r.batch_nees_mean < 6.0  # the batch uses the EKF's whole noise model
+
+
+def test_a_failed_batch_is_reported_on_the_pair_and_the_ekf_figures_stand(monkeypatch):
+    from chainscout.core.errors import SolverFailed
+    from chainscout.estimation import smoother
+    from chainscout.estimation.datasets.mrclam import load_mrclam, run_pair
+
+    ds = load_mrclam(data_path("mrclam", "MRCLAM_Dataset6"))
+    ok = run_pair(ds, 5, 2, duration=40.0, lean=True, batch=False)
+
+    def fail(*a, **k):
+        raise SolverFailed("smoother: information matrix not positive definite")
+
+    monkeypatch.setattr(smoother, "smooth", fail)
+    r = run_pair(ds, 5, 2, duration=40.0, lean=True)
+    assert r.batch_position_rmse_m is None and "positive definite" in r.batch_error
+    assert r.ekf_position_rmse_m == ok.ekf_position_rmse_m
 
 
 def test_cli_plot_and_no_batch(tmp_path, capsys):
