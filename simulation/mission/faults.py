@@ -397,6 +397,10 @@ def solved(m, i: int, which: str, res):
     return replace(res, command=stop_command(m, i), status=FAILED)
 
 
+REPAIR_REPLANS = 2
+"""Fresh paths a repairer that makes no progress plans before it stands where it is."""
+
+
 def repairing(m, i: int) -> bool:
     """Robot ``i`` is driving to its place in a chain repair."""
     rep = m._repair if m.faults_on else None
@@ -423,6 +427,38 @@ def repair_command(m, i: int, obs) -> Command:
     if res.status in ("ok", "goal-reached") and abs(res.command.v) >= 0.02:
         return res.command
     return chase
+
+
+def escape_turn(m, i: int, obs) -> Command:
+    """Robot ``i`` stands against a perceived obstacle and the last one-step check refused its
+    step: turn on the spot (within the yaw-rate and yaw-acceleration limits) towards the mean
+    of the direction away from the nearest obstacle point and the direction of its repair
+    path, so the next forward step both leaves the obstacle and follows the path. (The
+    refused command's own turn rate can be nil: the repairer would stand for good.)"""
+    from chainscout.core.angles import wrap_angle
+
+    pose = m.world.pose(i)
+    lim = m.limits
+    w_now = m.world.robots[i].omega
+    dw = lim.alpha_max * m.dt_control
+    want = None
+    if obs.n_points:
+        d = np.hypot(*(obs.points - pose.xy).T)
+        k = int(np.argmin(d))
+        away = (pose.xy - obs.points[k]) / max(float(d[k]), 1e-9)
+        path = m._repair["path"]
+        j = int(np.argmin(np.hypot(*(path - pose.xy).T)))
+        ahead = path[min(j + 3, len(path) - 1)] - pose.xy
+        n = float(np.hypot(*ahead))
+        along = ahead / n if n > 1e-6 else np.zeros(2)
+        want = away + along
+        if float(np.hypot(*want)) < 1e-3:
+            want = away
+    if want is None:
+        return Command(0.0, float(np.clip(0.0, w_now - dw, w_now + dw)), 0.0)
+    err = wrap_angle(math.atan2(want[1], want[0]) - pose.theta)
+    w = float(np.clip(2.0 * err, -lim.omega_max, lim.omega_max))
+    return Command(0.0, float(np.clip(w, w_now - dw, w_now + dw)), 0.0)
 
 
 # -- supervision ---------------------------------------------------------------------------------
@@ -593,12 +629,13 @@ def repair_place(m, r: int, behind, ahead_xy, k: int, los_margin: float | None =
     return None
 
 
-def repair_path(m, k: int, goal):
+def repair_path(m, k: int, goal, retrace: bool = True):
     """The way back for robot ``k`` to ``goal``: its own trail retraced from where it stands to
     the trail point nearest ``goal``, then the goal (the convoy came this way: the places of
     the robots behind a robot lie on its trail); when the trail does not pass within
     ``0.5 m`` of the goal, the shortest path on the known map through cells with room for a
-    robot (unknown cells count as walls). None when neither exists."""
+    robot (unknown cells count as walls); only that path when ``retrace`` is false. None when
+    neither exists."""
     from chainscout.core.errors import PlanningError
     from chainscout.planning.static_route import shortest_route
     from chainscout.simulation.mission.setup import clearance_with_border
@@ -608,7 +645,7 @@ def repair_path(m, k: int, goal):
     trail = np.asarray(m.trails[k], dtype=float)
     d = np.hypot(*(trail - goal).T)
     j = int(np.argmin(d))
-    if d[j] <= 0.5:
+    if retrace and d[j] <= 0.5:
         return np.vstack([here[None], trail[j:][::-1], goal[None]])
     sc = m.scenario
     clear = clearance_with_border(m.known)
@@ -645,14 +682,24 @@ def step_repair(m) -> None:
                 P[behind], P[k, :2][None], m.scenario.chain, m._los, with_margins=False
             )
         if not there:
-            # a robot that has not come 5 cm closer for 5 s stands where it is (the supervisor
-            # and the link check judge the result)
+            # a robot that has not come 5 cm closer for 5 s plans a fresh way from where it
+            # stands (the way it had may lead through a spot it cannot pass); after
+            # REPAIR_REPLANS of those it stands where it is (the supervisor and the link check
+            # judge the result)
             best = rep.setdefault("best", (d, m.t))
             if d < best[0] - 0.05:
                 rep["best"] = (d, m.t)
             elif m.t - best[1] > 5.0:
-                there = True
-                rep.setdefault("gave_up", []).append(k)
+                tries = rep.setdefault("replans", {})
+                if tries.get(k, 0) < REPAIR_REPLANS:
+                    tries[k] = tries.get(k, 0) + 1
+                    path = repair_path(m, k, goal, retrace=False)
+                    if path is not None:
+                        rep["path"] = path
+                    rep["best"] = (d, m.t)
+                else:
+                    there = True
+                    rep.setdefault("gave_up", []).append(k)
         if there:
             m.cmds[k] = Command.stop()
             m.world.set_state(k, State(m.world.pose(k)))

@@ -209,7 +209,12 @@ def control(m) -> None:
     for i in range(m.n):
         if faults.repairing(m, i):
             obs = obstacles(m, i)
-            m.cmds[i] = brake(m, i, faults.repair_command(m, i, obs), obs)
+            cmd = faults.repair_command(m, i, obs)
+            out = brake(m, i, cmd, obs)
+            if out.v == 0.0 and cmd.v != 0.0:
+                # refused a step towards a wall it stands against: turn away from it
+                out = faults.escape_turn(m, i, obs)
+            m.cmds[i] = out
             continue
         if m.chain.is_monitor(i):
             m.cmds[i] = face_successor(m, i)
@@ -218,6 +223,10 @@ def control(m) -> None:
             # decided before any controller runs: a waiting robot costs nothing
             m.cmds[i] = stop_command(m, i)
             m.mode_counts["wait"] += 1
+            if m.cmds[i].v != 0.0 or m.cmds[i].vy != 0.0:
+                # still slowing down: a teammate coming the other way may be right ahead, so
+                # the last one-step check applies to its braking step as to any other
+                m.cmds[i] = brake(m, i, m.cmds[i], obstacles(m, i))
             continue
         state = m.world.robots[i]
         obs = obstacles(m, i)

@@ -212,3 +212,49 @@ def test_faults_experiment_runner_and_findings():
     )
     assert "| robot-loss | 2 | 1 |" in table and "links restored 1/1" in table
     assert "median 12.0 s, max 12.0 s" in table
+
+
+def test_a_repairer_against_a_wall_turns_away_and_goes_on():
+    """A repairer whose step towards its path is refused by the last one-step check (a wall
+    point just ahead of it) turns on the spot until a step leads away from the wall, instead of
+    standing with the refused command's nil turn rate until the give-up rule stops it."""
+    from chainscout.core.kinematics import step as kin_step
+    from chainscout.core.types import Pose2D, State
+    from chainscout.planning.local import Obstacles
+    from chainscout.simulation.mission import policy
+
+    m = _mission(
+        [{"kind": "robot-loss", "robots": 0, "start": 0.0, "end": ".inf", "once_monitor": True}],
+        30.0,
+    )
+    while not m.done and not mf.repairing(m, 1):
+        m.step()
+    assert mf.repairing(m, 1)
+    pose = m.world.pose(1)
+    path = m._repair["path"]
+    # face the path's next vertices, and put a wall point just ahead of the robot
+    ahead = path[min(3, len(path) - 1)] - pose.xy
+    th = math.atan2(ahead[1], ahead[0])
+    m.world.set_state(1, State(Pose2D(pose.x, pose.y, th)))
+    r = m.scenario.team.radius
+    wall = pose.xy + (r + 0.02) * np.array([math.cos(th), math.sin(th)])
+    obs = Obstacles(
+        points=wall[None], centers=np.empty((0, 2)), velocities=np.empty((0, 2)), radii=np.empty(0)
+    )
+    cmd = mf.repair_command(m, 1, obs)
+    assert cmd.v > 0 and policy.brake(m, 1, cmd, obs).v == 0.0  # the step is refused
+    p = m.world.pose(1).as_array()
+    for k in range(40):  # at most 4 s of turning on the spot
+        m.world.set_state(1, State(Pose2D(*p), 0.0, m.cmds[1].omega if k else 0.0))
+        out = policy.brake(m, 1, mf.repair_command(m, 1, obs), obs)
+        if out.v > 0:
+            break
+        turn = mf.escape_turn(m, 1, obs)
+        assert turn.v == 0.0 and abs(turn.omega) > 0
+        m.cmds[1] = turn
+        p = kin_step(p, turn.as_array(), m.dt_control, m.limits.model)
+    else:
+        pytest.fail("the repairer never turned to a step the check lets through")
+    # the step it takes now leads away from the wall point
+    nxt = kin_step(p, out.as_array(), m.dt, m.limits.model)
+    assert math.hypot(*(nxt[:2] - wall)) > math.hypot(*(p[:2] - wall))
