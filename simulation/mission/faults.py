@@ -308,6 +308,9 @@ def reacquire(m, i: int, loc) -> bool:
         m._known_dist = m.known.distance_to_obstacles()
     dets = detect_robots(s, m._detector, grid=m.known, distance_field=m._known_dist)
     back = detect_robots(s2, m._detector, grid=m.known, distance_field=m._known_dist)
+    dets, back = _unexplained(m, i, i + 1, dets), _unexplained(m, i + 1, i, back)
+    # the pair whose pose puts the most teammates beyond the link on detections, then the one
+    # leaving the fewest detections unexplained, then the nearest-agreeing one
     best = None
     Pinv = np.linalg.inv(np.asarray(f.P, dtype=float))
     for a in dets:
@@ -318,15 +321,83 @@ def reacquire(m, i: int, loc) -> bool:
             pose, _ = pose_from_detections(a.z, b.z, loc.params)
             e = np.asarray(pose, dtype=float) - np.asarray(f.x, dtype=float)
             e[2] = (e[2] + math.pi) % (2 * math.pi) - math.pi
-            if float(e @ Pinv @ e) > 14.16 or (best is not None and dr >= best[0]):
+            if float(e @ Pinv @ e) > 14.16:
                 continue
-            best = (dr, a, b)
+            n, left = _support(m, i, np.asarray(pose, dtype=float), (a, b), dets, back)
+            if n == 0 and left > 0:
+                # nothing beyond the link confirms it and other robots are in view that could
+                # have made the pair: wait for a clearer view
+                continue
+            key = (-n, left, dr)
+            if best is None or key < best[0]:
+                best = (key, a, b)
     if best is None:
         return True
     f.initialise_from_detections(best[1].z, best[2].z, time=m.t)
     m.detections_used += 2
     _count(m, LINK_LOSS, i, "reacquired")
     return True
+
+
+def _side(m, k: int, j: int) -> list:
+    """The teammates on robot ``k``'s side of the link to ``j``, as the healthy (uncut, not
+    stale) chain links from ``k`` outwards place them in ``k``'s frame: a list of
+    ``(robot, pose (3,), position sigma m)``, up to the first link that is not healthy."""
+    from chainscout.core.se2 import compose, inverse
+
+    out = []
+    step = -1 if j > k else 1
+    pose, var, x = np.zeros(3), 0.0, k
+    while 0 <= x + step < m.n:
+        y = x + step
+        link = min(x, y)
+        f = m.ekf[link].filters.get(link + 1) if m.ekf[link] is not None else None
+        if f is None or not f.initialised or link in m._cut or m.stale_now[link]:
+            break
+        rel = np.asarray(f.x, dtype=float)
+        pose = compose(pose, rel if link == x else inverse(rel))
+        P = np.asarray(f.P, dtype=float)
+        var += max(P[0, 0] + P[1, 1], 0.0)
+        out.append((y, np.asarray(pose, dtype=float), math.sqrt(var)))
+        x = y
+    return out
+
+
+def _gate(m, sigma: float) -> float:
+    return max(2 * m.scenario.team.radius, 3 * sigma)
+
+
+def _unexplained(m, k: int, j: int, dets: list) -> list:
+    """Robot ``k``'s detections less those its own side of the cut link explains: teammates
+    the healthy links from ``k`` away from ``j`` place (:func:`_side`), within
+    ``max(2 team.radius, 3 sigma)`` of their position. (Two robots at the same distance from
+    the two ends of the cut link, say its far neighbours, otherwise make a pair of detections
+    that agree in range, and a filter restarted from it is confident and wrong for good.)"""
+    for _, pose, sig in _side(m, k, j):
+        g = _gate(m, sig)
+        dets = [d for d in dets if math.hypot(*(np.asarray(d.centre) - pose[:2])) > g]
+    return dets
+
+
+def _support(m, i: int, pose, pair, dets, back) -> tuple[int, int]:
+    """What a candidate relative pose ``pose`` (of ``i + 1`` in ``i``'s frame, from the
+    detections ``pair``) explains: how many teammates beyond the cut link it puts on a
+    detection (robot ``i + 1``'s side seen by ``i``, robot ``i``'s side seen by ``i + 1``), and
+    how many detections (each side's own teammates already left out) neither the pair nor
+    those teammates explain."""
+    from chainscout.core.se2 import compose, inverse
+
+    n, left = 0, 0
+    for src, own, other, T in ((dets, pair[0], i + 1, pose), (back, pair[1], i, inverse(pose))):
+        hit = set()
+        for _, q, sig in _side(m, other, i if other == i + 1 else i + 1):
+            xy = np.asarray(compose(T, q), dtype=float)[:2]
+            g = _gate(m, sig)
+            near = [k for k, d in enumerate(src) if math.hypot(*(np.asarray(d.centre) - xy)) <= g]
+            n += bool(near)
+            hit.update(near)
+        left += sum(1 for k, d in enumerate(src) if d is not own and k not in hit)
+    return n, left
 
 
 def updated(m, i: int, accepted: bool) -> None:

@@ -258,3 +258,55 @@ def test_a_repairer_against_a_wall_turns_away_and_goes_on():
     # the step it takes now leads away from the wall point
     nxt = kin_step(p, out.as_array(), m.dt, m.limits.model)
     assert math.hypot(*(nxt[:2] - wall)) > math.hypot(*(p[:2] - wall))
+
+
+def test_reacquisition_ignores_the_detections_other_links_explain():
+    """After a cut, a pair of detections agreeing in range restarts the link's filter. The
+    robots at the far ends (here robot 0 behind robot 1) are detected too and can make such a
+    pair: those detections are explained by the healthy neighbouring link's estimate and are
+    left out, and the detection of the robot across the cut link is kept."""
+    from chainscout.core.se2 import relative
+    from chainscout.estimation.detection import DetectorParams, detect_robots
+
+    m = _mission([{"kind": "link-loss", "robots": [1, 2], "start": 4.0, "end": 9.0}], 14.0)
+    while m.t < 9.05:
+        m.step()
+    sc = m.scenario
+    det = DetectorParams(robot_radius=sc.team.radius, scan_range_sigma=sc.lidar.noise_std)
+    dets = detect_robots(
+        m.scans[1], det, grid=m.known, distance_field=m.known.distance_to_obstacles()
+    )
+    P = m.true_poses()
+    behind, across = relative(P[1], P[0])[:2], relative(P[1], P[2])[:2]
+
+    def near(d, xy):
+        return math.hypot(*(np.asarray(d.centre) - xy)) < 0.2
+
+    assert any(near(d, behind) for d in dets) and any(near(d, across) for d in dets)
+    kept = mf._unexplained(m, 1, 2, dets)
+    assert not any(near(d, behind) for d in kept)
+    assert any(near(d, across) for d in kept)
+    # robot 2's own far neighbour (robot 3) likewise, from link 2's filter
+    dets2 = detect_robots(
+        m.scans[2], det, grid=m.known, distance_field=m.known.distance_to_obstacles()
+    )
+    ahead = relative(P[2], P[3])[:2]
+    kept2 = mf._unexplained(m, 2, 1, dets2)
+    assert len(kept2) < len(dets2) and not any(near(d, ahead) for d in kept2)
+    # a candidate pose is judged by the teammates beyond the link it puts on detections. Say
+    # robot 1 also saw robot 3 (here robot 2 hides it): the true pose of robot 2 puts robot 3
+    # on that detection; a pose turned by 90 degrees about robot 1 puts nobody anywhere and
+    # leaves it unexplained, so reacquire refuses that pair
+    from dataclasses import replace
+
+    a = next(d for d in kept if near(d, across))
+    b = next(d for d in kept2 if near(d, relative(P[2], P[1])[:2]))
+    seen3 = replace(a, centre=relative(P[1], P[3])[:2])
+    true = relative(P[1], P[2])
+    n, left = mf._support(m, 1, true, (a, b), [a, seen3], [b])
+    c, s_ = math.cos(math.pi / 2), math.sin(math.pi / 2)
+    wrong = np.array(
+        [c * true[0] - s_ * true[1], s_ * true[0] + c * true[1], true[2] + math.pi / 2]
+    )
+    n_w, left_w = mf._support(m, 1, wrong, (a, b), [a, seen3], [b])
+    assert (n, left) == (1, 0) and (n_w, left_w) == (0, 1)
