@@ -310,3 +310,28 @@ def test_reacquisition_ignores_the_detections_other_links_explain():
     )
     n_w, left_w = mf._support(m, 1, wrong, (a, b), [a, seen3], [b])
     assert (n, left) == (1, 0) and (n_w, left_w) == (0, 1)
+
+
+def test_a_repairer_without_progress_plans_afresh_before_it_gives_up():
+    """5 s without coming 5 cm closer: the repairer first gets a fresh shortest way from where
+    it stands (``REPAIR_REPLANS`` times), and only then stands where it is."""
+    m = _mission(
+        [{"kind": "robot-loss", "robots": 0, "start": 0.0, "end": ".inf", "once_monitor": True}],
+        30.0,
+    )
+    while not m.done and not mf.repairing(m, 1):
+        m.step()
+    rep = m._repair
+    goal = np.asarray(rep["goals"][rep["move"]])
+    for k in range(mf.REPAIR_REPLANS):
+        d = math.hypot(*(m.world.pose(1).xy - goal))
+        rep["best"] = (d, m.t - 5.01)  # as if it had stood for 5 s
+        mf.step_repair(m)
+        assert mf.repairing(m, 1) and rep["replans"][1] == k + 1
+        assert "gave_up" not in rep
+        # the fresh way runs from where the robot stands to its goal
+        np.testing.assert_allclose(rep["path"][-1], goal)
+        assert math.hypot(*(rep["path"][0] - m.world.pose(1).xy)) < 0.2
+    rep["best"] = (math.hypot(*(m.world.pose(1).xy - goal)), m.t - 5.01)
+    mf.step_repair(m)
+    assert rep.get("gave_up") == [1] and not mf.repairing(m, 1)
