@@ -308,6 +308,9 @@ def reacquire(m, i: int, loc) -> bool:
         m._known_dist = m.known.distance_to_obstacles()
     dets = detect_robots(s, m._detector, grid=m.known, distance_field=m._known_dist)
     back = detect_robots(s2, m._detector, grid=m.known, distance_field=m._known_dist)
+    dets, back = _unexplained(m, i, i + 1, dets), _unexplained(m, i + 1, i, back)
+    # the pair whose pose puts the most teammates beyond the link on detections, then the one
+    # leaving the fewest detections unexplained, then the nearest-agreeing one
     best = None
     Pinv = np.linalg.inv(np.asarray(f.P, dtype=float))
     for a in dets:
@@ -318,15 +321,83 @@ def reacquire(m, i: int, loc) -> bool:
             pose, _ = pose_from_detections(a.z, b.z, loc.params)
             e = np.asarray(pose, dtype=float) - np.asarray(f.x, dtype=float)
             e[2] = (e[2] + math.pi) % (2 * math.pi) - math.pi
-            if float(e @ Pinv @ e) > 14.16 or (best is not None and dr >= best[0]):
+            if float(e @ Pinv @ e) > 14.16:
                 continue
-            best = (dr, a, b)
+            n, left = _support(m, i, np.asarray(pose, dtype=float), (a, b), dets, back)
+            if n == 0 and left > 0:
+                # nothing beyond the link confirms it and other robots are in view that could
+                # have made the pair: wait for a clearer view
+                continue
+            key = (-n, left, dr)
+            if best is None or key < best[0]:
+                best = (key, a, b)
     if best is None:
         return True
     f.initialise_from_detections(best[1].z, best[2].z, time=m.t)
     m.detections_used += 2
     _count(m, LINK_LOSS, i, "reacquired")
     return True
+
+
+def _side(m, k: int, j: int) -> list:
+    """The teammates on robot ``k``'s side of the link to ``j``, as the healthy (uncut, not
+    stale) chain links from ``k`` outwards place them in ``k``'s frame: a list of
+    ``(robot, pose (3,), position sigma m)``, up to the first link that is not healthy."""
+    from chainscout.core.se2 import compose, inverse
+
+    out = []
+    step = -1 if j > k else 1
+    pose, var, x = np.zeros(3), 0.0, k
+    while 0 <= x + step < m.n:
+        y = x + step
+        link = min(x, y)
+        f = m.ekf[link].filters.get(link + 1) if m.ekf[link] is not None else None
+        if f is None or not f.initialised or link in m._cut or m.stale_now[link]:
+            break
+        rel = np.asarray(f.x, dtype=float)
+        pose = compose(pose, rel if link == x else inverse(rel))
+        P = np.asarray(f.P, dtype=float)
+        var += max(P[0, 0] + P[1, 1], 0.0)
+        out.append((y, np.asarray(pose, dtype=float), math.sqrt(var)))
+        x = y
+    return out
+
+
+def _gate(m, sigma: float) -> float:
+    return max(2 * m.scenario.team.radius, 3 * sigma)
+
+
+def _unexplained(m, k: int, j: int, dets: list) -> list:
+    """Robot ``k``'s detections less those its own side of the cut link explains: teammates
+    the healthy links from ``k`` away from ``j`` place (:func:`_side`), within
+    ``max(2 team.radius, 3 sigma)`` of their position. (Two robots at the same distance from
+    the two ends of the cut link, say its far neighbours, otherwise make a pair of detections
+    that agree in range, and a filter restarted from it is confident and wrong for good.)"""
+    for _, pose, sig in _side(m, k, j):
+        g = _gate(m, sig)
+        dets = [d for d in dets if math.hypot(*(np.asarray(d.centre) - pose[:2])) > g]
+    return dets
+
+
+def _support(m, i: int, pose, pair, dets, back) -> tuple[int, int]:
+    """What a candidate relative pose ``pose`` (of ``i + 1`` in ``i``'s frame, from the
+    detections ``pair``) explains: how many teammates beyond the cut link it puts on a
+    detection (robot ``i + 1``'s side seen by ``i``, robot ``i``'s side seen by ``i + 1``), and
+    how many detections (each side's own teammates already left out) neither the pair nor
+    those teammates explain."""
+    from chainscout.core.se2 import compose, inverse
+
+    n, left = 0, 0
+    for src, own, other, T in ((dets, pair[0], i + 1, pose), (back, pair[1], i, inverse(pose))):
+        hit = set()
+        for _, q, sig in _side(m, other, i if other == i + 1 else i + 1):
+            xy = np.asarray(compose(T, q), dtype=float)[:2]
+            g = _gate(m, sig)
+            near = [k for k, d in enumerate(src) if math.hypot(*(np.asarray(d.centre) - xy)) <= g]
+            n += bool(near)
+            hit.update(near)
+        left += sum(1 for k, d in enumerate(src) if d is not own and k not in hit)
+    return n, left
 
 
 def updated(m, i: int, accepted: bool) -> None:
@@ -397,6 +468,10 @@ def solved(m, i: int, which: str, res):
     return replace(res, command=stop_command(m, i), status=FAILED)
 
 
+REPAIR_REPLANS = 2
+"""Fresh paths a repairer that makes no progress plans before it stands where it is."""
+
+
 def repairing(m, i: int) -> bool:
     """Robot ``i`` is driving to its place in a chain repair."""
     rep = m._repair if m.faults_on else None
@@ -423,6 +498,38 @@ def repair_command(m, i: int, obs) -> Command:
     if res.status in ("ok", "goal-reached") and abs(res.command.v) >= 0.02:
         return res.command
     return chase
+
+
+def escape_turn(m, i: int, obs) -> Command:
+    """Robot ``i`` stands against a perceived obstacle and the last one-step check refused its
+    step: turn on the spot (within the yaw-rate and yaw-acceleration limits) towards the mean
+    of the direction away from the nearest obstacle point and the direction of its repair
+    path, so the next forward step both leaves the obstacle and follows the path. (The
+    refused command's own turn rate can be nil: the repairer would stand for good.)"""
+    from chainscout.core.angles import wrap_angle
+
+    pose = m.world.pose(i)
+    lim = m.limits
+    w_now = m.world.robots[i].omega
+    dw = lim.alpha_max * m.dt_control
+    want = None
+    if obs.n_points:
+        d = np.hypot(*(obs.points - pose.xy).T)
+        k = int(np.argmin(d))
+        away = (pose.xy - obs.points[k]) / max(float(d[k]), 1e-9)
+        path = m._repair["path"]
+        j = int(np.argmin(np.hypot(*(path - pose.xy).T)))
+        ahead = path[min(j + 3, len(path) - 1)] - pose.xy
+        n = float(np.hypot(*ahead))
+        along = ahead / n if n > 1e-6 else np.zeros(2)
+        want = away + along
+        if float(np.hypot(*want)) < 1e-3:
+            want = away
+    if want is None:
+        return Command(0.0, float(np.clip(0.0, w_now - dw, w_now + dw)), 0.0)
+    err = wrap_angle(math.atan2(want[1], want[0]) - pose.theta)
+    w = float(np.clip(2.0 * err, -lim.omega_max, lim.omega_max))
+    return Command(0.0, float(np.clip(w, w_now - dw, w_now + dw)), 0.0)
 
 
 # -- supervision ---------------------------------------------------------------------------------
@@ -593,12 +700,13 @@ def repair_place(m, r: int, behind, ahead_xy, k: int, los_margin: float | None =
     return None
 
 
-def repair_path(m, k: int, goal):
+def repair_path(m, k: int, goal, retrace: bool = True):
     """The way back for robot ``k`` to ``goal``: its own trail retraced from where it stands to
     the trail point nearest ``goal``, then the goal (the convoy came this way: the places of
     the robots behind a robot lie on its trail); when the trail does not pass within
     ``0.5 m`` of the goal, the shortest path on the known map through cells with room for a
-    robot (unknown cells count as walls). None when neither exists."""
+    robot (unknown cells count as walls); only that path when ``retrace`` is false. None when
+    neither exists."""
     from chainscout.core.errors import PlanningError
     from chainscout.planning.static_route import shortest_route
     from chainscout.simulation.mission.setup import clearance_with_border
@@ -608,7 +716,7 @@ def repair_path(m, k: int, goal):
     trail = np.asarray(m.trails[k], dtype=float)
     d = np.hypot(*(trail - goal).T)
     j = int(np.argmin(d))
-    if d[j] <= 0.5:
+    if retrace and d[j] <= 0.5:
         return np.vstack([here[None], trail[j:][::-1], goal[None]])
     sc = m.scenario
     clear = clearance_with_border(m.known)
@@ -645,14 +753,24 @@ def step_repair(m) -> None:
                 P[behind], P[k, :2][None], m.scenario.chain, m._los, with_margins=False
             )
         if not there:
-            # a robot that has not come 5 cm closer for 5 s stands where it is (the supervisor
-            # and the link check judge the result)
+            # a robot that has not come 5 cm closer for 5 s plans a fresh way from where it
+            # stands (the way it had may lead through a spot it cannot pass); after
+            # REPAIR_REPLANS of those it stands where it is (the supervisor and the link check
+            # judge the result)
             best = rep.setdefault("best", (d, m.t))
             if d < best[0] - 0.05:
                 rep["best"] = (d, m.t)
             elif m.t - best[1] > 5.0:
-                there = True
-                rep.setdefault("gave_up", []).append(k)
+                tries = rep.setdefault("replans", {})
+                if tries.get(k, 0) < REPAIR_REPLANS:
+                    tries[k] = tries.get(k, 0) + 1
+                    path = repair_path(m, k, goal, retrace=False)
+                    if path is not None:
+                        rep["path"] = path
+                    rep["best"] = (d, m.t)
+                else:
+                    there = True
+                    rep.setdefault("gave_up", []).append(k)
         if there:
             m.cmds[k] = Command.stop()
             m.world.set_state(k, State(m.world.pose(k)))

@@ -212,3 +212,126 @@ def test_faults_experiment_runner_and_findings():
     )
     assert "| robot-loss | 2 | 1 |" in table and "links restored 1/1" in table
     assert "median 12.0 s, max 12.0 s" in table
+
+
+def test_a_repairer_against_a_wall_turns_away_and_goes_on():
+    """A repairer whose step towards its path is refused by the last one-step check (a wall
+    point just ahead of it) turns on the spot until a step leads away from the wall, instead of
+    standing with the refused command's nil turn rate until the give-up rule stops it."""
+    from chainscout.core.kinematics import step as kin_step
+    from chainscout.core.types import Pose2D, State
+    from chainscout.planning.local import Obstacles
+    from chainscout.simulation.mission import policy
+
+    m = _mission(
+        [{"kind": "robot-loss", "robots": 0, "start": 0.0, "end": ".inf", "once_monitor": True}],
+        30.0,
+    )
+    while not m.done and not mf.repairing(m, 1):
+        m.step()
+    assert mf.repairing(m, 1)
+    pose = m.world.pose(1)
+    path = m._repair["path"]
+    # face the path's next vertices, and put a wall point just ahead of the robot
+    ahead = path[min(3, len(path) - 1)] - pose.xy
+    th = math.atan2(ahead[1], ahead[0])
+    m.world.set_state(1, State(Pose2D(pose.x, pose.y, th)))
+    r = m.scenario.team.radius
+    wall = pose.xy + (r + 0.02) * np.array([math.cos(th), math.sin(th)])
+    obs = Obstacles(
+        points=wall[None], centers=np.empty((0, 2)), velocities=np.empty((0, 2)), radii=np.empty(0)
+    )
+    cmd = mf.repair_command(m, 1, obs)
+    assert cmd.v > 0 and policy.brake(m, 1, cmd, obs).v == 0.0  # the step is refused
+    p = m.world.pose(1).as_array()
+    for k in range(40):  # at most 4 s of turning on the spot
+        m.world.set_state(1, State(Pose2D(*p), 0.0, m.cmds[1].omega if k else 0.0))
+        out = policy.brake(m, 1, mf.repair_command(m, 1, obs), obs)
+        if out.v > 0:
+            break
+        turn = mf.escape_turn(m, 1, obs)
+        assert turn.v == 0.0 and abs(turn.omega) > 0
+        m.cmds[1] = turn
+        p = kin_step(p, turn.as_array(), m.dt_control, m.limits.model)
+    else:
+        pytest.fail("the repairer never turned to a step the check lets through")
+    # the step it takes now leads away from the wall point
+    nxt = kin_step(p, out.as_array(), m.dt, m.limits.model)
+    assert math.hypot(*(nxt[:2] - wall)) > math.hypot(*(p[:2] - wall))
+
+
+def test_reacquisition_ignores_the_detections_other_links_explain():
+    """After a cut, a pair of detections agreeing in range restarts the link's filter. The
+    robots at the far ends (here robot 0 behind robot 1) are detected too and can make such a
+    pair: those detections are explained by the healthy neighbouring link's estimate and are
+    left out, and the detection of the robot across the cut link is kept."""
+    from chainscout.core.se2 import relative
+    from chainscout.estimation.detection import DetectorParams, detect_robots
+
+    m = _mission([{"kind": "link-loss", "robots": [1, 2], "start": 4.0, "end": 9.0}], 14.0)
+    while m.t < 9.05:
+        m.step()
+    sc = m.scenario
+    det = DetectorParams(robot_radius=sc.team.radius, scan_range_sigma=sc.lidar.noise_std)
+    dets = detect_robots(
+        m.scans[1], det, grid=m.known, distance_field=m.known.distance_to_obstacles()
+    )
+    P = m.true_poses()
+    behind, across = relative(P[1], P[0])[:2], relative(P[1], P[2])[:2]
+
+    def near(d, xy):
+        return math.hypot(*(np.asarray(d.centre) - xy)) < 0.2
+
+    assert any(near(d, behind) for d in dets) and any(near(d, across) for d in dets)
+    kept = mf._unexplained(m, 1, 2, dets)
+    assert not any(near(d, behind) for d in kept)
+    assert any(near(d, across) for d in kept)
+    # robot 2's own far neighbour (robot 3) likewise, from link 2's filter
+    dets2 = detect_robots(
+        m.scans[2], det, grid=m.known, distance_field=m.known.distance_to_obstacles()
+    )
+    ahead = relative(P[2], P[3])[:2]
+    kept2 = mf._unexplained(m, 2, 1, dets2)
+    assert len(kept2) < len(dets2) and not any(near(d, ahead) for d in kept2)
+    # a candidate pose is judged by the teammates beyond the link it puts on detections. Say
+    # robot 1 also saw robot 3 (here robot 2 hides it): the true pose of robot 2 puts robot 3
+    # on that detection; a pose turned by 90 degrees about robot 1 puts nobody anywhere and
+    # leaves it unexplained, so reacquire refuses that pair
+    from dataclasses import replace
+
+    a = next(d for d in kept if near(d, across))
+    b = next(d for d in kept2 if near(d, relative(P[2], P[1])[:2]))
+    seen3 = replace(a, centre=relative(P[1], P[3])[:2])
+    true = relative(P[1], P[2])
+    n, left = mf._support(m, 1, true, (a, b), [a, seen3], [b])
+    c, s_ = math.cos(math.pi / 2), math.sin(math.pi / 2)
+    wrong = np.array(
+        [c * true[0] - s_ * true[1], s_ * true[0] + c * true[1], true[2] + math.pi / 2]
+    )
+    n_w, left_w = mf._support(m, 1, wrong, (a, b), [a, seen3], [b])
+    assert (n, left) == (1, 0) and (n_w, left_w) == (0, 1)
+
+
+def test_a_repairer_without_progress_plans_afresh_before_it_gives_up():
+    """5 s without coming 5 cm closer: the repairer first gets a fresh shortest way from where
+    it stands (``REPAIR_REPLANS`` times), and only then stands where it is."""
+    m = _mission(
+        [{"kind": "robot-loss", "robots": 0, "start": 0.0, "end": ".inf", "once_monitor": True}],
+        30.0,
+    )
+    while not m.done and not mf.repairing(m, 1):
+        m.step()
+    rep = m._repair
+    goal = np.asarray(rep["goals"][rep["move"]])
+    for k in range(mf.REPAIR_REPLANS):
+        d = math.hypot(*(m.world.pose(1).xy - goal))
+        rep["best"] = (d, m.t - 5.01)  # as if it had stood for 5 s
+        mf.step_repair(m)
+        assert mf.repairing(m, 1) and rep["replans"][1] == k + 1
+        assert "gave_up" not in rep
+        # the fresh way runs from where the robot stands to its goal
+        np.testing.assert_allclose(rep["path"][-1], goal)
+        assert math.hypot(*(rep["path"][0] - m.world.pose(1).xy)) < 0.2
+    rep["best"] = (math.hypot(*(m.world.pose(1).xy - goal)), m.t - 5.01)
+    mf.step_repair(m)
+    assert rep.get("gave_up") == [1] and not mf.repairing(m, 1)
