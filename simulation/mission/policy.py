@@ -265,7 +265,35 @@ def control(m) -> None:
         else:
             cmd = follow(m, i, state, obs)
         m.cmds[i] = brake(m, i, cmd, obs)
+    if sc.control.last_step_check:
+        teammates_check(m)
     m._waiting = waiting
+
+
+def teammates_check(m) -> None:
+    """The last check between teammates on their NEW commands: each robot's own check saw the
+    others at their last velocities, so two robots braking towards each other could both step
+    in. Over the control period, a robot whose step closes on a teammate it would then be
+    within ``control.brake_margin`` of turns on the spot instead."""
+    if m.n < 2:
+        return
+    sc = m.scenario
+    P = m.true_poses()
+    nxt = np.array([kin_step(P[i], m.cmds[i].as_array(), m.dt_control, m.limits.model)
+                    for i in range(m.n)])  # fmt: skip
+    reach = 2.0 * sc.team.radius + sc.control.brake_margin
+    for i in range(m.n):
+        c = m.cmds[i]
+        if c.v == 0.0 and c.vy == 0.0:
+            continue
+        others = np.delete(np.arange(m.n), i)
+        d_now = np.hypot(*(P[others, :2] - P[i, :2]).T)
+        d_next = np.hypot(*(nxt[others, :2] - nxt[i, :2]).T)
+        # its own step closes on them: measured against where they stand now
+        closer = np.hypot(*(P[others, :2] - nxt[i, :2]).T) < d_now
+        if np.any((d_next < reach) & (d_next < d_now) & closer):
+            m.mode_counts["brake"] += 1
+            m.cmds[i] = Command(0.0, c.omega, 0.0)
 
 
 def waiting_robots(m) -> list[bool]:

@@ -335,3 +335,32 @@ def test_a_repairer_without_progress_plans_afresh_before_it_gives_up():
     rep["best"] = (math.hypot(*(m.world.pose(1).xy - goal)), m.t - 5.01)
     mf.step_repair(m)
     assert rep.get("gave_up") == [1] and not mf.repairing(m, 1)
+
+
+def test_teammates_closing_on_their_new_commands_both_turn_on_the_spot():
+    """Each robot's own last check sees its teammates at their last velocities; the check on
+    the new commands stops two robots that would both step into each other, and leaves a robot
+    moving away alone."""
+    from chainscout.core.types import Command, Pose2D, State
+    from chainscout.simulation.mission import policy
+
+    m = _mission([], 5.0)
+    r = m.scenario.team.radius
+    gap = 2 * r + 0.04  # clear now, within the brake margin after both step 0.3 m/s closer
+    m.world.set_state(0, State(Pose2D(2.0, 2.0, 0.0)))
+    m.world.set_state(1, State(Pose2D(2.0 + gap, 2.0, math.pi)))
+    m.world.set_state(2, State(Pose2D(5.0, 2.0, 0.0)))
+    m.cmds = [Command(0.3, 0.1, 0.0), Command(0.3, -0.2, 0.0), Command(0.4, 0.0, 0.0)]
+    m.cmds += [Command.stop() for _ in range(m.n - 3)]
+    policy.teammates_check(m)
+    assert m.cmds[0].v == 0.0 and m.cmds[0].omega == 0.1  # turns on the spot
+    assert m.cmds[1].v == 0.0 and m.cmds[1].omega == -0.2
+    assert m.cmds[2].v == 0.4  # far from everyone
+    # one backing away more slowly than the other comes: only the one closing is stopped
+    m.cmds[0], m.cmds[1] = Command(0.3, 0.0, 0.0), Command(-0.1, 0.0, 0.0)
+    policy.teammates_check(m)
+    assert m.cmds[0].v == 0.0 and m.cmds[1].v == -0.1
+    # one backing away as fast as the other comes keeps the gap: nothing to stop
+    m.cmds[0], m.cmds[1] = Command(0.3, 0.0, 0.0), Command(-0.3, 0.0, 0.0)
+    policy.teammates_check(m)
+    assert m.cmds[0].v == 0.3 and m.cmds[1].v == -0.3
