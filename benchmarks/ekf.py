@@ -200,17 +200,23 @@ def make_peer(params, pose, cov):
     return f
 
 
+def _start(sim: dict, prior_sigma):
+    """The prior covariance and the simulated measurements grouped by step, for one run."""
+    cov0 = np.diag([prior_sigma[0] ** 2, prior_sigma[0] ** 2, prior_sigma[1] ** 2])
+    by_step = {}
+    for k, kind, z in sim["meas"]:
+        by_step.setdefault(k, []).append((kind, z))
+    return cov0, by_step
+
+
 def run_peer(sim: dict, params, prior_sigma=(0.05, 0.05)):
     """:func:`run_filter` with filterpy's EKF driven as documented (no gating); ``x``, ``P``."""
     truth, odo, dt = sim["truth"], sim["odometry"], sim["dt"]
-    cov0 = np.diag([prior_sigma[0] ** 2, prior_sigma[0] ** 2, prior_sigma[1] ** 2])
+    cov0, by_step = _start(sim, prior_sigma)
     f = make_peer(params, truth[0], cov0)
     T = len(truth)
     xs, Ps = np.empty((T, 3)), np.empty((T, 3, 3))
     xs[0], Ps[0] = f.x, f.P
-    by_step = {}
-    for k, kind, z in sim["meas"]:
-        by_step.setdefault(k, []).append((kind, z))
     for k in range(1, T):
         u = (*odo[k - 1, :4], dt)
         f.predict(u=(*u, params))
@@ -222,10 +228,11 @@ def run_peer(sim: dict, params, prior_sigma=(0.05, 0.05)):
 
 def peer_step_update(f, kind, z):
     """filterpy ``update`` of one detection of ``kind``, heading wrapped after it."""
+    from chainscout.core.angles import wrap_angle
     from chainscout.estimation.relative_ekf import residual
 
     f.update(z, peer_hjacobian, peer_hx, args=(kind,), hx_args=(kind,), residual=residual)
-    f.x[2] = (f.x[2] + math.pi) % (2 * math.pi) - math.pi
+    f.x[2] = wrap_angle(f.x[2])
 
 
 def run_filter(sim: dict, params, lean: bool = True, prior_sigma=(0.05, 0.05)):
@@ -240,14 +247,11 @@ def run_filter(sim: dict, params, lean: bool = True, prior_sigma=(0.05, 0.05)):
 
     truth, odo, dt = sim["truth"], sim["odometry"], sim["dt"]
     cls = LeanRelativeEKF if lean else RelativeEKF
-    cov0 = np.diag([prior_sigma[0] ** 2, prior_sigma[0] ** 2, prior_sigma[1] ** 2])
+    cov0, by_step = _start(sim, prior_sigma)
     f = cls(params, truth[0], cov0, 0.0)
     T = len(truth)
     xs, Ps = np.empty((T, 3)), np.empty((T, 3, 3))
     xs[0], Ps[0] = f.x, f.P
-    by_step = {}
-    for k, kind, z in sim["meas"]:
-        by_step.setdefault(k, []).append((kind, z))
     nis = []
     for k in range(1, T):
         f.predict_to(k * dt, *odo[k - 1, :4])
