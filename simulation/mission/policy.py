@@ -19,8 +19,7 @@ from chainscout.core.kinematics import rollout
 from chainscout.core.kinematics import step as kin_step
 from chainscout.core.se2 import compose
 from chainscout.core.types import Command, Pose2D, State
-from chainscout.formation.chain import grid_line_of_sight
-from chainscout.simulation.mission import estimate, evade, faults
+from chainscout.simulation.mission import estimate, evade, faults, sensing
 from chainscout.simulation.mission.constants import (
     STATUS_EXPLORED,
     STATUS_REACHED,
@@ -123,13 +122,10 @@ def recover(m) -> None:
     lead = m.n - 1
     forgotten = m.mapper.forget_occupied(m.world.pose(lead).xy, sc.exploration.recovery_radius)
     m.planner_recoveries[-1]["cells_forgotten"] = forgotten
-    m.known = m.mapper.grid()
-    m._known_dist = None
-    m._los = grid_line_of_sight(m.known, sc.chain.los_margin, sc.chain.unknown_blocks)
+    sensing.refresh_known(m)
     m.planner.reset()
     m.decision = None
     m._recover_at = None
-    m._replan_check = True
 
 
 def obstacles(m, i: int):

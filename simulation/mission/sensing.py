@@ -59,10 +59,17 @@ def sense(m, force: bool = False) -> None:
         for s in m._pending_scans:
             m.mapper.update(s)
         m._pending_scans.clear()
-        m.known = m.mapper.grid()
-        m._known_dist = None
-        m._los = grid_line_of_sight(m.known, sc.chain.los_margin, sc.chain.unknown_blocks)
-        m._replan_check = True
+        refresh_known(m)
+
+
+def refresh_known(m) -> None:
+    """Take the mapper's grid as the known map, drop what was derived from the old one and
+    have the leader's planner look at it."""
+    sc = m.scenario
+    m.known = m.mapper.grid()
+    m._known_dist = None
+    m._los = grid_line_of_sight(m.known, sc.chain.los_margin, sc.chain.unknown_blocks)
+    m._replan_check = True
 
 
 def track_targets(m) -> None:

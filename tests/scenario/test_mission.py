@@ -257,3 +257,37 @@ def test_a_lone_robot_on_the_static_route_reaches_the_goal():
     assert goal_gap <= m.scenario.exploration.goal_tolerance + 0.05
     # it drove the planned route, not a detour
     assert s["robots"][0]["path_length_m"] < 1.2 * m.route.length_m
+
+
+def test_a_recovery_hold_ends_with_the_map_around_the_leader_forgotten_and_a_new_plan():
+    """After the hold of a clear-and-replan recovery the occupied cells near the leader are
+    unknown again, the planner starts afresh, and the next scans map the real walls back."""
+    from chainscout.simulation.mission import Mission, policy
+    from chainscout.simulation.scenario import resolve_scenario
+
+    sc = resolve_scenario("demo").with_overrides(sim={"max_time": 5.0, "seed": 0})
+    m = Mission(sc, record_frames=False)
+    m.reset()
+    for _ in range(20):
+        m.step()
+    lead = m.n - 1
+    xy = m.world.pose(lead).xy
+    rad = sc.exploration.recovery_radius
+
+    def occupied_near(grid):
+        rc = np.argwhere(grid.occupied_mask)
+        return int(np.sum(np.hypot(*(grid.cell_to_world(rc) - xy).T) < rad - grid.resolution))
+
+    before = occupied_near(m.known)
+    assert before > 0
+    m.planner_recoveries.append({"time_s": m.t, "status": "unreachable"})
+    m._recover_at = m.t + 1.0
+    policy.decide_leader(m)
+    assert m._recover_at is not None  # still holding
+    m._recover_at = m.t
+    policy.decide_leader(m)
+    assert m._recover_at is None and m.planner_recoveries[-1]["cells_forgotten"] >= before
+    assert m.decision is not None  # planned afresh on the cleared map
+    for _ in range(6):
+        m.step()
+    assert occupied_near(m.known) > 0  # the walls it sees are mapped again
