@@ -68,6 +68,11 @@ META_COLUMNS = (
     "version_casadi",
     "code_revision",
 )
+# Columns that are text whatever they look like: a hex digest such as "1234e567..." would
+# otherwise read back as a number.
+TEXT_COLUMNS = frozenset(
+    {"run_id", "scenario", "runner", "status", "error", "scenario_sha", "code_revision"}
+)
 # Columns that measure the machine, not the run (left out when runs are compared): wall-clock
 # timings of any kind and the versions.
 TIMING_SUFFIXES = (
@@ -604,7 +609,11 @@ class ResultsTable:
                 if name not in self.columns:
                     self.columns.append(name)
             for raw in reader:
-                row = {k: decode(v) for k, v in raw.items() if k is not None and v is not None}
+                row = {
+                    k: (v if k in TEXT_COLUMNS and v != "" else decode(v))
+                    for k, v in raw.items()
+                    if k is not None and v is not None
+                }
                 if row.get("run_id"):
                     self.rows[str(row["run_id"])] = row
 

@@ -129,6 +129,16 @@ def test_results_table_round_trip_is_atomic(tmp_path):
     assert back.rows["a"]["x"] == 1.25 and back.rows["a"]["flag"] is True
     assert back.rows["a"]["none"] is None and back.rows["b"]["error"] == "boom, with comma"
     assert back.done_ids() == {"a", "b"} and back.done_ids(include_failed=False) == {"a"}
+    # hex digests that look like numbers stay text (run ids are 16 hex digits)
+    t.add({"run_id": "1234567890123456", "seed": 2, "status": "success", "scenario_sha": "12e4"})
+    t.add({"run_id": "123e456789012345", "seed": 3, "status": "success", "code_revision": "0012"})
+    t.save()
+    back = ResultsTable(tmp_path / RESULTS_FILE)
+    assert set(back.rows) == {"a", "b", "1234567890123456", "123e456789012345"}
+    assert all(isinstance(r["run_id"], str) for r in back.rows.values())
+    assert back.rows["1234567890123456"]["scenario_sha"] == "12e4"
+    assert back.rows["123e456789012345"]["code_revision"] == "0012"
+    assert back.rows["123e456789012345"]["seed"] == 3
 
 
 def test_sequential_sweep_records_failures_and_skips_done(tmp_path):
