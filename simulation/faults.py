@@ -276,6 +276,11 @@ class FaultsConfig:
         are then not used to clear space.
     repair_timeout : float
         A chain repair not done after this long is given up, s.
+    backlog : float
+        Longest cut of a link over which each robot keeps the odometry it could not share, s:
+        when the link returns within it, the odometry is sent and the follower's filter is
+        predicted again over the cut from where it stood when the link went. ``0``: nothing is
+        kept and the filter waits for a mutual detection to restart.
     """
 
     events: tuple[FaultEvent, ...] = ()
@@ -287,6 +292,7 @@ class FaultsConfig:
     stale_trace: float = 0.08
     suspect_window: float = 5.0
     repair_timeout: float = 90.0
+    backlog: float = 30.0
 
     def __post_init__(self):
         _need(
@@ -307,6 +313,11 @@ class FaultsConfig:
         ):
             v = getattr(self, name)
             _need(math.isfinite(v) and v > 0, f"faults.{name}", f"must be > 0, got {v!r}")
+        _need(
+            math.isfinite(self.backlog) and self.backlog >= 0,
+            "faults.backlog",
+            f"must be >= 0 s, got {self.backlog!r}",
+        )
         for i, ev in enumerate(self.events):
             ev.check(f"faults.events[{i}]")
 

@@ -74,9 +74,10 @@ def run_faults(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str,
     """One run (a sweep runner). Returns the mission's status and contacts, whether the outputs
     were complete (the summary has every fault field), and per kind: ``links_restored`` and
     ``time_to_restore_s`` (robot-loss: from the loss to every chain link holding again),
-    ``stale_during`` and ``nees_back_s`` / ``nees_back_5s`` (link-loss: the follower's estimate
-    of the link flagged stale while cut; time after the return until its NEES is back in bound
-    for a second), ``fallbacks`` (solver-failure)."""
+    ``stale_during``, ``nees_back_s`` / ``nees_back_5s`` and ``fresh_back_s`` /
+    ``fresh_back_5s`` (link-loss: the follower's estimate of the link flagged stale while cut;
+    time after the return until its NEES is back in bound for a second, and until it is also
+    fresh again), ``fallbacks`` (solver-failure)."""
     from chainscout.simulation.mission import Mission
 
     t0 = time.perf_counter()
@@ -126,12 +127,15 @@ def run_faults(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str,
             repair_note=rep.get("note"),
         )
     if method == "link-loss":
-        back = ev.get("nees_back_s")
+        back, fresh = ev.get("nees_back_s"), ev.get("fresh_back_s")
         row.update(
             link_returned=ev.get("ended_s") is not None,
             stale_during=ev.get("stale_during"),
             nees_back_s=back,
             nees_back_5s=back is not None and back <= NEES_WINDOW,
+            fresh_back_s=fresh,
+            fresh_back_5s=fresh is not None and fresh <= NEES_WINDOW,
+            backlog_replayed=int(ev.get("backlog_replayed", 0)),
         )
     if method == "lidar-dropout":
         row.update(
@@ -199,7 +203,9 @@ def _target(kind: str, rs, base) -> str:
             f"stale during the cut {_frac(r.get('stale_during') for r in ok)}; NEES back in "
             f"bound within {NEES_WINDOW:.0f} s {_frac(r.get('nees_back_5s') for r in ret)} of "
             f"the runs whose link returned before the end "
-            f"(median {_median(r.get('nees_back_s') for r in ret)} s)"
+            f"(median {_median(r.get('nees_back_s') for r in ret)} s); fresh again (a "
+            f"detection accepted) and in bound within {NEES_WINDOW:.0f} s "
+            f"{_frac(r.get('fresh_back_5s') for r in ret)}"
         )
     if kind == "lidar-dropout":
         same = [r.get("status") == base.get(r.get("seed")) for r in ok if r.get("seed") in base]

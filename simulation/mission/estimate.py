@@ -74,11 +74,22 @@ def estimate(m) -> None:
             continue
         # a link between two monitors keeps filtering: a monitor turns on the spot to face
         # its successor, which a frozen link would miss
+        vy = (P[i, 4] * scale[i][0], P[i + 1, 4] * scale[i + 1][0])
         if faults.link_cut(m, i):
+            faults.keep_backlog(m, i, loc, (odo[i], odo[i + 1], *vy))
             faults.predict_cut(m, i, loc, odo[i])
         else:
+            back = faults.take_backlog(m, i)
+            if back is not None:
+                # the link is back with the odometry it could not carry: predict the filter
+                # again from where the cut found it, as it would have been predicted
+                loc.filters[i + 1] = back[0]
+                for odo_a, odo_b, vy_a, vy_b in back[1]:
+                    if m.limits.model == "mecanum":
+                        lateral_step(m, loc, i, vy_a, vy_b)
+                    loc.predict(m.dt, odo_a, {i + 1: odo_b})
             if m.limits.model == "mecanum":
-                lateral_step(m, loc, i, P[i, 4] * scale[i][0], P[i + 1, 4] * scale[i + 1][0])
+                lateral_step(m, loc, i, *vy)
             loc.predict(m.dt, odo[i], {i + 1: odo[i + 1]})
             if scanned:
                 used = m.detections_used

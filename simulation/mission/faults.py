@@ -16,7 +16,10 @@ their sensors and links, and how the team notices and handles them.
 * ``link-loss`` (and a lost robot's links): the follower's filter is predicted with its own
   odometry only, the predecessor standing, and its covariance grows by the motion the
   predecessor could have made (:func:`predict_cut`). The filter is kept running while the link is stale, also between two standing
-  monitors, so detections bring it back once the link returns.
+  monitors, so detections bring it back once the link returns. A link-loss cut no longer than
+  ``faults.backlog`` keeps both robots' odometry (:func:`keep_backlog`): when the link returns the
+  filter is predicted again over the cut from where the cut found it (:func:`take_backlog`);
+  after a longer cut it restarts from a mutual detection (:func:`reacquire`).
 * Staleness (:func:`check_estimate`): an estimate is stale when its filter has had no accepted
   update for ``faults.stale_after`` s while predicted, or the trace of its position covariance
   exceeds ``faults.stale_trace``. With faults configured, the fusion refuses the views of
@@ -41,6 +44,7 @@ is set by :func:`reset`.
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -93,6 +97,7 @@ def reset(m) -> None:
     m._recovering = set()  # links kept estimating after a cut until fresh again
     m._cut_since = {}  # link -> when its current cut began
     m._linkloss = set()  # links cut by a link-loss (not by a lost robot)
+    m._backlog = {}  # link -> the filter as the cut found it and the odometry kept since
     watched = {ev.robots[0] for ev in m.scenario.faults.expanded() if ev.kind == LINK_LOSS}
     watched |= {min(ev.robots) for ev in m.scenario.faults.expanded() if ev.kind == LINK_LOSS}
     m.nees_log = {i: [] for i in sorted(watched) if i < n_links}
@@ -163,6 +168,16 @@ def _count(m, kind: str, robot: int, what: str, n: int = 1) -> None:
     for e in m.fault_log:
         if e["event"].kind == kind and robot in e["event"].robots and _live(e):
             e["counts"][what] = e["counts"].get(what, 0) + n
+
+
+def _count_link(m, i: int, what: str) -> None:
+    """Count ``what`` on the latest link-loss of link ``i`` that has begun (it may have ended:
+    what happens when the link returns belongs to it)."""
+    for e in reversed(m.fault_log):
+        ev = e["event"]
+        if ev.kind == LINK_LOSS and min(ev.robots) == i and e["begun_s"] is not None:
+            e["counts"][what] = e["counts"].get(what, 0) + 1
+            return
 
 
 # -- physics -------------------------------------------------------------------------------------
@@ -277,6 +292,39 @@ def predict_cut(m, i: int, loc, odo_i) -> None:
     m._recovering.add(i)
 
 
+def keep_backlog(m, i: int, loc, step: tuple) -> None:
+    """During a link-loss cut of link ``i``, keep what the link could not carry: the filter as
+    the cut found it and, per step, ``step = (odo_i, odo_j, vy_i, vy_j)``, the odometry of both
+    robots (each robot still has its own). A cut longer than ``faults.backlog`` drops it."""
+    if i not in m._linkloss or m.fault_cfg.backlog <= 0:
+        return
+    b = m._backlog.get(i)
+    if b is None:
+        f = loc.filters.get(i + 1)
+        if f is None or not f.initialised:
+            return
+        # called before this step's prediction: the filter as the link left it
+        b = m._backlog[i] = {"filter": copy.deepcopy(f), "steps": [], "since": m.t}
+    if b["steps"] is None:
+        return
+    if m.t - b["since"] > m.fault_cfg.backlog:
+        b["steps"] = None  # overflow: the filter waits for a mutual detection instead
+        return
+    b["steps"].append(step)
+
+
+def take_backlog(m, i: int):
+    """When link ``i`` is back: the filter as the cut found it and the odometry of the cut
+    (the caller predicts it again over those steps), or ``None``. The link then leaves the
+    re-acquisition (:func:`reacquire`): its prior is an ordinary odometry prediction."""
+    b = m._backlog.pop(i, None)
+    if b is None or b["steps"] is None:
+        return None
+    m._recovering.discard(i)
+    _count_link(m, i, "backlog_replayed")
+    return b["filter"], b["steps"]
+
+
 def reacquire(m, i: int, loc) -> bool:
     """After a cut, restart link ``i``'s widely uncertain filter from a mutual detection.
 
@@ -335,7 +383,7 @@ def reacquire(m, i: int, loc) -> bool:
         return True
     f.initialise_from_detections(best[1].z, best[2].z, time=m.t)
     m.detections_used += 2
-    _count(m, LINK_LOSS, i, "reacquired")
+    _count_link(m, i, "reacquired")
     return True
 
 
@@ -857,25 +905,30 @@ def _repair_dict(r: dict) -> dict:
 
 
 def _link_loss_outcome(m, ev, e) -> dict:
-    """Stale during the cut; time after the link returned until the estimate was fresh again
-    with its NEES in bound (:data:`NEES_BOUND`), and stayed so for a second."""
+    """Stale during the cut; after the link returned, the time until the NEES of the estimate
+    was in bound (:data:`NEES_BOUND`) and stayed so for a second (``nees_back_s``), and until
+    it was also fresh again, i.e. a detection had been accepted (``fresh_back_s``)."""
     i = min(ev.robots)
     log = m.nees_log.get(i, [])
     if e["begun_s"] is None or not log:
-        return {"stale_during": None, "nees_back_s": None}
+        return {"stale_during": None, "nees_back_s": None, "fresh_back_s": None}
     t0, t1 = e["begun_s"], e["ended_s"] if e["ended_s"] is not None else math.inf
     during = [s for t, _, s in log if t0 <= t < t1]
     out = {"stale_during": bool(during) and any(during)}
     if math.isinf(t1):
-        out["nees_back_s"] = None
+        out.update(nees_back_s=None, fresh_back_s=None)
         return out
     after = [(t, v, s) for t, v, s in log if t >= t1]
-    back = None
-    for j, (t, _v, _s) in enumerate(after):
-        if all(w <= NEES_BOUND and not st for tt, w, st in after[j:] if tt <= t + 1.0):
-            back = t - t1
-            break
-    out["nees_back_s"] = back
+
+    def first(fresh: bool):
+        for j, (t, _v, _s) in enumerate(after):
+            window = [(w, st) for tt, w, st in after[j:] if tt <= t + 1.0]
+            if all(w <= NEES_BOUND and not (fresh and st) for w, st in window):
+                return t - t1
+        return None
+
+    out["nees_back_s"] = first(False)
+    out["fresh_back_s"] = first(True)
     out["nees_max_after"] = max((v for t, v, _ in after if t <= t1 + 5.0), default=None)
     return out
 

@@ -81,6 +81,40 @@ def test_link_loss_makes_the_estimate_stale_and_it_recovers_after():
     assert not any(s for t, s in stale if t_back <= t <= t_back + 1.0)
 
 
+def _trace_around_return(backlog: float):
+    sc = resolve_scenario("demo").with_overrides(
+        faults={
+            "events": [{"kind": "link-loss", "robots": [1, 2], "start": 4.0, "end": 9.0}],
+            "backlog": backlog,
+        },
+        sim={"max_time": 10.0, "seed": 0},
+    )
+    m = Mission(sc, record_frames=False)
+    m.reset()
+    out = {}
+    while not m.done:
+        m.step()
+        f = m.ekf[1].filters[2]
+        P = m.true_poses()
+        e = relative(P[1], P[2]) - np.asarray(f.x)
+        e[2] = (e[2] + math.pi) % (2 * math.pi) - math.pi
+        out[round(m.t, 3)] = (float(f.P[0, 0] + f.P[1, 1]), float(e @ np.linalg.solve(f.P, e)))
+    return out, m.summary()["faults"][0]
+
+
+def test_link_loss_backlog_predicts_the_cut_again_when_the_link_returns():
+    kept, ev = _trace_around_return(30.0)
+    none, ev0 = _trace_around_return(0.0)
+    cut_end = kept[8.9][0]
+    assert none[8.9][0] == pytest.approx(cut_end)  # the same cut either way
+    # with the odometry of the cut, the step after the return has an ordinary prior: a small
+    # fraction of the cut's grown covariance, and consistent with the truth
+    assert kept[9.0][0] < 0.05 * cut_end and kept[9.0][1] <= mf.NEES_BOUND
+    assert ev["backlog_replayed"] == 1 and "reacquired" not in ev
+    # without it the filter, as wide as the cut left it, restarts from a mutual detection
+    assert "backlog_replayed" not in ev0 and ev0["reacquired"] == 1
+
+
 def test_lidar_dropout_never_puts_nan_in_the_map_or_the_controllers():
     m = _mission(
         [{"kind": "lidar-dropout", "robots": 3, "start": 0.5, "end": 10.0, "nan_inf": 0.05}], 8.0
