@@ -933,6 +933,15 @@ def _link_loss_outcome(m, ev, e) -> dict:
     return out
 
 
+def pending(m) -> bool:
+    """A fault the team has still to handle: a robot lost and not yet noticed, or a repair on
+    its way. The mission does not end on everyone standing while one is (a monitor lost as the
+    last robot stood would otherwise never be noticed)."""
+    if not m.faults_on:
+        return False
+    return any(r not in m.lost_noticed for r in m.lost) or repair_active(m)
+
+
 def repair_active(m) -> bool:
     """A repairer is on its way (or the links it restores do not hold yet)."""
     return m.faults_on and m._repair is not None and m._repair.get("arrived_s") is None

@@ -101,6 +101,8 @@ def check_stall(m, P: np.ndarray) -> None:
 
 
 def check_done(m) -> None:
+    if m.chain.all_stopped and faults.pending(m) and m.t < m.scenario.sim.max_time - 1e-9:
+        return  # a lost robot to notice or a repair under way first
     if m.chain.all_stopped and turning_monitors(m):
         # everyone stands; monitors still turning towards their successors get up to
         # sim.settle_time more to do so (they only rotate on the spot)
