@@ -249,7 +249,29 @@ class GridExplorer(abc.ABC):
         if heading_hint is not None and not math.isfinite(heading_hint):
             raise ValueError(f"heading_hint must be finite rad, got {heading_hint!r}")
         self.heading_hint = heading_hint
+        self.goal_filter = None
+        self.path_filter = None
         self.reset()
+
+    def restrict(self, goal_filter=None, path_filter=None) -> None:
+        """Restrict exploration (goal unknown) to some local goals and paths.
+
+        Parameters
+        ----------
+        goal_filter : callable, optional
+            ``goal_filter(cells) -> mask``: ``cells`` ``(K, 2)`` candidate local goals
+            ``(row, col)``, ``mask`` ``(K,)`` bool, True where a goal is admissible.
+        path_filter : callable, optional
+            ``path_filter(path) -> bool``: False refuses a planned :class:`Path` (its local goal is
+            then marked failed and another is chosen).
+
+        ``None`` for both lifts the restriction. With no admissible goal left the status is
+        ``explored`` (everything in the restricted set is explored). The current path is
+        dropped, so the next :meth:`step` chooses under the new rule.
+        """
+        self.goal_filter = goal_filter
+        self.path_filter = path_filter
+        self._path = None
 
     def reset(self) -> None:
         """Forget the path, the goal and the visited/failed memory."""
@@ -423,7 +445,10 @@ class GridExplorer(abc.ABC):
             if isinstance(out, str):
                 return out, "nothing reachable left to explore" if out == EXPLORED else ""
             local, path = out
-            if len(path) <= 1 and local != goal_cell:
+            refused = (
+                self.path_filter is not None and local != goal_cell and not self.path_filter(path)
+            )
+            if refused or (len(path) <= 1 and local != goal_cell):
                 # no progress possible towards this local goal: remember it and choose again
                 self._mark_failed(local)
                 if goal_cell is not None:
@@ -746,6 +771,9 @@ class ExploratoryAStar(GridExplorer):
         d = np.hypot(rr - cur[0], cc - cur[1])
         inside = d <= rad_cells
         rr, cc, d, g = rr[inside], cc[inside], d[inside], g[inside]
+        if rr.size and self.goal_filter is not None:
+            ok = np.asarray(self.goal_filter(np.column_stack([rr, cc])), dtype=bool)
+            rr, cc, d, g = rr[ok], cc[ok], d[ok], g[ok]
         if rr.size:
             score = d / rad_cells + p.gain_weight * g / g.max()
             score -= p.visited_penalty * self._visited[rr, cc]
@@ -765,6 +793,9 @@ class ExploratoryAStar(GridExplorer):
                 width = 3 * p.robot_radius if p.min_frontier is None else p.min_frontier
                 trip = max(math.ceil(width / known.resolution - 1e-9), 1)
                 far = open_ & (gain >= trip)
+            if far.any() and self.goal_filter is not None:
+                fc = np.argwhere(far)
+                far[tuple(fc[~np.asarray(self.goal_filter(fc), dtype=bool)].T)] = False
             if not far.any():
                 return EXPLORED
             j = int(np.argmin(np.where(far, ctg, np.inf)))

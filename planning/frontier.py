@@ -59,6 +59,9 @@ class FrontierExplorer(GridExplorer):
         free = (grid.data >= 0) & (grid.data < 50)
         lab, _ = ndimage.label(free)
         f = frontier_mask(known) & (lab == lab[cur]) & ~self._failed
+        if f.any() and self.goal_filter is not None:
+            fc = np.argwhere(f)
+            f[tuple(fc[~np.asarray(self.goal_filter(fc), dtype=bool)].T)] = False
         if not f.any():
             return EXPLORED
         labels, n = ndimage.label(f, structure=np.ones((3, 3), dtype=bool))

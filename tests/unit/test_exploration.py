@@ -253,3 +253,82 @@ def test_abandoning_a_local_goal_replans_elsewhere_but_never_fails_the_goal():
     assert not pl._failed.any()
     dec = pl.step(_grid(free), _pose((5, 5)), goal)
     assert dec.replanned and dec.status == MOVING
+
+
+def _reach_world():
+    """True map: a corridor (y 2.8-3.2 m) from x = 0.2 m to 9.7 m with a room above it
+    (x 1.2-3.0 m, y 3.2-5.8 m); walls elsewhere."""
+    d = np.full((60, 100), OCCUPIED, np.int8)
+    d[28:32, 2:97] = FREE
+    d[32:58, 12:30] = FREE
+    return _grid(d)
+
+
+def _explore_restricted(restrict: bool, anchor=(1.0, 3.0), max_steps=400):
+    """Explore the reach world from x = 1.5 m, revealing the true map within the scan range;
+    returns the positions passed, the status and the reach predicate."""
+    from chainscout.core.raycast import visible_cells
+    from chainscout.formation.chain import ChainParams, grid_line_of_sight, within_reach
+
+    true = _reach_world()
+    known = np.full(true.shape, UNKNOWN, np.int8)
+    params = ChainParams(d_robot=3.0, distance_margin=0.2, reach_margin=0.3, los_margin=0.05)
+    pl = ExploratoryAStar(_params(scan_range=1.2))
+    state = {}
+
+    def goals_ok(cells):
+        g = _grid(known)
+        return within_reach(anchor, g.cell_to_world(cells), params, state["los"])
+
+    def path_ok(path):
+        return bool(within_reach(anchor, path.points, params, state["los"]).all())
+
+    if restrict:
+        pl.restrict(goals_ok, path_ok)
+    cell = (30, 15)
+    passed = [np.array([(cell[1] + 0.5) * RES, (cell[0] + 0.5) * RES])]
+    status = MOVING
+    for _ in range(max_steps):
+        seen = visible_cells(true.occupied_mask, RES, true.origin, passed[-1], 1.2)
+        known[seen] = true.data[seen]
+        g = _grid(known)
+        state["los"] = grid_line_of_sight(g, params.los_margin)
+        dec = pl.step(g, _pose(cell), None)
+        status = dec.status
+        if dec.done:
+            break
+        k, _ = follow_path(dec.path, dec.index, 2)
+        for c in dec.path.cells[dec.index + 1 : k + 1]:
+            passed.append(g.cell_to_world(c))
+        cell = tuple(int(v) for v in dec.path.cells[k])
+    return np.array(passed), status, true, params
+
+
+def test_reach_restricted_exploration_never_breaks_the_last_link():
+    from chainscout.core.raycast import line_of_sight
+
+    anchor = np.array([1.0, 3.0])
+    pts, status, true, params = _explore_restricted(True)
+    assert status == EXPLORED
+    lim = params.d_robot - params.distance_margin - params.reach_margin
+    d = np.hypot(*(pts - anchor).T)
+    assert d.max() < lim
+    assert all(line_of_sight(true.occupied_mask, RES, true.origin, anchor, p) for p in pts)
+    # it did explore what it could reach: into the room and along the corridor to its reach
+    assert pts[:, 1].max() > 4.0
+    assert pts[:, 0].max() > 2.8
+    assert d.max() > lim - 0.3
+    # without the restriction the same planner leaves the link's reach
+    free_pts, _, _, _ = _explore_restricted(False)
+    assert np.hypot(*(free_pts - anchor).T).max() > lim + 1.0
+
+
+def test_restrict_none_lifts_the_filters():
+    pl = ExploratoryAStar(_params())
+    pl.restrict(lambda cells: np.zeros(len(cells), bool), lambda path: False)
+    g = _grid(_corridor())
+    assert pl.step(g, _pose((50, 50)), None).status == EXPLORED
+    pl2 = ExploratoryAStar(_params())
+    pl2.restrict(lambda cells: np.zeros(len(cells), bool))
+    pl2.restrict(None, None)
+    assert pl2.step(g, _pose((50, 50)), None).status == MOVING
