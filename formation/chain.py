@@ -37,6 +37,7 @@ MOVING = "moving"
 MONITOR = "monitor"
 
 TRIGGERS = ("entered", "point", "time")
+PLACEMENTS = ("coverage", "link")
 
 REASON_TRIGGER = "tail-trigger"
 REASON_VIEW = "leaving-view"
@@ -45,6 +46,10 @@ REASON_CHAIN_LIMIT = "chain-limit"
 REASON_SETTLED = "settled"
 REASON_BLOCKED = "blocked"
 REASON_REPAIR = "repair"
+REASON_COVERAGE = "coverage-best"
+
+MAX_HOLDS = 50
+"""Holds of the leader exploring in reach before it stops for good (``chain-limit``)."""
 
 LineOfSight = Callable[[np.ndarray, np.ndarray], bool]
 """``los(a_xy, b_xy) -> bool``: True when the segment a-b is unobstructed (with margin)."""
@@ -90,6 +95,36 @@ class ChainParams:
     deploy : bool
         Robots become monitors by the rules above; ``False``: none does until the leader's
         exploration ends (a lone robot, or a convoy that only travels).
+    placement : str
+        ``coverage``: a robot other than the tail stops at the point of its way (its recent
+        positions and the route ahead) with the best marginal expected coverage among those
+        that keep the link (:mod:`.deployment`), never later than the link rule; ``link``:
+        where its link is about to break (the rule alone).
+    candidate_spacing : float
+        Spacing of the candidate points along the way, m.
+    candidates_behind : float
+        How far back along its own trail a robot's past positions stay candidates, m.
+    score_every : float
+        Time between two scorings of the candidates, s.
+    min_gain : float
+        A best candidate adding less expected coverage than this does not stop a robot early, m^2.
+    accept_fraction : float
+        Once the best point is behind a robot, it stops where its own gain reaches this
+        fraction of the best, in (0, 1].
+    arrive_radius : float
+        A robot has arrived at its best point within this distance, m.
+    ahead_bonus : float
+        Candidates ahead of a robot score ``1 + ahead_bonus`` times their gain: from there the
+        chain still reaches further, and what lies beyond them is still unknown (>= 0).
+    min_spacing : float
+        Candidates closer than this to the monitor behind are not taken (a robot stopping right
+        behind a monitor spends the chain's reach for the few cells the monitor does not see), m.
+    explore_in_reach : bool
+        When the leader is the last robot moving, it explores the frontiers it can reach
+        without breaking its link to the last monitor (held when a step would break it) and
+        ends ``explored-in-reach``; ``False``: it stops there (``chain-limit``).
+    reach_margin : float
+        Extra margin under ``d_robot`` for the leader's goals and paths in reach, m.
     """
 
     trigger: str = "entered"
@@ -105,6 +140,17 @@ class ChainParams:
     horizon_steps: int = 10
     unknown_blocks: bool = True
     deploy: bool = True
+    placement: str = "coverage"
+    candidate_spacing: float = 0.3
+    candidates_behind: float = 1.0
+    score_every: float = 0.5
+    min_gain: float = 1.0
+    accept_fraction: float = 0.85
+    arrive_radius: float = 0.25
+    min_spacing: float = 1.5
+    ahead_bonus: float = 0.25
+    explore_in_reach: bool = True
+    reach_margin: float = 0.3
 
     def __post_init__(self):
         _need(
@@ -115,6 +161,27 @@ class ChainParams:
         for name in ("entered_distance", "time_s", "distance_margin", "angle_margin", "los_margin"):
             v = getattr(self, name)
             _need(bool(np.isfinite(v) and v >= 0), name, f"must be >= 0, got {v!r}")
+        _need(
+            self.placement in PLACEMENTS,
+            "placement",
+            f"must be one of {', '.join(PLACEMENTS)}; got {self.placement!r}",
+        )
+        for name in ("candidates_behind", "min_gain", "reach_margin", "min_spacing", "ahead_bonus"):
+            v = getattr(self, name)
+            _need(bool(np.isfinite(v) and v >= 0), name, f"must be >= 0, got {v!r}")
+        for name in ("candidate_spacing", "score_every", "arrive_radius"):
+            v = getattr(self, name)
+            _need(bool(np.isfinite(v) and v > 0), name, f"must be > 0, got {v!r}")
+        _need(
+            bool(0 < self.accept_fraction <= 1),
+            "accept_fraction",
+            f"must be in (0, 1], got {self.accept_fraction!r}",
+        )
+        _need(
+            self.reach_margin + self.distance_margin < self.d_robot,
+            "reach_margin",
+            f"plus chain.distance_margin must be < chain.d_robot ({self.d_robot})",
+        )
         for name in ("point_radius", "d_robot"):
             v = getattr(self, name)
             _need(bool(np.isfinite(v) and v > 0), name, f"must be > 0, got {v!r}")
@@ -216,6 +283,21 @@ def link_holds(
     return all(los(origin, p) for p in pts)
 
 
+def within_reach(monitor_xy, xy, params: ChainParams, los: LineOfSight) -> np.ndarray:
+    """Which points ``xy`` (``(K, 2)``, m) the last monitor at ``monitor_xy`` keeps in reach:
+    closer than ``d_robot`` less ``distance_margin`` and ``reach_margin`` (Eq. 25) and in line of
+    sight on the known map. The field of view (Eq. 23) is left out: a standing monitor turns to
+    face its successor, and the supervisor's per-step check holds the leader while it turns.
+    """
+    pts = np.asarray(xy, dtype=float).reshape(-1, 2)
+    m = np.asarray(monitor_xy, dtype=float).reshape(-1)[:2]
+    lim = params.d_robot - params.distance_margin - params.reach_margin
+    ok = np.hypot(pts[:, 0] - m[0], pts[:, 1] - m[1]) < lim
+    for j in np.flatnonzero(ok):
+        ok[j] = los(m, pts[j])
+    return ok
+
+
 def tail_triggered(params: ChainParams, tail_xy, travelled_m: float, time_s: float) -> bool:
     """Whether the tail's deployment trigger holds.
 
@@ -247,8 +329,9 @@ class ChainEvent:
     robot : int
         Robot index (0 = tail).
     reason : str
-        ``tail-trigger``, ``leaving-view``, ``exploration-ended``, ``chain-limit``, ``settled`` or
-        ``blocked`` (the convoy made no progress and the rearmost mover stopped where it stood).
+        ``tail-trigger``, ``leaving-view``, ``coverage-best`` (at its best point),
+        ``exploration-ended``, ``chain-limit``, ``settled``, ``blocked`` (the convoy made no
+        progress and the rearmost mover stopped where it stood) or ``repair``.
     pose : tuple of float
         Pose where it stopped ``(x, y, theta)``, m and rad.
     """
@@ -309,6 +392,8 @@ class ChainSupervisor:
         # the chain from the tail: index order until a lost robot is dropped (:meth:`drop`)
         # or a robot is moved into another place (:meth:`move_to`)
         self.order = list(range(self.n))
+        self.held = False
+        self.holds = 0
 
     # -- queries ------------------------------------------------------------------------------
     @property
@@ -377,6 +462,9 @@ class ChainSupervisor:
         travelled,
         los: LineOfSight,
         leader_done: bool = False,
+        *,
+        stop_here: bool = False,
+        hold_last: bool = False,
     ) -> list[ChainEvent]:
         """One decision tick.
 
@@ -395,6 +483,13 @@ class ChainSupervisor:
             Line-of-sight predicate on the known map.
         leader_done : bool
             The leader's exploration has ended (it stops now).
+        stop_here : bool
+            The rearmost moving robot (not the tail) stands at its best point
+            (``placement: coverage``): it stops now if its link holds and its successor's does
+            from it, over their predicted steps.
+        hold_last : bool
+            When the leader is the last robot moving and its link is about to break, it is
+            held (:attr:`held` is set; the caller stops it and plans again) instead of stopped.
 
         Returns
         -------
@@ -403,6 +498,7 @@ class ChainSupervisor:
         """
         P = np.asarray(poses, dtype=float).reshape(self.n, 3)
         out: list[ChainEvent] = []
+        self.held = False
         lead = self.n - 1
         if leader_done and self.roles[lead] == MOVING:
             out.append(self._stop(lead, time_s, REASON_EXPLORATION, P[lead]))
@@ -427,8 +523,21 @@ class ChainSupervisor:
             return out
         pred = np.vstack([P[k, :2][None], np.asarray(predictions[k], dtype=float).reshape(-1, 2)])
         if not link_holds(P[behind], pred, self.params, los):
+            if k == lead and hold_last and self.holds < MAX_HOLDS:
+                self.held = True
+                self.holds += 1
+                return out
             reason = REASON_CHAIN_LIMIT if k == lead else REASON_VIEW
             out.append(self._stop(k, time_s, reason, P[k]))
+        elif stop_here:
+            f = self.successor(k)
+            if f is None or link_holds(
+                P[k],
+                np.vstack([P[f, :2][None], np.asarray(predictions[f], dtype=float).reshape(-1, 2)]),
+                self.params,
+                los,
+            ):
+                out.append(self._stop(k, time_s, REASON_COVERAGE, P[k]))
         return out
 
     def stop_blocked(self, time_s: float, poses) -> ChainEvent | None:
