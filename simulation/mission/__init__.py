@@ -61,6 +61,7 @@ summary; :mod:`.outputs` the files.
 from chainscout.simulation.mission.constants import (
     STATUS_CHAIN_LIMIT,
     STATUS_EXPLORED,
+    STATUS_EXPLORED_IN_REACH,
     STATUS_REACHED,
     STATUS_RUNNING,
     STATUS_TIMEOUT,
@@ -85,6 +86,7 @@ from chainscout.simulation.mission.setup import (
 __all__ = [
     "STATUS_CHAIN_LIMIT",
     "STATUS_EXPLORED",
+    "STATUS_EXPLORED_IN_REACH",
     "STATUS_REACHED",
     "STATUS_RUNNING",
     "STATUS_TIMEOUT",

@@ -22,6 +22,7 @@ from chainscout.core.types import Command, Pose2D, State
 from chainscout.simulation.mission import estimate, evade, faults, sensing
 from chainscout.simulation.mission.constants import (
     STATUS_EXPLORED,
+    STATUS_EXPLORED_IN_REACH,
     STATUS_REACHED,
     STATUS_TIMEOUT,
     STATUS_UNREACHABLE,
@@ -80,7 +81,9 @@ def decide_leader(m) -> None:
     if not (m._replan_check or m.decision is None):
         return
     m._replan_check = False
-    goal = m.goal_xy if sc.exploration.mode == "goal-known" else None
+    # exploring within the chain's reach, the leader no longer heads for the goal (only, at the
+    # end, for the best place it found)
+    goal = m.goal_xy if sc.exploration.mode == "goal-known" and not m._in_reach else m._reach_goal
     t0 = _time.perf_counter()
     try:
         dec = m.planner.step(m.known, m.world.pose(lead), goal)
@@ -95,7 +98,7 @@ def decide_leader(m) -> None:
     if dec.path is not None:
         m.leader_path = dec.path.points[dec.index :]
     status = dec.status
-    if goal is None and m.goal_xy is not None and status == "moving":
+    if goal is None and m.goal_xy is not None and status == "moving" and not m._in_reach:
         # mode (b): the target is found once the LiDAR has seen its cell
         gc = m.known.world_to_cell(m.goal_xy)
         if m.known.is_free(gc):
@@ -108,7 +111,13 @@ def decide_leader(m) -> None:
         m.leader_path = None
         m.planner_recoveries.append({"time_s": round(m.t, 3), "status": status})
         return
-    if status in (STATUS_REACHED, STATUS_EXPLORED, STATUS_UNREACHABLE):
+    if m._in_reach and status in (STATUS_EXPLORED, STATUS_REACHED, STATUS_UNREACHABLE):
+        from chainscout.simulation.mission.supervise import reach_ended
+
+        status = reach_ended(m, status)
+        if status is None:
+            return  # on its way to the best place it found
+    if status in (STATUS_REACHED, STATUS_EXPLORED, STATUS_EXPLORED_IN_REACH, STATUS_UNREACHABLE):
         m.leader_done_status = status
         m.leader_done_time = m.t
     elif status == STATUS_TIMEOUT:

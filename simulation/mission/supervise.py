@@ -2,6 +2,16 @@
 a deadlocked convoy deploys instead of timing out, and the status is set once all stand (or at
 ``sim.max_time``).
 
+With ``chain.placement: coverage`` the rearmost moving robot's candidate points (its last
+``chain.candidates_behind`` metres and the convoy's route ahead: the leader's trail and planned
+path) are scored every ``chain.score_every`` by marginal expected coverage on the known map
+(:mod:`chainscout.formation.deployment`); the robot stops at the best one that keeps its link.
+With ``chain.explore_in_reach`` the leader, once the last robot moving, is held (not stopped)
+where its link to the last monitor is about to break; from then on it explores only the frontiers
+that link reaches (:func:`enter_reach`; a step that would break the link holds it again and it
+plans anew), and at the end goes back to the place of its way since it was the last robot moving
+with the best expected coverage (:func:`reach_ended`).
+
 Functions over a :class:`~chainscout.simulation.mission.Mission` ``m``; the state they keep on it
 is set by :func:`reset`.
 """
@@ -15,16 +25,31 @@ import numpy as np
 from chainscout.core.angles import wrap_angle
 from chainscout.core.kinematics import rollout
 from chainscout.core.types import Command, State
+from chainscout.formation.chain import link_holds, within_reach
+from chainscout.formation.deployment import Candidate, CoverageScorer, choose_stop, route_candidates
 from chainscout.simulation.mission import faults
 from chainscout.simulation.mission.constants import STATUS_CHAIN_LIMIT, STATUS_TIMEOUT
 
 
 def reset(m) -> None:
-    """No stall yet: progress is measured from the line-up."""
+    """No stall yet: progress is measured from the line-up; no candidate scored yet."""
     m._stopped_at = None
     m._stall_ref = m.true_poses()[:, :2].copy()
     m._stall_t = 0.0
     m.stalls = 0
+    c = m.scenario.chain
+    m._in_reach = False
+    m._reach_goal = None
+    m._reach_from = None
+    m.leader_holds = 0
+    m._dep = {"robot": None}
+    m._scorer = (
+        CoverageScorer(m.scenario.lidar.max_range)
+        if c.placement == "coverage" or c.explore_in_reach
+        else None
+    )
+    m._scored_monitors = set()
+    m.deploy_scoring_time = 0.0
 
 
 def predictions(m) -> list[np.ndarray]:
@@ -47,11 +72,26 @@ def supervise(m) -> None:
     leader_done = m.leader_done_status is not None
     # while a repairer drives back to a lost monitor's place, nobody else deploys
     repairing = faults.repair_active(m)
-    events = (
-        []
-        if repairing
-        else m.chain.update(m.t, P, predictions(m), m.travelled, m._los, leader_done)
-    )
+    events = []
+    c = m.scenario.chain
+    if not repairing:
+        if m._reach_from is None and m.chain.lowest_moving == m.n - 1:
+            # the leader is the last robot moving: its places from here on are candidates
+            m._reach_from = max(len(m.trails[m.n - 1]) - 1, 0)
+        stop_here = coverage_advice(m, P)
+        events = m.chain.update(
+            m.t,
+            P,
+            predictions(m),
+            m.travelled,
+            m._los,
+            leader_done,
+            stop_here=stop_here,
+            hold_last=c.explore_in_reach and m.leader_done_status is None,
+        )
+        if m.chain.held:
+            hold_leader(m)
+            enter_reach(m)
     for ev in events:
         m.cmds[ev.robot] = Command.stop()
         # the robot stands now: its body velocity is zero from this instant
@@ -68,6 +108,187 @@ def supervise(m) -> None:
                 m.world.set_state(ev.robot, State(m.world.pose(ev.robot)))
                 if m.scans[ev.robot] is not None:
                     m.monitor_scans[ev.robot].append(m.scans[ev.robot])
+
+
+def coverage_advice(m, P: np.ndarray) -> bool:
+    """Whether the rearmost moving robot stands at its best coverage point now (see
+    :func:`chainscout.formation.deployment.choose_stop`); scores its candidates every
+    ``chain.score_every``."""
+    import time as _time
+
+    c = m.scenario.chain
+    if c.placement != "coverage" or not c.deploy:
+        return False
+    k = m.chain.lowest_moving
+    if k is None:
+        return False
+    behind = m.chain.predecessor(k)
+    if behind is None or not m.chain.is_monitor(behind):
+        return False
+    if k == m.n - 1 and c.explore_in_reach:
+        return False  # the leader uses its reach instead (enter_reach)
+    st = m._dep
+    if st["robot"] != k:
+        st.clear()
+        st.update(robot=k, best=None, cur_gain=0.0, next_t=m.t)
+    if m.t + 1e-9 >= st["next_t"]:
+        st["next_t"] = m.t + c.score_every
+        t0 = _time.perf_counter()
+        score_candidates(m, k, behind, P)
+        m.deploy_scoring_time += _time.perf_counter() - t0
+    best = st["best"]
+    if best is None:
+        return False
+    res2 = m.known.resolution**2
+    return choose_stop(
+        [best],
+        st["cur_gain"],
+        min_gain=c.min_gain / res2,
+        accept_fraction=c.accept_fraction,
+        reach=c.arrive_radius,
+        dist_to_best=math.hypot(P[k, 0] - best.xy[0], P[k, 1] - best.xy[1]),
+    )
+
+
+def score_candidates(m, k: int, behind: int, P: np.ndarray) -> None:
+    """Score robot ``k``'s candidates (its recent positions and the route ahead that keep the
+    link to ``behind``) and keep the best seen so far in ``m._dep``."""
+    c = m.scenario.chain
+    lead = m.n - 1
+    sc = m._scorer
+    # the map changes every few ticks: cached views are renewed every two scorings, not each time
+    version = int(m.t / (2.0 * c.score_every) + 1e-9)
+    for i in m.chain.monitors:
+        key = (i, round(float(P[i, 0]), 2), round(float(P[i, 1]), 2))
+        if key not in m._scored_monitors:
+            m._scored_monitors.add(key)
+            sc.add_monitor(m.known, P[i, :2], version)
+    parts = [np.asarray(m.trails[lead], dtype=float).reshape(-1, 2), P[lead, :2][None]]
+    if m.leader_path is not None and len(m.leader_path):
+        parts.append(np.asarray(m.leader_path, dtype=float).reshape(-1, 2))
+    xy, arc = route_candidates(np.vstack(parts), P[k, :2], c.candidate_spacing, c.candidates_behind)
+    st = m._dep
+    old = st["best"]
+    if old is not None:
+        j = int(np.argmin(np.hypot(*(xy - np.asarray(old.xy)).T))) if len(xy) else 0
+        xy = np.vstack([xy, np.asarray(old.xy)[None]])
+        arc = np.append(arc, arc[j] if len(arc) > 1 else -1.0)
+    # the robot's own place too: its gain is what stopping now would add
+    xy = np.vstack([P[k, :2][None], xy])
+    arc = np.concatenate([[0.0], arc])
+    d = np.hypot(*(xy - P[behind, :2]).T)
+    ok = (d < c.d_robot - c.distance_margin) & (d >= c.min_spacing)
+    ok &= m.known.is_free(m.known.world_to_cell(xy)) & m.known.in_bounds(m.known.world_to_cell(xy))
+    for j in np.flatnonzero(ok):
+        ok[j] = link_holds(P[behind], xy[j][None], c, m._los)
+    # ahead, the robot must get there with its link holding all the way: only the run of
+    # candidates from its place up to the first one that breaks the link counts
+    ahead = np.flatnonzero(arc[1:] >= 0) + 1
+    order = ahead[np.argsort(arc[ahead], kind="stable")]
+    broken = np.flatnonzero(~ok[order])
+    if broken.size:
+        # and the supervisor checks the predicted steps beyond where it stands: a point closer
+        # to the break than that look-ahead would stop the robot before it gets there
+        look = m.scenario.team.v_max * c.horizon_steps * m.dt
+        end = arc[order[broken[0]]] - look
+        ok[order[broken[0] :]] = False
+        ok[order[arc[order] > end]] = False
+    gains = np.zeros(len(xy))
+    if ok.any():
+        gains[ok] = sc.gains(m.known, xy[ok], version)
+    gains = np.where(arc > 0, (1.0 + c.ahead_bonus) * gains, gains)
+    st["cur_gain"] = float(gains[0]) if ok[0] else 0.0
+    if not ok.any():
+        st["best"] = None
+        return
+    j = int(np.argmax(np.where(ok, gains, -np.inf)))
+    st["best"] = Candidate((float(xy[j, 0]), float(xy[j, 1])), float(gains[j]), float(arc[j]))
+
+
+def enter_reach(m) -> None:
+    """The leader, the last robot moving, was held at the end of its link: from now on it explores
+    only what its link to the last monitor reaches (``chain.explore_in_reach``)."""
+    c = m.scenario.chain
+    lead = m.n - 1
+    if (
+        m._in_reach
+        or not (c.explore_in_reach and c.deploy)
+        or m.leader_done_status is not None
+        or m.chain.lowest_moving != lead
+    ):
+        return
+    mon = m.chain.predecessor(lead)
+    if mon is None or not m.chain.is_monitor(mon):
+        return
+    m._in_reach = True
+    anchor = m.world.pose(mon).xy.copy()
+
+    def goals_ok(cells) -> np.ndarray:
+        return within_reach(anchor, m.known.cell_to_world(np.asarray(cells)), c, m._los)
+
+    def path_ok(path) -> bool:
+        pts = np.asarray(path.points, dtype=float)
+        # every other point and the end: consecutive cells of a path are a cell apart
+        return bool(within_reach(anchor, np.vstack([pts[::2], pts[-1:]]), c, m._los).all())
+
+    m.planner.restrict(goals_ok, path_ok)
+    m.leader_path = None
+    m._replan_check = True
+
+
+def reach_ended(m, status: str) -> str | None:
+    """The leader's exploration in reach ended with ``status``. When a place it passed since
+    (within reach of the last monitor) adds clearly more expected coverage than where it stands,
+    it plans back there (``None``: keep going); otherwise, or once back, the mission's leader
+    status is ``explored-in-reach``."""
+    from chainscout.simulation.mission.constants import STATUS_EXPLORED_IN_REACH
+
+    c = m.scenario.chain
+    lead = m.n - 1
+    if m._reach_goal is not None or m._scorer is None:
+        return STATUS_EXPLORED_IN_REACH
+    P = m.true_poses()
+    mon = m.chain.predecessor(lead)
+    trail = np.vstack([np.asarray(m.trails[lead][m._reach_from :], dtype=float).reshape(-1, 2)])
+    xy = np.vstack([P[lead, :2][None], trail])
+    ok = within_reach(P[mon, :2], xy, c, m._los)
+    ok &= m.known.is_free(m.known.world_to_cell(xy))
+    ok[0] = True
+    version = ("reach", m.t)
+    for i in m.chain.monitors:
+        key = (i, round(float(P[i, 0]), 2), round(float(P[i, 1]), 2))
+        if key not in m._scored_monitors:
+            m._scored_monitors.add(key)
+            m._scorer.add_monitor(m.known, P[i, :2], version)
+    gains = np.full(len(xy), -np.inf)
+    gains[ok] = m._scorer.gains(m.known, xy[ok], version)
+    j = int(np.argmax(gains))
+    if (
+        j == 0
+        or gains[j] * c.accept_fraction <= gains[0]
+        or gains[j] * m.known.resolution**2 < (c.min_gain)
+    ):
+        return STATUS_EXPLORED_IN_REACH
+    m._reach_goal = xy[j].copy()
+    m.planner.restrict(None, None)
+    m.planner.reset()
+    m.leader_path = None
+    m._replan_check = True
+    return None
+
+
+def hold_leader(m) -> None:
+    """The leader's next steps would break its link: it stands (as a robot turning into a monitor
+    does) and its planner gives up this local goal and chooses again."""
+    lead = m.n - 1
+    m.leader_holds += 1
+    m.cmds[lead] = Command.stop()
+    s = m.world.robots[lead]
+    m.world.set_state(lead, State(s.pose, 0.0, 0.0, 0.0))
+    if hasattr(m.planner, "abandon_local_goal"):
+        m.planner.abandon_local_goal()
+    m.leader_path = None
+    m._replan_check = True
 
 
 def check_stall(m, P: np.ndarray) -> None:
