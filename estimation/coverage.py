@@ -180,6 +180,61 @@ def coverage(
     )
 
 
+class CoverageTracker:
+    """Coverage of a map by a changing set of monitors, kept incrementally.
+
+    Each monitor's visible cells (:func:`core.raycast.visible_cells`, as :func:`visibility_map`)
+    are cast once per place it stands at and cached under the key the caller gives it (e.g. the
+    robot and its rounded pose); :meth:`fraction` unions the views of the keys it is given.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+        The map seen (unknown cells block like walls).
+    max_range : float
+        Sensor range, m.
+    fov : float
+        Field of view, rad.
+    """
+
+    def __init__(self, grid: OccupancyGrid, max_range: float, fov: float = 2 * np.pi):
+        self.grid = grid
+        self.max_range = float(max_range)
+        self.fov = float(fov)
+        self._blocked = grid.occupied_mask | grid.unknown_mask
+        self._views: dict = {}
+
+    def view(self, key, pose) -> np.ndarray:
+        """Flat indices of the cells a monitor at ``pose`` (``[x, y(, theta)]``, m, rad) sees."""
+        if key not in self._views:
+            p = np.asarray(pose, dtype=float).ravel()
+            g = self.grid
+            mask = visible_cells(
+                self._blocked,
+                g.resolution,
+                g.origin,
+                p[:2],
+                self.max_range,
+                self.fov,
+                float(p[2]) if len(p) > 2 else 0.0,
+            )
+            self._views[key] = np.flatnonzero(mask)
+        return self._views[key]
+
+    def seen(self, items) -> np.ndarray:
+        """``(H * W,)`` bool: cells seen by the monitors ``items`` (pairs ``(key, pose)``)."""
+        out = np.zeros(self.grid.rows * self.grid.cols, dtype=bool)
+        for key, pose in items:
+            out[self.view(key, pose)] = True
+        return out
+
+    def fraction(self, items, area: np.ndarray) -> float:
+        """Fraction of the cells of ``area`` (``(H, W)`` bool) seen by the monitors ``items``."""
+        a = np.asarray(area, dtype=bool).ravel()
+        n = int(a.sum())
+        return float(np.count_nonzero(self.seen(items) & a) / n) if n else 0.0
+
+
 def write_coverage_png(path, grid: OccupancyGrid, result: CoverageResult, monitors=None) -> Path:
     """PNG of the map: walls black, seen reachable cells green, unseen reachable cells red."""
     # a bare Figure renders with Agg without touching pyplot's global backend

@@ -37,7 +37,8 @@ def write_outputs(m, out_dir, animation: bool = True) -> dict[str, Path]:
         disc_tracks=tracks,
         start=m.start_xy,
         goal=m.goal_xy,
-        title=f"{m.scenario.name}: {m.status}, t = {m.t:.1f} s, {len(mons)} monitors",
+        title=f"{m.scenario.name}: {m.status}, t = {m.t:.1f} s, {len(mons)} monitors"
+        + telemetry.coverage_caption(m),
         robot_radius=m.scenario.team.radius,
         disc_radius=m.scenario.dynamic.radius,
     )

@@ -33,6 +33,50 @@ def reset(m) -> None:
     m._wall = 0.0
     m._final = None
     m._reach = None
+    m.coverage_curve = []
+    m._cov_next = 0.0
+    m._cov_true = None
+
+
+COVERAGE_EVERY_S = 1.0
+"""Mission time between two samples of the coverage curve, s."""
+
+
+def _monitor_items(m, P: np.ndarray, digits: int = 3) -> list:
+    mons = m.chain.monitors
+    if m.faults_on:
+        mons = [i for i in mons if i not in m.lost]
+    # a monitor's view is cast again only when it stands somewhere else (a relay that moved)
+    return [((i, *np.round(P[i], digits).tolist()), P[i]) for i in mons]
+
+
+def sample_coverage(m) -> None:
+    """One point of the coverage curve: the monitors' coverage of the reachable TRUE free area
+    (views cached per place) and of the free part of the KNOWN map (cast on the map as it is
+    now), ``[t, true_fraction, known_fraction]``."""
+    from chainscout.estimation.coverage import CoverageTracker
+
+    sc = m.scenario
+    P = m.true_poses()
+    if m._cov_true is None:
+        m._cov_true = CoverageTracker(m.true_grid, sc.lidar.max_range, sc.lidar.fov)
+    items = _monitor_items(m, P)
+    true_f = m._cov_true.fraction(items, reachable(m)) if items else 0.0
+    known_f = 0.0
+    if items:
+        kt = CoverageTracker(m.known, sc.lidar.max_range, sc.lidar.fov)
+        known_f = kt.fraction(items, m.known.free_mask)
+    m.coverage_curve.append([round(float(m.t), 3), true_f, known_f])
+
+
+def curve_t90(curve, final: float | None) -> float | None:
+    """First time (s) the true coverage reached 90 % of ``final`` (``None`` without one)."""
+    if not curve or final is None or final <= 0:
+        return None
+    for t, f, _ in curve:
+        if f >= 0.9 * final - 1e-12:
+            return float(t)
+    return None
 
 
 def record(m) -> None:
@@ -41,6 +85,9 @@ def record(m) -> None:
     m.times.append(m.t)
     m.states.append(S)
     m.roles.append(list(m.chain.roles))
+    if m.t + 1e-9 >= m._cov_next:
+        sample_coverage(m)
+        m._cov_next += COVERAGE_EVERY_S
     if m.world.disc_states:
         m.disc_tracks.append(np.array([st.xy for st in m.world.disc_states]))
     links = m.chain.links(S[:, :3], partial(true_los, m))
@@ -169,6 +216,26 @@ def finish(m) -> dict:
     return out
 
 
+def curve(m) -> list:
+    """The coverage curve with a last point at the end of the mission."""
+    c = [list(p) for p in m.coverage_curve]
+    if not c or c[-1][0] < round(float(m.t), 3):
+        sample_coverage(m)
+        c.append(list(m.coverage_curve.pop()))
+    return c
+
+
+def coverage_caption(m) -> str:
+    """Second line of map.png's title: final coverage and when 90 % of it was reached."""
+    fin = finish(m)
+    if fin["coverage"] is None:
+        return ""
+    f = fin["coverage"].fraction
+    t90 = curve_t90(curve(m), f)
+    when = "" if t90 is None else f", 90 % of it by t = {t90:.0f} s"
+    return f"\ncoverage {100 * f:.1f} % of the reachable area{when}"
+
+
 def summary(m) -> dict:
     """Every metric of the run (see the CLI docs); JSON-ready."""
     from chainscout.core.metrics import trajectory_metrics
@@ -223,6 +290,18 @@ def summary(m) -> dict:
         "contacts_passive": int(m.contacts_passive),
         "min_time_to_collision_s": float(m.min_ttc) if np.isfinite(m.min_ttc) else None,
         "coverage_fraction": None if fin["coverage"] is None else fin["coverage"].fraction,
+        # every COVERAGE_EVERY_S and at the end: [t, true fraction, known-map fraction]
+        "coverage_curve": curve(m),
+        "coverage_t90_s": curve_t90(
+            curve(m), None if fin["coverage"] is None else fin["coverage"].fraction
+        ),
+        "deployment": {
+            "placement": m.scenario.chain.placement,
+            "coverage_stops": sum(e.reason == "coverage-best" for e in m.chain.events),
+            "explore_in_reach": bool(m._in_reach),
+            "leader_holds": int(m.leader_holds),
+            "returned_to_best": m._reach_goal is not None,
+        },
         "explored_fraction": explored_fraction(m),
         "los_link_fraction": float(np.mean(links)) if links else None,
         "formation_error_rms_m": float(np.sqrt(np.mean(m.form_err_sq))) if m.form_err_sq else None,

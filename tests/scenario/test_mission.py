@@ -75,15 +75,28 @@ def test_same_seed_same_summary(open_run):
     assert a == b
 
 
-def test_short_sight_limits_the_chain():
+@pytest.mark.parametrize("explore_in_reach", [False, True])
+def test_short_sight_limits_the_chain(explore_in_reach):
     sc = open_room(
-        chain={"d_robot": 1.3, "distance_margin": 0.1},
+        chain={
+            "d_robot": 1.3,
+            "distance_margin": 0.1,
+            "reach_margin": 0.1,
+            "placement": "link",
+            "explore_in_reach": explore_in_reach,
+        },
         dynamic={"count": 0},
         sim={"max_time": 40.0},
     )
     m, s = run(sc, localisation="truth")
-    assert s["status"] == "chain-limit"
-    assert s["chain_events"][-1]["reason"] == "chain-limit"
+    if explore_in_reach:
+        # the leader, held at the end of its link, explores what the link reaches, then stands
+        assert s["status"] == "explored-in-reach"
+        assert s["chain_events"][-1]["reason"] == "exploration-ended"
+        assert s["deployment"]["leader_holds"] >= 1
+    else:
+        assert s["status"] == "chain-limit"
+        assert s["chain_events"][-1]["reason"] == "chain-limit"
     assert_safe_and_chained(m, s)
     P = np.array([r["final_pose"] for r in s["robots"]])
     gaps = np.hypot(*np.diff(P[:, :2], axis=0).T)
@@ -291,3 +304,19 @@ def test_a_recovery_hold_ends_with_the_map_around_the_leader_forgotten_and_a_new
     for _ in range(6):
         m.step()
     assert occupied_near(m.known) > 0  # the walls it sees are mapped again
+
+
+def test_coverage_curve_sampled_every_second_ends_at_the_final_coverage(open_run):
+    _, s = open_run
+    c = np.array(s["coverage_curve"])
+    assert c.shape[1] == 3 and len(c) >= 3
+    t = c[:, 0]
+    assert t[0] == 0.0 and np.all(np.diff(t[:-1]) == pytest.approx(1.0))
+    assert t[-1] == pytest.approx(s["sim_time_s"])
+    assert c[0, 1] == 0.0  # nobody stands at the start
+    assert c[-1, 1] == pytest.approx(s["coverage_fraction"])
+    assert np.all((c[:, 1:] >= 0) & (c[:, 1:] <= 1))
+    assert c[-1, 2] > 0  # the monitors see part of the free known map
+    t90 = s["coverage_t90_s"]
+    assert t90 is not None and c[t == t90, 1][0] >= 0.9 * s["coverage_fraction"] - 1e-12
+    assert np.all(c[t < t90, 1] < 0.9 * s["coverage_fraction"])
