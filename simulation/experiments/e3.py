@@ -80,11 +80,15 @@ def run_e3(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
     ``params["method"]``; see :data:`E3_ENTRIES`) on map ``seed``, then the greedy reference with
     the same monitor count.
 
+    The team size is the scenario's (``--set team.n_robots=8`` for another); the greedy
+    reference places as many monitors as the mission ended with.
+
     Returns
     -------
     dict
-        Mission ``status``, monitors used, LOS-link fraction, explored fraction, final coverage of
-        the monitors, the greedy placement's coverage and the ratio of the two.
+        Mission ``status``, team size, monitors used, LOS-link fraction, explored fraction, final
+        coverage of the monitors, the greedy placement's coverage and the ratio of the two, when
+        90 % of the final coverage was reached, and the deployment's counts.
     """
     from chainscout.estimation.coverage import coverage
     from chainscout.simulation.mission import Mission
@@ -136,6 +140,11 @@ def run_e3(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
         "contacts_active": int(summary["contacts_active"]),
         "contacts_passive": int(summary["contacts_passive"]),
         "sim_time_s": float(summary["sim_time_s"]),
+        # when the true coverage reached 90 % of its final value, s
+        "coverage_t90_s": summary.get("coverage_t90_s"),
+        "placement": sc.chain.placement,
+        "coverage_stops": int(summary["deployment"]["coverage_stops"]),
+        "leader_holds": int(summary["deployment"]["leader_holds"]),
         "monitor_poses": json.dumps(np.round(poses, 3).tolist()),
         "greedy_positions": json.dumps(np.round(greedy, 3).tolist()),
         "wall_time_s": time.perf_counter() - t0,

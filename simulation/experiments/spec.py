@@ -158,6 +158,7 @@ E3 = Experiment(
         "coverage_fraction",
         "greedy_coverage_fraction",
         "coverage_vs_greedy",
+        "coverage_t90_s",
         "sim_time_s",
     ),
     labels={
@@ -167,6 +168,7 @@ E3 = Experiment(
         "coverage_fraction": "coverage",
         "greedy_coverage_fraction": "greedy coverage",
         "coverage_vs_greedy": "coverage / greedy",
+        "coverage_t90_s": "90 % coverage by (s)",
         "sim_time_s": "time (s)",
     },
     claim=(

@@ -74,3 +74,20 @@ def test_e3_quick_cli(tmp_path):
             assert r["los_link_fraction"] > 0.5
     text = (out / "report.md").read_text()
     assert "greedy coverage" in text and "coverage / greedy" in text
+
+
+@pytest.mark.slow
+def test_coverage_deployment_reaches_a_measured_fraction_of_greedy():
+    from chainscout.simulation.experiments import run_e3
+
+    # paper-150 map of seed 1003 from the south-west corner: measured 0.223 coverage against the
+    # greedy placement's 0.370 (0.60) with the coverage placement and the leader in reach
+    row = run_e3("paper-150-dynamic", 1003, {"entry": "sw-ne", "output.animation": False})
+    assert row["placement"] == "coverage"
+    assert row["status"] == "explored-in-reach"
+    assert row["monitors"] == 5
+    assert row["coverage_vs_greedy"] >= 0.55
+    assert row["coverage_fraction"] >= 0.20
+    assert row["los_link_fraction"] >= 0.995
+    assert row["contacts_active"] == 0
+    assert 0 < row["coverage_t90_s"] <= row["sim_time_s"]
