@@ -125,6 +125,11 @@ class ChainParams:
         ends ``explored-in-reach``; ``False``: it stops there (``chain-limit``).
     reach_margin : float
         Extra margin under ``d_robot`` for the leader's goals and paths in reach, m.
+    relay_distance : float
+        Once every robot stands, each monitor after the tail may move up to this far forward
+        along the convoy's route to a place adding at least ``min_gain`` more expected coverage,
+        keeping both its links (distance and line of sight on the known map), m; 0: no relay
+        moves.
     """
 
     trigger: str = "entered"
@@ -151,6 +156,7 @@ class ChainParams:
     ahead_bonus: float = 0.25
     explore_in_reach: bool = True
     reach_margin: float = 0.3
+    relay_distance: float = 1.0
 
     def __post_init__(self):
         _need(
@@ -166,7 +172,14 @@ class ChainParams:
             "placement",
             f"must be one of {', '.join(PLACEMENTS)}; got {self.placement!r}",
         )
-        for name in ("candidates_behind", "min_gain", "reach_margin", "min_spacing", "ahead_bonus"):
+        for name in (
+            "candidates_behind",
+            "min_gain",
+            "reach_margin",
+            "min_spacing",
+            "ahead_bonus",
+            "relay_distance",
+        ):
             v = getattr(self, name)
             _need(bool(np.isfinite(v) and v >= 0), name, f"must be >= 0, got {v!r}")
         for name in ("candidate_spacing", "score_every", "arrive_radius"):

@@ -222,7 +222,12 @@ def control(m) -> None:
             m.cmds[i] = out
             continue
         if m.chain.is_monitor(i):
-            m.cmds[i] = face_successor(m, i)
+            from chainscout.simulation.mission.supervise import relay_command
+
+            relay = relay_command(m, i)  # a monitor moving to a better place keeps its links
+            m.cmds[i] = (
+                face_successor(m, i) if relay is None else brake(m, i, relay, obstacles(m, i))
+            )
             continue
         if waiting[i]:
             # decided before any controller runs: a waiting robot costs nothing

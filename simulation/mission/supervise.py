@@ -50,6 +50,9 @@ def reset(m) -> None:
     )
     m._scored_monitors = set()
     m.deploy_scoring_time = 0.0
+    m._relay = None
+    m._relay_queue = None
+    m.relay_moves = []
 
 
 def predictions(m) -> list[np.ndarray]:
@@ -101,6 +104,7 @@ def supervise(m) -> None:
             m.monitor_scans[ev.robot].append(m.scans[ev.robot])
     if not repairing:
         check_stall(m, P)
+        relays(m, P)
     faults.supervise(m)
     if leader_done and not m.chain.all_stopped:
         if m.t - m.leader_done_time >= m.scenario.sim.settle_time:
@@ -154,7 +158,6 @@ def score_candidates(m, k: int, behind: int, P: np.ndarray) -> None:
     """Score robot ``k``'s candidates (its recent positions and the route ahead that keep the
     link to ``behind``) and keep the best seen so far in ``m._dep``."""
     c = m.scenario.chain
-    lead = m.n - 1
     sc = m._scorer
     # the map changes every few ticks: cached views are renewed every two scorings, not each time
     version = int(m.t / (2.0 * c.score_every) + 1e-9)
@@ -163,7 +166,7 @@ def score_candidates(m, k: int, behind: int, P: np.ndarray) -> None:
         if key not in m._scored_monitors:
             m._scored_monitors.add(key)
             sc.add_monitor(m.known, P[i, :2], version)
-    parts = [np.asarray(m.trails[lead], dtype=float).reshape(-1, 2), P[lead, :2][None]]
+    parts = [convoy_route(m, P)]
     if m.leader_path is not None and len(m.leader_path):
         parts.append(np.asarray(m.leader_path, dtype=float).reshape(-1, 2))
     xy, arc = route_candidates(np.vstack(parts), P[k, :2], c.candidate_spacing, c.candidates_behind)
@@ -203,6 +206,15 @@ def score_candidates(m, k: int, behind: int, P: np.ndarray) -> None:
         return
     j = int(np.argmax(np.where(ok, gains, -np.inf)))
     st["best"] = Candidate((float(xy[j, 0]), float(xy[j, 1])), float(gains[j]), float(arc[j]))
+
+
+def convoy_route(m, P: np.ndarray) -> np.ndarray:
+    """The way the convoy came: the line-up (tail to leader) and then the leader's trail up to
+    where it stands, ``(N, 2)``, m."""
+    lead = m.n - 1
+    lineup = np.array([m.trails[i][0] for i in range(lead)], dtype=float).reshape(-1, 2)
+    trail = np.asarray(m.trails[lead], dtype=float).reshape(-1, 2)
+    return np.vstack([lineup, trail, P[lead, :2][None]])
 
 
 def enter_reach(m) -> None:
@@ -291,6 +303,120 @@ def hold_leader(m) -> None:
     m._replan_check = True
 
 
+def relays(m, P: np.ndarray) -> None:
+    """Relay repositioning once every robot stands: the monitors, one at a time in chain order
+    from the tail (which has only its successor to keep), may move forward along the convoy's route (at most ``chain.relay_distance``) to
+    a place where they add at least ``chain.min_gain`` more expected coverage than where they
+    stand, keeping both links in reach (:func:`~chainscout.formation.chain.within_reach`) all the
+    way; a predicted step that would break the link from behind (the full rule) or leave the
+    reach of the monitor ahead, or that monitor leaving the relay's view, ends the move there."""
+    c = m.scenario.chain
+    if c.relay_distance <= 0 or not c.deploy or not m.chain.all_stopped:
+        return
+    if m._relay_queue is None:
+        lost = m.lost if m.faults_on else set()
+        m._relay_queue = [i for i in m.chain.order if i not in lost]
+    if m._relay is not None:
+        step_relay(m, P)
+        return
+    while m._relay_queue and m._relay is None:
+        m._relay = plan_relay(m, m._relay_queue.pop(0), P)
+
+
+def relays_pending(m) -> bool:
+    """True while a relay moves or monitors wait for their turn to consider one."""
+    c = m.scenario.chain
+    if c.relay_distance <= 0 or not c.deploy:
+        return False
+    return m._relay is not None or m._relay_queue is None or bool(m._relay_queue)
+
+
+def plan_relay(m, i: int, P: np.ndarray) -> dict | None:
+    """Where monitor ``i`` moves to (``None``: it stays)."""
+    c = m.scenario.chain
+    a, b = m.chain.predecessor(i), m.chain.successor(i)
+    xy, arc = route_candidates(convoy_route(m, P), P[i, :2], c.candidate_spacing, 0.0)
+    keep = (arc > 0) & (arc <= c.relay_distance)
+    xy, arc = xy[keep], arc[keep]
+    if not len(xy):
+        return None
+    ok = np.ones(len(xy), dtype=bool) if a is None else within_reach(P[a, :2], xy, c, m._los)
+    if b is not None:
+        ok &= within_reach(P[b, :2], xy, c, m._los)
+    ok &= m.known.is_free(m.known.world_to_cell(xy))
+    # the way there keeps both links: the candidates up to the first that does not
+    bad = np.flatnonzero(~ok)
+    n_ok = int(bad[0]) if bad.size else len(xy)
+    if n_ok == 0:
+        return None
+    xy = xy[:n_ok]
+    # what the others see, without monitor i's own view
+    sc = CoverageScorer(m.scenario.lidar.max_range)
+    version = ("relay", m.t)
+    for j in m.chain.monitors:
+        if j != i:
+            sc.add_monitor(m.known, P[j, :2], version)
+    gains = sc.gains(m.known, np.vstack([P[i, :2][None], xy]), version)
+    k = int(np.argmax(gains[1:])) + 1
+    if (gains[k] - gains[0]) * m.known.resolution**2 < c.min_gain:
+        return None
+    return {
+        "robot": i,
+        "path": np.vstack([P[i, :2][None], xy[:k]]),
+        "from": P[i, :2].copy(),
+        "t0": m.t,
+        "gain_m2": float((gains[k] - gains[0]) * m.known.resolution**2),
+    }
+
+
+def step_relay(m, P: np.ndarray) -> None:
+    """Check the moving relay's links over its predicted steps; end the move on arrival, when a
+    step would break one (see :func:`relays`), or after 5 s."""
+    c = m.scenario.chain
+    r = m._relay
+    i = r["robot"]
+    a, b = m.chain.predecessor(i), m.chain.successor(i)
+    target = r["path"][-1]
+    done = math.hypot(*(P[i, :2] - target)) <= c.arrive_radius or m.t - r["t0"] > 5.0
+    if not done:
+        pts = np.vstack([P[i, :2][None], predictions(m)[i]])
+        # the link from behind by the full rule (Eqs. 23-25 and line of sight, with margins);
+        # the link ahead in reach over the predicted steps and in the relay's view now
+        done = (a is not None and not link_holds(P[a], pts, c, m._los)) or (
+            b is not None
+            and not (
+                within_reach(P[b, :2], pts, c, m._los).all()
+                and link_holds(P[i], P[b, :2][None], c, m._los)
+            )
+        )
+    if not done:
+        return
+    m.cmds[i] = Command.stop()
+    s = m.world.robots[i]
+    m.world.set_state(i, State(s.pose, 0.0, 0.0, 0.0))
+    m.relay_moves.append(
+        {
+            "robot": i,
+            "time_s": round(float(m.t), 3),
+            "moved_m": float(math.hypot(*(P[i, :2] - r["from"]))),
+            "expected_gain_m2": r["gain_m2"],
+        }
+    )
+    m._relay = None
+
+
+def relay_command(m, i: int) -> Command | None:
+    """The command of monitor ``i`` while it moves as a relay (``None`` otherwise): pure pursuit
+    along the route to its new place."""
+    from chainscout.simulation.mission.controllers import pursue
+
+    r = m._relay
+    if r is None or r["robot"] != i:
+        return None
+    sc = m.scenario
+    return pursue(m.world.pose(i).as_array(), r["path"], m.limits, sc.follow.trail_lookahead)
+
+
 def check_stall(m, P: np.ndarray) -> None:
     """Deadlock detection. Followers wait for each other and brake rather than touch; in a
     tight spot the convoy can hold itself still for good (the leader waiting for a follower
@@ -322,6 +448,8 @@ def check_stall(m, P: np.ndarray) -> None:
 
 
 def check_done(m) -> None:
+    if m.chain.all_stopped and relays_pending(m) and m.t < m.scenario.sim.max_time - 1e-9:
+        return
     if m.chain.all_stopped and turning_monitors(m):
         # everyone stands; monitors still turning towards their successors get up to
         # sim.settle_time more to do so (they only rotate on the spot)

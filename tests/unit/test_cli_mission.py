@@ -38,7 +38,14 @@ def test_demo_writes_everything(tmp_path, capsys):
     s = json.loads(capsys.readouterr().out)
     assert SUMMARY_KEYS <= set(s)
     assert s["collisions"] == 0
-    assert s["status"] in ("reached", "explored", "unreachable", "chain-limit", "timeout")
+    assert s["status"] in (
+        "reached",
+        "explored",
+        "unreachable",
+        "chain-limit",
+        "explored-in-reach",
+        "timeout",
+    )
     for name in ("summary.json", "trajectories.csv", "map.png", "animation.gif", "cloud.ply"):
         assert (out / name).stat().st_size > 0, name
     disk = json.loads((out / "summary.json").read_text())
