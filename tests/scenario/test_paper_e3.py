@@ -91,3 +91,22 @@ def test_coverage_deployment_reaches_a_measured_fraction_of_greedy():
     assert row["los_link_fraction"] >= 0.995
     assert row["contacts_active"] == 0
     assert 0 < row["coverage_t90_s"] <= row["sim_time_s"]
+
+
+@pytest.mark.slow
+def test_relays_move_forward_within_their_bound_and_keep_the_links():
+    from chainscout.simulation.mission import Mission
+
+    sc = e3_scenario(resolve_scenario("paper-150-dynamic"), 1000, "sw-ne")
+    m = Mission(sc, record_frames=False)
+    m.reset(1000)
+    s = m.run()
+    # measured on this map: robot 3 moves 0.33 m forward once everyone stands
+    assert s["relay_moves"] == len(s["relays"]) >= 1
+    bound = sc.chain.relay_distance + sc.chain.arrive_radius
+    assert all(0 < r["moved_m"] <= bound for r in s["relays"])
+    assert s["relay_distance_m"] == pytest.approx(sum(r["moved_m"] for r in s["relays"]))
+    assert s["los_link_fraction"] == 1.0 and s["contacts_active"] == 0
+    # the coverage curve ends at the final coverage, after the relays moved
+    assert s["coverage_curve"][-1][1] == pytest.approx(s["coverage_fraction"])
+    assert s["coverage_curve"][-1][0] >= max(r["time_s"] for r in s["relays"])
