@@ -145,6 +145,8 @@ def run_e3(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
         "placement": sc.chain.placement,
         "coverage_stops": int(summary["deployment"]["coverage_stops"]),
         "leader_holds": int(summary["deployment"]["leader_holds"]),
+        "relay_moves": int(summary["relay_moves"]),
+        "relay_distance_m": float(summary["relay_distance_m"]),
         "monitor_poses": json.dumps(np.round(poses, 3).tolist()),
         "greedy_positions": json.dumps(np.round(greedy, 3).tolist()),
         "wall_time_s": time.perf_counter() - t0,

@@ -91,6 +91,7 @@ def test_coverage_deployment_reaches_a_measured_fraction_of_greedy():
     assert row["los_link_fraction"] >= 0.995
     assert row["contacts_active"] == 0
     assert 0 < row["coverage_t90_s"] <= row["sim_time_s"]
+    assert row["relay_moves"] >= 0 and row["relay_distance_m"] >= 0
 
 
 @pytest.mark.slow
