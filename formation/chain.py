@@ -19,6 +19,12 @@ mover and would break the chain. Because a robot only stops while its link holds
 move, every monitor keeps its predecessor in view from then on (unless the known map later shows an
 obstacle across the link, which :meth:`ChainSupervisor.links` reports).
 
+With ``placement: coverage`` the caller may also stop robot ``k`` earlier, at the point of its
+way with the best marginal coverage (:mod:`.deployment`), while its link and its successor's hold
+(``stop_here``); and, when the leader is the last mover, hold it at the end of its link instead of
+stopping it (``hold_last``) so that it explores what the link still reaches
+(:func:`within_reach`).
+
 Everything here is a pure function of poses and a line-of-sight predicate, except the small
 :class:`ChainSupervisor` that remembers who has stopped.
 """
