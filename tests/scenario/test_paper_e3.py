@@ -74,3 +74,51 @@ def test_e3_quick_cli(tmp_path):
             assert r["los_link_fraction"] > 0.5
     text = (out / "report.md").read_text()
     assert "greedy coverage" in text and "coverage / greedy" in text
+
+
+# the coverage-aware deployment, opt-in (the defaults are the link rule alone)
+COVERAGE = {
+    "chain.placement": "coverage",
+    "chain.explore_in_reach": True,
+    "chain.relay_distance": 1.0,
+}
+
+
+@pytest.mark.slow
+def test_coverage_deployment_reaches_a_measured_fraction_of_greedy():
+    from chainscout.simulation.experiments import run_e3
+
+    # paper-150 map of seed 1003 from the south-west corner: measured 0.223 coverage against the
+    # greedy placement's 0.370 (0.60) with the coverage placement and the leader in reach
+    row = run_e3(
+        "paper-150-dynamic", 1003, {"entry": "sw-ne", "output.animation": False, **COVERAGE}
+    )
+    assert row["placement"] == "coverage"
+    assert row["status"] == "explored-in-reach"
+    assert row["monitors"] == 5
+    assert row["coverage_vs_greedy"] >= 0.55
+    assert row["coverage_fraction"] >= 0.20
+    assert row["los_link_fraction"] >= 0.995
+    assert row["contacts_active"] == 0
+    assert 0 < row["coverage_t90_s"] <= row["sim_time_s"]
+    assert row["relay_moves"] >= 0 and row["relay_distance_m"] >= 0
+
+
+@pytest.mark.slow
+def test_relays_move_forward_within_their_bound_and_keep_the_links():
+    from chainscout.simulation.mission import Mission
+
+    sc = e3_scenario(resolve_scenario("paper-150-dynamic"), 1000, "sw-ne")
+    sc = sc.with_overrides(chain={k.split(".")[1]: v for k, v in COVERAGE.items()})
+    m = Mission(sc, record_frames=False)
+    m.reset(1000)
+    s = m.run()
+    # measured on this map: robot 3 moves 0.33 m forward once everyone stands
+    assert s["relay_moves"] == len(s["relays"]) >= 1
+    bound = sc.chain.relay_distance + sc.chain.arrive_radius
+    assert all(0 < r["moved_m"] <= bound for r in s["relays"])
+    assert s["relay_distance_m"] == pytest.approx(sum(r["moved_m"] for r in s["relays"]))
+    assert s["los_link_fraction"] == 1.0 and s["contacts_active"] == 0
+    # the coverage curve ends at the final coverage, after the relays moved
+    assert s["coverage_curve"][-1][1] == pytest.approx(s["coverage_fraction"])
+    assert s["coverage_curve"][-1][0] >= max(r["time_s"] for r in s["relays"])
