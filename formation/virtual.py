@@ -144,3 +144,36 @@ def follower_errors_polar(leader_pose, follower, d_lv: float, phi_lv: float) -> 
     ex = d * np.cos(phi + rel) - d_lf * np.cos(phi_lf + rel)
     ey = d * np.sin(phi + rel) - d_lf * np.sin(phi_lf + rel)
     return np.stack([ex, ey, wrap_angle(rel)], axis=-1)
+
+
+def staggered_offsets(n_followers: int, spacing: float, angle: float) -> list[FormationOffset]:
+    """Offsets of a staggered column: each follower behind its predecessor, alternately left and
+    right of its axis.
+
+    Follower ``k`` (0 = the one right behind the leader) keeps its virtual robot ``spacing`` m
+    from its predecessor at bearing ``pi - angle`` (behind-left) for even ``k`` and ``pi + angle``
+    (behind-right) for odd ``k``: with the headings aligned, a zig-zag whose width stays
+    ``spacing * sin(angle)`` however long the team is, each follower off its predecessor's wake
+    and in its view. ``angle = 0`` is the straight column.
+
+    Parameters
+    ----------
+    n_followers : int
+        Number of followers (>= 0).
+    spacing : float
+        Distance ``d_LV`` of each virtual robot from its predecessor, m (>= 0).
+    angle : float
+        Angle of each offset off the predecessor's backward axis, rad, in ``[0, pi/2]``.
+
+    Returns
+    -------
+    list of FormationOffset
+        One per follower, ``k = 0`` first.
+    """
+    a = float(_check_finite("angle", angle))
+    if not 0.0 <= a <= np.pi / 2:
+        raise ValueError(f"angle must be in [0, pi/2] rad, got {a!r}")
+    if int(n_followers) != n_followers or n_followers < 0:
+        raise ValueError(f"n_followers must be an integer >= 0, got {n_followers!r}")
+    d = _check_distance("spacing", spacing)
+    return [FormationOffset(d, np.pi - a if k % 2 == 0 else np.pi + a) for k in range(n_followers)]

@@ -38,6 +38,7 @@ DISC_BEHAVIOURS = ("yield", "indifferent")
 DISC_PLACEMENTS = ("random", "route")
 FOLLOWERS = ("lyapunov", "lqr", "mpc")
 LOCALISATIONS = ("ekf", "truth")
+FORMATIONS = ("rigid", "trail", "auto")
 MAP_KINDS = ("paper-300", "paper-150", "random", "file")
 EXPLORATION_MODES = ("goal-known", "goal-unknown")
 PLANNERS = ("exploratory", "frontier", "static")
@@ -667,6 +668,21 @@ class ControlConfig:
     last_step_check : bool
         The last one-step check (see ``brake_margin``) runs; ``false`` leaves each robot to
         its controller alone (experiments on the controllers themselves).
+    formation : str
+        Where a moving follower's virtual robot is: ``rigid`` (Eq. 2, a fixed offset from its
+        predecessor, a staggered column, see :func:`~chainscout.formation.virtual.staggered_offsets`),
+        ``trail`` (``team.spacing`` back along the predecessor's trail, the column) or ``auto``
+        (rigid where the known map leaves room, trail where it does not, see
+        :mod:`chainscout.formation.switching`).
+    formation_angle : float
+        Angle of the rigid offsets off the predecessor's backward axis, rad, in ``[0, pi/2]``
+        (``d_LV = team.spacing``).
+    formation_margin : float
+        ``auto``: cells within ``team.radius`` plus this of the rigid virtual robot must be known
+        free, m; the corridor from the predecessor to it is ``team.radius`` wide each side.
+    formation_hold : float
+        ``auto``: room must hold this long before a follower takes the rigid formation, s; it
+        falls back to the trail at once when room is lost.
     """
 
     local: str = "dwa"
@@ -695,9 +711,21 @@ class ControlConfig:
     track_static_speed: float = 0.05
     point_memory: bool = False
     last_step_check: bool = True
+    formation: str = "auto"
+    formation_angle: float = 0.5
+    formation_margin: float = 0.1
+    formation_hold: float = 1.0
 
     def __post_init__(self):
         _choice("control.local", self.local, LOCAL_CONTROLLERS)
+        _choice("control.formation", self.formation, FORMATIONS)
+        _need(
+            np.isfinite(self.formation_angle) and 0 <= self.formation_angle <= np.pi / 2,
+            "control.formation_angle",
+            f"must be in [0, pi/2] rad, got {self.formation_angle!r}",
+        )
+        _pos("control.formation_margin", self.formation_margin, zero_ok=True)
+        _pos("control.formation_hold", self.formation_hold, zero_ok=True)
         _choice("control.follower", self.follower, FOLLOWERS)
         _choice("control.localisation", self.localisation, LOCALISATIONS)
         _need(self.every_steps >= 1, "control.every_steps", f"must be >= 1, got {self.every_steps}")

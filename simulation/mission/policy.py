@@ -1,7 +1,8 @@
 """The team's own policy, one control tick: the leader's planner decision, who waits, each
 robot's command (leader: local controller on the planned path; follower: follower law or local
-controller towards its virtual robot on the predecessor's trail; monitor: face the successor) and
-the last one-step braking check.
+controller towards its virtual robot, in the rigid formation of Eq. 2 or on the predecessor's
+trail, per ``control.formation``; monitor: face the successor) and the last one-step braking
+check.
 
 Functions over a :class:`~chainscout.simulation.mission.Mission` ``m``; the state they keep on it
 is set by :func:`reset`.
@@ -19,6 +20,15 @@ from chainscout.core.kinematics import rollout
 from chainscout.core.kinematics import step as kin_step
 from chainscout.core.se2 import compose
 from chainscout.core.types import Command, Pose2D, State
+from chainscout.formation.switching import (
+    RIGID,
+    TRAIL,
+    SwitchParams,
+    SwitchState,
+    has_room,
+    next_state,
+)
+from chainscout.formation.virtual import staggered_offsets, virtual_pose_of
 from chainscout.simulation.mission import estimate, evade, faults, sensing
 from chainscout.simulation.mission.constants import (
     STATUS_EXPLORED,
@@ -60,9 +70,40 @@ def reset(m) -> None:
     m._crop_cache = {}
     m._point_memory = [np.empty((0, 2)) for _ in range(m.n)]
     m.solve_times = []
+    init_formation(m)
     # farthest an obstacle can matter to a controller: its horizon at full speed plus margins
     c = sc.control
     m._reach_radius = sc.team.v_max * c.reach_time + sc.team.radius + c.reach_margin
+
+
+def init_formation(m) -> None:
+    """Each follower's rigid offset (a staggered column, ``d_LV = team.spacing``, see
+    :func:`~chainscout.formation.virtual.staggered_offsets`; robot ``n - 2``, right behind the
+    leader, is its first follower) and its formation mode: ``auto`` starts in the column the
+    team lines up in."""
+    sc = m.scenario
+    c = sc.control
+    offs = staggered_offsets(max(m.n - 1, 0), sc.team.spacing, c.formation_angle)
+    m.rigid_offsets = [offs[m.n - 2 - i] for i in range(m.n - 1)]
+    m.switch_params = SwitchParams(
+        clearance=sc.team.radius + c.formation_margin,
+        corridor=sc.team.radius,
+        hold_time=c.formation_hold,
+    )
+    m.formation_state = [SwitchState(RIGID if c.formation == RIGID else TRAIL)] * (m.n - 1)
+
+
+def formation_mode(m, i: int, pred) -> str:
+    """Follower ``i``'s formation mode this tick: ``control.formation`` itself, or with ``auto``
+    the switching rule of :mod:`chainscout.formation.switching` on the known map, for the rigid
+    virtual robot of its predecessor's estimated pose ``pred``."""
+    c = m.scenario.control
+    if c.formation != "auto":
+        return c.formation
+    virt = virtual_pose_of(pred, m.rigid_offsets[i])
+    room = has_room(m.known, pred[:2], virt[:2], m.switch_params)
+    m.formation_state[i] = next_state(m.formation_state[i], room, m.dt_control, c.formation_hold)
+    return m.formation_state[i].mode
 
 
 def decide_leader(m) -> None:
@@ -334,28 +375,39 @@ def stop_command(m, i: int) -> Command:
 
 
 def follow(m, i: int, state: State, obs) -> Command:
-    """Convoy following: track the virtual robot on the predecessor's trail.
+    """Convoy following: track the virtual robot, rigid (Eq. 2) or on the predecessor's trail.
 
-    The virtual robot (Eq. 2, ``d_LV = team.spacing`` straight behind) is taken along the
-    trail that robot ``i`` has recorded of its predecessor's estimated positions, at arc length
-    ``spacing`` behind it, heading along the trail: where the predecessor turned a corner, the
-    follower turns the same corner instead of cutting it. The follower law receives a reference
-    robot placed ``spacing`` ahead of that point along its heading, moving with the
-    predecessor's odometry, so its own virtual robot is exactly the trail point.
+    Rigid: the virtual robot is Eq. 2 of the predecessor's estimated pose with the follower's
+    offset (``m.rigid_offsets``), and the follower law tracks it with the predecessor as its
+    reference robot. Trail: the virtual robot (Eq. 2, ``d_LV = team.spacing`` straight behind)
+    is taken along the trail that robot ``i`` has recorded of its predecessor's estimated
+    positions, at arc length ``spacing`` behind it, heading along the trail: where the
+    predecessor turned a corner, the follower turns the same corner instead of cutting it. The
+    follower law then receives a reference robot placed ``spacing`` ahead of that point along its
+    heading, moving with the predecessor's odometry, so its own virtual robot is exactly the trail
+    point. Which of the two: :func:`formation_mode`.
     """
     sc = m.scenario
     j = i + 1
     # the breadcrumbs plus where the predecessor is now
-    trail = np.vstack([m.est_trails[i], estimate.predecessor_estimate(m, i)[None, :2]])
+    pred = estimate.predecessor_estimate(m, i)
+    trail = np.vstack([m.est_trails[i], pred[None, :2]])
     virt, k_virt = trail_virtual(trail, sc.team.spacing)
-    ref_pose = compose(virt, np.array([sc.team.spacing, 0.0, 0.0]))
     lead_true = m.world.robots[j]
-    lead_state = State(Pose2D(*ref_pose), lead_true.v, lead_true.omega, lead_true.vy)
-    res = m.followers[i].command(state, lead_state, m.cmds[j], m.offset, m.dt_control, obs.points)
+    mode = formation_mode(m, i, pred)
+    if mode == RIGID:
+        offset = m.rigid_offsets[i]
+        goal = virtual_pose_of(pred, offset)
+        lead_state = State(Pose2D(*pred), lead_true.v, lead_true.omega, lead_true.vy)
+    else:
+        offset, goal = m.offset, virt
+        ref_pose = compose(virt, np.array([sc.team.spacing, 0.0, 0.0]))
+        lead_state = State(Pose2D(*ref_pose), lead_true.v, lead_true.omega, lead_true.vy)
+    res = m.followers[i].command(state, lead_state, m.cmds[j], offset, m.dt_control, obs.points)
     res = faults.solved(m, i, "follower", res)
     m.follower_status[res.status] = m.follower_status.get(res.status, 0) + 1
     cmd = res.command
-    far = math.hypot(*(virt[:2] - state.pose.xy)) > sc.follow.tolerance
+    far = math.hypot(*(goal[:2] - state.pose.xy)) > sc.follow.tolerance
     # A unicycle tracking law cannot close a lateral gap to a standing reference ("leader-slow"):
     # then the local controller drives to the virtual robot instead.
     law_ok = (res.status != "leader-slow" or not far) and res.status != faults.FAILED
@@ -372,7 +424,11 @@ def follow(m, i: int, state: State, obs) -> Command:
     seg = path_window(upto[k_me:], me, sc.control.path_window, spacing)
     from chainscout.planning.local import Reference
 
-    ref = Reference(goal=virt[:2], path=seg if len(seg) >= 2 else None)
+    if mode == RIGID:
+        # the room test saw the way from the predecessor to the virtual robot free: go straight
+        ref = Reference(goal=goal[:2])
+    else:
+        ref = Reference(goal=virt[:2], path=seg if len(seg) >= 2 else None)
     res = faults.solved(m, i, "local", m.local[i].command(state, ref, obs))
     m.local_status[res.status] = m.local_status.get(res.status, 0) + 1
     if res.status == faults.FAILED:

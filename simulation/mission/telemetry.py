@@ -13,6 +13,8 @@ from functools import partial
 import numpy as np
 
 from chainscout.formation.chain import MONITOR
+from chainscout.formation.switching import MODES, RIGID
+from chainscout.formation.virtual import virtual_pose_of
 from chainscout.simulation.mission import estimate, faults, sensing
 from chainscout.simulation.mission.controllers import trail_virtual
 from chainscout.simulation.render import Frame
@@ -26,6 +28,7 @@ def reset(m) -> None:
     m.disc_tracks = []
     m.link_log = []
     m.form_err_sq = []
+    m.form_err_mode = []
     m.frames = []
     m.planning_time = 0.0
     m.control_time = 0.0
@@ -49,9 +52,15 @@ def record(m) -> None:
 
     for i in range(m.n - 1):
         if not m.chain.is_monitor(i) and not m.chain.is_monitor(i + 1):
-            tr = np.vstack([m.trails[i + 1], S[i + 1, :2][None]])
-            v, _ = trail_virtual(tr, sc.team.spacing)
+            # against the virtual robot of the follower's current mode, on the true poses
+            mode = m.formation_state[i].mode
+            if mode == RIGID:
+                v = virtual_pose_of(S[i + 1, :3], m.rigid_offsets[i])
+            else:
+                tr = np.vstack([m.trails[i + 1], S[i + 1, :2][None]])
+                v, _ = trail_virtual(tr, sc.team.spacing)
             m.form_err_sq.append(float(np.sum((S[i, :2] - v[:2]) ** 2)))
+            m.form_err_mode.append(mode)
     if m.record_frames and m.k % sc.output.frame_every_steps == 0:
         discs = (
             np.array(
@@ -72,6 +81,20 @@ def record(m) -> None:
                 discs,
             )
         )
+
+
+def formation_error(m) -> dict:
+    """``formation.mode`` (``control.formation``), and per follower mode (``rigid``, ``trail``) the
+    RMS follower-to-virtual distance (m, None when never in it) and the fraction of the samples
+    (one per moving follower-predecessor pair and step) in it."""
+    e2 = np.asarray(m.form_err_sq)
+    modes = np.asarray(m.form_err_mode)
+    rms, frac = {}, {}
+    for k in MODES:
+        sel = modes == k
+        rms[k] = float(np.sqrt(np.mean(e2[sel]))) if sel.any() else None
+        frac[k] = float(np.mean(sel)) if len(modes) else None
+    return {"mode": m.scenario.control.formation, "rms_m": rms, "time_fraction": frac}
 
 
 def true_los(m, a, b) -> bool:
@@ -226,6 +249,7 @@ def summary(m) -> dict:
         "explored_fraction": explored_fraction(m),
         "los_link_fraction": float(np.mean(links)) if links else None,
         "formation_error_rms_m": float(np.sqrt(np.mean(m.form_err_sq))) if m.form_err_sq else None,
+        "formation_error": formation_error(m),
         "smoothness_cost": float(sum(r["smoothness_cost"] for r in robots)),
         "ekf_error_rms_m": float(np.sqrt(np.mean(np.square(m.ekf_err)))) if m.ekf_err else None,
         "tracking_error_rms_m": float(np.sqrt(np.mean(np.square(m.track_err))))
