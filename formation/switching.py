@@ -21,7 +21,14 @@ Switching (:func:`next_state`), with hysteresis against chattering at a doorway:
 - from the column to the rigid formation only once room has held for ``hold_time`` (s) without
   a break;
 - back to the column at the first tick without room (a wall beside the trail must never be
-  driven into while a timer runs out).
+  driven into while a timer runs out). The caller tests room both for the reference robot's pose
+  now and for where it will be ``blend_time`` s ahead at its current velocity, so the way back
+  begins before the wall is reached.
+
+The virtual robot does not jump between the two places: its rigid share ``weight`` runs from 0
+to 1 over ``blend_time`` s once the mode is rigid, and back to 0 over the same time once it is the
+trail (:func:`blend`), so the follower is never handed a goal a third of a metre from where it was
+a tick ago.
 
 Everything here is a pure function of its arguments.
 """
@@ -52,16 +59,20 @@ class SwitchParams:
         robot in which every cell must be known free, m (>= 0; 0 tests the segment itself).
     hold_time : float
         Time room must hold without a break before the rigid formation is taken, s (>= 0).
+    blend_time : float
+        Time the virtual robot takes to move between the trail and the rigid place, s (>= 0;
+        0 jumps).
     """
 
     clearance: float = 0.25
     corridor: float = 0.15
     hold_time: float = 1.0
+    blend_time: float = 1.0
 
     def __post_init__(self):
-        for name, least in (("clearance", 0.0), ("corridor", 0.0), ("hold_time", 0.0)):
+        for name in ("clearance", "corridor", "hold_time", "blend_time"):
             v = float(getattr(self, name))
-            ok = math.isfinite(v) and (v > least if name == "clearance" else v >= least)
+            ok = math.isfinite(v) and (v > 0 if name == "clearance" else v >= 0)
             if not ok:
                 rel = "> 0" if name == "clearance" else ">= 0"
                 raise ValueError(f"SwitchParams.{name} must be {rel}, got {v!r}")
@@ -78,23 +89,39 @@ class SwitchState:
         ``rigid`` or ``trail``.
     held : float
         Time room has held without a break, s.
+    weight : float
+        Rigid share of the virtual robot's place, in [0, 1] (0: on the trail, 1: rigid).
     """
 
     mode: str = TRAIL
     held: float = 0.0
+    weight: float = 0.0
 
 
-def next_state(state: SwitchState, room: bool, dt: float, hold_time: float) -> SwitchState:
-    """The mode after one tick of ``dt`` seconds with (``room``) or without room.
+def next_state(state: SwitchState, room: bool, dt: float, params: SwitchParams) -> SwitchState:
+    """The state after one tick of ``dt`` seconds with (``room``) or without room.
 
-    Rigid once room has held for ``hold_time`` s (counting this tick); trail at once without room.
+    Rigid once room has held for ``params.hold_time`` s (counting this tick); trail at once
+    without room; the weight then moves towards the mode by ``dt / params.blend_time``.
     """
     if not room:
-        return SwitchState(TRAIL, 0.0)
+        return SwitchState(TRAIL, 0.0, blend(state.weight, TRAIL, dt, params.blend_time))
     held = state.held + dt
     # a tolerance against the rounding of summed ticks (ten 0.1 s ticks make 0.9999999999999999)
-    rigid = state.mode == RIGID or held >= hold_time - 1e-9
-    return SwitchState(RIGID if rigid else TRAIL, held)
+    mode = RIGID if state.mode == RIGID or held >= params.hold_time - 1e-9 else TRAIL
+    return SwitchState(mode, held, blend(state.weight, mode, dt, params.blend_time))
+
+
+def blend(weight: float, mode: str, dt: float, blend_time: float) -> float:
+    """The rigid share after ``dt`` s moving towards ``mode`` (1 for rigid, 0 for trail) at
+    ``1 / blend_time`` per second (at once with ``blend_time = 0``)."""
+    target = 1.0 if mode == RIGID else 0.0
+    if blend_time <= 0:
+        return target
+    step = dt / blend_time
+    w = min(weight + step, 1.0) if target > weight else max(weight - step, 0.0)
+    # a share within rounding of its end is the end (ten steps of 0.1 make 0.9999999999999999)
+    return target if abs(w - target) < 1e-9 else w
 
 
 def has_room(grid, ref_xy, virt_xy, params: SwitchParams) -> bool:
@@ -146,3 +173,17 @@ def _square_distance(centres: np.ndarray, points: np.ndarray, half: float) -> np
     d = np.abs(centres[:, None, :] - points[None, :, :]) - half
     d = np.maximum(d, 0.0)
     return np.hypot(d[..., 0], d[..., 1])
+
+
+def blended_virtual(trail_pose, rigid_pose, weight: float) -> np.ndarray:
+    """The virtual robot ``weight`` of the way from its trail place to its rigid place.
+
+    Positions are interpolated along the straight line, headings along the shorter turn; weight
+    0 returns ``trail_pose`` and 1 ``rigid_pose`` (both ``[x, y, theta]``, m and rad).
+    """
+    a = np.asarray(trail_pose, dtype=float)
+    b = np.asarray(rigid_pose, dtype=float)
+    w = float(weight)
+    dth = math.remainder(float(b[2] - a[2]), 2 * math.pi)
+    xy = a[:2] + w * (b[:2] - a[:2])
+    return np.array([xy[0], xy[1], math.remainder(float(a[2]) + w * dth, 2 * math.pi)])

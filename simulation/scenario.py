@@ -682,7 +682,10 @@ class ControlConfig:
         free, m; the corridor from the predecessor to it is ``team.radius`` wide each side.
     formation_hold : float
         ``auto``: room must hold this long before a follower takes the rigid formation, s; it
-        falls back to the trail at once when room is lost.
+        falls back to the trail at once when room is lost (room is tested for the predecessor
+        now and ``formation_blend`` s ahead).
+    formation_blend : float
+        ``auto``: time the virtual robot takes to move between the trail and the rigid place, s.
     """
 
     local: str = "dwa"
@@ -712,9 +715,10 @@ class ControlConfig:
     point_memory: bool = False
     last_step_check: bool = True
     formation: str = "auto"
-    formation_angle: float = 0.5
+    formation_angle: float = 0.35
     formation_margin: float = 0.1
-    formation_hold: float = 1.0
+    formation_hold: float = 2.0
+    formation_blend: float = 1.0
 
     def __post_init__(self):
         _choice("control.local", self.local, LOCAL_CONTROLLERS)
@@ -726,6 +730,7 @@ class ControlConfig:
         )
         _pos("control.formation_margin", self.formation_margin, zero_ok=True)
         _pos("control.formation_hold", self.formation_hold, zero_ok=True)
+        _pos("control.formation_blend", self.formation_blend, zero_ok=True)
         _choice("control.follower", self.follower, FOLLOWERS)
         _choice("control.localisation", self.localisation, LOCALISATIONS)
         _need(self.every_steps >= 1, "control.every_steps", f"must be >= 1, got {self.every_steps}")

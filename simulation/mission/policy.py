@@ -25,6 +25,7 @@ from chainscout.formation.switching import (
     TRAIL,
     SwitchParams,
     SwitchState,
+    blended_virtual,
     has_room,
     next_state,
 )
@@ -89,21 +90,27 @@ def init_formation(m) -> None:
         clearance=sc.team.radius + c.formation_margin,
         corridor=sc.team.radius,
         hold_time=c.formation_hold,
+        blend_time=c.formation_blend,
     )
-    m.formation_state = [SwitchState(RIGID if c.formation == RIGID else TRAIL)] * (m.n - 1)
+    rigid = c.formation == RIGID
+    m.formation_state = [SwitchState(RIGID if rigid else TRAIL, 0.0, float(rigid))] * (m.n - 1)
 
 
-def formation_mode(m, i: int, pred) -> str:
-    """Follower ``i``'s formation mode this tick: ``control.formation`` itself, or with ``auto``
-    the switching rule of :mod:`chainscout.formation.switching` on the known map, for the rigid
-    virtual robot of its predecessor's estimated pose ``pred``."""
+def formation_weight(m, i: int, pred, speed: float) -> float:
+    """Follower ``i``'s rigid share this tick (see :mod:`chainscout.formation.switching`):
+    ``control.formation`` rigid 1, trail 0, ``auto`` by the switching rule on the known map for
+    the rigid virtual robot of its predecessor's estimated pose ``pred``, now and where the
+    predecessor will be ``control.formation_blend`` s ahead at ``speed`` (m/s)."""
     c = m.scenario.control
     if c.formation != "auto":
-        return c.formation
-    virt = virtual_pose_of(pred, m.rigid_offsets[i])
-    room = has_room(m.known, pred[:2], virt[:2], m.switch_params)
-    m.formation_state[i] = next_state(m.formation_state[i], room, m.dt_control, c.formation_hold)
-    return m.formation_state[i].mode
+        return m.formation_state[i].weight
+    room = True
+    ahead = speed * c.formation_blend
+    for p in (pred, pred + ahead * np.array([math.cos(pred[2]), math.sin(pred[2]), 0.0])):
+        virt = virtual_pose_of(p, m.rigid_offsets[i])
+        room = room and has_room(m.known, p[:2], virt[:2], m.switch_params)
+    m.formation_state[i] = next_state(m.formation_state[i], room, m.dt_control, m.switch_params)
+    return m.formation_state[i].weight
 
 
 def decide_leader(m) -> None:
@@ -385,7 +392,7 @@ def follow(m, i: int, state: State, obs) -> Command:
     predecessor turned a corner, the follower turns the same corner instead of cutting it. The
     follower law then receives a reference robot placed ``spacing`` ahead of that point along its
     heading, moving with the predecessor's odometry, so its own virtual robot is exactly the trail
-    point. Which of the two: :func:`formation_mode`.
+    point. Which of the two, or how far between them: :func:`formation_weight`.
     """
     sc = m.scenario
     j = i + 1
@@ -394,14 +401,21 @@ def follow(m, i: int, state: State, obs) -> Command:
     trail = np.vstack([m.est_trails[i], pred[None, :2]])
     virt, k_virt = trail_virtual(trail, sc.team.spacing)
     lead_true = m.world.robots[j]
-    mode = formation_mode(m, i, pred)
-    if mode == RIGID:
+    w = formation_weight(m, i, pred, lead_true.v)
+    if w == 1.0:
         offset = m.rigid_offsets[i]
         goal = virtual_pose_of(pred, offset)
         lead_state = State(Pose2D(*pred), lead_true.v, lead_true.omega, lead_true.vy)
     else:
-        offset, goal = m.offset, virt
-        ref_pose = compose(virt, np.array([sc.team.spacing, 0.0, 0.0]))
+        # on the trail, or on the way between the trail and the rigid place: a reference robot
+        # spacing ahead of that virtual robot, as on the trail
+        goal = (
+            virt
+            if w == 0.0
+            else blended_virtual(virt, virtual_pose_of(pred, m.rigid_offsets[i]), w)
+        )
+        offset = m.offset
+        ref_pose = compose(goal, np.array([sc.team.spacing, 0.0, 0.0]))
         lead_state = State(Pose2D(*ref_pose), lead_true.v, lead_true.omega, lead_true.vy)
     res = m.followers[i].command(state, lead_state, m.cmds[j], offset, m.dt_control, obs.points)
     res = faults.solved(m, i, "follower", res)
@@ -424,11 +438,11 @@ def follow(m, i: int, state: State, obs) -> Command:
     seg = path_window(upto[k_me:], me, sc.control.path_window, spacing)
     from chainscout.planning.local import Reference
 
-    if mode == RIGID:
+    if w == 1.0:
         # the room test saw the way from the predecessor to the virtual robot free: go straight
         ref = Reference(goal=goal[:2])
     else:
-        ref = Reference(goal=virt[:2], path=seg if len(seg) >= 2 else None)
+        ref = Reference(goal=goal[:2], path=seg if len(seg) >= 2 else None)
     res = faults.solved(m, i, "local", m.local[i].command(state, ref, obs))
     m.local_status[res.status] = m.local_status.get(res.status, 0) + 1
     if res.status == faults.FAILED:

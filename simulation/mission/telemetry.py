@@ -13,7 +13,7 @@ from functools import partial
 import numpy as np
 
 from chainscout.formation.chain import MONITOR
-from chainscout.formation.switching import MODES, RIGID
+from chainscout.formation.switching import MODES, blended_virtual
 from chainscout.formation.virtual import virtual_pose_of
 from chainscout.simulation.mission import estimate, faults, sensing
 from chainscout.simulation.mission.controllers import trail_virtual
@@ -29,6 +29,7 @@ def reset(m) -> None:
     m.link_log = []
     m.form_err_sq = []
     m.form_err_mode = []
+    m.form_err_moving = []
     m.frames = []
     m.planning_time = 0.0
     m.control_time = 0.0
@@ -52,15 +53,22 @@ def record(m) -> None:
 
     for i in range(m.n - 1):
         if not m.chain.is_monitor(i) and not m.chain.is_monitor(i + 1):
-            # against the virtual robot of the follower's current mode, on the true poses
-            mode = m.formation_state[i].mode
-            if mode == RIGID:
+            # against the virtual robot the follower tracks (its mode's, or on the way between
+            # the trail and the rigid place), on the true poses
+            st = m.formation_state[i]
+            if st.weight == 1.0:
                 v = virtual_pose_of(S[i + 1, :3], m.rigid_offsets[i])
             else:
                 tr = np.vstack([m.trails[i + 1], S[i + 1, :2][None]])
                 v, _ = trail_virtual(tr, sc.team.spacing)
+                if st.weight > 0.0:
+                    rigid = virtual_pose_of(S[i + 1, :3], m.rigid_offsets[i])
+                    v = blended_virtual(v, rigid, st.weight)
+            mode = st.mode
             m.form_err_sq.append(float(np.sum((S[i, :2] - v[:2]) ** 2)))
             m.form_err_mode.append(mode)
+            waiting = getattr(m, "_waiting", ())
+            m.form_err_moving.append(not any(waiting[k] for k in (i, i + 1) if k < len(waiting)))
     if m.record_frames and m.k % sc.output.frame_every_steps == 0:
         discs = (
             np.array(
@@ -84,17 +92,26 @@ def record(m) -> None:
 
 
 def formation_error(m) -> dict:
-    """``formation.mode`` (``control.formation``), and per follower mode (``rigid``, ``trail``) the
-    RMS follower-to-virtual distance (m, None when never in it) and the fraction of the samples
-    (one per moving follower-predecessor pair and step) in it."""
+    """``mode`` (``control.formation``), and per follower mode (``rigid``, ``trail``) the RMS
+    follower-to-virtual distance (``rms_m``, m, None when never in it), the same over the samples
+    where neither robot of the pair was waiting for the one behind (``rms_moving_m``) and the
+    fraction of the samples (one per moving follower-predecessor pair and step) in the mode."""
     e2 = np.asarray(m.form_err_sq)
     modes = np.asarray(m.form_err_mode)
-    rms, frac = {}, {}
+    moving = np.asarray(m.form_err_moving, bool)
+    rms, rms_moving, frac = {}, {}, {}
     for k in MODES:
         sel = modes == k
         rms[k] = float(np.sqrt(np.mean(e2[sel]))) if sel.any() else None
+        mv = sel & moving
+        rms_moving[k] = float(np.sqrt(np.mean(e2[mv]))) if mv.any() else None
         frac[k] = float(np.mean(sel)) if len(modes) else None
-    return {"mode": m.scenario.control.formation, "rms_m": rms, "time_fraction": frac}
+    return {
+        "mode": m.scenario.control.formation,
+        "rms_m": rms,
+        "rms_moving_m": rms_moving,
+        "time_fraction": frac,
+    }
 
 
 def true_los(m, a, b) -> bool:

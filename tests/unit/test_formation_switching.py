@@ -10,6 +10,7 @@ from chainscout.formation.switching import (
     TRAIL,
     SwitchParams,
     SwitchState,
+    blended_virtual,
     has_room,
     next_state,
 )
@@ -28,11 +29,12 @@ def corridor_into_room() -> OccupancyGrid:
     return OccupancyGrid(data, RES)
 
 
-def drive(room_seq, dt=0.1, hold=1.0, state=None):
+def drive(room_seq, dt=0.1, hold=1.0, state=None, blend=1.0):
     state = state or SwitchState()
+    params = SwitchParams(hold_time=hold, blend_time=blend)
     modes = []
     for room in room_seq:
-        state = next_state(state, room, dt, hold)
+        state = next_state(state, room, dt, params)
         modes.append(state.mode)
     return modes, state
 
@@ -112,6 +114,29 @@ def test_hysteresis_waits_for_room_to_hold_and_leaves_at_once():
     # hold 0: rigid at the first tick with room
     modes, _ = drive([True, False, True], hold=0.0)
     assert modes == [RIGID, TRAIL, RIGID]
+
+
+def test_the_virtual_robot_moves_between_its_places_over_the_blend_time():
+    # rigid after 1 s, then the rigid share grows 0.2 per 0.1 s tick (blend 0.5 s)
+    st, weights = SwitchState(), []
+    params = SwitchParams(hold_time=1.0, blend_time=0.5)
+    for room in [True] * 16 + [False] * 3:
+        st = next_state(st, room, 0.1, params)
+        weights.append(st.weight)
+    np.testing.assert_allclose(weights[:9], 0.0)
+    np.testing.assert_allclose(weights[9:14], [0.2, 0.4, 0.6, 0.8, 1.0])
+    assert weights[15] == 1.0 and st.mode == TRAIL
+    np.testing.assert_allclose(weights[16:], [0.8, 0.6, 0.4])
+    # blend 0: the place jumps with the mode
+    _, st = drive([True] * 10, blend=0.0)
+    assert st.weight == 1.0
+    trail, rigid = np.array([0.0, 0.0, 3.0]), np.array([1.0, 2.0, -3.0])
+    np.testing.assert_allclose(blended_virtual(trail, rigid, 0.0), trail)
+    np.testing.assert_allclose(blended_virtual(trail, rigid, 1.0), rigid, atol=1e-12)
+    # half-way, and the heading turns the short way through pi
+    mid = blended_virtual(trail, rigid, 0.5)
+    np.testing.assert_allclose(mid[:2], [0.5, 1.0])
+    assert abs(abs(mid[2]) - np.pi) < 1e-9
 
 
 def test_staggered_offsets_alternate_sides_at_the_spacing():
