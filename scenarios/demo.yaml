@@ -42,4 +42,3 @@ sim:
 output:
   frame_every_steps: 4
   max_frames: 90
-  frame_size: 240

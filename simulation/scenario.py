@@ -929,7 +929,8 @@ class OutputConfig:
     max_frames : int
         Cap on GIF frames; recorded frames are sub-sampled evenly to fit.
     frame_size : int
-        Longest side of a GIF frame, px.
+        Longest side of the GIF's map panel, about, px; its shortest side is at least 480 px
+        (the frame adds a clock bar and a legend).
     fps : float
         GIF frame rate, frames/s.
     """
@@ -937,7 +938,7 @@ class OutputConfig:
     animation: bool = True
     frame_every_steps: int = 5
     max_frames: int = 120
-    frame_size: int = 240
+    frame_size: int = 560
     fps: float = 10.0
 
     def __post_init__(self):
@@ -948,9 +949,9 @@ class OutputConfig:
         )
         _need(self.max_frames >= 2, "output.max_frames", f"must be >= 2, got {self.max_frames}")
         _need(
-            32 <= self.frame_size <= 2000,
+            480 <= self.frame_size <= 2000,
             "output.frame_size",
-            f"must be in [32, 2000] px, got {self.frame_size}",
+            f"must be in [480, 2000] px, got {self.frame_size}",
         )
         _pos("output.fps", self.fps)
 

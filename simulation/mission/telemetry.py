@@ -12,12 +12,10 @@ from functools import partial
 
 import numpy as np
 
-from chainscout.formation.chain import MONITOR
 from chainscout.formation.switching import MODES, blended_virtual
 from chainscout.formation.virtual import virtual_pose_of
 from chainscout.simulation.mission import estimate, faults, sensing
 from chainscout.simulation.mission.controllers import trail_virtual
-from chainscout.simulation.render import Frame
 
 
 def reset(m) -> None:
@@ -30,7 +28,9 @@ def reset(m) -> None:
     m.form_err_sq = []
     m.form_err_mode = []
     m.form_err_moving = []
-    m.frames = []
+    from chainscout.simulation.mission import outputs
+
+    outputs.reset_frames(m)
     m.planning_time = 0.0
     m.control_time = 0.0
     m._wall0 = _time.perf_counter()
@@ -69,26 +69,9 @@ def record(m) -> None:
             m.form_err_mode.append(mode)
             waiting = getattr(m, "_waiting", ())
             m.form_err_moving.append(not any(waiting[k] for k in (i, i + 1) if k < len(waiting)))
-    if m.record_frames and m.k % sc.output.frame_every_steps == 0:
-        discs = (
-            np.array(
-                [
-                    [*st.xy, d.radius]
-                    for st, d in zip(m.world.disc_states, m.world.discs, strict=True)
-                ]
-            )
-            if m.world.disc_states
-            else np.empty((0, 3))
-        )
-        m.frames.append(
-            Frame(
-                m.t,
-                m.known.data.copy(),
-                S[:, :3].copy(),
-                np.array([r == MONITOR for r in m.chain.roles]),
-                discs,
-            )
-        )
+    from chainscout.simulation.mission import outputs
+
+    outputs.record_frame(m, S, links)
 
 
 def formation_error(m) -> dict:
