@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 from tests.conftest import run_notebook
 
 
@@ -10,4 +12,8 @@ def test_formation_convergence_notebook_executes():
     assert "settle_s" in text and "steady-state RMS" in text
     for name in ("lyapunov", "lqr", "mpc"):
         assert f"\n{name:<10} unicycle" in text and f"\n{name:<10} mecanum" in text
-    assert images >= 5
+    assert images >= 6
+    # the mission section: both modes, and auto was rigid for part of the time
+    assert "trail  formation error RMS by mode" in text
+    auto = text[text.index("auto   formation error RMS by mode") :].splitlines()[0]
+    assert re.search(r"'rigid': 0\.\d*[1-9]", auto.split("time fraction")[1]), auto

@@ -116,3 +116,23 @@ def test_contact_ring_drawn_when_a_contact_is_in_the_frame():
     ring = np.all(hit == PALETTE["contact"], axis=-1)
     rr, cc = np.nonzero(ring[panel])
     assert abs(rr.mean() - (480 - 160)) < 2 and abs(cc.mean() - 160) < 2
+
+
+def test_a_mission_records_what_the_frames_show(tmp_path):
+    from chainscout.simulation.mission import Mission
+    from chainscout.simulation.scenario import resolve_scenario
+
+    sc = resolve_scenario("demo").with_overrides(sim={"max_time": 6.0})
+    m = Mission(sc)
+    m.run()
+    f0, f1 = m.frames[0], m.frames[-1]
+    assert len(f1.scans) == m.n and all(len(s) > 10 for s in f1.scans)
+    # the tail stands as a monitor within the first seconds: its link to robot 1 is drawn
+    assert f1.monitors[0] and [0, 1] in f1.links.tolist()
+    # the monitor's sweep: nothing before it stood, then only growing
+    sums = [f.covered.sum() for f in m.frames]
+    assert f0.covered.sum() == 0 and sums[-1] > 100
+    assert all(b >= a for a, b in zip(sums, sums[1:], strict=False))
+    files = m.write_outputs(tmp_path)
+    with Image.open(files["animation"]) as im:
+        assert min(im.size) >= MIN_SIDE and im.n_frames >= 2
