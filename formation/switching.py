@@ -116,7 +116,7 @@ def blend(weight: float, mode: str, dt: float, blend_time: float) -> float:
     """The rigid share after ``dt`` s moving towards ``mode`` (1 for rigid, 0 for trail) at
     ``1 / blend_time`` per second (at once with ``blend_time = 0``)."""
     target = 1.0 if mode == RIGID else 0.0
-    if blend_time <= 0:
+    if blend_time <= 0 or weight == target:
         return target
     step = dt / blend_time
     w = min(weight + step, 1.0) if target > weight else max(weight - step, 0.0)

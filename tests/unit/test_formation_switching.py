@@ -125,7 +125,8 @@ def test_the_virtual_robot_moves_between_its_places_over_the_blend_time():
         weights.append(st.weight)
     np.testing.assert_allclose(weights[:9], 0.0)
     np.testing.assert_allclose(weights[9:14], [0.2, 0.4, 0.6, 0.8, 1.0])
-    assert weights[15] == 1.0 and st.mode == TRAIL
+    # it stays there while the room holds (it must not step back and forth)
+    assert weights[13:16] == [1.0, 1.0, 1.0] and st.mode == TRAIL
     np.testing.assert_allclose(weights[16:], [0.8, 0.6, 0.4])
     # blend 0: the place jumps with the mode
     _, st = drive([True] * 10, blend=0.0)
