@@ -12,6 +12,9 @@ Room (:func:`has_room`), on the KNOWN map:
   virtual robot is known free (the virtual robot is in plain sight of the reference robot, and a
   body can slide along that segment between the column and the formation).
 
+The mission also tests the straight way from the follower to its rigid place the same way, and
+counts a follower whose local controller finds no way there as without room.
+
 Cells outside the map count as blocked. A lone unknown cell among known ones (a speck between
 two LiDAR beams, whose 4-neighbours are all known) does not block, as in the chain's
 line-of-sight test (:func:`~chainscout.formation.chain.grid_line_of_sight`).

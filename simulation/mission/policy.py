@@ -96,16 +96,18 @@ def init_formation(m) -> None:
     m.formation_state = [SwitchState(RIGID if rigid else TRAIL, 0.0, float(rigid))] * (m.n - 1)
 
 
-def formation_weight(m, i: int, pred, speed: float) -> float:
+def formation_weight(m, i: int, pred, speed: float, me) -> float:
     """Follower ``i``'s rigid share this tick (see :mod:`chainscout.formation.switching`):
     ``control.formation`` rigid 1, trail 0, ``auto`` by the switching rule on the known map for
     the rigid virtual robot of its predecessor's estimated pose ``pred``, now and where the
-    predecessor will be ``control.formation_blend`` s ahead at ``speed`` (m/s)."""
+    predecessor will be ``control.formation_blend`` s ahead at ``speed`` (m/s); the straight way
+    from the follower (at ``me``) to its rigid place must be free too."""
     c = m.scenario.control
     if c.formation != "auto":
         return m.formation_state[i].weight
-    room = True
     ahead = speed * c.formation_blend
+    virt = virtual_pose_of(pred, m.rigid_offsets[i])
+    room = has_room(m.known, me, virt[:2], m.switch_params)
     for p in (pred, pred + ahead * np.array([math.cos(pred[2]), math.sin(pred[2]), 0.0])):
         virt = virtual_pose_of(p, m.rigid_offsets[i])
         room = room and has_room(m.known, p[:2], virt[:2], m.switch_params)
@@ -401,7 +403,7 @@ def follow(m, i: int, state: State, obs) -> Command:
     trail = np.vstack([m.est_trails[i], pred[None, :2]])
     virt, k_virt = trail_virtual(trail, sc.team.spacing)
     lead_true = m.world.robots[j]
-    w = formation_weight(m, i, pred, lead_true.v)
+    w = formation_weight(m, i, pred, lead_true.v, state.pose.xy)
     if w == 1.0:
         offset = m.rigid_offsets[i]
         goal = virtual_pose_of(pred, offset)
@@ -454,6 +456,10 @@ def follow(m, i: int, state: State, obs) -> Command:
     # The local controller is stuck (local minimum, recovery, no admissible sample) while
     # the predecessor went on: drive along its trail, which a robot of the same size has just
     # travelled; the final one-step check still stops any step into a perceived obstacle.
+    if w > 0.0 and sc.control.formation == "auto":
+        # stuck on the way to the rigid place: no room for this follower, back to the column
+        st = m.formation_state[i]
+        m.formation_state[i] = SwitchState(TRAIL, 0.0, st.weight)
     m.mode_counts["trail"] += 1
     return pursue(state.pose.as_array(), seg, m.limits, sc.follow.trail_lookahead)
 
