@@ -53,7 +53,13 @@ def test_robot_loss_of_the_tail_is_noticed_and_the_chain_repaired():
 
 
 def test_link_loss_makes_the_estimate_stale_and_it_recovers_after():
-    m = _mission([{"kind": "link-loss", "robots": [1, 2], "start": 4.0, "end": 9.0}], 14.0)
+    # the column (control.formation: trail): the cut and the re-acquisition are staged on
+    # the demo's convoy in single file, robot 1 seeing robots 0 and 2 at the recorded times
+    m = _mission(
+        [{"kind": "link-loss", "robots": [1, 2], "start": 4.0, "end": 9.0}],
+        14.0,
+        control={"formation": "trail"},
+    )
     trace, stale, nees = [], [], []
     while not m.done:
         m.step()
@@ -268,7 +274,13 @@ def test_reacquisition_ignores_the_detections_other_links_explain():
     from chainscout.core.se2 import relative
     from chainscout.estimation.detection import DetectorParams, detect_robots
 
-    m = _mission([{"kind": "link-loss", "robots": [1, 2], "start": 4.0, "end": 9.0}], 14.0)
+    # the column (control.formation: trail): the cut and the re-acquisition are staged on
+    # the demo's convoy in single file, robot 1 seeing robots 0 and 2 at the recorded times
+    m = _mission(
+        [{"kind": "link-loss", "robots": [1, 2], "start": 4.0, "end": 9.0}],
+        14.0,
+        control={"formation": "trail"},
+    )
     while m.t < 9.05:
         m.step()
     sc = m.scenario
