@@ -504,22 +504,28 @@ def rollout_clear(m, i: int, cmd: Command, obs) -> bool:
 
 def brake(m, i: int, cmd: Command, obs) -> Command:
     """Turn on the spot instead of stepping into a perceived obstacle or teammate (unless
-    ``control.last_step_check`` is off)."""
+    ``control.last_step_check`` is off). The command holds for the whole control period
+    (``control.every_steps`` simulation steps), so every step of it is checked: the body
+    after each must not come within ``control.brake_margin`` of what it closes on."""
     if not m.scenario.control.last_step_check:
         return cmd
     r = m.scenario.team.radius
     p = m.world.pose(i).as_array()
-    nxt = kin_step(p, cmd.as_array(), m.dt, m.limits.model)
+    steps = max(1, round(m.dt_control / m.dt))
+    nxt = [kin_step(p, cmd.as_array(), m.dt, m.limits.model)]
+    for _ in range(steps - 1):
+        nxt.append(kin_step(nxt[-1], cmd.as_array(), m.dt, m.limits.model))
+    nxt = np.array(nxt)[:, :2]  # (S, 2)
     margin = m.scenario.control.brake_margin
     worse = False
     if obs.n_points:
         d_now = np.hypot(*(obs.points - p[:2]).T)
-        d_next = np.hypot(*(obs.points - nxt[:2]).T)
+        d_next = np.linalg.norm(obs.points[None] - nxt[:, None], axis=2)
         worse |= bool(np.any((d_next < r + margin) & (d_next < d_now)))
     if obs.n_discs:
-        c_next = obs.disc_centers_at([m.dt])[0]
+        c_next = obs.disc_centers_at(m.dt * np.arange(1, steps + 1))  # (S, K, 2)
         d_now = np.hypot(*(obs.centers - p[:2]).T) - obs.radii
-        d_next = np.hypot(*(c_next - nxt[:2]).T) - obs.radii
+        d_next = np.linalg.norm(c_next - nxt[:, None], axis=2) - obs.radii
         worse |= bool(np.any((d_next < r + margin) & (d_next < d_now)))
     if worse:
         m.mode_counts["brake"] += 1
