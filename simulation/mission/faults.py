@@ -19,7 +19,8 @@ their sensors and links, and how the team notices and handles them.
   monitors, so detections bring it back once the link returns. A link-loss cut no longer than
   ``faults.backlog`` keeps both robots' odometry (:func:`keep_backlog`): when the link returns the
   filter is predicted again over the cut from where the cut found it (:func:`take_backlog`);
-  after a longer cut it restarts from a mutual detection (:func:`reacquire`).
+  after a longer cut it restarts from a mutual detection (:func:`reacquire`). The mission
+  does not end while a cut link is down or has just returned (:func:`pending`).
 * Staleness (:func:`check_estimate`): an estimate is stale when its filter has had no accepted
   update for ``faults.stale_after`` s while predicted, or the trace of its position covariance
   exceeds ``faults.stale_trace``. With faults configured, the fusion refuses the views of
@@ -62,6 +63,10 @@ from chainscout.simulation.faults import (
 
 NEES_BOUND = 11.34
 """Chi-square 99 % quantile with 3 degrees of freedom: the NEES bound of a relative pose."""
+
+LINK_SETTLE_S = 6.0
+"""Time (s) after a cut link returns during which the mission does not end: the NEES of its
+estimate is judged over the 5 s after the return plus the one second it must stay in bound."""
 
 FAILED = "solver-failure"
 """Status a failed solve of a controller without a solver is given."""
@@ -934,12 +939,26 @@ def _link_loss_outcome(m, ev, e) -> dict:
 
 
 def pending(m) -> bool:
-    """A fault the team has still to handle: a robot lost and not yet noticed, or a repair on
-    its way. The mission does not end on everyone standing while one is (a monitor lost as the
-    last robot stood would otherwise never be noticed)."""
+    """A fault the team has still to handle: a robot lost and not yet noticed, a repair on its
+    way, or a cut link that has not yet returned (or returned less than
+    :data:`LINK_SETTLE_S` ago). The mission does not end on everyone standing while one is: a
+    monitor lost as the last robot stood would otherwise never be noticed, and a chain whose
+    link is down has not yet been seen to recover its estimate."""
     if not m.faults_on:
         return False
-    return any(r not in m.lost_noticed for r in m.lost) or repair_active(m)
+    if any(r not in m.lost_noticed for r in m.lost) or repair_active(m):
+        return True
+    return any(_link_settling(m, e) for e in m.fault_log if e["event"].kind == LINK_LOSS)
+
+
+def _link_settling(m, e) -> bool:
+    """Link-loss event ``e`` has begun and its link is still cut, or came back within
+    :data:`LINK_SETTLE_S`. A cut without end (``end: .inf``) does not hold the mission."""
+    if e["begun_s"] is None or math.isinf(e["event"].end):
+        return False
+    if e["ended_s"] is None:
+        return True
+    return m.t - e["ended_s"] < LINK_SETTLE_S
 
 
 def repair_active(m) -> bool:

@@ -121,6 +121,20 @@ def test_link_loss_backlog_predicts_the_cut_again_when_the_link_returns():
     assert "backlog_replayed" not in ev0 and ev0["reacquired"] == 1
 
 
+def test_a_mission_does_not_end_while_a_cut_link_is_down_or_just_back():
+    # without faults the demo's team all stands at 25.0 s; a cut from 20 to 30 s holds the
+    # end until LINK_SETTLE_S after the return, so the recovery is measured
+    m = _mission([{"kind": "link-loss", "robots": [2, 3], "start": 20.0, "end": 30.0}], 120.0)
+    s = m.run()
+    ev = s["faults"][0]
+    assert s["status"] == "chain-limit" and ev["ended_s"] == pytest.approx(30.0)
+    assert s["sim_time_s"] == pytest.approx(30.0 + mf.LINK_SETTLE_S, abs=m.dt + 1e-9)
+    assert ev["stale_during"] and ev["nees_back_s"] is not None and ev["nees_back_s"] <= 5.0
+    # a cut without end does not hold the mission: it ends when everyone stands
+    m = _mission([{"kind": "link-loss", "robots": [2, 3], "start": 20.0, "end": ".inf"}], 120.0)
+    assert m.run()["sim_time_s"] < 30.0
+
+
 def test_lidar_dropout_never_puts_nan_in_the_map_or_the_controllers():
     m = _mission(
         [{"kind": "lidar-dropout", "robots": 3, "start": 0.5, "end": 10.0, "nan_inf": 0.05}], 8.0
