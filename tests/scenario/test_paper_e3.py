@@ -90,9 +90,7 @@ def test_coverage_deployment_reaches_a_measured_fraction_of_greedy():
 
     # paper-150 map of (tuning) seed 34 from the south-west corner: measured 0.219 coverage,
     # 0.699 of the greedy placement's, with the coverage placement and the leader in reach
-    row = run_e3(
-        "paper-150-dynamic", 34, {"entry": "sw-ne", "output.animation": False, **COVERAGE}
-    )
+    row = run_e3("paper-150-dynamic", 34, {"entry": "sw-ne", "output.animation": False, **COVERAGE})
     assert row["placement"] == "coverage"
     assert row["status"] == "explored-in-reach"
     assert row["monitors"] == 5
