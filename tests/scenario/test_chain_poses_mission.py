@@ -61,13 +61,13 @@ def test_small_mission_reports_chain_poses():
 
 @pytest.mark.slow
 def test_loop_ranges_refine_the_chain():
-    """paper-150-dynamic, seed 10 (a tuning seed): monitors see monitors two links away; the pose
+    """paper-150-dynamic, seed 14 (a tuning seed): monitors see monitors two links away; the pose
     graph with those ranges tightens the far monitors' covariances without moving them away
     from the truth."""
     from chainscout.estimation.chain_poses import compose_chain
     from chainscout.simulation.mission.estimate import chain_links
 
-    m = Mission("paper-150-dynamic", seed=10, record_frames=False)
+    m = Mission("paper-150-dynamic", seed=14, record_frames=False)
     s = m.run()
     assert s["chain_poses"]["loop_ranges"] > 0
     est, refined = m.chain_pose_estimates(with_covariance=True)
