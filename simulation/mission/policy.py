@@ -511,11 +511,9 @@ def brake(m, i: int, cmd: Command, obs) -> Command:
         return cmd
     r = m.scenario.team.radius
     p = m.world.pose(i).as_array()
-    steps = max(1, round(m.dt_control / m.dt))
-    nxt = [kin_step(p, cmd.as_array(), m.dt, m.limits.model)]
-    for _ in range(steps - 1):
-        nxt.append(kin_step(nxt[-1], cmd.as_array(), m.dt, m.limits.model))
-    nxt = np.array(nxt)[:, :2]  # (S, 2)
+    steps = m.scenario.control.every_steps
+    u = [cmd.v, cmd.omega] if m.limits.model == "unicycle" else [cmd.v, cmd.vy, cmd.omega]
+    nxt = rollout(p, np.tile(u, (1, steps, 1)), m.dt, m.limits.model)[0, :, :2]  # (S, 2)
     margin = m.scenario.control.brake_margin
     worse = False
     if obs.n_points:
