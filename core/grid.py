@@ -13,6 +13,8 @@ from scipy import ndimage
 FREE = 0
 OCCUPIED = 100
 UNKNOWN = -1
+OCCUPIED_AT = 50
+"""Cell values from this one up are occupied (the ROS map_server ``occupied_thresh`` of 0.5)."""
 
 
 class OccupancyGrid:
@@ -132,12 +134,12 @@ class OccupancyGrid:
     @property
     def occupied_mask(self) -> np.ndarray:
         """``(H, W)`` bool: cells with value >= 50."""
-        return self.data >= 50
+        return self.data >= OCCUPIED_AT
 
     @property
     def free_mask(self) -> np.ndarray:
         """``(H, W)`` bool: known cells with value < 50."""
-        return (self.data >= 0) & (self.data < 50)
+        return (self.data >= 0) & (self.data < OCCUPIED_AT)
 
     @property
     def unknown_mask(self) -> np.ndarray:
@@ -155,12 +157,12 @@ class OccupancyGrid:
     def is_free(self, rc) -> np.ndarray | bool:
         """True where cells are known free (out of bounds counts as not free)."""
         v = self.value_at(rc)
-        out = (v >= 0) & (v < 50)
+        out = (v >= 0) & (v < OCCUPIED_AT)
         return bool(out) if np.ndim(out) == 0 else out
 
     def is_occupied_world(self, xy) -> np.ndarray | bool:
         """True where world points fall in occupied or out-of-map cells."""
-        out = self.value_at(self.world_to_cell(xy)) >= 50
+        out = self.value_at(self.world_to_cell(xy)) >= OCCUPIED_AT
         return bool(out) if np.ndim(out) == 0 else out
 
     # -- derived maps ---------------------------------------------------------------------------

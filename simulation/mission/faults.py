@@ -30,6 +30,10 @@ their sensors and links, and how the team notices and handles them.
   beam whose range is not finite, and while the LiDAR is suspect (a non-finite range within
   ``faults.suspect_window`` s) also drops its no-returns, so the mapper clears space only along
   beams that returned (a spurious max-range return would otherwise clear cells behind a wall).
+  Where a scan lacks nominal beams, the controllers take the known map's walls in those
+  directions in their place
+  (:func:`~chainscout.simulation.mission.sensing.unseen_walls`): a wall only the lost beams
+  would have shown is still kept clear of.
 * ``odometry-slip``: the odometry the filters receive is scaled and biased.
 * ``solver-failure``: an NMPC (local or follower) has ``inject_failure`` set and falls back;
   another controller's answer is replaced by a failed solve (the mission's own fallback: the

@@ -250,6 +250,11 @@ def obstacle_points(m, i: int) -> np.ndarray:
         full = crop_points(pts, xy, radius, c.obstacle_voxel)
         if c.point_memory and c.obstacles != "tracked":
             m._point_memory[i] = full
+        walls = sensing.unseen_walls(m, i, radius)
+        if len(walls):
+            # the beams the scan lacks, from the known map; not remembered (the next complete
+            # scan shows what is there now)
+            full = np.vstack([full, crop_points(walls, xy, radius, c.obstacle_voxel)])
         m._crop_cache[i] = (key, full)
     return m._crop_cache[i][1]
 

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from chainscout.core.angles import wrap_angle
+from chainscout.core.grid import OCCUPIED_AT
 from chainscout.core.types import LidarScan
 from chainscout.formation.chain import grid_line_of_sight
 from chainscout.simulation.mission import faults
@@ -204,3 +206,54 @@ def mappable(m, s: LidarScan, i: int) -> LidarScan:
     if not known.any():
         return s
     return LidarScan(s.ranges, s.angles, s.hits & ~known, s.pose, s.max_range, s.time, s.labels)
+
+
+def unseen_walls(m, i: int, radius: float) -> np.ndarray:
+    """Known-map walls within ``radius`` (m) of robot ``i`` in the directions its latest scan
+    did not deliver: ``(K, 2)`` world points, m.
+
+    A failing LiDAR loses beams (bursts missing, non-finite ranges dropped by
+    :func:`~chainscout.simulation.mission.faults.sanitise`), and a wall that only those beams
+    would have shown is absent from the scan: the controllers would steer into it. The walls
+    the team mapped before do not move, so where a nominal beam is missing the known map's
+    occupied cells stand in for its return, as a navigation stack's static layer backs its
+    obstacle layer. Each occupied cell with a free or unknown neighbour gives its corners and
+    edge midpoints (half a cell apart), so the wall surface, not the cell centre, is what the
+    controllers keep clear of. A scan with every nominal beam gives nothing: a healthy LiDAR
+    is trusted alone."""
+    s = m.scans[i]
+    nominal = m.lidar.params.angles()
+    if s is None or len(s.angles) >= len(nominal):
+        return np.empty((0, 2))
+    missing = ~np.isin(nominal, s.angles)
+    if not missing.any():
+        return np.empty((0, 2))
+    g = m.known
+    res = g.resolution
+    xy = np.asarray(s.pose.xy, dtype=float)
+    e = radius + res
+    box = g.world_to_cell(xy + np.array([[-e, -e], [-e, e], [e, -e], [e, e]]))
+    r0, c0 = np.maximum(box.min(axis=0), 0)
+    r1, c1 = np.minimum(box.max(axis=0) + 1, (g.rows, g.cols))
+    if r0 >= r1 or c0 >= c1:
+        return np.empty((0, 2))
+    # one cell more on every side, so a wall cell on the window's edge knows its neighbours
+    a0, b0 = max(r0 - 1, 0), max(c0 - 1, 0)
+    occ = g.data[a0 : r1 + 1, b0 : c1 + 1] >= OCCUPIED_AT
+    pad = np.pad(occ, 1, constant_values=True)
+    surface = occ & ~(pad[:-2, 1:-1] & pad[2:, 1:-1] & pad[1:-1, :-2] & pad[1:-1, 2:])
+    rows, cols = np.nonzero(surface[r0 - a0 : r1 - a0, c0 - b0 : c1 - b0])
+    if rows.size == 0:
+        return np.empty((0, 2))
+    centres = g.cell_to_world(np.column_stack([rows + r0, cols + c0]))
+    h = res / 2
+    ring = np.array([[a, b] for a in (-h, 0.0, h) for b in (-h, 0.0, h) if (a, b) != (0.0, 0.0)])
+    pts = (centres[:, None, :] + ring[None]).reshape(-1, 2)
+    pts = pts[np.hypot(*(pts - xy).T) <= radius]
+    if len(pts) == 0:
+        return pts
+    # the nominal beam each point lies along: kept where that beam is missing
+    bearing = np.arctan2(pts[:, 1] - xy[1], pts[:, 0] - xy[0]) - s.pose.theta
+    bearing = wrap_angle(bearing)
+    k = np.abs(wrap_angle(bearing[:, None] - nominal[None, :])).argmin(axis=1)
+    return pts[missing[k]]

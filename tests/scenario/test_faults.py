@@ -424,3 +424,50 @@ def test_teammates_closing_on_their_new_commands_both_turn_on_the_spot():
     m.cmds[0], m.cmds[1] = Command(0.3, 0.0, 0.0), Command(-0.3, 0.0, 0.0)
     policy.teammates_check(m)
     assert m.cmds[0].v == 0.3 and m.cmds[1].v == -0.3
+
+
+def test_a_lidar_missing_the_beams_towards_a_mapped_wall_still_keeps_clear_of_it():
+    from chainscout.core.angles import wrap_angle
+    from chainscout.core.types import Command, LidarScan, Pose2D, State
+    from chainscout.planning.local import Obstacles
+    from chainscout.simulation.mission import policy, sensing
+
+    m = _mission([], 1.0)
+    occ, grid = m.world.occupied, m.world.grid
+    res = grid.resolution
+    # a wall three cells high with free space at least six cells deep west of it
+    r, c = next(
+        (r, c)
+        for r in range(5, occ.shape[0] - 5)
+        for c in range(8, occ.shape[1] - 5)
+        if occ[r, c] and occ[r - 1 : r + 2, c].all() and not occ[r - 3 : r + 4, c - 6 : c].any()
+    )
+    x, y = (float(v) for v in grid.cell_to_world(np.array([r, c - 2])))
+    surface = float(grid.cell_to_world(np.array([r, c]))[0]) - res / 2 - x
+    assert surface == pytest.approx(0.15)
+    m.world.set_state(0, State(Pose2D(x, y, 0.0)))  # facing the wall, 3 cm clear of it
+    sensing.sense(m, force=True)
+    assert m.known.occupied_mask[r - 1 : r + 2, c].all()  # the full scan mapped it
+    assert len(sensing.unseen_walls(m, 0, 1.0)) == 0  # a complete scan is trusted alone
+    # the LiDAR now loses every beam within 1 rad of straight ahead
+    s = m.scans[0]
+    keep = np.abs(wrap_angle(s.angles)) > 1.0
+    cut = LidarScan(s.ranges[keep], s.angles[keep], s.hits[keep], s.pose, s.max_range, s.time)
+    m.scans[0], m.scans_static[0] = cut, sensing.mappable(m, cut, 0)
+    m.scan_seq[0] += 1
+    scan_only = m.scans_static[0].points_world()
+    # the scan alone shows nothing of the wall straight ahead (its middle cell)
+    face = (np.abs(scan_only[:, 1] - y) < res / 2) & (scan_only[:, 0] > x)
+    assert not np.any(np.hypot(scan_only[face, 0] - x, scan_only[face, 1] - y) < 0.3)
+    walls = sensing.unseen_walls(m, 0, 1.0)
+    bearing = np.arctan2(walls[:, 1] - y, walls[:, 0] - x)
+    half_beam = math.pi / m.scenario.lidar.beams
+    assert len(walls) > 0 and np.all(np.abs(bearing) <= 1.0 + half_beam)
+    # the wall's surface, not its cells' centres
+    assert np.min(np.hypot(walls[:, 0] - x, walls[:, 1] - y)) == pytest.approx(surface, abs=1e-9)
+    pts = policy.obstacle_points(m, 0)
+    assert np.min(np.hypot(pts[:, 0] - x, pts[:, 1] - y)) == pytest.approx(surface, abs=1e-9)
+    # the step into the wall is refused; on the scan's returns alone it would be taken
+    step = Command(0.4, 0.0, 0.0)
+    assert policy.brake(m, 0, step, policy.obstacles(m, 0)).v == 0.0
+    assert policy.brake(m, 0, step, Obstacles(points=scan_only)).v == 0.4
