@@ -15,12 +15,13 @@ their sensors and links, and how the team notices and handles them.
   (:meth:`formation.chain.ChainSupervisor.links`); its time is counted from the loss.
 * ``link-loss`` (and a lost robot's links): the follower's filter is predicted with its own
   odometry only, the predecessor standing, and its covariance grows by the motion the
-  predecessor could have made (:func:`predict_cut`). The filter is kept running while the link is stale, also between two standing
-  monitors, so detections bring it back once the link returns. A link-loss cut no longer than
-  ``faults.backlog`` keeps both robots' odometry (:func:`keep_backlog`): when the link returns the
-  filter is predicted again over the cut from where the cut found it (:func:`take_backlog`);
-  after a longer cut it restarts from a mutual detection (:func:`reacquire`). The mission
-  does not end while a cut link is down or has just returned (:func:`pending`).
+  predecessor could have made (:func:`predict_cut`). The filter is kept running while the link
+  is stale, also between two standing monitors, so detections bring it back once the link
+  returns. A link-loss cut no longer than ``faults.backlog`` keeps both robots' odometry
+  (:func:`keep_backlog`): when the link returns the filter is predicted again over the cut from
+  where the cut found it (:func:`take_backlog`); after a longer cut, or while the replayed
+  covariance is still wide, it restarts from a mutual detection (:func:`reacquire`). The
+  mission does not end while a cut link is down or has just returned (:func:`pending`).
 * Staleness (:func:`check_estimate`): an estimate is stale when its filter has had no accepted
   update for ``faults.stale_after`` s while predicted, or the trace of its position covariance
   exceeds ``faults.stale_trace``. With faults configured, the fusion refuses the views of
@@ -324,12 +325,13 @@ def keep_backlog(m, i: int, loc, step: tuple) -> None:
 
 def take_backlog(m, i: int):
     """When link ``i`` is back: the filter as the cut found it and the odometry of the cut
-    (the caller predicts it again over those steps), or ``None``. The link then leaves the
-    re-acquisition (:func:`reacquire`): its prior is an ordinary odometry prediction."""
+    (the caller predicts it again over those steps), or ``None``. The link stays in
+    re-acquisition (:func:`reacquire`) while the predicted covariance is still wide: ten
+    seconds of odometry leave the prior some decimetres wide, and the ordinary nearest-neighbour
+    association would take a teammate beside the predecessor for it."""
     b = m._backlog.pop(i, None)
     if b is None or b["steps"] is None:
         return None
-    m._recovering.discard(i)
     _count_link(m, i, "backlog_replayed")
     return b["filter"], b["steps"]
 

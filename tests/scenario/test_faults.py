@@ -121,6 +121,31 @@ def test_link_loss_backlog_predicts_the_cut_again_when_the_link_returns():
     assert "backlog_replayed" not in ev0 and ev0["reacquired"] == 1
 
 
+def test_after_a_replayed_cut_a_wide_prior_waits_for_a_mutual_detection():
+    # tuning seed 260, link 2-3 cut from 3 to 13 s: the replayed prior is some decimetres wide
+    # when the link returns, and the first scan after it shows robot 1 beside robot 3. Taken by
+    # the ordinary association, that detection put the estimate 0.8 m off (NEES above 2000)
+    # for more than 5 s; kept in re-acquisition, the filter waits for a mutual detection
+    from chainscout.simulation.experiments.faults import fault_scenario
+
+    sc = fault_scenario("paper-150-dynamic", 260, {"method": "link-loss", "faults.robot": 2})
+    m = Mission(sc, record_frames=False)
+    m.reset()
+    wide = None
+    while not m.done and m.t < 18.5:
+        m.step()
+        f = m.ekf[2].filters[3]
+        if wide is None and m.t >= 13.0 - 1e-9:
+            wide = float(f.P[0, 0] + f.P[1, 1])
+            assert wide > m.scenario.faults.stale_trace and 2 in m._recovering
+    e = m.fault_log[0]
+    assert e["counts"]["backlog_replayed"] == 1 and e["counts"]["reacquired"] == 1
+    after = [v for t, v, _ in m.nees_log[2] if e["ended_s"] <= t <= e["ended_s"] + 5.0]
+    assert len(after) >= 45 and max(after) <= mf.NEES_BOUND
+    out = mf._link_loss_outcome(m, e["event"], e)
+    assert out["nees_back_s"] == 0.0 and out["fresh_back_s"] <= 5.0
+
+
 def test_a_mission_does_not_end_while_a_cut_link_is_down_or_just_back():
     # without faults the demo's team all stands at 25.0 s; a cut from 20 to 30 s holds the
     # end until LINK_SETTLE_S after the return, so the recovery is measured
