@@ -19,9 +19,10 @@ their sensors and links, and how the team notices and handles them.
   is stale, also between two standing monitors, so detections bring it back once the link
   returns. A link-loss cut no longer than ``faults.backlog`` keeps both robots' odometry
   (:func:`keep_backlog`): when the link returns the filter is predicted again over the cut from
-  where the cut found it (:func:`take_backlog`); after a longer cut, or while the replayed
-  covariance is still wide, it restarts from a mutual detection (:func:`reacquire`). The
-  mission does not end while a cut link is down or has just returned (:func:`pending`).
+  where the cut found it (:func:`take_backlog`); after a longer cut it restarts from a mutual
+  detection (:func:`reacquire`), and while a replayed covariance is still wide that mutual
+  detection updates it. The mission does not end while a cut link is down or has just
+  returned (:func:`pending`).
 * Staleness (:func:`check_estimate`): an estimate is stale when its filter has had no accepted
   update for ``faults.stale_after`` s while predicted, or the trace of its position covariance
   exceeds ``faults.stale_trace``. With faults configured, the fusion refuses the views of
@@ -105,6 +106,7 @@ def reset(m) -> None:
     m.stale_log = []  # per stale episode: link, start, end
     m._stale_since = [None] * n_links
     m._recovering = set()  # links kept estimating after a cut until fresh again
+    m._replayed = set()  # recovering links whose prior was predicted again over their cut
     m._cut_since = {}  # link -> when its current cut began
     m._linkloss = set()  # links cut by a link-loss (not by a lost robot)
     m._backlog = {}  # link -> the filter as the cut found it and the odometry kept since
@@ -300,6 +302,7 @@ def predict_cut(m, i: int, loc, odo_i) -> None:
     P[2, 2] = min(P[2, 2] + (lim.omega_max / 2) ** 2 * grow, math.pi**2)
     f.P = P
     m._recovering.add(i)
+    m._replayed.discard(i)  # until a replay of this cut says otherwise
 
 
 def keep_backlog(m, i: int, loc, step: tuple) -> None:
@@ -328,10 +331,12 @@ def take_backlog(m, i: int):
     (the caller predicts it again over those steps), or ``None``. The link stays in
     re-acquisition (:func:`reacquire`) while the predicted covariance is still wide: ten
     seconds of odometry leave the prior some decimetres wide, and the ordinary nearest-neighbour
-    association would take a teammate beside the predecessor for it."""
+    association would take a teammate beside the predecessor for it. The mutual pair it waits
+    for then updates the replayed prior instead of replacing it."""
     b = m._backlog.pop(i, None)
     if b is None or b["steps"] is None:
         return None
+    m._replayed.add(i)
     _count_link(m, i, "backlog_replayed")
     return b["filter"], b["steps"]
 
@@ -345,8 +350,10 @@ def reacquire(m, i: int, loc) -> bool:
     that agree: one of robot ``i + 1`` in robot ``i``'s scan and one of robot ``i`` in robot
     ``i + 1``'s (shared again now), with ranges within 0.15 m of each other and the relative
     pose they give inside the filter's 99.7 % region; the nearest-agreeing pair restarts the
-    filter (:meth:`~chainscout.estimation.relative_ekf.LeanRelativeEKF.initialise_from_detections`).
-    Returns True when the filter was restarted or is still waiting (no ordinary update then)."""
+    filter (:meth:`~chainscout.estimation.relative_ekf.LeanRelativeEKF.initialise_from_detections`),
+    or, when the cut was replayed (:func:`take_backlog`), updates it as two ordinary gated
+    detections. Returns True when the filter was restarted, updated or is still waiting (no
+    ordinary update then)."""
     if not m.faults_on or i not in m._recovering or i in m._cut:
         return False
     f = loc.filters.get(i + 1)
@@ -391,6 +398,16 @@ def reacquire(m, i: int, loc) -> bool:
             if best is None or key < best[0]:
                 best = (key, a, b)
     if best is None:
+        return True
+    if i in m._replayed:
+        # a prior predicted over the cut from both robots' odometry is informative: the pair
+        # updates it (gated as usual) rather than replacing it, so a pair that is slightly off
+        # pulls the estimate instead of making it confident where the pair says
+        from chainscout.estimation.relative_ekf import OBSERVER, TARGET
+
+        for d, kind in ((best[1], OBSERVER), (best[2], TARGET)):
+            m.detections_used += int(loc.update(i + 1, d.z, kind, m.t, d.cov).accepted)
+        _count_link(m, i, "reacquired")
         return True
     f.initialise_from_detections(best[1].z, best[2].z, time=m.t)
     m.detections_used += 2
@@ -481,6 +498,7 @@ def check_estimate(m, i: int, loc, P) -> None:
     m.stale_now[i] = now
     if not now and not link_cut(m, i):
         m._recovering.discard(i)
+        m._replayed.discard(i)
     if i in m.nees_log:
         from chainscout.core.se2 import relative
 
