@@ -407,10 +407,9 @@ def reacquire(m, i: int, loc) -> bool:
 
         for d, kind in ((best[1], OBSERVER), (best[2], TARGET)):
             m.detections_used += int(loc.update(i + 1, d.z, kind, m.t, d.cov).accepted)
-        _count_link(m, i, "reacquired")
-        return True
-    f.initialise_from_detections(best[1].z, best[2].z, time=m.t)
-    m.detections_used += 2
+    else:
+        f.initialise_from_detections(best[1].z, best[2].z, time=m.t)
+        m.detections_used += 2
     _count_link(m, i, "reacquired")
     return True
 

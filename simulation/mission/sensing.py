@@ -14,6 +14,7 @@ is set by :func:`reset`.
 from __future__ import annotations
 
 import numpy as np
+from scipy import ndimage
 
 from chainscout.core.angles import wrap_angle
 from chainscout.core.grid import OCCUPIED_AT
@@ -237,23 +238,24 @@ def unseen_walls(m, i: int, radius: float) -> np.ndarray:
     r1, c1 = np.minimum(box.max(axis=0) + 1, (g.rows, g.cols))
     if r0 >= r1 or c0 >= c1:
         return np.empty((0, 2))
-    # one cell more on every side, so a wall cell on the window's edge knows its neighbours
+    # one cell more on every side, so a wall cell on the window's edge knows its neighbours;
+    # the surface: occupied cells with a free or unknown 4-neighbour
     a0, b0 = max(r0 - 1, 0), max(c0 - 1, 0)
     occ = g.data[a0 : r1 + 1, b0 : c1 + 1] >= OCCUPIED_AT
-    pad = np.pad(occ, 1, constant_values=True)
-    surface = occ & ~(pad[:-2, 1:-1] & pad[2:, 1:-1] & pad[1:-1, :-2] & pad[1:-1, 2:])
+    surface = occ & ~ndimage.binary_erosion(occ, border_value=1)
     rows, cols = np.nonzero(surface[r0 - a0 : r1 - a0, c0 - b0 : c1 - b0])
     if rows.size == 0:
         return np.empty((0, 2))
     centres = g.cell_to_world(np.column_stack([rows + r0, cols + c0]))
     h = res / 2
     ring = np.array([[a, b] for a in (-h, 0.0, h) for b in (-h, 0.0, h) if (a, b) != (0.0, 0.0)])
+    c, s_ = np.cos(g.origin[2]), np.sin(g.origin[2])
+    ring = ring @ np.array([[c, s_], [-s_, c]])  # the grid's axes in the world
     pts = (centres[:, None, :] + ring[None]).reshape(-1, 2)
     pts = pts[np.hypot(*(pts - xy).T) <= radius]
     if len(pts) == 0:
         return pts
     # the nominal beam each point lies along: kept where that beam is missing
     bearing = np.arctan2(pts[:, 1] - xy[1], pts[:, 0] - xy[0]) - s.pose.theta
-    bearing = wrap_angle(bearing)
     k = np.abs(wrap_angle(bearing[:, None] - nominal[None, :])).argmin(axis=1)
     return pts[missing[k]]
