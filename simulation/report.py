@@ -19,8 +19,20 @@ from chainscout.simulation.sweep import is_failed
 REPORT_FILE = "report.md"
 AGGREGATE_FILE = "aggregate.json"
 # Mission/runner statuses that count as a successful run when a row has no ``success`` column.
+# ``explored-in-reach``: the held leader explored every frontier its link reaches, the chain's
+# counterpart of ``explored``.
 SUCCESS_STATUSES = frozenset(
-    {"success", "succeeded", "goal_reached", "reached", "explored", "complete", "completed", "ok"}
+    {
+        "success",
+        "succeeded",
+        "goal_reached",
+        "reached",
+        "explored",
+        "explored-in-reach",
+        "complete",
+        "completed",
+        "ok",
+    }
 )
 _NOT_METRICS = frozenset(
     {

@@ -52,6 +52,8 @@ def test_success_rate_interval_of_a_binary_sample():
     assert 0.6 < g.success.lo < 0.75 < g.success.hi < 0.9
     assert is_success({"status": "timeout", "success": True})
     assert not is_success({"status": "error", "success": True})
+    assert is_success({"status": "explored-in-reach"})
+    assert not is_success({"status": "chain-limit"})
 
 
 def test_aggregate_groups_in_order_and_skips_errors():
