@@ -38,14 +38,14 @@ def _set_planar_normals(pc, radius: float) -> None:
     pc.normals = o3d.utility.Vector3dVector(n)
 
 
-def _planar_normals(xy: np.ndarray, radius: float, k: int = 8) -> np.ndarray:
+def _planar_normals(xy: np.ndarray, radius: float, k: int = 8, tree=None) -> np.ndarray:
     """``(M, 2)`` unit in-plane normals of the line through each point's neighbours (zero where
-    fewer than three neighbours lie within ``radius``)."""
+    fewer than three neighbours lie within ``radius``); ``tree`` is ``xy``'s KD-tree if built."""
     n = np.zeros((len(xy), 2))
     if len(xy) < 3:
         return n
     k = min(k, len(xy))
-    d, j = cKDTree(xy).query(xy, k=k, distance_upper_bound=radius)
+    d, j = (tree if tree is not None else cKDTree(xy)).query(xy, k=k, distance_upper_bound=radius)
     ok = np.isfinite(d)
     jj = np.where(ok, j, 0)
     q = xy[jj]  # (M, k, 2)
@@ -53,19 +53,24 @@ def _planar_normals(xy: np.ndarray, radius: float, k: int = 8) -> np.ndarray:
     w = ok[..., None].astype(float)
     mean = (q * w).sum(axis=1) / np.maximum(cnt, 1)[:, None]
     r = (q - mean[:, None, :]) * w
-    cov = np.einsum("mki,mkj->mij", r, r)
-    _, vec = np.linalg.eigh(cov)
-    n = vec[:, :, 0]
+    a = np.einsum("mk,mk->m", r[..., 0], r[..., 0])
+    b = np.einsum("mk,mk->m", r[..., 0], r[..., 1])
+    c = np.einsum("mk,mk->m", r[..., 1], r[..., 1])
+    # the scatter's major axis of a 2x2 [[a, b], [b, c]] in closed form (a batched eigh costs
+    # more than the rest of the fit); the normal is its perpendicular, the minor axis
+    phi = 0.5 * np.arctan2(2.0 * b, a - c)
+    n = np.column_stack([-np.sin(phi), np.cos(phi)])
     n[cnt < 3] = 0.0
     return n
 
 
-def _match_stats(src_xy, tree, T, normals, fit_dist: float, normal_dist: float):
+def _match_stats(src_xy, tree, T, normals, fit_dist: float, normal_dist: float, tgt_xy=None):
     """Nearest-neighbour matches of the source under ``T`` in the target's KD-tree.
 
     Returns fitness and inlier RMSE within ``fit_dist`` (as Open3D's evaluate_registration),
-    and the mean ``n n^T`` (2x2) of the target normals matched within ``normal_dist`` with the
-    number of those matches.
+    the mean ``n n^T`` (2x2) of the target normals matched within ``normal_dist`` with the
+    number of those matches, and (given the target points ``tgt_xy``, else None) the 6x6
+    information matrix of the matches within ``normal_dist`` (:func:`_information`).
     """
     c, s_ = T[0, 0], T[1, 0]
     p = src_xy @ np.array([[c, s_], [-s_, c]]) + T[:2, 3]
@@ -73,10 +78,29 @@ def _match_stats(src_xy, tree, T, normals, fit_dist: float, normal_dist: float):
     inl = d <= fit_dist
     fitness = float(inl.mean()) if len(p) else 0.0
     rmse = float(np.sqrt(np.mean(d[inl] ** 2))) if inl.any() else 0.0
-    n = normals[j[d <= normal_dist]]
-    n = n[np.any(n != 0.0, axis=1)]
+    near = j[d <= normal_dist]
+    info = None if tgt_xy is None else _information(tgt_xy[near])
+    n = normals[near]
+    n = n[(n[:, 0] != 0.0) | (n[:, 1] != 0.0)]
     N = n.T @ n / len(n) if len(n) else np.zeros((2, 2))
-    return fitness, rmse, N, len(n)
+    return fitness, rmse, N, len(n), info
+
+
+def _information(q: np.ndarray) -> np.ndarray:
+    """Open3D's ``get_information_matrix_from_point_clouds`` of planar matches: the sum over the
+    matched target points ``q`` (``(n, 2)``, z = 0) of ``G^T G`` with ``G = [-[q]x | I]`` in
+    Open3D's (rx, ry, rz, tx, ty, tz) order. From the matches already found for the fitness,
+    rather than a second correspondence search and 3-D cloud."""
+    x, y = q[:, 0], q[:, 1]
+    sx, sy = float(x.sum()), float(y.sum())
+    sxx, syy, sxy = float(x @ x), float(y @ y), float(x @ y)
+    info = np.zeros((6, 6))
+    info[0, 0], info[1, 1], info[2, 2] = syy, sxx, sxx + syy
+    info[0, 1] = -sxy
+    info[0, 5], info[1, 5] = sy, -sx
+    info[2, 3], info[2, 4] = -sy, sx
+    info[3, 3] = info[4, 4] = info[5, 5] = float(len(q))
+    return np.triu(info) + np.triu(info, 1).T
 
 
 def _candidate_pairs(poses: np.ndarray, params: FusionParams) -> list[tuple[int, int, str]]:
@@ -127,21 +151,34 @@ def _register_pairs(down, poses: np.ndarray, params: FusionParams):
     results, edges = [], []
     # accepted odometry: source -> (relative pose, heading sigma, degenerate geometry)
     odo: dict[int, tuple[np.ndarray, float, bool]] = {}
+    # per view once, shared by every pair it is in: points, KD-tree, wall normals
     xy = [np.asarray(pc.points)[:, :2] for pc in down]
-    normals = [_planar_normals(q, params.normal_radius) for q in xy]
     trees = [cKDTree(q) for q in xy]
+    normals = [
+        _planar_normals(q, params.normal_radius, tree=tr) for q, tr in zip(xy, trees, strict=True)
+    ]
+    fine = params.icp_distances[-1]
+    loop_levels = params.icp_distances[len(params.icp_distances) - params.loop_icp_levels :]
+    # odometry pairs come first in the candidates, so a loop sees every odometry result
     for s, t, kind in _candidate_pairs(poses, params):
         rel0 = relative(poses[t], poses[s])
         if kind == "loop" and np.hypot(*rel0[:2]) >= params.pair_max_distance:
             continue
-        T = se2_to_matrix(rel0)
-        for dist in params.icp_distances:
-            lv = level_of[dist]
-            r = reg.registration_icp(lv[s], lv[t], dist, T, p2p, crit)
+        start, dists = rel0, params.icp_distances
+        chain = _odometry_prediction(s, t, odo, params) if kind == "loop" else None
+        if chain is not None and loop_levels:
+            # the accepted odometry between the two views predicts their relative pose far
+            # better than the two independent estimates do (millimetres against the estimates'
+            # decimetres): start there and run only the fine levels. Several times cheaper, and
+            # coarse levels started from the estimates can lock onto an aliased optimum (a wall
+            # seen through a door) that the loop gate, at its conservative sigmas, lets through.
+            start, dists = chain[0], loop_levels
+        T = se2_to_matrix(start)
+        for dist in dists:
+            r = reg.registration_icp(level_of[dist][s], level_of[dist][t], dist, T, p2p, crit)
             T = se2_to_matrix(matrix_to_se2(r.transformation))
-        fine = params.icp_distances[-1]
-        fitness, rmse, N, n_ok = _match_stats(
-            xy[s], trees[t], T, normals[t], params.fitness_distance, fine
+        fitness, rmse, N, n_ok, info = _match_stats(
+            xy[s], trees[t], T, normals[t], params.fitness_distance, fine, xy[t]
         )
         rel = matrix_to_se2(T)
         dxy = float(np.hypot(*(rel[:2] - rel0[:2])))
@@ -161,11 +198,10 @@ def _register_pairs(down, poses: np.ndarray, params: FusionParams):
         elif (why := _prior_check(rel, rel0, params)) != "":
             reason = why
         elif kind == "loop":
-            reason = _loop_check(s, t, rel, rel0, odo, params)
+            reason = _loop_check(rel, rel0, chain, params)
         ok = not reason
         results.append(PairResult(s, t, kind, fitness, rmse, ok, rel, reason))
         if ok:
-            info = reg.get_information_matrix_from_point_clouds(down[s], down[t], fine, T)
             # Open3D sums one unit-weight term per correspondence: its translation block is
             # n_corr * I. Correspondences of two scans share systematic errors, so n_corr-fold
             # confidence is far too much; normalise to one correspondence and give the pair the
@@ -188,6 +224,21 @@ def _register_pairs(down, poses: np.ndarray, params: FusionParams):
                 sub = np.linalg.pinv(info[np.ix_([3, 4, 2], [3, 4, 2])])
                 odo[s] = (rel, float(np.sqrt(max(sub[2, 2], 0.0))), degenerate)
     return results, edges
+
+
+def _odometry_prediction(s: int, t: int, odo, params: FusionParams):
+    """Relative pose of view ``s`` in view ``t``'s frame composed from the accepted odometry
+    registrations between them, with its translation and heading variances (m^2, rad^2); None
+    when that chain is broken or runs through a degenerate (corridor-like) pair."""
+    if not all(k in odo and not odo[k][2] for k in range(t + 1, s + 1)):
+        return None
+    pred = np.zeros(3)
+    var_th = 0.0
+    for k in range(t + 1, s + 1):
+        pred = compose(pred, odo[k][0])
+        var_th += odo[k][1] ** 2
+    var_xy = (s - t) * params.pair_sigma_xy**2 + float(pred[:2] @ pred[:2]) * var_th
+    return pred, var_xy, var_th
 
 
 def _prior_check(rel, rel0, params: FusionParams) -> str:
@@ -217,19 +268,14 @@ def _gate(rel, pred, var_xy: float, var_th: float, g: float) -> str:
     return ""
 
 
-def _loop_check(s, t, rel, rel0, odo, params: FusionParams) -> str:
+def _loop_check(rel, rel0, chain, params: FusionParams) -> str:
     """Verify a loop registration against the chain of odometry registrations between its views
-    (or, where that chain is broken, against the estimated poses): 3-sigma gates on translation
-    and heading. Aliased matches (a corridor slid by a door's width) fail it."""
+    (``chain``, :func:`_odometry_prediction`; None where that chain is broken: then against the
+    estimated poses ``rel0``): 3-sigma gates on translation and heading. Aliased matches (a
+    corridor slid by a door's width) fail it."""
     g = params.loop_gate_sigma
-    if all(k in odo and not odo[k][2] for k in range(t + 1, s + 1)):
-        pred = np.zeros(3)
-        var_th = 0.0
-        for k in range(t + 1, s + 1):
-            pred = compose(pred, odo[k][0])
-            var_th += odo[k][1] ** 2
-        n = s - t
-        var_xy = n * params.pair_sigma_xy**2 + float(pred[:2] @ pred[:2]) * var_th
+    if chain is not None:
+        pred, var_xy, var_th = chain
         source = "odometry chain"
     else:
         pred = rel0

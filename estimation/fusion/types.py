@@ -64,6 +64,13 @@ class FusionParams:
         Views whose estimated positions are closer than this are registered as a pair.
     max_pairs_per_view : int
         Loop pairs per view (nearest first), on top of the consecutive pair.
+    loop_icp_levels : int
+        ICP levels (the finest ones of ``icp_distances``) of a loop pair whose views are joined
+        by accepted, non-degenerate odometry registrations: its ICP starts from the relative
+        pose those registrations compose to. ``0`` registers loops like odometry pairs, over
+        every level from the estimated poses. One level captures chain drift up to about
+        ``icp_distances[-1]`` at the scans' range; use more where the odometry chain drifts
+        further (long loops through weak geometry).
     pair_sigma_xy : float  # m
         Translation standard deviation of one accepted pairwise registration (its heading
         uncertainty is this over the RMS range of the matched points).
@@ -129,6 +136,7 @@ class FusionParams:
     max_correction_rad: float = 0.35
     pair_max_distance: float = 6.0
     max_pairs_per_view: int = 4
+    loop_icp_levels: int = 0
     pair_sigma_xy: float = 0.03
     max_edge_chi2: float = 7.81
     loop_gate_sigma: float = 3.0
@@ -185,6 +193,13 @@ class FusionParams:
             raise ConfigError(
                 f"FusionParams.max_pairs_per_view must be an integer >= 0, "
                 f"got {self.max_pairs_per_view!r}"
+            )
+        if int(
+            self.loop_icp_levels
+        ) != self.loop_icp_levels or not 0 <= self.loop_icp_levels <= len(d):
+            raise ConfigError(
+                f"FusionParams.loop_icp_levels must be an integer in [0, {len(d)}] (the ICP "
+                f"levels), got {self.loop_icp_levels!r}"
             )
         if not 0.0 <= self.min_fitness <= 1.0:
             raise ConfigError(f"FusionParams.min_fitness must be in [0, 1], got {self.min_fitness}")
