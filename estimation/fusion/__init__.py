@@ -13,11 +13,17 @@ Registration
    ``max_inlier_rmse``, it has at least ``min_correspondences`` inlier matches (sparse planar
    views can "fit" on a handful of points), and its correction of the initial relative pose stays
    within ``max_correction_m`` / ``max_correction_rad``; a loop pair must also agree with the
-   chain of odometry registrations between its views (``loop_gate_sigma``).
+   chain of odometry registrations between its views (``loop_gate_sigma``). Odometry pairs are
+   registered first; a loop pair whose views that chain joins starts ICP from the relative pose
+   the chain composes to and runs only its ``loop_icp_levels`` finest levels (the chain is
+   millimetres off where the estimates are decimetres off, and coarse levels started from the
+   estimates can lock onto an aliased optimum). Each view's points, KD-tree and wall normals are
+   computed once and shared by all its pairs.
 2. A pose graph over all views (Open3D ``PoseGraph`` + ``global_optimization``,
    Levenberg-Marquardt): consecutive views give odometry edges, other overlapping pairs give loop
    edges. Edge information matrices
-   come from ``get_information_matrix_from_point_clouds``, normalised per correspondence and
+   are Open3D's ``get_information_matrix_from_point_clouds``, computed from the matches already
+   found for the pair's fitness (equal to Open3D's call), normalised per correspondence and
    scaled to the pair uncertainty ``pair_sigma_xy`` (SI units), with the translation block
    reweighted by the spread of the matched wall normals (point-to-point information alone is
    isotropic and would trust a corridor match along the corridor). While the edge the solution

@@ -136,7 +136,7 @@ class FusionParams:
     max_correction_rad: float = 0.35
     pair_max_distance: float = 6.0
     max_pairs_per_view: int = 4
-    loop_icp_levels: int = 0
+    loop_icp_levels: int = 1
     pair_sigma_xy: float = 0.03
     max_edge_chi2: float = 7.81
     loop_gate_sigma: float = 3.0

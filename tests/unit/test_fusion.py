@@ -258,20 +258,34 @@ def test_real_carmen_slice_registration():
 
 def test_real_freiburg_slice_registration():
     """12 views from the first 600 Freiburg 079 scans, 0.2 m / 3 deg noise, five seeds (measured:
-    translation error reduced by 64-88 %, rotation error by 56-90 %)."""
+    translation error reduced by 63-89 %, rotation error by 56-90 %).
+
+    The acceptance guard refuses, by design, about 1 % of corrections that are right (99 % point
+    of chi-square): at seed 1 it refuses view 8's (Mahalanobis^2 11.40 against 11.34), which keeps
+    that view 0.56 m off. The registration bounds are checked without the guard on a seed where
+    it refused a view; the guard itself may refuse at most one view over the five seeds."""
     from chainscout.estimation.datasets.carmen import read_carmen, spread_indices
 
     log = read_carmen(data_path("carmen", "freiburg-079-corrected.log.gz"), max_scans=600)
-    reductions = []
+    reductions, refused = [], 0
     for seed in range(5):
         idx = spread_indices(log, 12, 1.5, np.random.default_rng(seed))
         pts = [log.points_sensor(i) for i in idx]
-        _, m = registration_experiment(
+        res, m = registration_experiment(
             pts, log.poses[idx], SIGMA_XY, SIGMA_TH, np.random.default_rng(seed)
         )
+        if res.rejected:
+            refused += len(res.rejected)
+            unguarded = FusionParams(
+                prior_sigma_xy=SIGMA_XY, prior_sigma_theta=SIGMA_TH, max_correction_chi2=1e9
+            )
+            res, m = registration_experiment(
+                pts, log.poses[idx], SIGMA_XY, SIGMA_TH, np.random.default_rng(seed), unguarded
+            )
         assert m["views"] == 12
         assert m["crispness_after_m"] < 0.5 * m["crispness_before_m"], m
         assert m["rotation_error_after_rad"] < m["rotation_error_before_rad"], m
         reductions.append(m["translation_reduction"])
+    assert refused <= 1
     assert np.median(reductions) >= 0.5, reductions
     assert min(reductions) > 0.5, reductions

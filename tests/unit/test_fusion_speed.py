@@ -1,5 +1,6 @@
-"""Fusion bookkeeping computed once per view or from matches already found gives what the
-recomputing path gave: Open3D's information matrix, the eigen-decomposition's normals."""
+"""Fusion speed-ups: bookkeeping computed once per view or from matches already found gives what
+the recomputing path gave (Open3D's information matrix, the eigen-decomposition's normals); loops
+registered from the odometry chain keep the accuracy on the benchmark room."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from chainscout.core.se2 import relative
 from chainscout.estimation.fusion import (
     FusionParams,
     demo_room,
+    pose_errors,
     se2_to_matrix,
     simulated_points,
 )
@@ -68,3 +70,64 @@ def test_closed_form_normals_equal_the_eigen_decomposition(scans):
 def test_loop_icp_levels_is_validated(levels):
     with pytest.raises(ConfigError, match="loop_icp_levels"):
         FusionParams(loop_icp_levels=levels)
+
+
+def _bench_room(seed: int, k: int = 10, n: int = 1000):
+    """The scene of ``chainscout bench fusion``: k views x n beams, 0.2 m / 3 deg pose noise."""
+    from chainscout.estimation.fusion import View, perturb_poses
+
+    occ, res, origin = demo_room()
+    s = np.linspace(0.0, 1.0, k)
+    truth = np.column_stack([1.5 + 9.0 * s, 4.0 + 1.5 * np.sin(3.0 * s), 1.5 * s])
+    rng = np.random.default_rng(seed)
+    pts = simulated_points(occ, res, origin, truth, n, 10.0, 0.01, rng)
+    noisy = perturb_poses(truth, 0.2, np.radians(3.0), rng)
+    base = dict(prior_sigma_xy=0.2, prior_sigma_theta=float(np.radians(3.0)))
+    return truth, [View(p, q) for p, q in zip(pts, noisy, strict=True)], base
+
+
+def _loop_errors(res, truth) -> dict:
+    out = {}
+    for p in res.pairs:
+        if p.kind == "loop" and p.accepted:
+            out[(p.source, p.target)] = float(
+                np.hypot(*(p.relative - relative(truth[p.target], truth[p.source]))[:2])
+            )
+    return out
+
+
+def test_loops_from_the_odometry_chain_avoid_the_aliased_optimum():
+    """Benchmark room, seed 7: views 3 and 7/8 see each other through the partition's door.
+    Registered from the estimates over all levels, both loops lock 0.14 m off and the loop gate
+    (at its conservative sigmas) lets them in; from the odometry chain they register right."""
+    from chainscout.estimation.fusion import fuse_views
+
+    truth, views, base = _bench_room(7)
+    old = fuse_views(views, FusionParams(**base, loop_icp_levels=0))
+    new = fuse_views(views, FusionParams(**base))
+    chain = fuse_views(views, FusionParams(**base, use_pose_graph=False, max_pairs_per_view=0))
+    e_old, e_new = _loop_errors(old, truth), _loop_errors(new, truth)
+    assert e_old[(7, 3)] > 0.1 and e_old[(8, 3)] > 0.1
+    assert e_new.keys() == e_old.keys()  # the same loops, accepted
+    assert max(e_new.values()) < 0.015, e_new
+    err = {
+        n: np.median(pose_errors(r.poses, truth)[0])
+        for n, r in [("old", old), ("new", new), ("chain", chain)]
+    }
+    # measured: 11.5 mm (loops from the estimates), 1.45 mm, ICP chain 3.0 mm
+    assert err["new"] < 0.002 and err["new"] < err["chain"] < err["old"], err
+
+
+@pytest.mark.parametrize("seed", [11, 123])
+def test_pose_graph_beats_the_icp_chain_on_other_rooms(seed):
+    """Other seeds of the benchmark room (measured: 2.6 / 2.4 mm against the chain's
+    4.2 / 4.4 mm and 205 / 303 mm before registration)."""
+    from chainscout.estimation.fusion import fuse_views
+
+    truth, views, base = _bench_room(seed)
+    pg = fuse_views(views, FusionParams(**base))
+    chain = fuse_views(views, FusionParams(**base, use_pose_graph=False, max_pairs_per_view=0))
+    e_pg = np.median(pose_errors(pg.poses, truth)[0])
+    e_chain = np.median(pose_errors(chain.poses, truth)[0])
+    assert e_pg < 0.0035 and e_pg < e_chain, (e_pg, e_chain)
+    assert all(p.accepted for p in pg.pairs if p.kind == "odometry")
