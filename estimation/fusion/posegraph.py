@@ -74,21 +74,24 @@ def _optimise_graph(poses: np.ndarray, edges, params: FusionParams, covs=None, r
     """
     keep = list(range(len(edges)))
     out = _solve_graph(poses, edges, params, covs)
+    # per edge once: its measured relative pose and the planar block of Open3D's
+    # (rx, ry, rz, tx, ty, tz) information, (tx, ty, rz)
+    src = np.array([e[0] for e in edges], dtype=int)
+    tgt = np.array([e[1] for e in edges], dtype=int)
+    meas = np.array([matrix_to_se2(e[2]) for e in edges]).reshape(-1, 3)
+    sub = np.array([e[3][np.ix_([3, 4, 2], [3, 4, 2])] for e in edges]).reshape(-1, 3, 3)
     for _ in range(rounds):
-        worst, worst_chi2 = None, params.max_edge_chi2
-        for i in keep:
-            s, t, T, info = edges[i][:4]
-            r = relative(out[t], out[s]) - matrix_to_se2(T)
-            r[2] = wrap_angle(r[2])
-            # planar block of Open3D's (rx, ry, rz, tx, ty, tz) information: (tx, ty, rz)
-            sub = info[np.ix_([3, 4, 2], [3, 4, 2])]
-            chi2 = float(r @ sub @ r)
-            if chi2 > worst_chi2:
-                worst, worst_chi2 = i, chi2
-        if worst is None:
+        if not keep:
             break
-        keep.remove(worst)
-        out = _solve_graph(poses, [edges[i] for i in keep], params, covs)
+        k = np.array(keep)
+        r = relative(out[tgt[k]], out[src[k]]) - meas[k]
+        r[:, 2] = wrap_angle(r[:, 2])
+        chi2 = np.einsum("ei,eij,ej->e", r, sub[k], r)
+        worst = int(np.argmax(chi2))  # the first of equal maxima, as the edges' order
+        if not chi2[worst] > params.max_edge_chi2:
+            break
+        keep.remove(int(k[worst]))
+        out = _solve_graph(poses, [edges[j] for j in keep], params, covs)
     return out, keep
 
 

@@ -131,3 +131,30 @@ def test_pose_graph_beats_the_icp_chain_on_other_rooms(seed):
     e_chain = np.median(pose_errors(chain.poses, truth)[0])
     assert e_pg < 0.0035 and e_pg < e_chain, (e_pg, e_chain)
     assert all(p.accepted for p in pg.pairs if p.kind == "odometry")
+
+
+def test_pose_graph_drops_the_contradicted_edge_only():
+    """A loop edge 0.5 m off is dropped (the worst chi-square, one per round) and the consistent
+    ones are kept; the views end within a few mm of the truth."""
+    from chainscout.estimation.fusion.posegraph import _optimise_graph
+
+    truth = np.array([[0.0, 0.0, 0.0], [1.0, 0.1, 0.1], [2.0, 0.3, 0.2], [3.0, 0.2, 0.1]])
+    rng = np.random.default_rng(4)
+    noisy = truth + rng.normal(size=truth.shape) * np.array([0.1, 0.1, 0.02])
+    info = np.diag([1e6, 1e6, 1.0 / 0.003**2, 1.0 / 0.01**2, 1.0 / 0.01**2, 1.0 / 0.01**2])
+
+    def edge(s, t, off=(0.0, 0.0, 0.0)):
+        rel = relative(truth[t], truth[s]) + np.asarray(off)
+        return (s, t, se2_to_matrix(rel), info, abs(s - t) > 1, len(edges))
+
+    edges = []
+    for s, t in [(1, 0), (2, 1), (3, 2), (2, 0), (3, 1)]:
+        edges.append(edge(s, t))
+    edges.append(edge(3, 0, (0.5, 0.0, 0.0)))
+    params = FusionParams(prior_sigma_xy=0.1, prior_sigma_theta=0.02)
+    poses, keep = _optimise_graph(noisy, edges, params)
+    assert keep == [0, 1, 2, 3, 4]
+    t_err, _ = pose_errors(poses, truth)
+    assert t_err.max() < 0.005, t_err
+    _, keep_all = _optimise_graph(noisy, edges[:5], params)
+    assert keep_all == [0, 1, 2, 3, 4]
