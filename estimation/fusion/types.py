@@ -194,9 +194,8 @@ class FusionParams:
                 f"FusionParams.max_pairs_per_view must be an integer >= 0, "
                 f"got {self.max_pairs_per_view!r}"
             )
-        if int(
-            self.loop_icp_levels
-        ) != self.loop_icp_levels or not 0 <= self.loop_icp_levels <= len(d):
+        lv = self.loop_icp_levels
+        if int(lv) != lv or not 0 <= lv <= len(d):
             raise ConfigError(
                 f"FusionParams.loop_icp_levels must be an integer in [0, {len(d)}] (the ICP "
                 f"levels), got {self.loop_icp_levels!r}"
