@@ -31,6 +31,7 @@ map inflated by the robot radius.
 from __future__ import annotations
 
 import abc
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -45,7 +46,6 @@ from chainscout.core.types import Path, Pose2D
 from chainscout.core.validation import check_nonneg, check_positive
 from chainscout.planning.costmap import (
     InflationCostmap,
-    as_cells,
     footprint_offsets,
     inflation_radius,
     stamp,
@@ -59,22 +59,76 @@ TIMEOUT = "timeout"
 STATUSES = (MOVING, REACHED, EXPLORED, UNREACHABLE, TIMEOUT)
 TERMINAL = frozenset({REACHED, EXPLORED, UNREACHABLE, TIMEOUT})
 SQRT2 = math.sqrt(2.0)
-_NO_CELLS = np.zeros((0, 2), dtype=np.int64)
 
 
 @njit(cache=True)
-def _path_hits(pidx, fp, new):
-    """Path cells (``pidx >= 0``) within the footprint offsets ``fp`` of the ``new`` cells."""
+def _path_hits_after(pidx, fp, new, idx):
+    """Path cells after index ``idx`` (``pidx > idx``) within the footprint offsets ``fp`` of
+    the ``new`` cells: the only cells a map update can cut the rest of the path at."""
     h, w = pidx.shape
     out = np.empty((new.shape[0] * fp.shape[0], 2), dtype=np.int64)
     k = 0
     for i in range(new.shape[0]):
         for j in range(fp.shape[0]):
             rr, cc = new[i, 0] + fp[j, 0], new[i, 1] + fp[j, 1]
-            if 0 <= rr < h and 0 <= cc < w and pidx[rr, cc] >= 0:
+            if 0 <= rr < h and 0 <= cc < w and pidx[rr, cc] > idx:
                 out[k, 0], out[k, 1] = rr, cc
                 k += 1
     return out[:k]
+
+
+@njit(cache=True, inline="always")
+def _cell_blocked(mask, data, r, c, cr, cc, reach):
+    """``InflationCostmap.blocked`` for one cell: inflated, unless it lies in the robot's own
+    footprint box and the known map holds it free (the lift that lets a robot drive out)."""
+    if not mask[r, c]:
+        return False
+    if max(abs(r - cr), abs(c - cc)) <= reach:
+        v = data[r, c]
+        if 0 <= v < 50:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _route_state(mask, data, cells, j, cr, cc, reach, lim2):
+    """One pass over a kept route from its index ``j``: is it still open, and where does its
+    usable prefix end.
+
+    Returns ``(open, bad)``: ``open`` is False when a cell from ``j`` on is blocked or a diagonal
+    step cuts a blocked corner (a diagonal move needs both orthogonal neighbours passable);
+    ``bad`` is the index, counted from ``j``, of the first cell that is not known free, is
+    blocked, or lies farther than ``sqrt(lim2)`` cells from the robot cell ``(cr, cc)`` (-1: none).
+    The same rules as :meth:`GridExplorer._blocked`, :meth:`GridExplorer._corners_blocked` and
+    :meth:`ExploratoryAStar._route_bad` in one compiled loop instead of a dozen array calls.
+    """
+    n = cells.shape[0]
+    is_open = True
+    bad = -1
+    for i in range(j, n):
+        r, c = cells[i, 0], cells[i, 1]
+        blk = _cell_blocked(mask, data, r, c, cr, cc, reach)
+        if blk:
+            is_open = False
+        if bad < 0:
+            v = data[r, c]
+            dr, dc = r - cr, c - cc
+            if blk or v < 0 or v >= 50 or dr * dr + dc * dc > lim2:
+                bad = i - j
+        if is_open and i + 1 < n:
+            r2, c2 = cells[i + 1, 0], cells[i + 1, 1]
+            if (
+                r2 != r
+                and c2 != c
+                and (
+                    _cell_blocked(mask, data, r2, c, cr, cc, reach)
+                    or _cell_blocked(mask, data, r, c2, cr, cc, reach)
+                )
+            ):
+                is_open = False
+        if not is_open and bad >= 0:
+            break
+    return is_open, bad
 
 
 @dataclass(frozen=True)
@@ -208,6 +262,20 @@ class Decision:
         return self.status in TERMINAL
 
 
+# Decision is a frozen dataclass whose generated __init__ stores its eight fields with one guarded
+# attribute write each; the planner makes one per step (hundreds per run), so it fills the instance
+# dict directly, the same object in a third of the time, while Decision keeps exactly that shape.
+_DECISION_FIELDS = (
+    "status", "local_goal", "local_goal_xy", "path", "index", "replanned", "planning_time",
+    "reason",
+)  # fmt: skip
+_DIRECT_DECISION = (
+    tuple(f.name for f in dataclasses.fields(Decision)) == _DECISION_FIELDS
+    and not hasattr(Decision, "__post_init__")
+    and "__slots__" not in Decision.__dict__
+)
+
+
 def make_path(grid: OccupancyGrid, cells: np.ndarray, expanded: int = 0, t: float = 0.0) -> Path:
     """A :class:`Path` over consecutive 8-neighbour ``cells`` of ``grid`` (octile length)."""
     cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
@@ -321,10 +389,9 @@ class GridExplorer(abc.ABC):
         """Take in the map change of this step.
 
         With ``update`` the change is only queued (applied by the costmap when a check or a
-        search needs the inflated map), and the new obstacles are looked up against the path:
-        returns ``(changed, hits)`` with the path cells within the robot footprint of a new
-        obstacle. Without it the whole grid is diffed now and ``hits`` is ``None`` (check the
-        whole path).
+        search needs the inflated map): returns ``(changed, new)`` with the cells the update
+        turned occupied (:meth:`_needs_replan` looks them up against the path). Without it the
+        whole grid is diffed now and ``new`` is ``None`` (check the whole path).
         """
         cm = self._costmap
         if not cm.built or (not cm.incremental and update is not None):
@@ -333,9 +400,7 @@ class GridExplorer(abc.ABC):
         if update is None:
             return len(cm.refresh(known)) > 0, None
         new = cm.queue(update)
-        if not len(new):
-            return False, _NO_CELLS
-        return True, _path_hits(self._pidx, self._fp, new)
+        return len(new) > 0, new
 
     def _ready_costmap(self, known: OccupancyGrid) -> InflationCostmap:
         if self._costmap is None or not self._costmap.built:
@@ -383,13 +448,14 @@ class GridExplorer(abc.ABC):
             The robot stands in a cell the known map holds occupied.
         """
         t0 = time.perf_counter()
-        self._setup(known)
+        if self._shape != known.data.shape:
+            self._setup(known)
         if self._status in TERMINAL:
             return self._decision(self._status, False, t0, "already finished")
         cur = _cell_of(known, pose.x, pose.y)
         if cur is None:
             raise OutsideMap(f"robot position ({pose.x:.3f}, {pose.y:.3f}) m is outside the map")
-        if known.data[cur] >= 50:
+        if known.data.item(cur) >= 50:
             raise StartOccupied(f"robot cell {cur} is occupied in the known map")
         goal_cell = None
         if goal is not None:
@@ -475,11 +541,9 @@ class GridExplorer(abc.ABC):
         if changed:
             if nb is None or self._path_lifted:
                 ahead = self._path.cells[idx + 1 :]
-            elif len(nb):
-                # only the cells that just turned blocked can cut the rest of the path
-                ahead = nb[self._pidx[nb[:, 0], nb[:, 1]] > idx]
             else:
-                ahead = nb
+                # only the path cells near the obstacles just seen can cut the rest of the path
+                ahead = _path_hits_after(self._pidx, self._fp, nb, idx)
             if len(ahead) and self._blocked(known, ahead, cur).any():
                 return "path cut by the map"
         return self._extra_replan_reason(known, cur)
@@ -589,16 +653,21 @@ class GridExplorer(abc.ABC):
 
     def _decision(self, status, replanned, t0, reason="") -> Decision:
         xy = None if self._path is None else self._local_xy
-        return Decision(
-            status,
-            self._local,
-            xy,
-            self._path,
-            self._index,
-            replanned,
-            time.perf_counter() - t0,
-            reason,
+        dt = time.perf_counter() - t0
+        if not _DIRECT_DECISION:
+            return Decision(status, self._local, xy, self._path, self._index, replanned, dt, reason)
+        d = object.__new__(Decision)
+        d.__dict__.update(
+            status=status,
+            local_goal=self._local,
+            local_goal_xy=xy,
+            path=self._path,
+            index=self._index,
+            replanned=replanned,
+            planning_time=dt,
+            reason=reason,
         )
+        return d
 
     # -- selection ------------------------------------------------------------------------------
     @abc.abstractmethod
@@ -668,17 +737,8 @@ class ExploratoryAStar(GridExplorer):
         self._route: Path | None = None
         self._route_goal = None
         self._ridx: np.ndarray | None = None
-        self._route_hits: list | None = []
+        self._route_state: tuple[int, int] | None = None
         self.searches = 0
-
-    def _new_obstacles(self, new) -> None:
-        # remember which cells of the kept route new obstacles touched (None: unknown, check all)
-        if new is None or self._ridx is None:
-            self._route_hits = None
-        elif self._route_hits is not None and self._route is not None:
-            h = _path_hits(self._ridx, self._fp, as_cells(new))
-            if len(h):
-                self._route_hits.append(h)
 
     def _set_route(self, known, route: Path) -> None:
         if self._ridx is None or self._ridx.shape != known.shape:
@@ -688,27 +748,34 @@ class ExploratoryAStar(GridExplorer):
             self._ridx[old[:, 0], old[:, 1]] = -1
         self._route = route
         self._ridx[route.cells[:, 0], route.cells[:, 1]] = np.arange(len(route.cells))
-        self._route_hits = []
+
+    def _scan_route(self, known, cur, j: int) -> tuple[bool, int]:
+        """``(open, bad)`` of the kept route from its index ``j`` (see :func:`_route_state`)."""
+        cm = self._costmap
+        cm.sync(known)
+        lim = self.params.scan_range / known.resolution
+        return _route_state(
+            cm.mask, known.data, self._route.cells, j, cur[0], cur[1], cm.reach, lim * lim
+        )
 
     def _route_from(self, known, cur, goal_cell):
-        """Index of ``cur`` on the kept route if the rest of it is still open, else -1."""
+        """Index of ``cur`` on the kept route if the rest of it is still open, else -1.
+
+        The whole rest of the route is checked against the current inflated map (every cell and
+        every diagonal corner) in one compiled pass, so no record of which updates touched it is
+        needed.
+        """
         r = self._route
+        self._route_state = None
         if r is None or self._route_goal != goal_cell or self._ridx.shape != known.shape:
             return -1
         j = int(self._ridx[cur])
         if j < 0:
             return -1
-        self._costmap.sync(known)
-        if self._route_hits:
-            # usually a new obstacle on the rest of the route settles it without a full check
-            h = np.concatenate(self._route_hits)
-            h = h[self._ridx[h[:, 0], h[:, 1]] >= j]
-            if len(h) and self._blocked(known, h, cur).any():
-                return -1
-        if self._blocked(known, r.cells[j:], cur).any() or self._corners_blocked(
-            known, r.cells[j:], cur
-        ):
+        is_open, bad = self._scan_route(known, cur, j)
+        if not is_open:
             return -1
+        self._route_state = (j, bad)
         return j
 
     def _plan_known_goal(self, known, cur, goal_cell):
@@ -734,17 +801,18 @@ class ExploratoryAStar(GridExplorer):
         return np.flatnonzero(~ok)
 
     def _route_prefix(self, known, cur, j: int):
-        """Local goal and path along the kept route from its index ``j`` (the robot's cell)."""
+        """Local goal and path along the kept route from its index ``j`` (the robot's cell).
+
+        The usable prefix is known free all the way and inside the scan range; it ends before the
+        first cell that is not (:func:`_route_state`, reused from the open check when it ran on
+        this route from ``j``).
+        """
         route = self._route
+        st = self._route_state
+        bad = st[1] if st is not None and st[0] == j else self._scan_route(known, cur, j)[1]
+        self._route_state = None
         cells = route.cells[j:]
-        lim = self.params.scan_range / known.resolution
-        # the usable prefix: known free all the way and inside the scan range; it nearly always
-        # ends within a few range lengths of route cells, so look there first
-        n = int(4 * lim) + 2
-        bad = self._route_bad(known, cells[:n], cur, lim)
-        if not bad.size and len(cells) > n:
-            bad = self._route_bad(known, cells, cur, lim)
-        k = max((int(bad[0]) - 1) if bad.size else len(cells) - 1, 0)
+        k = max(bad - 1, 0) if bad >= 0 else len(cells) - 1
         prefix = make_path(known, cells[: k + 1], route.expanded, route.time_s)
         return (int(cells[k, 0]), int(cells[k, 1])), prefix
 
@@ -826,7 +894,8 @@ def warm_up() -> None:
     costmap_warm_up()
     pidx = np.full((3, 3), -1, dtype=np.int32)
     one = np.zeros((1, 2), dtype=np.int64)
-    _path_hits(pidx, one, one)
+    _path_hits_after(pidx, one, one, 0)
+    _route_state(np.zeros((3, 3), bool), np.zeros((3, 3), np.int8), one, 0, 0, 0, 0, 1.0)
 
 
 def is_terminal(status: str) -> bool:
