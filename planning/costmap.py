@@ -130,6 +130,11 @@ class InflationCostmap:
     mask : numpy.ndarray or None
         The inflated obstacle mask as last brought up to date (``None`` before the first
         :meth:`rebuild`); :meth:`inflated` applies the queued updates first.
+    relaxations : int
+        How many times cells may have stopped being blocked: incremented by every
+        :meth:`rebuild` and every applied change that removed obstacles. While it stays the
+        same, cells only ever turned blocked, so a path that is still open is still as short as
+        any other (a kept route needs no new search to stay optimal).
     """
 
     def __init__(self, shape, radius_cells: float, on_new_obstacles=None):
@@ -144,6 +149,7 @@ class InflationCostmap:
         self.mask: np.ndarray | None = None
         self._plan: np.ndarray | None = None  # planning grid, None until a query rebuilds it
         self._pending: list = []
+        self.relaxations = 0
 
     # -- state -------------------------------------------------------------------------------------
     @property
@@ -165,6 +171,7 @@ class InflationCostmap:
     def rebuild(self, known: OccupancyGrid) -> None:
         """Inflate the whole of ``known`` (drops the queued updates: ``known`` holds them)."""
         self._pending.clear()
+        self.relaxations += 1
         self._notify(None)
         self._occ = known.occupied_mask | self.extra_obstacles
         self.mask = self._dilate(self._occ)
@@ -247,6 +254,7 @@ class InflationCostmap:
 
     def _clear_cells(self, gone: np.ndarray, known: OccupancyGrid) -> None:
         """Obstacle cells that are no longer occupied: re-inflate only the box around them."""
+        self.relaxations += 1
         self._occ[gone[:, 0], gone[:, 1]] = False
         self._occ[self.extra_obstacles] = True
         c = self.reach

@@ -279,10 +279,7 @@ _DIRECT_DECISION = (
 def make_path(grid: OccupancyGrid, cells: np.ndarray, expanded: int = 0, t: float = 0.0) -> Path:
     """A :class:`Path` over consecutive 8-neighbour ``cells`` of ``grid`` (octile length)."""
     cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
-    d = np.abs(np.diff(cells, axis=0))
-    diag = int(np.count_nonzero((d[:, 0] == 1) & (d[:, 1] == 1))) if len(d) else 0
-    straight = len(d) - diag
-    length = straight + SQRT2 * diag
+    length = _octile_length(cells)
     return Path(
         cells,
         grid.cell_to_world(cells),
@@ -291,6 +288,13 @@ def make_path(grid: OccupancyGrid, cells: np.ndarray, expanded: int = 0, t: floa
         expanded,
         t,
     )
+
+
+def _octile_length(cells: np.ndarray) -> float:
+    """Octile length of a sequence of 8-neighbour cells, cells."""
+    d = np.abs(np.diff(cells, axis=0))
+    diag = int(np.count_nonzero((d[:, 0] == 1) & (d[:, 1] == 1))) if len(d) else 0
+    return (len(d) - diag) + SQRT2 * diag
 
 
 def follow_path(path: Path, index: int, n_cells: int) -> tuple[int, float]:
@@ -722,8 +726,15 @@ class ExploratoryAStar(GridExplorer):
     """The paper's exploratory A*: local goals within the scan range, A* on the known map.
 
     With a known goal the optimistic route is kept between local goals and re-searched only when a
-    map update blocks it; with ``unknown="free"`` an unblocked route stays optimal on the current
-    map (cells only ever get more expensive), so reusing it loses nothing.
+    map update blocks it (incremental re-planning by reuse of the previous search). With
+    ``unknown="free"`` a route that is still open stays optimal on the current map as long as
+    cells only ever got more expensive (newly seen obstacles); when some cell may have become
+    cheaper since the route was planned (an obstacle cleared by the mapper, a rebuilt costmap, or
+    the robot inside the inflated band, where the footprint lift moves with it) the route is
+    checked against a fresh search and kept only if it is still as short, so ties keep the old
+    route. Every route the robot follows is therefore optimal on the map as known when it
+    re-planned. (With ``unknown="penalised"`` unknown cells get cheaper as they are seen, and the
+    kept route is a heuristic.)
 
     Parameters
     ----------
@@ -738,7 +749,14 @@ class ExploratoryAStar(GridExplorer):
         self._route_goal = None
         self._ridx: np.ndarray | None = None
         self._route_state: tuple[int, int] | None = None
+        self._route_relax = -1
         self.searches = 0
+        self.verified = 0
+
+    @property
+    def route(self) -> Path | None:
+        """The kept route to the known goal (start = where it was planned), or None."""
+        return self._route
 
     def _set_route(self, known, route: Path) -> None:
         if self._ridx is None or self._ridx.shape != known.shape:
@@ -748,6 +766,7 @@ class ExploratoryAStar(GridExplorer):
             self._ridx[old[:, 0], old[:, 1]] = -1
         self._route = route
         self._ridx[route.cells[:, 0], route.cells[:, 1]] = np.arange(len(route.cells))
+        self._route_state = None
 
     def _scan_route(self, known, cur, j: int) -> tuple[bool, int]:
         """``(open, bad)`` of the kept route from its index ``j`` (see :func:`_route_state`)."""
@@ -782,12 +801,25 @@ class ExploratoryAStar(GridExplorer):
         from chainscout.planning.astar import astar
 
         p = self.params
+        cm = self._costmap
         j = self._route_from(known, cur, goal_cell)
+        if j >= 0 and p.unknown == "free" and (cm.relaxations != self._route_relax or cm.mask[cur]):
+            # some cell may have got cheaper: keep the open route only if no shorter one exists
+            grid = self.planning_grid(known, cur)
+            route = astar(grid, cur, goal_cell, unknown=p.unknown, unknown_cost=p.unknown_cost)
+            self.searches += 1
+            self.verified += 1
+            kept = self._route.cells[j:]
+            if route.length_cells < _octile_length(kept) - 1e-9:
+                self._set_route(known, route)
+                j = 0
+            self._route_relax = cm.relaxations
         if j < 0:
             grid = self.planning_grid(known, cur)
             route = astar(grid, cur, goal_cell, unknown=p.unknown, unknown_cost=p.unknown_cost)
             self._set_route(known, route)
             self._route_goal = goal_cell
+            self._route_relax = cm.relaxations
             self.searches += 1
             j = 0
         return self._route_prefix(known, cur, j)
