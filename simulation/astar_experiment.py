@@ -5,6 +5,12 @@
 baseline (goal unknown until seen). The explorers run closed loop with the simulated LiDAR and
 log-odds mapping (:func:`simulation.exploration_run.run_exploration`). Used by
 ``chainscout experiment astar`` and the paper's E1 sweep.
+
+Planning time is normalised two ways. *Per 100 m driven* divides each method's time by the
+distance it drove (full-map A* drives the optimal length, an explorer its longer detour), so the
+methods are divided by different lengths. *Per 100 m of optimal length* divides every method's
+time by the same length, the full-map A* optimum of the map: the overhead of an explorer over
+full-map A* on that figure is the extra planning the same trip costs.
 """
 
 from __future__ import annotations
@@ -103,6 +109,7 @@ def run_astar_experiment(settings: AstarExperimentParams) -> dict:
                     "length_m": opt.length_m,
                     "ratio": 1.0,
                     "planning_time_s": t_opt,
+                    "planning_time_per_100m_optimal_s": _per100(t_opt, opt.length_m),
                     "replans": 1,
                     "replan_times_s": [t_opt],
                     "sensing_time_s": 0.0,
@@ -124,6 +131,7 @@ def run_astar_experiment(settings: AstarExperimentParams) -> dict:
                     "length_m": run.distance,
                     "ratio": run.distance / opt.length_m if opt.length_m > 0 else 1.0,
                     "planning_time_s": run.planning_time,
+                    "planning_time_per_100m_optimal_s": _per100(run.planning_time, opt.length_m),
                     "replans": run.replans,
                     "replan_times_s": run.replan_times,
                     "sensing_time_s": run.sensing_time,
@@ -133,11 +141,15 @@ def run_astar_experiment(settings: AstarExperimentParams) -> dict:
             )
     wall = time.perf_counter() - t_all
     summary = {m: _summarise([r for r in rows if r["method"] == m]) for m in methods}
-    base_per100 = summary.get("full_astar", {}).get("planning_time_per_100m_s")
-    for m in methods:
-        s = summary[m]
-        if base_per100 is not None and s.get("planning_time_per_100m_s") is not None:
-            s["overhead_per_100m_s"] = s["planning_time_per_100m_s"] - base_per100
+    for key, over in (
+        ("planning_time_per_100m_s", "overhead_per_100m_s"),
+        ("planning_time_per_100m_optimal_s", "overhead_per_100m_optimal_s"),
+    ):
+        base_per100 = summary.get("full_astar", {}).get(key)
+        for m in methods:
+            s = summary[m]
+            if base_per100 is not None and s.get(key) is not None:
+                s[over] = s[key] - base_per100
     targets = _targets(summary)
     for r in rows:
         r["replan_times_s"] = [float(v) for v in r["replan_times_s"]]
@@ -193,12 +205,18 @@ def _closed_loop(gm, method: str, settings):
     )
 
 
+def _per100(t: float, length_m: float) -> float | None:
+    """Planning time ``t`` (s) per 100 m of ``length_m`` (None for a zero length)."""
+    return 100.0 * t / length_m if length_m > 0 else None
+
+
 def _summarise(rows: list[dict]) -> dict:
     if not rows:
         return {}
     ok = [r for r in rows if r["success"]]
     ratios = np.array([r["ratio"] for r in ok])
     dist = sum(r["length_m"] for r in rows)
+    opt = sum(r["optimal_m"] for r in rows)
     t_plan = sum(r["planning_time_s"] for r in rows)
     n_rep = sum(r["replans"] for r in rows)
     rep_t = np.concatenate([np.asarray(r["replan_times_s"], dtype=float) for r in rows])
@@ -213,7 +231,9 @@ def _summarise(rows: list[dict]) -> dict:
         "length_ratio_p95": float(np.percentile(ratios, 95)) if ratios.size else None,
         "distance_m": dist,
         "planning_time_total_s": t_plan,
-        "planning_time_per_100m_s": 100.0 * t_plan / dist if dist > 0 else None,
+        "planning_time_per_100m_s": _per100(t_plan, dist),
+        "optimal_m": opt,
+        "planning_time_per_100m_optimal_s": _per100(t_plan, opt),
         "replans_per_100m": 100.0 * n_rep / dist if dist > 0 else None,
         "replan_time_median_ms": 1e3 * float(np.median(rep_t)) if rep_t.size else None,
         "replan_time_p95_ms": 1e3 * float(np.percentile(rep_t, 95)) if rep_t.size else None,
@@ -230,6 +250,12 @@ def _targets(summary: dict) -> dict:
         out["replan_time_median_ms<=10"] = {"value": v, "pass": v is not None and v <= 10}
         v = a.get("overhead_per_100m_s")
         out["overhead_per_100m_s<=0.02"] = {"value": v, "pass": v is not None and v <= 0.02}
+        # the same target with every method divided by the same (optimal) length
+        v = a.get("overhead_per_100m_optimal_s")
+        out["overhead_per_100m_optimal_s<=0.02"] = {
+            "value": v,
+            "pass": v is not None and v <= 0.02,
+        }
         v = a.get("length_ratio_median")
         out["mode_a_length_ratio_median<=1.3"] = {"value": v, "pass": v is not None and v <= 1.3}
     return out

@@ -22,7 +22,9 @@ def run_e1(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
     -------
     dict
         ``status``, ``success``, path length and its ratio to the optimal (full-map A*) length,
-        planning time, planning time per 100 m, replans.
+        planning time, planning time per 100 m driven (``planning_time_per_100m_s``, divided by
+        the method's own length) and per 100 m of the optimal length
+        (``planning_time_per_100m_optimal_s``, the same length for every method), replans.
     """
     from dataclasses import fields
 
@@ -43,15 +45,19 @@ def run_e1(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
     t0 = time.perf_counter()
     (row,) = run_astar_experiment(AstarExperimentParams(**settings))["runs"]
     length = float(row["length_m"])
+    optimal = float(row["optimal_m"])
     return {
         "status": row["status"],
         "success": bool(row["success"]),
         "length_m": length,
-        "optimal_m": float(row["optimal_m"]),
+        "optimal_m": optimal,
         "length_ratio": float(row["ratio"]) if row["success"] else math.nan,
         "planning_time_s": float(row["planning_time_s"]),
         "planning_time_per_100m_s": 100.0 * row["planning_time_s"] / length
         if length > 0
+        else math.nan,
+        "planning_time_per_100m_optimal_s": 100.0 * row["planning_time_s"] / optimal
+        if optimal > 0
         else math.nan,
         "replans": int(row["replans"]),
         "coverage": float(row["coverage"]),

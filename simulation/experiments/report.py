@@ -30,8 +30,10 @@ def write_experiment_report(
     out = Path(out_dir)
     notes = [f"**Claim.** {exp.claim}"] if exp.claim else []
     notes.append(seeds_note(rows))
+    metrics, labels = list(exp.metrics), dict(exp.labels)
     groups = {g.label: g for g in aggregate(rows, exp.metrics, "variant.method")}
     if exp.name == "E1":
+        metrics, labels = _e1_table(rows, metrics, labels)
         notes.append(_e1_findings(rows))
     if exp.name == "E3":
         notes.append(_e3_findings(groups))
@@ -59,11 +61,11 @@ def write_experiment_report(
     return write_report(
         out,
         rows=rows,
-        metrics=list(exp.metrics),
+        metrics=metrics,
         group_by="variant.method",
         title=exp.title,
         command=command,
-        labels=exp.labels,
+        labels=labels,
         notes="\n\n".join(n for n in notes if n),
     )
 
@@ -96,26 +98,67 @@ def _ratio(groups, a: str, b: str, metric: str) -> float:
     return x / y if y and math.isfinite(x) and math.isfinite(y) else math.nan
 
 
-def _e1_findings(rows: Sequence[Mapping[str, Any]]) -> str:
-    """Pooled planning time per 100 m (sum of times / sum of distances) per method, and the
-    overhead of each explorer over full-map A*."""
-    lines = ["**Measured** (pooled over all runs: total planning time / total distance):"]
+E1_SAME_LENGTH = "planning_time_per_100m_optimal_s"
+
+
+def _e1_table(rows, metrics: list, labels: dict) -> tuple[list, dict]:
+    """E1's table columns: beside planning time per 100 m driven (each method divided by its
+    own length), planning time per 100 m of the optimal length (every method divided by the
+    same length), when the rows carry it (rows from before it was recorded do not)."""
+    labels = {**labels, "planning_time_per_100m_s": "planning per 100 m driven (s)"}
+    if E1_SAME_LENGTH not in metrics and any(r.get(E1_SAME_LENGTH) is not None for r in rows):
+        i = (
+            metrics.index("planning_time_per_100m_s") + 1
+            if "planning_time_per_100m_s" in metrics
+            else len(metrics)
+        )
+        metrics = [*metrics[:i], E1_SAME_LENGTH, *metrics[i:]]
+        labels[E1_SAME_LENGTH] = "planning per 100 m optimal (s)"
+    return metrics, labels
+
+
+def _e1_pooled(rows: Sequence[Mapping[str, Any]], length_key: str) -> dict[str, float]:
+    """Total planning time per 100 m of the summed ``length_key`` per method (error runs out)."""
     per100 = {}
     for m, members in _method_rows(rows).items():
         ok = [r for r in members if r.get("status") != "error"]
-        dist = sum(float(r.get("length_m") or 0.0) for r in ok)
+        dist = sum(float(r.get(length_key) or 0.0) for r in ok)
         t = sum(float(r.get("planning_time_s") or 0.0) for r in ok)
         if dist > 0:
             per100[m] = 100.0 * t / dist
-    base = per100.get("full_astar")
-    for m, v in per100.items():
-        extra = ""
-        if base is not None and m != "full_astar":
-            extra = f", {v - base:+.3f} s per 100 m vs full-map A*"
-            if base > 0:
-                extra += f" ({100 * (v / base - 1):+.0f}%)"
-        lines.append(f"- {m}: {v:.4f} s planning per 100 m{extra}.")
-    return "\n".join(lines)
+    return per100
+
+
+def _e1_findings(rows: Sequence[Mapping[str, Any]]) -> str:
+    """Pooled planning time per 100 m per method, normalised two ways (by the distance each
+    method drove, and by the same optimal length for every method), and the overhead of each
+    explorer over full-map A* on both; then why the paper's figure is not comparable."""
+    blocks = []
+    for key, what in (
+        ("length_m", "total planning time / total distance driven by the method"),
+        ("optimal_m", "total planning time / total optimal length, the same for every method"),
+    ):
+        per100 = _e1_pooled(rows, key)
+        if not per100:
+            continue
+        unit = "per 100 m driven" if key == "length_m" else "per 100 m of optimal length"
+        lines = [f"**Measured, {unit}** (pooled over all runs: {what}):"]
+        base = per100.get("full_astar")
+        for m, v in per100.items():
+            extra = ""
+            if base is not None and m != "full_astar":
+                extra = f", {v - base:+.3f} s {unit} vs full-map A*"
+                if base > 0:
+                    extra += f" ({100 * (v / base - 1):+.0f}%)"
+            lines.append(f"- {m}: {v:.4f} s planning {unit}{extra}.")
+        blocks.append("\n".join(lines))
+    blocks.append(
+        "**Against the paper's +0.2 s per 100 m: not comparable.** These figures come from this "
+        "implementation on this machine with the normalisations stated above; the paper's comes "
+        "from its own implementation and machine. The two compare only when the implementation, "
+        "the machine and the normalisation are the same."
+    )
+    return "\n\n".join(blocks)
 
 
 def _e3_findings(groups) -> str:

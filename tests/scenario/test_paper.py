@@ -32,6 +32,19 @@ def test_e1_quick_report_and_resume(tmp_path, capsys):
         assert r["success"] is True and r["length_ratio"] >= 1.0 - 1e-9
         assert r["length_m"] >= r["optimal_m"] - 1e-9 and r["planning_time_s"] > 0
     assert "s planning per 100 m" in text and (out / "boxplots.png").is_file()
+    # every method also divided by the same (optimal) length: for full-map A* the two agree, an
+    # explorer that drove farther gets the larger same-length figure
+    for r in rows["full_astar"]:
+        assert r["planning_time_per_100m_optimal_s"] == pytest.approx(
+            r["planning_time_per_100m_s"]
+        )
+    for r in rows["explore_known"]:
+        assert r["planning_time_per_100m_optimal_s"] == pytest.approx(
+            100.0 * r["planning_time_s"] / r["optimal_m"]
+        )
+        assert r["planning_time_per_100m_optimal_s"] >= r["planning_time_per_100m_s"] - 1e-12
+    assert "planning per 100 m optimal (s)" in text
+    assert "per 100 m of optimal length" in text and "not comparable" in text
     capsys.readouterr()
     # the same command again finds every run done
     assert main(["paper", "E1", "--quick", "--out", str(out), "--no-progress"]) == 0
