@@ -35,9 +35,7 @@ def test_e1_quick_report_and_resume(tmp_path, capsys):
     # every method also divided by the same (optimal) length: for full-map A* the two agree, an
     # explorer that drove farther gets the larger same-length figure
     for r in rows["full_astar"]:
-        assert r["planning_time_per_100m_optimal_s"] == pytest.approx(
-            r["planning_time_per_100m_s"]
-        )
+        assert r["planning_time_per_100m_optimal_s"] == pytest.approx(r["planning_time_per_100m_s"])
     for r in rows["explore_known"]:
         assert r["planning_time_per_100m_optimal_s"] == pytest.approx(
             100.0 * r["planning_time_s"] / r["optimal_m"]

@@ -124,7 +124,13 @@ def test_explorer_reaches_the_goal_on_a_small_map_with_an_optimal_final_route():
 
     rep = run_astar_experiment(
         AstarExperimentParams(
-            maps=2, seed=3, rows=40, cols=40, range=4.0, beams=90, methods="full_astar,explore_known"
+            maps=2,
+            seed=3,
+            rows=40,
+            cols=40,
+            range=4.0,
+            beams=90,
+            methods="full_astar,explore_known",
         )
     )
     runs = [r for r in rep["runs"] if r["method"] == "explore_known"]
