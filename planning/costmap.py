@@ -314,6 +314,20 @@ class InflationCostmap:
             data[near[keep, 0], near[keep, 1]] = FREE
         return known.with_data(data)
 
+    def planning_view(self, known: OccupancyGrid, robot_cell=None) -> OccupancyGrid:
+        """:meth:`planning_grid` without its copy when nothing around ``robot_cell`` is lifted.
+
+        The grid then shares the cached planning grid: it is only for a caller that reads it at
+        once (a search) and must not be written or kept, since the next change edits it in place.
+        A robot inside the inflated band gets the lifted copy of :meth:`planning_grid`.
+        """
+        if not self.built:
+            self.rebuild(known)
+        self.sync(known)
+        if self._plan is None or (robot_cell is not None and self.mask[robot_cell]):
+            return self.planning_grid(known, robot_cell)
+        return known.with_data(self._plan)
+
 
 def warm_up() -> None:
     """Load (or compile, once per machine) the compiled kernel."""

@@ -46,6 +46,7 @@ from chainscout.core.types import Path, Pose2D
 from chainscout.core.validation import check_nonneg, check_positive
 from chainscout.planning.costmap import (
     InflationCostmap,
+    as_cells,
     footprint_offsets,
     inflation_radius,
     stamp,
@@ -59,6 +60,7 @@ TIMEOUT = "timeout"
 STATUSES = (MOVING, REACHED, EXPLORED, UNREACHABLE, TIMEOUT)
 TERMINAL = frozenset({REACHED, EXPLORED, UNREACHABLE, TIMEOUT})
 SQRT2 = math.sqrt(2.0)
+_NO_CELLS = np.zeros((0, 2), dtype=np.int64)
 
 
 @njit(cache=True)
@@ -75,6 +77,30 @@ def _path_hits_after(pidx, fp, new, idx):
                 out[k, 0], out[k, 1] = rr, cc
                 k += 1
     return out[:k]
+
+
+@njit(cache=True)
+def _step_counts(cells):
+    """Straight and diagonal steps along consecutive 8-neighbour ``cells``."""
+    diag = 0
+    for i in range(cells.shape[0] - 1):
+        if cells[i + 1, 0] != cells[i, 0] and cells[i + 1, 1] != cells[i, 1]:
+            diag += 1
+    return max(cells.shape[0] - 1, 0) - diag, diag
+
+
+@njit(cache=True)
+def _reindex(idx, old, new, mask):
+    """Move the index map ``idx`` from the cells ``old`` (reset to -1) to ``new`` (``idx`` = the
+    position along ``new``); True when a ``new`` cell is set in ``mask``."""
+    for i in range(old.shape[0]):
+        idx[old[i, 0], old[i, 1]] = -1
+    hit = False
+    for i in range(new.shape[0]):
+        r, c = new[i, 0], new[i, 1]
+        idx[r, c] = i
+        hit |= mask[r, c]
+    return hit
 
 
 @njit(cache=True, inline="always")
@@ -582,15 +608,13 @@ class GridExplorer(abc.ABC):
         return j if d[j] <= 1 else -1
 
     def _set_path(self, known, path: Path, local) -> None:
-        if self._path is not None:
-            old = self._path.cells
-            self._pidx[old[:, 0], old[:, 1]] = -1
+        old = _NO_CELLS if self._path is None else as_cells(self._path.cells)
         self._path = path
-        cells = path.cells
-        self._pidx[cells[:, 0], cells[:, 1]] = np.arange(len(cells), dtype=np.int32)
         # a path through inflated cells lifted around the robot is re-checked in full (the lift
         # moves with the robot)
-        self._path_lifted = bool(self._costmap.mask[cells[:, 0], cells[:, 1]].any())
+        self._path_lifted = bool(
+            _reindex(self._pidx, old, as_cells(path.cells), self._costmap.mask)
+        )
         self._local_xy = path.points[-1]
         self._index = 0
         self._local = (int(local[0]), int(local[1]))
@@ -759,13 +783,13 @@ class ExploratoryAStar(GridExplorer):
         return self._route
 
     def _set_route(self, known, route: Path) -> None:
+        old = _NO_CELLS
         if self._ridx is None or self._ridx.shape != known.shape:
             self._ridx = np.full(known.shape, -1, dtype=np.int32)
         elif self._route is not None:
-            old = self._route.cells
-            self._ridx[old[:, 0], old[:, 1]] = -1
+            old = as_cells(self._route.cells)
         self._route = route
-        self._ridx[route.cells[:, 0], route.cells[:, 1]] = np.arange(len(route.cells))
+        _reindex(self._ridx, old, as_cells(route.cells), self._costmap.mask)
         self._route_state = None
 
     def _scan_route(self, known, cur, j: int) -> tuple[bool, int]:
@@ -805,7 +829,7 @@ class ExploratoryAStar(GridExplorer):
         j = self._route_from(known, cur, goal_cell)
         if j >= 0 and p.unknown == "free" and (cm.relaxations != self._route_relax or cm.mask[cur]):
             # some cell may have got cheaper: keep the open route only if no shorter one exists
-            grid = self.planning_grid(known, cur)
+            grid = cm.planning_view(known, cur)
             route = astar(grid, cur, goal_cell, unknown=p.unknown, unknown_cost=p.unknown_cost)
             self.searches += 1
             self.verified += 1
@@ -815,7 +839,7 @@ class ExploratoryAStar(GridExplorer):
                 j = 0
             self._route_relax = cm.relaxations
         if j < 0:
-            grid = self.planning_grid(known, cur)
+            grid = cm.planning_view(known, cur)
             route = astar(grid, cur, goal_cell, unknown=p.unknown, unknown_cost=p.unknown_cost)
             self._set_route(known, route)
             self._route_goal = goal_cell
@@ -843,9 +867,23 @@ class ExploratoryAStar(GridExplorer):
         st = self._route_state
         bad = st[1] if st is not None and st[0] == j else self._scan_route(known, cur, j)[1]
         self._route_state = None
+        from chainscout.planning.astar import _make_path
+
         cells = route.cells[j:]
         k = max(bad - 1, 0) if bad >= 0 else len(cells) - 1
-        prefix = make_path(known, cells[: k + 1], route.expanded, route.time_s)
+        # the route's own cell centres (the numbers make_path would compute) and its octile
+        # length counted the same way, without the array round trips
+        pc = cells[: k + 1]
+        straight, diag = _step_counts(pc)
+        length = straight + SQRT2 * diag
+        prefix = _make_path(
+            pc,
+            route.points[j : j + k + 1],
+            float(length),
+            float(length * known.resolution),
+            route.expanded,
+            route.time_s,
+        )
         return (int(cells[k, 0]), int(cells[k, 1])), prefix
 
     def _select(self, known, cur):
@@ -927,6 +965,9 @@ def warm_up() -> None:
     pidx = np.full((3, 3), -1, dtype=np.int32)
     one = np.zeros((1, 2), dtype=np.int64)
     _path_hits_after(pidx, one, one, 0)
+    _reindex(pidx, one, one, np.zeros((3, 3), bool))
+    _step_counts(one)
+    _step_counts(np.zeros((4, 2), np.int64)[1:3])
     _route_state(np.zeros((3, 3), bool), np.zeros((3, 3), np.int8), one, 0, 0, 0, 0, 1.0)
 
 
