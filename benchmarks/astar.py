@@ -6,6 +6,11 @@ process through their public Python calls, after an untimed warm-up (numba's com
 loaded from its on-disk cache before any timing). pyastar2d is given float32 weights with ``inf`` on
 obstacles and ``allow_diagonal=True``; it costs a diagonal like a straight step and lets paths cut
 corners, so its lengths are measured here in octile units and checked for corner cuts.
+
+Case ``explore300_cov25``: the exploratory A* with the goal known, closed loop with the simulated
+LiDAR on the E1 maps (``chainscout experiment astar``), against full-map A* in the same process;
+both planning times are divided by the same length, the map's optimal one (E1's same-length
+normalisation), and the difference is the explorer's overhead per 100 m.
 """
 
 from __future__ import annotations
@@ -21,6 +26,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--repeats", type=int, default=7, help="timed calls per query")
     parser.add_argument(
         "--scen-rows", type=int, default=200, help="scenario rows per MovingAI map (0 = all)"
+    )
+    parser.add_argument(
+        "--explore-maps", type=int, default=4, help="E1 maps (seeds 0..N-1) for explore300_cov25"
     )
 
 
@@ -123,10 +131,48 @@ def run(args) -> list[dict]:
                 [(grid, w, q.start_cell, q.goal_cell, q.optimal_length) for q in qs],
             )
 
+    rows.extend(_explore_rows(quick, max(1, int(getattr(args, "explore_maps", 4)))))
+
     geo = float(np.exp(np.mean(np.log(ratios))))
     rows.append(result("all", "time_ratio_geomean", geo, "ours/pyastar2d", cases=len(ratios)))
     rows.append(result("all", "time_ratio_max", float(max(ratios)), "ours/pyastar2d"))
     return rows
+
+
+def _explore_rows(quick: bool, maps: int) -> list[dict]:
+    """Exploratory A* (goal known) against full-map A*, per 100 m of the optimal length."""
+    from chainscout.simulation.astar_experiment import AstarExperimentParams, run_astar_experiment
+    from chainscout.simulation.benchmarking import result
+
+    small = {"rows": 60, "cols": 60, "range": 4.0, "beams": 90} if quick else {}
+    rep = run_astar_experiment(
+        AstarExperimentParams(
+            maps=1 if quick else maps, seed=0, methods="full_astar,explore_known", **small
+        )
+    )
+    s = rep["summary"]
+    ours, full = s["explore_known"], s["full_astar"]
+    extra = {"maps": ours["runs"], "optimal_m": ours["optimal_m"]}
+    case = f"explore{rep['config']['rows']}_cov25"  # explore60_cov25 in quick mode
+    return [
+        result(
+            case,
+            "planning_per_100m_optimal_s",
+            ours["planning_time_per_100m_optimal_s"],
+            "s",
+            "full_astar",
+            full["planning_time_per_100m_optimal_s"],
+            **extra,
+        ),
+        result(
+            case,
+            "overhead_per_100m_optimal_s",
+            ours["overhead_per_100m_optimal_s"],
+            "s",
+            **extra,
+        ),
+        result(case, "replans_per_100m", ours["replans_per_100m"], "per 100 m driven"),
+    ]
 
 
 def _octile_length(path, occupied) -> tuple[float, int]:

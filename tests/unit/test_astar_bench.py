@@ -28,3 +28,8 @@ def test_quick_benchmark_json_rows(capsys):
     opt = [r for r in rows if r["metric"] == "optimal_fraction"]
     assert len(opt) == 5 and all(r["value"] == 1.0 for r in opt)
     assert by[("all", "time_ratio_geomean")]["value"] > 0
+    # the closed-loop explorer against full-map A*, both per 100 m of the same optimal length
+    e = by[("explore60_cov25", "planning_per_100m_optimal_s")]
+    assert e["peer"] == "full_astar" and e["value"] > e["peer_value"] > 0
+    over = by[("explore60_cov25", "overhead_per_100m_optimal_s")]["value"]
+    assert over == pytest.approx(e["value"] - e["peer_value"])

@@ -72,3 +72,37 @@ def test_robot_footprint_lifts_inflation_on_known_free_cells():
     cm.extra_obstacles[0, 0] = True
     cm.rebuild(known)
     assert cm.inflated(known)[0, 0] and cm.inflated(known)[2, 0]
+
+
+def test_relaxations_count_changes_that_can_make_cells_cheaper():
+    d = np.full((20, 20), FREE, np.int8)
+    d[5, 5] = OCCUPIED
+    cm = InflationCostmap(d.shape, 1.5)
+    cm.rebuild(OccupancyGrid(d, 0.1))
+    assert cm.relaxations == 1  # a rebuild may clear anything
+    more = d.copy()
+    more[10, 10] = OCCUPIED  # only a new obstacle: nothing got cheaper
+    cm.queue(_update(d, more))
+    cm.inflated(OccupancyGrid(more, 0.1))
+    assert cm.relaxations == 1
+    less = more.copy()
+    less[5, 5] = FREE  # an obstacle cleared
+    cm.queue(_update(more, less))
+    known = OccupancyGrid(less, 0.1)
+    assert not cm.inflated(known)[5, 5] and cm.relaxations == 2
+
+
+def test_planning_view_is_the_planning_grid_without_a_copy_unless_lifted():
+    d = np.full((20, 20), FREE, np.int8)
+    d[5, 5] = OCCUPIED
+    d[0, :3] = UNKNOWN
+    known = OccupancyGrid(d, 0.1)
+    cm = InflationCostmap(d.shape, 1.5)
+    cm.rebuild(known)
+    view = cm.planning_view(known, (15, 15))
+    np.testing.assert_array_equal(view.data, cm.planning_grid(known, (15, 15)).data)
+    assert np.shares_memory(view.data, cm.planning_view(known).data)
+    # the robot in the inflated band next to the obstacle: the lifted copy, as planning_grid
+    lifted = cm.planning_view(known, (5, 6))
+    np.testing.assert_array_equal(lifted.data, cm.planning_grid(known, (5, 6)).data)
+    assert lifted.data[5, 6] == FREE and not np.shares_memory(lifted.data, view.data)
