@@ -31,7 +31,6 @@ map inflated by the robot radius.
 from __future__ import annotations
 
 import abc
-import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -286,20 +285,6 @@ class Decision:
     @property
     def done(self) -> bool:
         return self.status in TERMINAL
-
-
-# Decision is a frozen dataclass whose generated __init__ stores its eight fields with one guarded
-# attribute write each; the planner makes one per step (hundreds per run), so it fills the instance
-# dict directly, the same object in a third of the time, while Decision keeps exactly that shape.
-_DECISION_FIELDS = (
-    "status", "local_goal", "local_goal_xy", "path", "index", "replanned", "planning_time",
-    "reason",
-)  # fmt: skip
-_DIRECT_DECISION = (
-    tuple(f.name for f in dataclasses.fields(Decision)) == _DECISION_FIELDS
-    and not hasattr(Decision, "__post_init__")
-    and "__slots__" not in Decision.__dict__
-)
 
 
 def make_path(grid: OccupancyGrid, cells: np.ndarray, expanded: int = 0, t: float = 0.0) -> Path:
@@ -682,20 +667,7 @@ class GridExplorer(abc.ABC):
     def _decision(self, status, replanned, t0, reason="") -> Decision:
         xy = None if self._path is None else self._local_xy
         dt = time.perf_counter() - t0
-        if not _DIRECT_DECISION:
-            return Decision(status, self._local, xy, self._path, self._index, replanned, dt, reason)
-        d = object.__new__(Decision)
-        d.__dict__.update(
-            status=status,
-            local_goal=self._local,
-            local_goal_xy=xy,
-            path=self._path,
-            index=self._index,
-            replanned=replanned,
-            planning_time=dt,
-            reason=reason,
-        )
-        return d
+        return Decision(status, self._local, xy, self._path, self._index, replanned, dt, reason)
 
     # -- selection ------------------------------------------------------------------------------
     @abc.abstractmethod
