@@ -124,8 +124,8 @@ def _route_state(mask, data, cells, j, cr, cc, reach, lim2):
     step cuts a blocked corner (a diagonal move needs both orthogonal neighbours passable);
     ``bad`` is the index, counted from ``j``, of the first cell that is not known free, is
     blocked, or lies farther than ``sqrt(lim2)`` cells from the robot cell ``(cr, cc)`` (-1: none).
-    The same rules as :meth:`GridExplorer._blocked`, :meth:`GridExplorer._corners_blocked` and
-    :meth:`ExploratoryAStar._route_bad` in one compiled loop instead of a dozen array calls.
+    The rules of :meth:`GridExplorer._blocked` and of the search's no-corner-cutting moves, in one
+    compiled loop instead of a dozen array calls.
     """
     n = cells.shape[0]
     is_open = True
@@ -563,22 +563,6 @@ class GridExplorer(abc.ABC):
                 return "path cut by the map"
         return self._extra_replan_reason(known, cur)
 
-    def _corners_blocked(self, known, c: np.ndarray, cur) -> bool:
-        """True when a diagonal step of the cell sequence ``c`` now cuts a blocked corner.
-
-        A diagonal move needs both orthogonal neighbours passable (the planner's rule); a wall
-        seen after planning can block one of them while leaving every path cell free.
-        """
-        if len(c) < 2:
-            return False
-        d = np.diff(c, axis=0)
-        diag = (d[:, 0] != 0) & (d[:, 1] != 0)
-        if not diag.any():
-            return False
-        a, dd = c[:-1][diag], d[diag]
-        corners = np.concatenate([a + dd * (1, 0), a + dd * (0, 1)])
-        return bool(self._blocked(known, corners, cur).any())
-
     def _extra_replan_reason(self, known, cur) -> str:
         return ""
 
@@ -820,14 +804,6 @@ class ExploratoryAStar(GridExplorer):
             j = 0
         return self._route_prefix(known, cur, j)
 
-    def _route_bad(self, known, cells, cur, lim: float) -> np.ndarray:
-        """Indices of ``cells`` not known free, blocked, or farther than ``lim`` cells."""
-        raw = known.data[cells[:, 0], cells[:, 1]]
-        ok = (raw >= 0) & (raw < 50) & ~self._blocked(known, cells, cur)
-        d = cells - np.asarray(cur)
-        ok &= (d * d).sum(axis=1) <= lim * lim
-        return np.flatnonzero(~ok)
-
     def _route_prefix(self, known, cur, j: int):
         """Local goal and path along the kept route from its index ``j`` (the robot's cell).
 
@@ -835,12 +811,12 @@ class ExploratoryAStar(GridExplorer):
         first cell that is not (:func:`_route_state`, reused from the open check when it ran on
         this route from ``j``).
         """
+        from chainscout.planning.astar import _make_path
+
         route = self._route
         st = self._route_state
         bad = st[1] if st is not None and st[0] == j else self._scan_route(known, cur, j)[1]
         self._route_state = None
-        from chainscout.planning.astar import _make_path
-
         cells = route.cells[j:]
         k = max(bad - 1, 0) if bad >= 0 else len(cells) - 1
         # the route's own cell centres (the numbers make_path would compute) and its octile
