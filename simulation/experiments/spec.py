@@ -127,6 +127,7 @@ E1 = Experiment(
         "length_m",
         "planning_time_s",
         "planning_time_per_100m_s",
+        "planning_time_per_100m_optimal_s",
         "replans",
     ),
     labels={
@@ -134,6 +135,7 @@ E1 = Experiment(
         "length_m": "length (m)",
         "planning_time_s": "planning (s)",
         "planning_time_per_100m_s": "planning per 100 m (s)",
+        "planning_time_per_100m_optimal_s": "planning per 100 m optimal (s)",
         "replans": "replans",
     },
     claim=(
