@@ -91,9 +91,52 @@ class Lidar:
             world_ang,
             p.range_max,
         )
+        return self._finish(pose, world_ang, ranges, *world.circles(robot_index), rng, time)
+
+    def scan_all(self, world, rng: np.random.Generator, time: float = 0.0) -> list[LidarScan]:
+        """Scans from every robot at once: ``[scan(world, i, rng, time) for i in robots]``, bit for
+        bit (the same rays, the same draws from ``rng`` in the same order), with the grid rays of
+        all robots cast in one call."""
+        p = self.params
+        poses = [world.pose(i) for i in range(world.n_robots)]
+        if not poses:
+            return []
+        nb = self._angles.shape[0]
+        world_ang = np.stack([self._angles + pose.theta for pose in poses])
+        xy = np.repeat(np.array([pose.xy for pose in poses], dtype=float), nb, axis=0)
+        ranges = cast_rays(
+            world.occupied,
+            world.grid.resolution,
+            world.grid.origin,
+            xy,
+            world_ang.ravel(),
+            p.range_max,
+        ).reshape(len(poses), nb)
+        centres, radii, ids = world.circles()
+        out = []
+        for i, pose in enumerate(poses):
+            # what world.circles(exclude_robot=i) gives: the others, in the same order
+            keep = ids != i
+            out.append(
+                self._finish(
+                    pose,
+                    world_ang[i],
+                    ranges[i],
+                    centres[keep],
+                    radii[keep],
+                    ids[keep],
+                    rng,
+                    time,
+                )
+            )
+        return out
+
+    def _finish(self, pose, world_ang, ranges, centres, radii, ids, rng, time) -> LidarScan:
+        """The scan from the grid ranges of one pose: the circles' returns, then noise and
+        dropouts drawn from ``rng``."""
+        p = self.params
         hits = ranges < p.range_max
         labels = np.where(hits, STATIC_LABEL, NO_RETURN_LABEL).astype(np.int64)
-        centres, radii, ids = world.circles(exclude_robot=robot_index)
         if ids.size:
             dirs = np.column_stack([np.cos(world_ang), np.sin(world_ang)])
             rc, k = ray_circle_ranges(pose.xy, dirs, centres, radii, p.range_max)

@@ -42,8 +42,11 @@ def reset(m) -> None:
 def sense(m, force: bool = False) -> None:
     sc = m.scenario
     if force or m.k % sc.lidar.every_steps == 0:
+        # the world stands still while the team scans: every robot's rays in one cast, the
+        # noise drawn robot by robot as a scan each would
+        raw = m.lidar.scan_all(m.world, m._rng_lidar, m.t)
         for i in range(m.n):
-            s = m.lidar.scan(m.world, i, m._rng_lidar, m.t)
+            s = raw[i]
             # a failing LiDAR's output, then what the robot's software accepts of it
             s = faults.sanitise(m, i, faults.corrupt_scan(m, i, s))
             m.scans[i] = s

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 
 import pytest
@@ -111,7 +112,24 @@ def test_run_unknown_scenario_is_one_line(capsys):
 def test_bench_mission_quick(capsys):
     assert main(["bench", "mission", "--quick", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)["results"]
-    assert [r["case"] for r in rows] == ["dwa", "dwa-classic", "mpc"]
-    for r in rows:
-        assert r["metric"] == "realtime_factor" and r["value"] > 0 and r["robots"] == 5
+    rtf = [r for r in rows if r["metric"] == "realtime_factor"]
+    assert [r["case"] for r in rtf] == ["dwa", "dwa-classic", "mpc"]
+    for r in rtf:
+        assert r["value"] > 0 and r["robots"] == 5
         assert r["simulated_s"] == pytest.approx(3.0)
+    peer = {r["case"]: r for r in rows if r["metric"] == "step_ms"}
+    assert list(peer) == ["dwa", "dwa-classic", "mpc", "world+scans"]
+    for case, r in peer.items():
+        assert r["value"] > 0 and r["unit"] == "ms"
+        if case != "world+scans":
+            # the mean step of the stretch the realtime factor was measured on
+            rt = next(x for x in rtf if x["case"] == case)
+            assert r["value"] == pytest.approx(rt["step_ms"])
+        if importlib.util.find_spec("irsim") is None:
+            assert (
+                r["peer_value"] is None and r["ratio"] is None and "not installed" in r["skipped"]
+            )
+        else:
+            assert r["peer"] == "ir-sim env.step" and r["peer_version"] == "2.12.0"
+            assert r["steps"] == 30 and r["peer_value"] > 0
+            assert r["ratio"] == pytest.approx(r["value"] / r["peer_value"])

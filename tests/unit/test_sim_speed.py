@@ -1,0 +1,145 @@
+"""The ir-sim export of a world, the batched LiDAR scans and the mission benchmark's helpers."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+
+import numpy as np
+import pytest
+import yaml
+from PIL import Image
+
+from chainscout.benchmarks import mission as bench
+from chainscout.core.grid import OccupancyGrid
+from chainscout.core.types import Pose2D, State
+from chainscout.simulation.irsim_world import (
+    image_occupancy,
+    obstacle_image,
+    solid_mask,
+    write_world,
+)
+from chainscout.simulation.lidar import Lidar, LidarParams
+from chainscout.simulation.mission.setup import build_true_map
+from chainscout.simulation.scenario import resolve_scenario
+from chainscout.simulation.world import DiscParams, World
+
+
+@pytest.fixture(scope="module")
+def paper_grid():
+    grid, start, _ = build_true_map(resolve_scenario("paper-150-dynamic"))
+    return grid, start
+
+
+def test_obstacle_image_round_trip(paper_grid, tmp_path):
+    grid, start = paper_grid
+    # an unknown cell is solid for the simulator and must be solid in the image too
+    data = grid.data.copy()
+    free = np.argwhere(data == 0)
+    data[tuple(free[len(free) // 2])] = -1
+    g = grid.with_data(data)
+    path = write_world(tmp_path, g, [[*start, 0.0]], 0.15, 0.6, 1.5, 5.0, 180, 0.1)
+    world = yaml.safe_load(path.read_text())["world"]
+    img = np.asarray(Image.open(world["obstacle_map"]))
+    assert img.shape == g.shape and img.dtype == np.uint8
+    assert np.array_equal(image_occupancy(img), solid_mask(g))
+    assert solid_mask(g).sum() == grid.occupied_mask.sum() + 1
+    # the image's top row is the grid's top row (largest y)
+    assert np.array_equal(img[0] == 0, solid_mask(g)[-1])
+    rows, cols = g.shape
+    assert world["width"] == pytest.approx(cols * g.resolution)
+    assert world["height"] == pytest.approx(rows * g.resolution)
+    assert world["offset"] == [g.origin[0], g.origin[1]]
+
+
+def test_irsim_reads_the_exported_occupancy(paper_grid, tmp_path):
+    with contextlib.redirect_stdout(io.StringIO()):
+        irsim = pytest.importorskip("irsim")
+    grid, start = paper_grid
+    path = write_world(tmp_path, grid, [[*start, 0.0]], 0.15, 0.6, 1.5, 5.0, 180, 0.1)
+    env = irsim.make(str(path), headless=True, log_level="ERROR")
+    # ir-sim's grid is indexed [x cell, y cell]
+    assert np.array_equal(env._world.grid_map.T > 50, solid_mask(grid))
+    lidar = env.robot_list[0].lidar
+    assert lidar.number == 180 and lidar.range_max == 5.0
+    # the same beam spacing as ours, 2 degrees
+    assert np.allclose(np.diff(lidar.angle_list), 2 * math.pi / 180)
+
+
+def test_rotated_grid_is_refused():
+    g = OccupancyGrid(np.zeros((4, 4)), 0.1, (0.0, 0.0, 0.3))
+    with pytest.raises(ValueError, match="rotated"):
+        obstacle_image(g)
+
+
+def _world():
+    occ = np.zeros((60, 60), dtype=np.int8)
+    occ[20:40, 30] = 100
+    occ[10, 5:50] = 100
+    grid = OccupancyGrid(occ, 0.1, (-1.0, 0.5, 0.0))
+    robots = [State(Pose2D(1.0, 2.0, 0.3)), State(Pose2D(2.5, 3.1, -2.0)), State(Pose2D(1.0, 3.0))]
+    discs = [DiscParams(0.2, 0.3, (3.0, 2.0)), DiscParams(0.15, 0.0, (1.5, 3.5))]
+    return World(grid, robots, [0.2, 0.0, 0.15], discs)
+
+
+@pytest.mark.parametrize("noise, dropout", [(0.0, 0.0), (0.02, 0.1)])
+def test_scan_all_is_the_per_robot_scans(noise, dropout):
+    w = _world()
+    lidar = Lidar(LidarParams(range_max=4.0, n_beams=90, noise_std=noise, dropout_prob=dropout))
+    ref = [lidar.scan(w, i, np.random.default_rng(7), 1.5) for i in range(3)]
+    # one generator across the robots, as the mission draws them
+    rng = np.random.default_rng(7)
+    seq = [lidar.scan(w, i, rng, 1.5) for i in range(3)]
+    rng = np.random.default_rng(7)
+    batch = lidar.scan_all(w, rng, 1.5)
+    assert len(batch) == 3
+    for a, b in zip(seq, batch, strict=True):
+        assert np.array_equal(a.ranges, b.ranges)
+        assert np.array_equal(a.hits, b.hits) and np.array_equal(a.labels, b.labels)
+        assert a.pose == b.pose and a.time == b.time
+    # robots see each other and the discs; nobody sees robot 1 (radius 0), nobody itself
+    assert 2 in batch[0].labels and 0 in batch[2].labels
+    assert {3, 4} <= set(np.concatenate([s.labels for s in batch]))
+    assert all(i not in s.labels for i, s in enumerate(batch))
+    assert 1 not in np.concatenate([s.labels for s in batch])
+    if noise == 0:
+        assert all(np.array_equal(r.ranges, b.ranges) for r, b in zip(ref, batch, strict=True))
+
+
+def test_loglog_slope():
+    assert bench.loglog_slope([2, 4, 8], [3.0, 6.0, 12.0]) == pytest.approx(1.0)
+    assert bench.loglog_slope([1, 10], [5.0, 500.0]) == pytest.approx(2.0)
+
+
+def test_scaling_scenarios_keep_density_and_cell_size():
+    out = bench.scaling_scenarios("paper-150-dynamic")
+    assert [o[0] for o in out] == [
+        "robots-2",
+        "robots-5",
+        "robots-8",
+        "robots-12",
+        "map-150",
+        "map-300",
+        "map-600",
+    ]
+    fractions = []
+    for label, n, side, sc in out:
+        assert sc.team.n_robots == n and sc.map.resolution == 0.2
+        if label.startswith("map"):
+            grid, _, _ = build_true_map(sc)
+            assert grid.shape == (side + 2, side + 2)  # the wall ring
+            fractions.append(grid.occupied_mask[1:-1, 1:-1].mean())
+    # the 150 map is paper-150 itself; the others the same generator at 45 %
+    assert out[4][3].map.kind == "random" and out[4][3].map.seed == 1
+    assert max(fractions) - min(fractions) < 0.03 and abs(fractions[0] - 0.45) < 0.03
+
+
+def test_peer_row_without_peer_says_why():
+    from chainscout.simulation.benchmarking import result
+
+    r = bench._peer_row(result, "dwa", np.array([0.002, 0.004]), None, "not installed")
+    assert r["value"] == pytest.approx(3.0) and r["peer_value"] is None and r["ratio"] is None
+    assert r["skipped"] == "not installed"
+    r = bench._peer_row(result, "dwa", np.array([0.002, 0.004]), np.array([0.03, 0.03]), None)
+    assert r["ratio"] == pytest.approx(0.1) and r["median_ms"] == pytest.approx(3.0)
