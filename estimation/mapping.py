@@ -189,12 +189,11 @@ class OccupancyMapper:
         inside &= ~((np.abs(fx) < 1e-6) & (np.abs(fy) < 1e-6))
         hit_idx = row[inside] * w + col[inside]
         flat = self.log_odds.reshape(-1)
-        free = np.zeros(flat.shape, dtype=bool)
-        free[free_idx] = True
-        occ = np.zeros(flat.shape, dtype=bool)
-        occ[hit_idx] = True
-        free &= ~occ
-        touched = np.flatnonzero(free | occ)
+        # each touched cell once, in index order; sorted index sets rather than masks of the
+        # whole map, so an update costs what the scan touches, not what the map holds
+        occ = np.unique(hit_idx)
+        free = np.setdiff1d(np.unique(free_idx), occ, assume_unique=True)
+        touched = np.union1d(free, occ)
         before = self._classes(flat[touched])
         flat[free] += p.l_free
         flat[occ] += p.l_occ

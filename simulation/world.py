@@ -106,6 +106,8 @@ class World:
         self.grid = self.grid.with_data(data)
         self.occupied = self.grid.occupied_mask
         self.robots = [s if isinstance(s, State) else State(s) for s in self.robots]
+        # the robots' states as arrays, with the (immutable) State objects they were read from
+        self._arrays: tuple[list, np.ndarray, np.ndarray] | None = None
         r = self.robot_radius
         radii = [float(r)] * len(self.robots) if np.isscalar(r) else [float(v) for v in r]
         if len(radii) != len(self.robots) or not all(math.isfinite(v) and v >= 0 for v in radii):
@@ -169,6 +171,30 @@ class World:
 
     def set_state(self, i: int, state: State) -> None:
         self.robots[i] = state
+
+    def _state_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        # States are frozen, so the same objects (held here, so their ids are not reused) in
+        # the list mean the same numbers: a tick reads the poses many times between moves
+        c = self._arrays
+        if (
+            c is None
+            or len(c[0]) != len(self.robots)
+            or any(a is not b for a, b in zip(c[0], self.robots, strict=True))
+        ):
+            poses = np.array([s.pose.as_array() for s in self.robots])
+            states = np.array([s.as_array() for s in self.robots])
+            poses.flags.writeable = False
+            states.flags.writeable = False
+            c = self._arrays = (list(self.robots), poses, states)
+        return c[1], c[2]
+
+    def poses_array(self) -> np.ndarray:
+        """``(R, 3)`` true poses ``[x, y, theta]`` (m, rad); a new array each call."""
+        return self._state_arrays()[0].copy()
+
+    def states_array(self) -> np.ndarray:
+        """``(R, 6)`` true states ``[x, y, theta, v, vy, omega]``; a new array each call."""
+        return self._state_arrays()[1].copy()
 
     def disc_id(self, k: int) -> int:
         """Object id of disc ``k``."""
@@ -266,4 +292,20 @@ class World:
             p = self.robots[i].pose.xy
             d = np.hypot(*(xy - p).T)
             out.extend(int(k) for k in ids[d < rad + self.radii[i]])
+        return out
+
+    def all_collisions(self) -> list[list[int]]:
+        """``[collisions(i) for i in robots]``, with the circles read once and the distances of
+        every robot to every circle in one array operation."""
+        xy, rad, ids = self.circles()
+        out = []
+        P = self._state_arrays()[0]
+        if ids.size and len(P):
+            d = np.hypot(xy[None, :, 0] - P[:, None, 0], xy[None, :, 1] - P[:, None, 1])
+            near = d < rad[None, :] + self.radii[:, None]
+        for i in range(self.n_robots):
+            hit = [STATIC_ID] if self.robot_hits_static(i) else []
+            if ids.size:
+                hit.extend(int(k) for k in ids[near[i] & (ids != i)])
+            out.append(hit)
         return out

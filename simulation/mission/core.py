@@ -209,11 +209,11 @@ class Mission:
     # -- views ---------------------------------------------------------------------------------
     def true_poses(self) -> np.ndarray:
         """``(n, 3)`` true poses ``[x, y, theta]`` (m, rad)."""
-        return np.array([self.world.pose(i).as_array() for i in range(self.n)])
+        return self.world.poses_array()
 
     def true_states(self) -> np.ndarray:
         """``(n, 6)`` true states ``[x, y, theta, v, vy, omega]``."""
-        return np.array([self.world.robots[i].as_array() for i in range(self.n)])
+        return self.world.states_array()
 
     def observation(self) -> dict:
         """What a user's own loop can read: poses, roles, known map, latest scans."""

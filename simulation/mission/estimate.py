@@ -21,6 +21,7 @@ from chainscout.simulation.mission import faults
 def reset(m) -> None:
     """One filter per follower (none in the ``truth`` ablation), seeded with the line-up."""
     m._detector = None
+    m._detections = {}
     m.detections_used = 0
     m.ekf_err = []
     make_estimators(m)
@@ -138,10 +139,29 @@ def lateral_step(m, loc, i: int, vy_i: float, vy_j: float) -> None:
     f.set_prior([nx, ny, th], F @ f.P @ F.T + G @ Q @ G.T)
 
 
+def robot_detections(m, i: int) -> list:
+    """The robots robot ``i``'s latest scan detects on the known map
+    (:func:`~chainscout.estimation.detection.detect_robots` with ``m._detector``), computed once
+    per scan and known map: a scan serves its own link, its successor's link and the loop
+    ranges. ``m._detector`` must be set; ``m.scans[i]`` must not be None."""
+    from chainscout.estimation.detection import detect_robots
+
+    s = m.scans[i]
+    hit = m._detections.get(i)
+    # the scan and the map themselves are kept, so their identities stay theirs
+    if hit is not None and hit[0] is s and hit[1] is m.known and hit[2] is m._detector:
+        return list(hit[3])
+    if m._known_dist is None:
+        m._known_dist = m.known.distance_to_obstacles()
+    dets = detect_robots(s, m._detector, grid=m.known, distance_field=m._known_dist)
+    m._detections[i] = (s, m.known, m._detector, dets)
+    return list(dets)
+
+
 def detect_update(m, i: int, loc) -> None:
     """Update robot ``i``'s filter from the robots its latest scan detects (associated and
     gated by the filter bank)."""
-    from chainscout.estimation.detection import DetectorParams, detect_robots
+    from chainscout.estimation.detection import DetectorParams
 
     s = m.scans[i]
     if s is None:
@@ -151,9 +171,7 @@ def detect_update(m, i: int, loc) -> None:
         m._detector = DetectorParams(
             robot_radius=sc.team.radius, scan_range_sigma=max(sc.lidar.noise_std, 1e-3)
         )
-    if m._known_dist is None:
-        m._known_dist = m.known.distance_to_obstacles()
-    dets = detect_robots(s, m._detector, grid=m.known, distance_field=m._known_dist)
+    dets = robot_detections(m, i)
     if dets:
         res = loc.update_detections(dets, time=m.t)
         m.detections_used += len(res)
@@ -163,7 +181,7 @@ def detect_update(m, i: int, loc) -> None:
     f = loc.filters.get(i + 1)
     if s2 is None or f is None or not f.initialised:
         return
-    back = detect_robots(s2, m._detector, grid=m.known, distance_field=m._known_dist)
+    back = robot_detections(m, i + 1)
     if not back:
         return
     from chainscout.estimation.detection import associate
@@ -272,7 +290,7 @@ def loop_detections(m) -> None:
     links apart (the latest per ordered pair). Monitors stand still, so a range stays valid
     while they turn on the spot; a bearing would not."""
     from chainscout.estimation.chain_poses import relative_jacobians
-    from chainscout.estimation.detection import associate, detect_robots
+    from chainscout.estimation.detection import associate
     from chainscout.estimation.relative_ekf import OBSERVER, measurement_model
 
     mons = m.chain.monitors
@@ -288,7 +306,7 @@ def loop_detections(m) -> None:
         s = m.scans[i]
         if not far or s is None:
             continue
-        dets = detect_robots(s, m._detector, grid=m.known, distance_field=m._known_dist)
+        dets = robot_detections(m, i)
         if not dets:
             continue
         preds = {}

@@ -359,8 +359,9 @@ def reacquire(m, i: int, loc) -> bool:
     f = loc.filters.get(i + 1)
     if f is None or not f.initialised or float(f.P[0, 0] + f.P[1, 1]) <= m.fault_cfg.stale_trace:
         return False
-    from chainscout.estimation.detection import DetectorParams, detect_robots
+    from chainscout.estimation.detection import DetectorParams
     from chainscout.estimation.relative_ekf import pose_from_detections
+    from chainscout.simulation.mission.estimate import robot_detections
 
     s, s2 = m.scans[i], m.scans[i + 1]
     if s is None or s2 is None:
@@ -370,10 +371,7 @@ def reacquire(m, i: int, loc) -> bool:
         m._detector = DetectorParams(
             robot_radius=sc.team.radius, scan_range_sigma=max(sc.lidar.noise_std, 1e-3)
         )
-    if m._known_dist is None:
-        m._known_dist = m.known.distance_to_obstacles()
-    dets = detect_robots(s, m._detector, grid=m.known, distance_field=m._known_dist)
-    back = detect_robots(s2, m._detector, grid=m.known, distance_field=m._known_dist)
+    dets, back = robot_detections(m, i), robot_detections(m, i + 1)
     dets, back = _unexplained(m, i, i + 1, dets), _unexplained(m, i + 1, i, back)
     # the pair whose pose puts the most teammates beyond the link on detections, then the one
     # leaving the fewest detections unexplained, then the nearest-agreeing one

@@ -168,8 +168,8 @@ def count_contacts(m) -> None:
     discs = np.array([st.xy for st in m.world.disc_states]).reshape(-1, 2)
     m._motion.append((P[:, :2].copy(), m._step_vel.copy(), discs.copy()))
     now = set()
-    for i in range(m.n):
-        for obj in m.world.collisions(i):
+    for i, objs in enumerate(m.world.all_collisions()):
+        for obj in objs:
             key = (min(i, obj), max(i, obj)) if 0 <= obj < m.n else (i, obj)
             now.add(key)
     for key in sorted(now - m._contacts):
