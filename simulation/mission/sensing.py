@@ -71,11 +71,35 @@ def sense(m, force: bool = False) -> None:
 def refresh_known(m) -> None:
     """Take the mapper's grid as the known map, drop what was derived from the old one and
     have the leader's planner look at it."""
-    sc = m.scenario
     m.known = m.mapper.grid()
     m._known_dist = None
-    m._los = grid_line_of_sight(m.known, sc.chain.los_margin, sc.chain.unknown_blocks)
+    m._los = known_los(m)
     m._replan_check = True
+
+
+def memoised_los(los, limit: int = 4096):
+    """``los(a_xy, b_xy)`` remembered per pair of end points (m): a standing monitor's links
+    are asked about the same two points again and again on one map. ``limit`` pairs at most
+    (then it starts afresh)."""
+    seen = {}
+
+    def f(a_xy, b_xy) -> bool:
+        key = (float(a_xy[0]), float(a_xy[1]), float(b_xy[0]), float(b_xy[1]))
+        v = seen.get(key)
+        if v is None:
+            if len(seen) >= limit:
+                seen.clear()
+            v = seen[key] = los(a_xy, b_xy)
+        return v
+
+    return f
+
+
+def known_los(m):
+    """The chain's line-of-sight test on the known map (``chain.los_margin``,
+    ``chain.unknown_blocks``), memoised until the map changes."""
+    sc = m.scenario
+    return memoised_los(grid_line_of_sight(m.known, sc.chain.los_margin, sc.chain.unknown_blocks))
 
 
 def track_targets(m) -> None:

@@ -11,7 +11,7 @@ import numpy as np
 from chainscout.core.errors import ConfigError, PlanningError
 from chainscout.core.grid import OccupancyGrid
 from chainscout.core.types import Pose2D, State
-from chainscout.formation.chain import ChainSupervisor, grid_line_of_sight
+from chainscout.formation.chain import ChainSupervisor
 from chainscout.simulation.mission.controllers import make_local_controller
 from chainscout.simulation.scenario import Scenario, TeamConfig, map_file_path
 
@@ -298,6 +298,7 @@ def build(m) -> None:
     m.route = true_route(sc, grid, start, goal)
     discs = place_discs(sc, grid, poses, m._rng_discs, m.route)
     m.world = World(grid, [State(Pose2D(*p)) for p in poses], sc.team.radius, discs)
+    m._true_los = None  # telemetry.true_los's memory of this world
     m.lidar = Lidar(
         LidarParams(
             range_max=sc.lidar.max_range,
@@ -312,7 +313,9 @@ def build(m) -> None:
         grid, MappingParams.for_range_noise(sc.lidar.noise_std, grid.resolution)
     )
     m.known = m.mapper.grid()
-    m._los = grid_line_of_sight(m.known, sc.chain.los_margin, sc.chain.unknown_blocks)
+    from chainscout.simulation.mission import sensing
+
+    m._los = sensing.known_los(m)
     m.planner = make_planner(sc, grid, m.route)
     c = sc.control
     tol = min(c.goal_tolerance, c.goal_tolerance_cells * grid.resolution)

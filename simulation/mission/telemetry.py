@@ -145,11 +145,19 @@ def formation_error(m) -> dict:
 
 
 def true_los(m, a, b) -> bool:
-    from chainscout.core.raycast import line_of_sight
+    """Line of sight between ``a`` and ``b`` (m) on the true map, remembered per pair of points
+    for the mission (the true map does not change)."""
+    if m._true_los is None:
+        from chainscout.core.raycast import line_of_sight
+        from chainscout.simulation.mission.sensing import memoised_los
 
-    return bool(
-        line_of_sight(m.world.occupied, m.true_grid.resolution, m.true_grid.origin, a, b, 0.0)
-    )
+        occ, g = m.world.occupied, m.true_grid
+
+        def los(a_xy, b_xy) -> bool:
+            return bool(line_of_sight(occ, g.resolution, g.origin, a_xy, b_xy, 0.0))
+
+        m._true_los = memoised_los(los)
+    return m._true_los(a, b)
 
 
 def explored_fraction(m) -> float:
