@@ -143,3 +143,103 @@ def test_peer_row_without_peer_says_why():
     assert r["skipped"] == "not installed"
     r = bench._peer_row(result, "dwa", np.array([0.002, 0.004]), np.array([0.03, 0.03]), None)
     assert r["ratio"] == pytest.approx(0.1) and r["median_ms"] == pytest.approx(3.0)
+
+
+def _mask_update(mapper, scan):
+    """The mapper's update as it was written with whole-map masks (the reference the sorted
+    index sets must reproduce bit for bit)."""
+    from chainscout.core.raycast import ray_cells
+
+    p = mapper.params
+    r = np.asarray(scan.ranges, dtype=float)
+    bad = ~np.isfinite(r)
+    hits = np.asarray(scan.hits, dtype=bool) & ~bad & (r <= scan.max_range)
+    use = ~bad & (r > 0)
+    if not p.clear_no_return:
+        use &= hits
+    lens = np.where(use, np.minimum(r, scan.max_range), 0.0)
+    ang = np.asarray(scan.angles, dtype=float) + scan.pose.theta
+    h, w = mapper.shape
+    free_idx = ray_cells(
+        mapper._no_walls, mapper.resolution, mapper.origin, scan.pose.xy, ang, lens
+    )
+    g = mapper._hit_points(scan.pose.xy, r[hits], ang[hits])
+    col, row = np.floor(g[:, 0]).astype(np.int64), np.floor(g[:, 1]).astype(np.int64)
+    inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
+    fx, fy = g[:, 0] - np.rint(g[:, 0]), g[:, 1] - np.rint(g[:, 1])
+    inside &= ~((np.abs(fx) < 1e-6) & (np.abs(fy) < 1e-6))
+    flat = mapper.log_odds.reshape(-1)
+    free = np.zeros(flat.shape, dtype=bool)
+    free[free_idx] = True
+    occ = np.zeros(flat.shape, dtype=bool)
+    occ[row[inside] * w + col[inside]] = True
+    free &= ~occ
+    touched = np.flatnonzero(free | occ)
+    flat[free] += p.l_free
+    flat[occ] += p.l_occ
+    flat[touched] = np.clip(flat[touched], p.l_min, p.l_max)
+
+
+def test_mapper_update_is_the_mask_update():
+    from chainscout.estimation.mapping import OccupancyMapper
+
+    w = _world()
+    lidar = Lidar(LidarParams(range_max=3.0, n_beams=120, noise_std=0.03, dropout_prob=0.05))
+    rng = np.random.default_rng(3)
+    a, b = OccupancyMapper(w.grid), OccupancyMapper(w.grid)
+    changed = 0
+    for k in range(12):
+        # robots move between scans, so the later scans meet cells the earlier ones marked
+        for i in range(w.n_robots):
+            p = w.pose(i)
+            w.set_pose(i, Pose2D(p.x + 0.05 * math.cos(k), p.y + 0.04, p.theta + 0.2))
+        for s in lidar.scan_all(w, rng, 0.1 * k):
+            up = a.update(s)
+            _mask_update(b, s)
+            changed += len(up.newly_free) + len(up.newly_occupied)
+            assert np.array_equal(a.log_odds, b.log_odds)
+    assert changed > 100 and (a.log_odds > 0).any() and (a.log_odds < 0).any()
+
+
+def test_all_collisions_is_per_robot_collisions():
+    w = _world()
+    # robot 0 touches disc 0, robot 2 sits in the wall and touches robot 0
+    w.set_pose(0, Pose2D(2.75, 2.0, 0.0))
+    w.set_pose(2, Pose2D(2.05, 2.6, 0.0))
+    w.set_pose(1, Pose2D(2.75, 2.3, 0.0))  # radius 0: touches what it stands in
+    got = w.all_collisions()
+    assert got == [w.collisions(i) for i in range(w.n_robots)]
+    assert 3 in got[0] and -1 in got[2] and any(got)
+
+
+def test_pose_arrays_follow_every_state_change():
+    w = _world()
+    a = w.poses_array()
+    a[0, 0] = 99.0  # a copy: the world is not changed through it
+    assert w.pose(0).x == 1.0
+    w.set_pose(1, Pose2D(0.5, 0.6, 0.7))
+    w.set_state(2, State(Pose2D(0.1, 0.2, 0.3), 0.4, 0.5, 0.0))
+    want = np.array([w.pose(i).as_array() for i in range(3)])
+    assert np.array_equal(w.poses_array(), want)
+    assert np.array_equal(w.states_array(), np.array([s.as_array() for s in w.robots]))
+    w.robots[0] = State(Pose2D(3.0, 3.0, 0.0))  # even when the list itself is written
+    assert w.poses_array()[0, 0] == 3.0
+
+
+def test_memoised_los_asks_once_per_pair():
+    from chainscout.simulation.mission.sensing import memoised_los
+
+    calls = []
+
+    def los(a, b):
+        calls.append((tuple(a), tuple(b)))
+        return bool(a[0] < b[0])
+
+    f = memoised_los(los, limit=3)
+    assert f(np.array([0.0, 0.0]), np.array([1.0, 0.0])) is True
+    assert f(np.array([0.0, 0.0]), np.array([1.0, 0.0])) is True
+    assert f(np.array([1.0, 0.0]), np.array([0.0, 0.0])) is False  # direction is part of the key
+    assert len(calls) == 2
+    for x in (2.0, 3.0, 4.0):
+        f((x, 0.0), (0.0, 0.0))
+    assert len(calls) == 5 and f((0.0, 0.0), (1.0, 0.0)) is True and len(calls) == 6
