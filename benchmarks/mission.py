@@ -16,14 +16,16 @@ products (coverage, fusion) and the outputs are not part of the loop. Rows:
   range; ir-sim scans every step) and the 3 discs as ``omni`` obstacles. ir-sim runs headless
   (``irsim.make(..., headless=True)``: no figure, no window, no keyboard; ``env.render`` is never
   called) with ``log_level="ERROR"`` (no per-step collision log lines), so its timed loop is
-  ``env.step`` alone.
+  ``env.step`` alone. ``peer_final_position_gap_m``: how far ir-sim's robots ended from ours
+  after the replay (0 when both integrate the same commands the same way).
 - case ``world+scans``, ``step_ms`` against ``ir-sim``: what ir-sim's step does, on our side:
   robots and discs move, contacts are counted and every robot scans, every step.
 - with ``--scaling``: ``wall_per_sim_s`` of ``Mission.step`` (``SCALING_CONTROLLER``) for
   ``SCALING_ROBOTS`` robots on paper-150-dynamic and for 5 robots on square maps of
   ``SCALING_MAPS`` cells a side (the same generator, 45 % obstacles, 0.2 m/cell), after one
   simulated second of warm-up; and ``loglog_slope`` of cost against robot count and against map
-  cells (least squares on the logs: 1 is linear growth).
+  cells (least squares on the logs: 1 is linear growth), from the mean step and
+  (``median_loglog_slope``) from the median step, the typical tick without replanning bursts.
 
 ir-sim is an optional peer (``pip install chainscout[bench]``); without it the peer rows carry
 ``peer_value`` None and a ``skipped`` reason.
@@ -127,9 +129,10 @@ def irsim_actions(model: str, poses: np.ndarray, cmds: np.ndarray, disc_vel: np.
     return out
 
 
-def time_irsim(irsim, m0, cmds, disc_vel) -> np.ndarray:
+def time_irsim(irsim, m0, cmds, disc_vel) -> tuple[np.ndarray, np.ndarray]:
     """Wall times (s) of ir-sim's ``env.step`` replaying ``cmds`` / ``disc_vel`` on the world of
-    the freshly built mission ``m0``."""
+    the freshly built mission ``m0``, and ir-sim's robot positions ``(R, 2)`` (m) at the end
+    (to check that the replay drove its robots where ours went)."""
     with tempfile.TemporaryDirectory() as folder:
         path = irsim_world(m0, folder)
         env = irsim.make(str(path), headless=True, log_level="ERROR")
@@ -143,8 +146,9 @@ def time_irsim(irsim, m0, cmds, disc_vel) -> np.ndarray:
             t0 = time.perf_counter()
             env.step(act, action_id=ids)
             out[k] = time.perf_counter() - t0
+        final = np.array([r.state[:2, 0] for r in env.robot_list])
         env.end(0.0)
-    return out
+    return out, final
 
 
 def time_world_and_scans(m, cmds) -> np.ndarray:
@@ -220,8 +224,12 @@ def run(args) -> list[dict]:
         if irsim is not None:
             m0 = Mission(args.scenario, controller=controller, seed=args.seed, record_frames=False)
             m0.reset()
-            peer = time_irsim(irsim, m0, cmds, disc_vel)
+            peer, final = time_irsim(irsim, m0, cmds, disc_vel)
+            gap = float(np.max(np.hypot(*(final - m.true_poses()[:, :2]).T)))
         extra = {"peer_version": peer_version} if irsim is not None else {}
+        if irsim is not None:
+            # the same commands drove ir-sim's robots to where ours ended (m)
+            extra["peer_final_position_gap_m"] = gap
         rows.append(_peer_row(result, controller, walls, peer, skipped, **extra))
         if replay is None or controller == SCALING_CONTROLLER:
             replay = (controller, cmds, peer)
@@ -230,6 +238,7 @@ def run(args) -> list[dict]:
     m.reset()
     ws = time_world_and_scans(m, cmds)
     extra = {"peer_version": peer_version} if irsim is not None else {}
+    extra.pop("peer_final_position_gap_m", None)
     rows.append(_peer_row(result, "world+scans", ws, peer, skipped, commands=controller, **extra))
     if args.scaling:
         rows += scaling_rows(args, result)
@@ -302,15 +311,18 @@ def scaling_rows(args, result) -> list[dict]:
                 status=m.status,
                 controller=SCALING_CONTROLLER,
                 step_ms=1000.0 * float(np.mean(walls)) if len(walls) else None,
+                median_step_ms=1000.0 * float(np.median(walls)) if len(walls) else None,
             )
         )
         if cost is not None:
-            (robots if label.startswith("robots") else maps).append(
-                (n if label.startswith("robots") else size * size, cost)
-            )
+            med = float(np.median(walls)) / m.dt
+            if label.startswith("robots"):
+                robots.append((n, cost, med))
+            else:
+                maps.append((size * size, cost, med))
     for case, pts, what in (("scaling-robots", robots, "robots"), ("scaling-map", maps, "cells")):
         if len(pts) >= 2:
-            x, y = zip(*pts, strict=True)
+            x, y, med = zip(*pts, strict=True)
             rows.append(
                 result(
                     case,
@@ -319,8 +331,13 @@ def scaling_rows(args, result) -> list[dict]:
                     "1",
                     against=what,
                     x=list(map(float, x)),
+                    cost=list(y),
                     cost_ratio=float(y[-1] / y[0]),
                     size_ratio=float(x[-1] / x[0]),
+                    # the same from the median step (s per simulated s): the typical tick,
+                    # without the replanning bursts
+                    median_loglog_slope=loglog_slope(x, med),
+                    median_cost_ratio=float(med[-1] / med[0]),
                 )
             )
     return rows

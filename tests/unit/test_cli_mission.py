@@ -133,3 +133,6 @@ def test_bench_mission_quick(capsys):
             assert r["peer"] == "ir-sim env.step" and r["peer_version"] == "2.12.0"
             assert r["steps"] == 30 and r["peer_value"] > 0
             assert r["ratio"] == pytest.approx(r["value"] / r["peer_value"])
+            if case != "world+scans":
+                # the replayed commands drove ir-sim's robots exactly where ours went
+                assert r["peer_final_position_gap_m"] < 1e-6

@@ -243,3 +243,34 @@ def test_memoised_los_asks_once_per_pair():
     for x in (2.0, 3.0, 4.0):
         f((x, 0.0), (0.0, 0.0))
     assert len(calls) == 5 and f((0.0, 0.0), (1.0, 0.0)) is True and len(calls) == 6
+
+
+def test_scaling_rows_shape(monkeypatch):
+    import argparse
+
+    from chainscout.simulation.benchmarking import result
+
+    monkeypatch.setattr(bench, "SCALING_ROBOTS", (2, 4))
+    monkeypatch.setattr(bench, "SCALING_MAPS", (150, 300))
+    monkeypatch.setattr(bench, "SCALING_QUICK_S", 0.3)
+    monkeypatch.setattr(bench, "WARMUP_S", 0.2)
+    args = argparse.Namespace(quick=True, scenario="paper-150-dynamic", seed=0)
+    rows = bench.scaling_rows(args, result)
+    by = {r["case"]: r for r in rows}
+    assert list(by) == [
+        "robots-2",
+        "robots-4",
+        "map-150",
+        "map-300",
+        "scaling-robots",
+        "scaling-map",
+    ]
+    for case in ("robots-2", "robots-4", "map-150", "map-300"):
+        r = by[case]
+        assert r["metric"] == "wall_per_sim_s" and r["value"] > 0
+        assert r["simulated_s"] == pytest.approx(0.3)
+    assert by["map-300"]["cells"] == 90000 and by["robots-4"]["robots"] == 4
+    s = by["scaling-map"]
+    assert s["x"] == [22500.0, 90000.0] and s["size_ratio"] == 4.0
+    want = math.log(s["cost"][1] / s["cost"][0]) / math.log(4.0)
+    assert s["value"] == pytest.approx(want) and s["cost_ratio"] == pytest.approx(4.0 ** s["value"])
