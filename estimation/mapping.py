@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from chainscout.core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
@@ -116,6 +117,53 @@ class MapUpdate:
     beams_used: int
 
 
+@numba.njit(cache=True)
+def _cell_class(v, occ_th, free_th):
+    c = UNKNOWN
+    if v > occ_th:
+        c = OCCUPIED
+    if v < free_th:
+        c = FREE
+    return c
+
+
+@numba.njit(cache=True)
+def _apply(flat, mark, free_idx, hit_idx, l_free, l_occ, l_min, l_max, occ_th, free_th):
+    """One scan's log-odds update: every cell a return marks gains ``l_occ`` once, every other
+    cell a beam crossed ``l_free`` once, then the touched cells are clipped to
+    ``[l_min, l_max]``. Returns the cells whose class changed (ascending) and their new
+    classes. ``mark`` is a zeroed scratch of ``flat``'s size and is left zeroed."""
+    touched = np.empty(free_idx.shape[0] + hit_idx.shape[0], np.int64)
+    n = 0
+    for c in hit_idx:
+        if mark[c] == 0:
+            mark[c] = 2
+            touched[n] = c
+            n += 1
+    for c in free_idx:
+        if mark[c] == 0:
+            mark[c] = 1
+            touched[n] = c
+            n += 1
+    cells = np.sort(touched[:n])
+    changed = np.empty(n, np.int64)
+    classes = np.empty(n, np.int8)
+    k = 0
+    for c in cells:
+        v = flat[c]
+        before = _cell_class(v, occ_th, free_th)
+        v = v + (l_occ if mark[c] == 2 else l_free)
+        v = min(max(v, l_min), l_max)
+        flat[c] = v
+        mark[c] = 0
+        after = _cell_class(v, occ_th, free_th)
+        if after != before:
+            changed[k] = c
+            classes[k] = after
+            k += 1
+    return changed[:k], classes[:k]
+
+
 class OccupancyMapper:
     """A log-odds grid with the geometry of ``like`` (resolution, origin, shape).
 
@@ -133,6 +181,7 @@ class OccupancyMapper:
         self.shape = like.shape
         self.log_odds = np.zeros(self.shape, dtype=np.float64)
         self._no_walls = np.zeros(self.shape, dtype=bool)
+        self._mark = np.zeros(self.log_odds.size, dtype=np.int8)  # scratch of update()
 
     def _classes(self, lo: np.ndarray) -> np.ndarray:
         p = self.params
@@ -188,19 +237,19 @@ class OccupancyMapper:
         fx, fy = g[:, 0] - np.rint(g[:, 0]), g[:, 1] - np.rint(g[:, 1])
         inside &= ~((np.abs(fx) < 1e-6) & (np.abs(fy) < 1e-6))
         hit_idx = row[inside] * w + col[inside]
-        flat = self.log_odds.reshape(-1)
-        # each touched cell once, in index order; sorted index sets rather than masks of the
-        # whole map, so an update costs what the scan touches, not what the map holds
-        occ = np.unique(hit_idx)
-        free = np.setdiff1d(np.unique(free_idx), occ, assume_unique=True)
-        touched = np.union1d(free, occ)
-        before = self._classes(flat[touched])
-        flat[free] += p.l_free
-        flat[occ] += p.l_occ
-        flat[touched] = np.clip(flat[touched], p.l_min, p.l_max)
-        after = self._classes(flat[touched])
-        changed = touched[after != before]
-        cls = after[after != before]
+        # each touched cell once, in index order, over the cells the scan touches only
+        changed, cls = _apply(
+            self.log_odds.reshape(-1),
+            self._mark,
+            np.asarray(free_idx, dtype=np.int64),
+            np.asarray(hit_idx, dtype=np.int64),
+            float(p.l_free),
+            float(p.l_occ),
+            float(p.l_min),
+            float(p.l_max),
+            float(p.occ_threshold),
+            float(p.free_threshold),
+        )
         no = changed[cls == OCCUPIED]
         nf = changed[cls == FREE]
         nu = changed[cls == UNKNOWN]
