@@ -18,6 +18,7 @@ import numpy as np
 import yaml
 from PIL import Image
 
+from chainscout.core.atomic import atomic_path, atomic_write_text
 from chainscout.core.grid import OccupancyGrid
 
 #: Grey levels of the exported obstacle image: solid cells black, free cells white.
@@ -103,7 +104,8 @@ def write_world(
     """
     folder = Path(folder)
     image = folder / f"{name}.png"
-    Image.fromarray(obstacle_image(grid), mode="L").save(image)
+    with atomic_path(image) as tmp:
+        Image.fromarray(obstacle_image(grid), mode="L").save(tmp, format="PNG")
     rows, cols = grid.shape
     res = grid.resolution
     kin = {"unicycle": "diff", "mecanum": "omni"}[model]
@@ -152,5 +154,5 @@ def write_world(
         "obstacle": obstacles,
     }
     path = folder / f"{name}.yaml"
-    path.write_text(yaml.safe_dump(world, sort_keys=False))
+    atomic_write_text(path, yaml.safe_dump(world, sort_keys=False))
     return path
