@@ -16,6 +16,12 @@ from chainscout.core.raycast import to_grid_units
 from chainscout.core.types import Pose2D, State
 
 STATIC_ID = -1
+
+
+def _pose_row(s: State) -> np.ndarray:
+    return s.pose.as_array()
+
+
 DISC_MODES = ("bounce", "waypoints")
 
 
@@ -106,8 +112,9 @@ class World:
         self.grid = self.grid.with_data(data)
         self.occupied = self.grid.occupied_mask
         self.robots = [s if isinstance(s, State) else State(s) for s in self.robots]
-        # the robots' states as arrays, with the (immutable) State objects they were read from
-        self._arrays: tuple[list, np.ndarray, np.ndarray] | None = None
+        # the robots' poses and states as arrays, with the (immutable) State objects they were
+        # read from
+        self._arrays: list[tuple[list, np.ndarray] | None] = [None, None]
         r = self.robot_radius
         radii = [float(r)] * len(self.robots) if np.isscalar(r) else [float(v) for v in r]
         if len(radii) != len(self.robots) or not all(math.isfinite(v) and v >= 0 for v in radii):
@@ -172,29 +179,27 @@ class World:
     def set_state(self, i: int, state: State) -> None:
         self.robots[i] = state
 
-    def _state_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+    def _cached(self, k: int, row) -> np.ndarray:
         # States are frozen, so the same objects (held here, so their ids are not reused) in
         # the list mean the same numbers: a tick reads the poses many times between moves
-        c = self._arrays
+        c = self._arrays[k]
         if (
             c is None
             or len(c[0]) != len(self.robots)
             or any(a is not b for a, b in zip(c[0], self.robots, strict=True))
         ):
-            poses = np.array([s.pose.as_array() for s in self.robots])
-            states = np.array([s.as_array() for s in self.robots])
-            poses.flags.writeable = False
-            states.flags.writeable = False
-            c = self._arrays = (list(self.robots), poses, states)
-        return c[1], c[2]
+            arr = np.array([row(s) for s in self.robots])
+            arr.flags.writeable = False
+            c = self._arrays[k] = (list(self.robots), arr)
+        return c[1]
 
     def poses_array(self) -> np.ndarray:
         """``(R, 3)`` true poses ``[x, y, theta]`` (m, rad); a new array each call."""
-        return self._state_arrays()[0].copy()
+        return self._cached(0, _pose_row).copy()
 
     def states_array(self) -> np.ndarray:
         """``(R, 6)`` true states ``[x, y, theta, v, vy, omega]``; a new array each call."""
-        return self._state_arrays()[1].copy()
+        return self._cached(1, State.as_array).copy()
 
     def disc_id(self, k: int) -> int:
         """Object id of disc ``k``."""
@@ -299,7 +304,7 @@ class World:
         every robot to every circle in one array operation."""
         xy, rad, ids = self.circles()
         out = []
-        P = self._state_arrays()[0]
+        P = self._cached(0, _pose_row)
         if ids.size and len(P):
             d = np.hypot(xy[None, :, 0] - P[:, None, 0], xy[None, :, 1] - P[:, None, 1])
             near = d < rad[None, :] + self.radii[:, None]
