@@ -220,16 +220,14 @@ def run(args) -> list[dict]:
                 robots=m.n,
             )
         )
-        peer = None
+        peer, extra = None, {}
         if irsim is not None:
             m0 = Mission(args.scenario, controller=controller, seed=args.seed, record_frames=False)
             m0.reset()
             peer, final = time_irsim(irsim, m0, cmds, disc_vel)
-            gap = float(np.max(np.hypot(*(final - m.true_poses()[:, :2]).T)))
-        extra = {"peer_version": peer_version} if irsim is not None else {}
-        if irsim is not None:
             # the same commands drove ir-sim's robots to where ours ended (m)
-            extra["peer_final_position_gap_m"] = gap
+            gap = float(np.max(np.hypot(*(final - m.true_poses()[:, :2]).T)))
+            extra = {"peer_version": peer_version, "peer_final_position_gap_m": gap}
         rows.append(_peer_row(result, controller, walls, peer, skipped, **extra))
         if replay is None or controller == SCALING_CONTROLLER:
             replay = (controller, cmds, peer)
@@ -238,7 +236,6 @@ def run(args) -> list[dict]:
     m.reset()
     ws = time_world_and_scans(m, cmds)
     extra = {"peer_version": peer_version} if irsim is not None else {}
-    extra.pop("peer_final_position_gap_m", None)
     rows.append(_peer_row(result, "world+scans", ws, peer, skipped, commands=controller, **extra))
     if args.scaling:
         rows += scaling_rows(args, result)
