@@ -42,8 +42,11 @@ def reset(m) -> None:
 def sense(m, force: bool = False) -> None:
     sc = m.scenario
     if force or m.k % sc.lidar.every_steps == 0:
+        # the world stands still while the team scans: every robot's rays in one cast, the
+        # noise drawn robot by robot as a scan each would
+        raw = m.lidar.scan_all(m.world, m._rng_lidar, m.t)
         for i in range(m.n):
-            s = m.lidar.scan(m.world, i, m._rng_lidar, m.t)
+            s = raw[i]
             # a failing LiDAR's output, then what the robot's software accepts of it
             s = faults.sanitise(m, i, faults.corrupt_scan(m, i, s))
             m.scans[i] = s
@@ -68,11 +71,35 @@ def sense(m, force: bool = False) -> None:
 def refresh_known(m) -> None:
     """Take the mapper's grid as the known map, drop what was derived from the old one and
     have the leader's planner look at it."""
-    sc = m.scenario
     m.known = m.mapper.grid()
     m._known_dist = None
-    m._los = grid_line_of_sight(m.known, sc.chain.los_margin, sc.chain.unknown_blocks)
+    m._los = known_los(m)
     m._replan_check = True
+
+
+def memoised_los(los, limit: int = 4096):
+    """``los(a_xy, b_xy)`` remembered per pair of end points (m): a standing monitor's links
+    are asked about the same two points again and again on one map. ``limit`` pairs at most
+    (then it starts afresh)."""
+    seen = {}
+
+    def f(a_xy, b_xy) -> bool:
+        key = (float(a_xy[0]), float(a_xy[1]), float(b_xy[0]), float(b_xy[1]))
+        v = seen.get(key)
+        if v is None:
+            if len(seen) >= limit:
+                seen.clear()
+            v = seen[key] = los(a_xy, b_xy)
+        return v
+
+    return f
+
+
+def known_los(m):
+    """The chain's line-of-sight test on the known map (``chain.los_margin``,
+    ``chain.unknown_blocks``), memoised until the map changes."""
+    sc = m.scenario
+    return memoised_los(grid_line_of_sight(m.known, sc.chain.los_margin, sc.chain.unknown_blocks))
 
 
 def track_targets(m) -> None:
