@@ -68,6 +68,7 @@ from chainscout.planning.local.base import (
     controls_of,
     path_window,
 )
+from chainscout.planning.local.codegen import COMPILED_MODES, DEFAULT_FLAGS, compiled_nlpsol
 from chainscout.planning.local.critics import (
     CostWeights,
     CriticContext,
@@ -185,6 +186,21 @@ class NMPCParams(CostWeights):
         (see the module docstring). Also given to the fallback DWA.
     stuck : StuckParams or None
         Progress watchdog and recovery.
+    compiled : {"auto", "on", "off"}
+        Run the NLP's functions as compiled C (:mod:`planning.local.codegen`): ``"auto"``
+        (default) compiles with the system C compiler into the on-disk cache and falls back to
+        the interpreted functions when there is no compiler or the build fails (the reason is
+        in :attr:`NMPCController.compile_reports` and each step's ``info["compiled"]``);
+        ``"on"`` raises :class:`planning.local.codegen.CompileError` instead; ``"off"``
+        interprets. Compiled and interpreted solves give the same solutions (the same solver
+        on the same functions); the first build of a problem takes seconds, later ones load
+        from the cache.
+    compile_flags : tuple of str
+        C compiler flags of the compiled functions (part of the cache key).
+    cache_dir : str or None
+        Cache root of the compiled libraries (default
+        :func:`planning.local.codegen.cache_dir`: ``$CHAINSCOUT_CACHE_DIR``,
+        ``$XDG_CACHE_HOME/chainscout`` or ``~/.cache/chainscout``).
     """
 
     limits: KinematicLimits = field(default_factory=KinematicLimits)
@@ -207,6 +223,9 @@ class NMPCParams(CostWeights):
     seed_with_dwa: bool = True
     passive_safety: bool = True
     stuck: StuckParams | None = field(default_factory=StuckParams)
+    compiled: str = "auto"
+    compile_flags: tuple = DEFAULT_FLAGS
+    cache_dir: str | None = None
 
     def __post_init__(self):
         if not isinstance(self.limits, KinematicLimits):
@@ -215,6 +234,11 @@ class NMPCParams(CostWeights):
             raise ValueError(f"NMPCParams.solver must be one of {SOLVERS}, got {self.solver!r}")
         if self.stuck is not None and not isinstance(self.stuck, StuckParams):
             raise ValueError(f"NMPCParams.stuck must be a StuckParams or None, got {self.stuck!r}")
+        if self.compiled not in COMPILED_MODES:
+            raise ValueError(
+                f"NMPCParams.compiled must be one of {COMPILED_MODES}, got {self.compiled!r}"
+            )
+        object.__setattr__(self, "compile_flags", tuple(str(f) for f in self.compile_flags))
         super().__post_init__()
         check_positive(self, "dt", "tol", "mu_init", "bound_push", "goal_tolerance")
         check_nonneg(self, "margin")
@@ -273,6 +297,9 @@ class NMPCController(GuardedController):
         # controllers); a custom cost reports its own terms
         self._report_critics = self.params.critics() if critics is None else self.critics
         self._solvers: dict[bool, object] = {}
+        self.compile_reports: dict = {}
+        """How each problem variant (key: with the path term) was built: a
+        :class:`planning.local.codegen.CompileReport`."""
         self._build(with_path=False)  # the path variant is built on first use
         self.reset()
 
@@ -388,7 +415,12 @@ class NMPCController(GuardedController):
             equality=eq,
             bound_push=p.bound_push,
         )
-        self._solvers[with_path] = ca.nlpsol("nmpc", p.solver, nlp, opts)
+        name = "nmpc_path" if with_path else "nmpc"
+        solver, report = compiled_nlpsol(
+            name, p.solver, nlp, opts, p.compiled, p.compile_flags, p.cache_dir
+        )
+        self._solvers[with_path] = solver
+        self.compile_reports[with_path] = report
         self._lbx, self._ubx = np.array(lbx), np.array(ubx)
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
         self._nz, self._N, self._m = nz, N, m
@@ -461,11 +493,14 @@ class NMPCController(GuardedController):
 
         info = {
             "solver": p.solver,
+            "compiled": self.compile_reports[has_path].compiled,
             "return_status": ret,
             "solve_s": solve_s,
             "carrot": carrot,
             "seed": self._seed,
         }
+        if not info["compiled"]:
+            info["compile_reason"] = self.compile_reports[has_path].reason
         if success:
             U = x[self._u_idx]
             U = np.clip(U, self._lbx[self._u_idx[0]], self._ubx[self._u_idx[0]])

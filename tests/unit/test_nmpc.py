@@ -179,13 +179,16 @@ def test_problem_built_once_per_variant_and_runs_are_reproducible(monkeypatch):
     c = make_controller("mpc", LIM, horizon=10, stuck=None)
     built = []
     real = casadi.nlpsol
-    monkeypatch.setattr(casadi, "nlpsol", lambda *a, **k: built.append(a[1]) or real(*a, **k))
+    monkeypatch.setattr(casadi, "nlpsol", lambda *a, **k: built.append(a[:2]) or real(*a, **k))
     first = _closed_loop_commands(c, 6)
     assert built == []  # the path-free problem was built in the constructor, never again
     path = [[0.0, 0.0], [2.0, 1.0], [4.0, 0.0]]
     with_path = _closed_loop_commands(c, 4, path)
     _closed_loop_commands(c, 4, path)
-    assert built == ["fatrop"]  # the path variant: built on first use only
+    # the path variant: built on first use only (compiled: the interpreted build the C is
+    # generated from, then the compiled library loaded)
+    assert set(built) == {("nmpc_path", "fatrop")}
+    assert len(built) == (2 if c.compile_reports[True].compiled else 1)
     # same inputs -> the same commands, bit for bit: after reset() and in a fresh controller
     np.testing.assert_array_equal(_closed_loop_commands(c, 6), first)
     fresh = make_controller("mpc", LIM, horizon=10, stuck=None)
