@@ -144,10 +144,25 @@ def test_benchmark_quick_run():
 
     rows = load_benchmark("mpc").run(argparse.Namespace(quick=True, steps=20))
     by = {(r["case"], r["metric"]): r["value"] for r in rows}
-    for s in ("fatrop", "ipopt"):
+    for s in ("fatrop", "ipopt", "fatrop-interpreted"):
         assert by[(s, "solves")] == 20
         assert by[(s, "success_rate")] >= 0.9
         assert by[(s, "min_gap")] > 0
+    # compiled and interpreted fatrop drive the same loop
+    assert by[("fatrop", "progress_x")] == pytest.approx(by[("fatrop-interpreted", "progress_x")])
+    peers = {r["peer"]: r for r in rows if r["case"] == "fatrop" and "peer" in r
+             and r["metric"] == "solve_ms_median"}  # fmt: skip
+    assert {"ipopt", "plain-fatrop", "fatrop-interpreted"} <= set(peers)
+    plain = peers["plain-fatrop"]
+    assert plain["target_ratio"] == 0.75 and plain["ratio"] > 0
+    assert plain["peer_value"] == by[("plain-fatrop", "solve_ms_median")] > 0
+    assert by[("plain-fatrop", "success_rate")] >= 0.9
+    assert by[("plain-fatrop", "progress_x")] > 0.5  # the peer drives too
+    avail = next(r for r in rows if r["case"] == "acados" and r["metric"] == "available")
+    if avail["value"]:
+        assert by[("acados", "solve_ms_median")] > 0 and "acados" in peers
+    else:
+        assert "acados" in avail["reason"] and "acados" not in peers
 
 
 def test_custom_critics_compose():
