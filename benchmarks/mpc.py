@@ -27,7 +27,6 @@ against ``acados``; ``fatrop`` compiled against ``fatrop-interpreted``; ``acados
 
 from __future__ import annotations
 
-import contextlib
 import os
 import time
 
@@ -195,32 +194,13 @@ def plain_fatrop(steps: int) -> dict:
     }
 
 
-@contextlib.contextmanager
-def _quiet_stdout():
-    """acados' code generation and its library print to file descriptor 1: keep the JSON clean."""
-    import sys
-
-    sys.stdout.flush()
-    saved = os.dup(1)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 1)
-        with contextlib.redirect_stdout(open(os.devnull, "w")):  # noqa: SIM115
-            yield
-    finally:
-        sys.stdout.flush()
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(devnull)
-
-
 def acados_plain(steps: int, nlp_solver_type: str = "SQP") -> dict:
     """The plain problem in acados (see the module docstring); raises AcadosUnavailable."""
     import tempfile
 
     import casadi as ca
 
-    from chainscout.planning.local.acados_support import load_acados
+    from chainscout.planning.local.acados_support import load_acados, quiet_stdout
 
     at = load_acados()
     nobs = len(OBSTACLES)
@@ -236,8 +216,10 @@ def acados_plain(steps: int, nlp_solver_type: str = "SQP") -> dict:
     # stage k >= 1 constrains its pose; stage 0's pose is fixed, its row is a constant
     m.con_h_expr = ca.vertcat(d - R_CLEAR, du)
     m.con_h_expr_e = d - R_CLEAR
-    m.cost_expr_ext_cost = W_U * ca.sumsqr(u) + W_GOAL * ca.sumsqr(x[:2] - p) * (1.0)
-    m.cost_expr_ext_cost_0 = W_U * ca.sumsqr(u)
+    # acados scales every intermediate stage's cost (slack penalties included) by the time
+    # step: divide it out so that the weights are those of the CasADi peer
+    m.cost_expr_ext_cost = (W_U * ca.sumsqr(u) + W_GOAL * ca.sumsqr(x[:2] - p)) / DT
+    m.cost_expr_ext_cost_0 = W_U * ca.sumsqr(u) / DT
     m.cost_expr_ext_cost_e = W_GOAL * ca.sumsqr(x[:2] - p)
     ocp = at.AcadosOcp()
     ocp.model = m
@@ -253,8 +235,8 @@ def acados_plain(steps: int, nlp_solver_type: str = "SQP") -> dict:
     c.lh_e, c.uh_e = np.zeros(nobs), np.full(nobs, big)
     c.idxsh = np.arange(nobs)  # the clearance rows are soft, the acceleration rows hard
     c.idxsh_e = np.arange(nobs)
-    ocp.cost.zl = ocp.cost.zl_e = np.full(nobs, W_S1)
-    ocp.cost.Zl = ocp.cost.Zl_e = np.full(nobs, 2 * W_S2)  # acados: 0.5 Z s^2
+    ocp.cost.zl, ocp.cost.zl_e = np.full(nobs, W_S1 / DT), np.full(nobs, W_S1)
+    ocp.cost.Zl, ocp.cost.Zl_e = np.full(nobs, 2 * W_S2 / DT), np.full(nobs, 2 * W_S2)  # 0.5 Z s^2
     ocp.cost.zu = ocp.cost.zu_e = np.zeros(nobs)
     ocp.cost.Zu = ocp.cost.Zu_e = np.zeros(nobs)
     ocp.parameter_values = np.array(GOAL, dtype=float)
@@ -267,7 +249,7 @@ def acados_plain(steps: int, nlp_solver_type: str = "SQP") -> dict:
     so.nlp_solver_max_iter = 50
     so.tol = 1e-4
     so.print_level = 0
-    with tempfile.TemporaryDirectory(prefix="acados-") as tmp, _quiet_stdout():
+    with tempfile.TemporaryDirectory(prefix="acados-") as tmp, quiet_stdout():
         ocp.code_export_directory = os.path.join(tmp, "c_generated_code")
         cwd = os.getcwd()
         os.chdir(tmp)

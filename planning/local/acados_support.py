@@ -15,6 +15,7 @@ where it is importable without having replaced CasADi).
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
 import sys
@@ -86,6 +87,24 @@ def load_acados():
     return acados_template
 
 
+@contextlib.contextmanager
+def quiet_stdout():
+    """acados' code generation and its library print to file descriptor 1 (a library's
+    diagnostics would end up inside a benchmark's JSON): send it to the null device."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        with open(os.devnull, "w") as sink, contextlib.redirect_stdout(sink):
+            yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
 def acados_available() -> tuple[bool, str]:
     """``(True, "")`` when :func:`load_acados` works, else ``(False, reason)``."""
     try:
@@ -95,4 +114,11 @@ def acados_available() -> tuple[bool, str]:
     return True, ""
 
 
-__all__ = ["ACADOS_ENV", "ACADOS_PACKAGE", "AcadosUnavailable", "acados_available", "load_acados"]
+__all__ = [
+    "ACADOS_ENV",
+    "ACADOS_PACKAGE",
+    "AcadosUnavailable",
+    "acados_available",
+    "load_acados",
+    "quiet_stdout",
+]

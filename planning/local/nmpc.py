@@ -82,7 +82,8 @@ from chainscout.planning.local.critics import (
 from chainscout.planning.local.passive import braking_check
 from chainscout.planning.local.stuck import StuckMonitor, StuckParams
 
-SOLVERS = ("fatrop", "ipopt")
+SOLVERS = ("fatrop", "ipopt", "acados")
+NLPSOL_SOLVERS = ("fatrop", "ipopt")
 
 
 def nlpsol_options(
@@ -130,7 +131,7 @@ def nlpsol_options(
         if acceptable_tol is not None:
             inner["acceptable_tol"] = float(acceptable_tol)
     else:
-        raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
+        raise ValueError(f"solver must be one of {NLPSOL_SOLVERS}, got {solver!r}")
     opts[solver] = inner
     return opts
 
@@ -150,7 +151,10 @@ class NMPCParams(CostWeights):
     horizon : int
         Number of steps ``N``.
     solver : str
-        ``"fatrop"`` (default) or ``"ipopt"``.
+        ``"fatrop"`` (default), ``"ipopt"`` or ``"acados"`` (the same problem in acados' stage
+        form, :mod:`planning.local.nmpc_acados`; needs acados,
+        :mod:`planning.local.acados_support`, and raises
+        :class:`planning.local.acados_support.AcadosUnavailable` without it).
     max_iter : int
         Iteration cap per solve.
     tol : float
@@ -284,7 +288,11 @@ class NMPCController(GuardedController):
         self.params = NMPCParams() if params is None else params
         if not isinstance(self.params, NMPCParams):
             raise ValueError("NMPCController needs NMPCParams")
-        if not ca.has_nlpsol(self.params.solver):
+        if self.params.solver == "acados":
+            from chainscout.planning.local.acados_support import load_acados
+
+            load_acados()  # AcadosUnavailable, with how to install it, when it is not there
+        elif not ca.has_nlpsol(self.params.solver):
             raise ValueError(f"CasADi has no {self.params.solver!r} plugin here")
         self.limits = self.params.limits
         self.dt = float(self.params.dt)
@@ -405,6 +413,28 @@ class NMPCController(GuardedController):
         slack = ca.vertcat(*slacks)
         f += p.slack_weight * ca.sum1(slack) + p.slack_weight_sq * ca.sumsqr(slack)
 
+        self._lbx, self._ubx = np.array(lbx), np.array(ubx)
+        self._lbg, self._ubg = np.array(lbg), np.array(ubg)
+        self._nz, self._N, self._m = nz, N, m
+        # positions in the decision vector: states (N+1, nz), controls (N, m), slacks (N,)
+        self._z_idx, self._u_idx = np.array(z_idx), np.array(u_idx)
+        self._s_idx = np.array(s_idx)
+        self._n_x = len(lbx)
+        # the bounds never change: convert them to DM once (a numpy -> DM conversion costs about
+        # as much as two fatrop iterations' linear algebra on this problem size)
+        self._bounds = {
+            "lbx": ca.DM(self._lbx),
+            "ubx": ca.DM(self._ubx),
+            "lbg": ca.DM(self._lbg),
+            "ubg": ca.DM(self._ubg),
+        }
+        if p.solver == "acados":
+            from chainscout.planning.local.codegen import CompileReport
+            from chainscout.planning.local.nmpc_acados import AcadosNLP
+
+            self._solvers[with_path] = AcadosNLP(self, with_path)
+            self.compile_reports[with_path] = CompileReport(True, "acados")
+            return
         nlp = {"x": ca.vertcat(*xs), "f": f, "g": ca.vertcat(*g), "p": params}
         opts = nlpsol_options(
             p.solver,
@@ -421,21 +451,6 @@ class NMPCController(GuardedController):
         )
         self._solvers[with_path] = solver
         self.compile_reports[with_path] = report
-        self._lbx, self._ubx = np.array(lbx), np.array(ubx)
-        self._lbg, self._ubg = np.array(lbg), np.array(ubg)
-        self._nz, self._N, self._m = nz, N, m
-        # positions in the decision vector: states (N+1, nz), controls (N, m), slacks (N,)
-        self._z_idx, self._u_idx = np.array(z_idx), np.array(u_idx)
-        self._s_idx = np.array(s_idx)
-        self._n_x = len(lbx)
-        # the bounds never change: convert them to DM once (a numpy -> DM conversion costs about
-        # as much as two fatrop iterations' linear algebra on this problem size)
-        self._bounds = {
-            "lbx": ca.DM(self._lbx),
-            "ubx": ca.DM(self._ubx),
-            "lbg": ca.DM(self._lbg),
-            "ubg": ca.DM(self._ubg),
-        }
 
     # -- protocol ----------------------------------------------------------------------------------
     def reset(self) -> None:
@@ -479,12 +494,16 @@ class NMPCController(GuardedController):
         solver = self._solvers[has_path]
         t_s = time.perf_counter()
         try:
-            sol = solver(x0=x0, p=pv, **self._bounds)
-            stats = solver.stats()
-            x = np.array(sol["x"].nonzeros())
-            success = bool(stats.get("success", False)) and bool(np.all(np.isfinite(x)))
-            iters = int(stats.get("iter_count", 0))
-            ret = str(stats.get("return_status", ""))
+            if p.solver == "acados":
+                x, success, iters, ret = solver.solve(x0, pv, self._z_idx, self._u_idx, self._s_idx)
+            else:
+                sol = solver(x0=x0, p=pv, **self._bounds)
+                stats = solver.stats()
+                x = np.array(sol["x"].nonzeros())
+                success = bool(stats.get("success", False))
+                iters = int(stats.get("iter_count", 0))
+                ret = str(stats.get("return_status", ""))
+            success = success and bool(np.all(np.isfinite(x)))
         except RuntimeError as e:  # CasADi raises on evaluation errors (NaN in callbacks)
             x, success, iters, ret = None, False, 0, f"exception: {e}"
         solve_s = time.perf_counter() - t_s
