@@ -475,7 +475,9 @@ class NMPCController(GuardedController):
         N = self._N
         carrot = reference.carrot(pose, p.lookahead)
 
-        x0 = self._initial_guess(pose, u_now, state, reference, obstacles)
+        # the path stretch the critics judge: the same for the seed's score and the report
+        window = self._path_window(reference, pose)
+        x0 = self._initial_guess(pose, u_now, state, reference, obstacles, carrot, window)
         rows = self._obstacle_rows(pose, x0, obstacles)
         has_path = reference.path is not None
         reach = max(p.lookahead, self.limits.v_max * N * self.dt)
@@ -552,7 +554,7 @@ class NMPCController(GuardedController):
                     dt=self.dt,
                     limits=self.limits,
                     robot_radius=p.robot_radius,
-                    path=self._path_window(reference, pose),
+                    path=window,
                     disc_sigma0=p.disc_sigma0,
                     disc_growth=p.disc_growth,
                 )
@@ -578,7 +580,9 @@ class NMPCController(GuardedController):
         return self._result(u, status, fb.cost_terms, t0, iters, fb.trajectory, info)
 
     # -- helpers -----------------------------------------------------------------------------------
-    def _initial_guess(self, pose, u_now, state, reference, obstacles) -> np.ndarray:
+    def _initial_guess(
+        self, pose, u_now, state, reference, obstacles, carrot, window
+    ) -> np.ndarray:
         """Shifted previous solution, or the improved DWA's best constant command, whichever
         the NMPC's own (smooth) critics score lower: the sampled seed lets the optimiser leave
         a local minimum (e.g. stalled in front of an obstacle) that the warm start would keep."""
@@ -604,7 +608,8 @@ class NMPCController(GuardedController):
             U = candidates[0]
             self._seed = names[0]
         else:
-            k = int(np.argmin(self._seed_costs(pose, u_now, candidates, reference, obstacles)))
+            costs = self._seed_costs(pose, u_now, candidates, obstacles, carrot, window)
+            k = int(np.argmin(costs))
             U = candidates[k]
             self._seed = names[k]
         # states consistent with the guessed controls (a feasible dynamics start)
@@ -614,7 +619,7 @@ class NMPCController(GuardedController):
         out[self._u_idx] = U
         return out
 
-    def _seed_costs(self, pose, u_now, candidates, reference, obstacles) -> np.ndarray:
+    def _seed_costs(self, pose, u_now, candidates, obstacles, carrot, window) -> np.ndarray:
         U = np.stack(candidates)
         poses = rollout(pose, U, self.dt, self.limits.model)
         ctx = CriticContext(
@@ -622,12 +627,12 @@ class NMPCController(GuardedController):
             controls=U,
             u_current=u_now,
             start=pose,
-            goal=reference.carrot(pose, self.params.lookahead),
+            goal=carrot,
             obstacles=obstacles,
             dt=self.dt,
             limits=self.limits,
             robot_radius=self.params.robot_radius,
-            path=self._path_window(reference, pose),
+            path=window,
             disc_sigma0=self.params.disc_sigma0,
             disc_growth=self.params.disc_growth,
         )

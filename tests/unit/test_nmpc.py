@@ -78,8 +78,10 @@ def test_warm_start_is_the_shifted_previous_solution():
     prev = c._warm.copy()
     s1 = State(Pose2D.from_array(step(np.zeros(3), r0.command.as_array(), 0.1)),
                v=r0.command.v, omega=r0.command.omega)  # fmt: skip
-    guess = c._initial_guess(s1.pose.as_array(), np.array([s1.v, s1.omega]), s1,
-                             Reference(goal=[4, 0]), DISCS)  # fmt: skip
+    ref1, pose1 = Reference(goal=[4, 0]), s1.pose.as_array()
+    guess = c._initial_guess(pose1, np.array([s1.v, s1.omega]), s1, ref1, DISCS,
+                             ref1.carrot(pose1, c.params.lookahead),
+                             c._path_window(ref1, pose1))  # fmt: skip
     ui = c._u_idx  # (N, 2) positions of the controls in the decision vector
     assert np.allclose(guess[ui[:9]], prev[ui[1:]])
     assert np.allclose(guess[ui[9]], prev[ui[9]])  # the last control is repeated
