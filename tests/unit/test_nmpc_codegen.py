@@ -86,3 +86,49 @@ def test_build_failure_falls_back_and_leaves_no_library(tmp_path):
     assert not list((tmp_path / "nlp").glob("*.so"))
     fn, rep = compiled_nlpsol("q", "ipopt", nlp, opts, "auto", ("-O1",), tmp_path)
     assert rep.compiled and float(fn(x0=0.0)["x"]) == pytest.approx(1.0)
+
+
+_RACE = """
+import sys
+import casadi as ca
+from chainscout.planning.local.codegen import compiled_nlpsol
+x = ca.SX.sym("x", 2)
+nlp = {"x": x, "f": (x[0] - 1) ** 2 + (x[1] + 2) ** 2 + x[0] * x[1]}
+opts = {"ipopt": {"print_level": 0, "sb": "yes"}, "print_time": False}
+fn, rep = compiled_nlpsol("race", "ipopt", nlp, opts, "on", ("-O0",), sys.argv[1])
+print(rep.reason, float(fn(x0=[0, 0])["f"]))
+"""
+
+
+def test_concurrent_builds_of_one_key_leave_one_complete_library(tmp_path):
+    import subprocess
+    import sys
+
+    procs = [
+        subprocess.Popen([sys.executable, "-c", _RACE, str(tmp_path)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+        for _ in range(2)
+    ]  # fmt: skip
+    outs = [p.communicate(timeout=120) for p in procs]
+    assert all(p.returncode == 0 for p in procs), [o[1] for o in outs]
+    values = {o[0].split()[1] for o in outs}
+    assert len(values) == 1  # both loaded a working library with the same optimum
+    assert {o[0].split()[0] for o in outs} <= {"built", "cached"}
+    entries = sorted(p.name for p in (tmp_path / "nlp").iterdir())
+    assert len(entries) == 1 and entries[0].startswith("race-") and entries[0].endswith(".so")
+
+
+def test_cache_dir_precedence(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    from chainscout.planning.local.codegen import cache_dir
+
+    monkeypatch.delenv("CHAINSCOUT_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cache_dir() == tmp_path / "xdg" / "chainscout"
+    monkeypatch.setenv("CHAINSCOUT_CACHE_DIR", str(tmp_path / "own"))
+    assert cache_dir() == tmp_path / "own"
+    assert cache_dir(tmp_path / "param") == tmp_path / "param"
+    monkeypatch.delenv("CHAINSCOUT_CACHE_DIR")
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    assert cache_dir() == Path.home() / ".cache" / "chainscout"
