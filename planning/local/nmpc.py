@@ -25,6 +25,15 @@ that :func:`planning.local.factory.make_controller` builds; status ``"fallback-d
 that finds nothing admissible, or there is none, to a braking stop (``"safe-stop"``); nothing is
 raised.
 
+Speed
+-----
+The NLP's functions run as compiled C by default (``NMPCParams.compiled``,
+:mod:`planning.local.codegen`: generated once per problem, built with the system C compiler,
+cached on disk; the interpreted functions when there is no compiler), which halves the solve
+time and gives the same iterates. ``solver="acados"`` solves the same problem in acados
+(:mod:`planning.local.nmpc_acados`), when acados is installed beside the environment
+(:mod:`planning.local.acados_support`).
+
 Moving discs and passive safety
 -------------------------------
 The discs in the clearance constraints, the cost and the checks are predicted at constant
@@ -242,7 +251,9 @@ class NMPCParams(CostWeights):
             raise ValueError(
                 f"NMPCParams.compiled must be one of {COMPILED_MODES}, got {self.compiled!r}"
             )
-        object.__setattr__(self, "compile_flags", tuple(str(f) for f in self.compile_flags))
+        flags = self.compile_flags
+        flags = flags.split() if isinstance(flags, str) else flags  # "-O2 -march=native"
+        object.__setattr__(self, "compile_flags", tuple(str(f) for f in flags))
         super().__post_init__()
         check_positive(self, "dt", "tol", "mu_init", "bound_push", "goal_tolerance")
         check_nonneg(self, "margin")

@@ -132,3 +132,14 @@ def test_cache_dir_precedence(tmp_path, monkeypatch):
     monkeypatch.delenv("CHAINSCOUT_CACHE_DIR")
     monkeypatch.delenv("XDG_CACHE_HOME")
     assert cache_dir() == Path.home() / ".cache" / "chainscout"
+
+
+def test_params_validate_the_compiled_fields():
+    from chainscout.planning.local import NMPCParams
+
+    assert NMPCParams().compiled == "auto" and NMPCParams().compile_flags == ("-O1",)
+    assert NMPCParams(compile_flags="-O2 -fno-math-errno").compile_flags == (
+        "-O2", "-fno-math-errno",
+    )  # fmt: skip
+    with pytest.raises(ValueError, match="compiled must be one of"):
+        NMPCParams(compiled="yes")
