@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import io
 import os
 import sys
 
@@ -96,7 +97,7 @@ def quiet_stdout():
     devnull = os.open(os.devnull, os.O_WRONLY)
     try:
         os.dup2(devnull, 1)
-        with open(os.devnull, "w") as sink, contextlib.redirect_stdout(sink):
+        with contextlib.redirect_stdout(io.StringIO()):  # Python-level prints: discarded
             yield
     finally:
         sys.stdout.flush()

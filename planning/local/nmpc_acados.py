@@ -188,9 +188,11 @@ def _build_locked(at, ocp, root, json_file):
     """Generate and build the solver unless a complete build is cached; one process at a time."""
     import fcntl
 
+    from chainscout.core.atomic import atomic_write_text
     from chainscout.planning.local.acados_support import quiet_stdout
 
-    lock = open(root / ".lock", "w")  # noqa: SIM115
+    # a lock file, not an output: opened as a descriptor only for flock
+    lock = os.open(root / ".lock", os.O_CREAT | os.O_RDWR, 0o644)
     try:
         fcntl.flock(lock, fcntl.LOCK_EX)
         done = root / ".built"
@@ -203,12 +205,12 @@ def _build_locked(at, ocp, root, json_file):
                     ocp, json_file=json_file, build=fresh, generate=fresh, verbose=False
                 )
             if fresh:
-                done.touch()
+                atomic_write_text(done, "")
         finally:
             os.chdir(cwd)
     finally:
         fcntl.flock(lock, fcntl.LOCK_UN)
-        lock.close()
+        os.close(lock)
     return solver
 
 
