@@ -25,6 +25,15 @@ that :func:`planning.local.factory.make_controller` builds; status ``"fallback-d
 that finds nothing admissible, or there is none, to a braking stop (``"safe-stop"``); nothing is
 raised.
 
+Speed
+-----
+The NLP's functions run as compiled C by default (``NMPCParams.compiled``,
+:mod:`planning.local.codegen`: generated once per problem, built with the system C compiler,
+cached on disk; the interpreted functions when there is no compiler), which halves the solve
+time and gives the same iterates. ``solver="acados"`` solves the same problem in acados
+(:mod:`planning.local.nmpc_acados`), when acados is installed beside the environment
+(:mod:`planning.local.acados_support`).
+
 Moving discs and passive safety
 -------------------------------
 The discs in the clearance constraints, the cost and the checks are predicted at constant
@@ -68,6 +77,7 @@ from chainscout.planning.local.base import (
     controls_of,
     path_window,
 )
+from chainscout.planning.local.codegen import COMPILED_MODES, DEFAULT_FLAGS, compiled_nlpsol
 from chainscout.planning.local.critics import (
     CostWeights,
     CriticContext,
@@ -81,7 +91,8 @@ from chainscout.planning.local.critics import (
 from chainscout.planning.local.passive import braking_check
 from chainscout.planning.local.stuck import StuckMonitor, StuckParams
 
-SOLVERS = ("fatrop", "ipopt")
+SOLVERS = ("fatrop", "ipopt", "acados")
+NLPSOL_SOLVERS = ("fatrop", "ipopt")
 
 
 def nlpsol_options(
@@ -129,7 +140,7 @@ def nlpsol_options(
         if acceptable_tol is not None:
             inner["acceptable_tol"] = float(acceptable_tol)
     else:
-        raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
+        raise ValueError(f"solver must be one of {NLPSOL_SOLVERS}, got {solver!r}")
     opts[solver] = inner
     return opts
 
@@ -149,7 +160,10 @@ class NMPCParams(CostWeights):
     horizon : int
         Number of steps ``N``.
     solver : str
-        ``"fatrop"`` (default) or ``"ipopt"``.
+        ``"fatrop"`` (default), ``"ipopt"`` or ``"acados"`` (the same problem in acados' stage
+        form, :mod:`planning.local.nmpc_acados`; needs acados,
+        :mod:`planning.local.acados_support`, and raises
+        :class:`planning.local.acados_support.AcadosUnavailable` without it).
     max_iter : int
         Iteration cap per solve.
     tol : float
@@ -185,6 +199,21 @@ class NMPCParams(CostWeights):
         (see the module docstring). Also given to the fallback DWA.
     stuck : StuckParams or None
         Progress watchdog and recovery.
+    compiled : {"auto", "on", "off"}
+        Run the NLP's functions as compiled C (:mod:`planning.local.codegen`): ``"auto"``
+        (default) compiles with the system C compiler into the on-disk cache and falls back to
+        the interpreted functions when there is no compiler or the build fails (the reason is
+        in :attr:`NMPCController.compile_reports` and each step's ``info["compiled"]``);
+        ``"on"`` raises :class:`planning.local.codegen.CompileError` instead; ``"off"``
+        interprets. Compiled and interpreted solves give the same solutions (the same solver
+        on the same functions); the first build of a problem takes seconds, later ones load
+        from the cache.
+    compile_flags : tuple of str
+        C compiler flags of the compiled functions (part of the cache key).
+    cache_dir : str or None
+        Cache root of the compiled libraries (default
+        :func:`planning.local.codegen.cache_dir`: ``$CHAINSCOUT_CACHE_DIR``,
+        ``$XDG_CACHE_HOME/chainscout`` or ``~/.cache/chainscout``).
     """
 
     limits: KinematicLimits = field(default_factory=KinematicLimits)
@@ -207,6 +236,9 @@ class NMPCParams(CostWeights):
     seed_with_dwa: bool = True
     passive_safety: bool = True
     stuck: StuckParams | None = field(default_factory=StuckParams)
+    compiled: str = "auto"
+    compile_flags: tuple = DEFAULT_FLAGS
+    cache_dir: str | None = None
 
     def __post_init__(self):
         if not isinstance(self.limits, KinematicLimits):
@@ -215,6 +247,13 @@ class NMPCParams(CostWeights):
             raise ValueError(f"NMPCParams.solver must be one of {SOLVERS}, got {self.solver!r}")
         if self.stuck is not None and not isinstance(self.stuck, StuckParams):
             raise ValueError(f"NMPCParams.stuck must be a StuckParams or None, got {self.stuck!r}")
+        if self.compiled not in COMPILED_MODES:
+            raise ValueError(
+                f"NMPCParams.compiled must be one of {COMPILED_MODES}, got {self.compiled!r}"
+            )
+        flags = self.compile_flags
+        flags = flags.split() if isinstance(flags, str) else flags  # "-O2 -march=native"
+        object.__setattr__(self, "compile_flags", tuple(str(f) for f in flags))
         super().__post_init__()
         check_positive(self, "dt", "tol", "mu_init", "bound_push", "goal_tolerance")
         check_nonneg(self, "margin")
@@ -260,7 +299,11 @@ class NMPCController(GuardedController):
         self.params = NMPCParams() if params is None else params
         if not isinstance(self.params, NMPCParams):
             raise ValueError("NMPCController needs NMPCParams")
-        if not ca.has_nlpsol(self.params.solver):
+        if self.params.solver == "acados":
+            from chainscout.planning.local.acados_support import load_acados
+
+            load_acados()  # AcadosUnavailable, with how to install it, when it is not there
+        elif not ca.has_nlpsol(self.params.solver):
             raise ValueError(f"CasADi has no {self.params.solver!r} plugin here")
         self.limits = self.params.limits
         self.dt = float(self.params.dt)
@@ -273,6 +316,9 @@ class NMPCController(GuardedController):
         # controllers); a custom cost reports its own terms
         self._report_critics = self.params.critics() if critics is None else self.critics
         self._solvers: dict[bool, object] = {}
+        self.compile_reports: dict = {}
+        """How each problem variant (key: with the path term) was built: a
+        :class:`planning.local.codegen.CompileReport`."""
         self._build(with_path=False)  # the path variant is built on first use
         self.reset()
 
@@ -378,17 +424,6 @@ class NMPCController(GuardedController):
         slack = ca.vertcat(*slacks)
         f += p.slack_weight * ca.sum1(slack) + p.slack_weight_sq * ca.sumsqr(slack)
 
-        nlp = {"x": ca.vertcat(*xs), "f": f, "g": ca.vertcat(*g), "p": params}
-        opts = nlpsol_options(
-            p.solver,
-            p.max_iter,
-            p.tol,
-            mu_init=p.mu_init,
-            acceptable_tol=10 * p.tol,
-            equality=eq,
-            bound_push=p.bound_push,
-        )
-        self._solvers[with_path] = ca.nlpsol("nmpc", p.solver, nlp, opts)
         self._lbx, self._ubx = np.array(lbx), np.array(ubx)
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
         self._nz, self._N, self._m = nz, N, m
@@ -404,6 +439,29 @@ class NMPCController(GuardedController):
             "lbg": ca.DM(self._lbg),
             "ubg": ca.DM(self._ubg),
         }
+        if p.solver == "acados":
+            from chainscout.planning.local.codegen import CompileReport
+            from chainscout.planning.local.nmpc_acados import AcadosNLP
+
+            self._solvers[with_path] = AcadosNLP(self, with_path)
+            self.compile_reports[with_path] = CompileReport(True, "acados")
+            return
+        nlp = {"x": ca.vertcat(*xs), "f": f, "g": ca.vertcat(*g), "p": params}
+        opts = nlpsol_options(
+            p.solver,
+            p.max_iter,
+            p.tol,
+            mu_init=p.mu_init,
+            acceptable_tol=10 * p.tol,
+            equality=eq,
+            bound_push=p.bound_push,
+        )
+        name = "nmpc_path" if with_path else "nmpc"
+        solver, report = compiled_nlpsol(
+            name, p.solver, nlp, opts, p.compiled, p.compile_flags, p.cache_dir
+        )
+        self._solvers[with_path] = solver
+        self.compile_reports[with_path] = report
 
     # -- protocol ----------------------------------------------------------------------------------
     def reset(self) -> None:
@@ -428,7 +486,9 @@ class NMPCController(GuardedController):
         N = self._N
         carrot = reference.carrot(pose, p.lookahead)
 
-        x0 = self._initial_guess(pose, u_now, state, reference, obstacles)
+        # the path stretch the critics judge: the same for the seed's score and the report
+        window = self._path_window(reference, pose)
+        x0 = self._initial_guess(pose, u_now, state, reference, obstacles, carrot, window)
         rows = self._obstacle_rows(pose, x0, obstacles)
         has_path = reference.path is not None
         reach = max(p.lookahead, self.limits.v_max * N * self.dt)
@@ -447,12 +507,16 @@ class NMPCController(GuardedController):
         solver = self._solvers[has_path]
         t_s = time.perf_counter()
         try:
-            sol = solver(x0=x0, p=pv, **self._bounds)
-            stats = solver.stats()
-            x = np.array(sol["x"].nonzeros())
-            success = bool(stats.get("success", False)) and bool(np.all(np.isfinite(x)))
-            iters = int(stats.get("iter_count", 0))
-            ret = str(stats.get("return_status", ""))
+            if p.solver == "acados":
+                x, success, iters, ret = solver.solve(x0, pv, self._z_idx, self._u_idx, self._s_idx)
+            else:
+                sol = solver(x0=x0, p=pv, **self._bounds)
+                stats = solver.stats()
+                x = np.array(sol["x"].nonzeros())
+                success = bool(stats.get("success", False))
+                iters = int(stats.get("iter_count", 0))
+                ret = str(stats.get("return_status", ""))
+            success = success and bool(np.all(np.isfinite(x)))
         except RuntimeError as e:  # CasADi raises on evaluation errors (NaN in callbacks)
             x, success, iters, ret = None, False, 0, f"exception: {e}"
         solve_s = time.perf_counter() - t_s
@@ -461,11 +525,14 @@ class NMPCController(GuardedController):
 
         info = {
             "solver": p.solver,
+            "compiled": self.compile_reports[has_path].compiled,
             "return_status": ret,
             "solve_s": solve_s,
             "carrot": carrot,
             "seed": self._seed,
         }
+        if not info["compiled"]:
+            info["compile_reason"] = self.compile_reports[has_path].reason
         if success:
             U = x[self._u_idx]
             U = np.clip(U, self._lbx[self._u_idx[0]], self._ubx[self._u_idx[0]])
@@ -498,7 +565,7 @@ class NMPCController(GuardedController):
                     dt=self.dt,
                     limits=self.limits,
                     robot_radius=p.robot_radius,
-                    path=self._path_window(reference, pose),
+                    path=window,
                     disc_sigma0=p.disc_sigma0,
                     disc_growth=p.disc_growth,
                 )
@@ -524,7 +591,9 @@ class NMPCController(GuardedController):
         return self._result(u, status, fb.cost_terms, t0, iters, fb.trajectory, info)
 
     # -- helpers -----------------------------------------------------------------------------------
-    def _initial_guess(self, pose, u_now, state, reference, obstacles) -> np.ndarray:
+    def _initial_guess(
+        self, pose, u_now, state, reference, obstacles, carrot, window
+    ) -> np.ndarray:
         """Shifted previous solution, or the improved DWA's best constant command, whichever
         the NMPC's own (smooth) critics score lower: the sampled seed lets the optimiser leave
         a local minimum (e.g. stalled in front of an obstacle) that the warm start would keep."""
@@ -550,7 +619,8 @@ class NMPCController(GuardedController):
             U = candidates[0]
             self._seed = names[0]
         else:
-            k = int(np.argmin(self._seed_costs(pose, u_now, candidates, reference, obstacles)))
+            costs = self._seed_costs(pose, u_now, candidates, obstacles, carrot, window)
+            k = int(np.argmin(costs))
             U = candidates[k]
             self._seed = names[k]
         # states consistent with the guessed controls (a feasible dynamics start)
@@ -560,7 +630,7 @@ class NMPCController(GuardedController):
         out[self._u_idx] = U
         return out
 
-    def _seed_costs(self, pose, u_now, candidates, reference, obstacles) -> np.ndarray:
+    def _seed_costs(self, pose, u_now, candidates, obstacles, carrot, window) -> np.ndarray:
         U = np.stack(candidates)
         poses = rollout(pose, U, self.dt, self.limits.model)
         ctx = CriticContext(
@@ -568,12 +638,12 @@ class NMPCController(GuardedController):
             controls=U,
             u_current=u_now,
             start=pose,
-            goal=reference.carrot(pose, self.params.lookahead),
+            goal=carrot,
             obstacles=obstacles,
             dt=self.dt,
             limits=self.limits,
             robot_radius=self.params.robot_radius,
-            path=self._path_window(reference, pose),
+            path=window,
             disc_sigma0=self.params.disc_sigma0,
             disc_growth=self.params.disc_growth,
         )

@@ -78,8 +78,10 @@ def test_warm_start_is_the_shifted_previous_solution():
     prev = c._warm.copy()
     s1 = State(Pose2D.from_array(step(np.zeros(3), r0.command.as_array(), 0.1)),
                v=r0.command.v, omega=r0.command.omega)  # fmt: skip
-    guess = c._initial_guess(s1.pose.as_array(), np.array([s1.v, s1.omega]), s1,
-                             Reference(goal=[4, 0]), DISCS)  # fmt: skip
+    ref1, pose1 = Reference(goal=[4, 0]), s1.pose.as_array()
+    guess = c._initial_guess(pose1, np.array([s1.v, s1.omega]), s1, ref1, DISCS,
+                             ref1.carrot(pose1, c.params.lookahead),
+                             c._path_window(ref1, pose1))  # fmt: skip
     ui = c._u_idx  # (N, 2) positions of the controls in the decision vector
     assert np.allclose(guess[ui[:9]], prev[ui[1:]])
     assert np.allclose(guess[ui[9]], prev[ui[9]])  # the last control is repeated
@@ -144,10 +146,25 @@ def test_benchmark_quick_run():
 
     rows = load_benchmark("mpc").run(argparse.Namespace(quick=True, steps=20))
     by = {(r["case"], r["metric"]): r["value"] for r in rows}
-    for s in ("fatrop", "ipopt"):
+    for s in ("fatrop", "ipopt", "fatrop-interpreted"):
         assert by[(s, "solves")] == 20
         assert by[(s, "success_rate")] >= 0.9
         assert by[(s, "min_gap")] > 0
+    # compiled and interpreted fatrop drive the same loop
+    assert by[("fatrop", "progress_x")] == pytest.approx(by[("fatrop-interpreted", "progress_x")])
+    peers = {r["peer"]: r for r in rows if r["case"] == "fatrop" and "peer" in r
+             and r["metric"] == "solve_ms_median"}  # fmt: skip
+    assert {"ipopt", "plain-fatrop", "fatrop-interpreted"} <= set(peers)
+    plain = peers["plain-fatrop"]
+    assert plain["target_ratio"] == 0.75 and plain["ratio"] > 0
+    assert plain["peer_value"] == by[("plain-fatrop", "solve_ms_median")] > 0
+    assert by[("plain-fatrop", "success_rate")] >= 0.9
+    assert by[("plain-fatrop", "progress_x")] > 0.5  # the peer drives too
+    avail = next(r for r in rows if r["case"] == "acados" and r["metric"] == "available")
+    if avail["value"]:
+        assert by[("acados", "solve_ms_median")] > 0 and "acados" in peers
+    else:
+        assert "acados" in avail["reason"] and "acados" not in peers
 
 
 def test_custom_critics_compose():
@@ -179,13 +196,16 @@ def test_problem_built_once_per_variant_and_runs_are_reproducible(monkeypatch):
     c = make_controller("mpc", LIM, horizon=10, stuck=None)
     built = []
     real = casadi.nlpsol
-    monkeypatch.setattr(casadi, "nlpsol", lambda *a, **k: built.append(a[1]) or real(*a, **k))
+    monkeypatch.setattr(casadi, "nlpsol", lambda *a, **k: built.append(a[:2]) or real(*a, **k))
     first = _closed_loop_commands(c, 6)
     assert built == []  # the path-free problem was built in the constructor, never again
     path = [[0.0, 0.0], [2.0, 1.0], [4.0, 0.0]]
     with_path = _closed_loop_commands(c, 4, path)
     _closed_loop_commands(c, 4, path)
-    assert built == ["fatrop"]  # the path variant: built on first use only
+    # the path variant: built on first use only (compiled: the interpreted build the C is
+    # generated from, then the compiled library loaded)
+    assert set(built) == {("nmpc_path", "fatrop")}
+    assert len(built) == (2 if c.compile_reports[True].compiled else 1)
     # same inputs -> the same commands, bit for bit: after reset() and in a fresh controller
     np.testing.assert_array_equal(_closed_loop_commands(c, 6), first)
     fresh = make_controller("mpc", LIM, horizon=10, stuck=None)
