@@ -10,6 +10,10 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 DATA_DIR = Path(os.environ.get("CHAINSCOUT_DATA", REPO.parent / "shared" / "data"))
+# The NMPC's compiled NLP gives the interpreted one's solutions bit for bit
+# (tests/unit/test_nmpc_codegen.py builds and compares them explicitly); elsewhere the suite
+# interprets, so a fresh machine does not spend minutes building a library per problem variant.
+os.environ.setdefault("CHAINSCOUT_COMPILE", "off")
 
 
 def data_path(*parts: str) -> Path:

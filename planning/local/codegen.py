@@ -75,6 +75,23 @@ def cache_dir(override: str | os.PathLike | None = None) -> Path:
     return base / "chainscout"
 
 
+COMPILE_ENV = "CHAINSCOUT_COMPILE"
+"""Environment variable that decides what ``"auto"`` means: ``off`` (interpret: no build wait,
+e.g. short runs or a test suite on a fresh machine), ``on`` (require the build), unset or
+``auto`` (build when a compiler is there). An explicit ``"on"``/``"off"`` is never overridden."""
+
+
+def auto_mode() -> str:
+    """What ``"auto"`` resolves to under :data:`COMPILE_ENV`; a bad value is a ``ConfigError``
+    naming the variable."""
+    from chainscout.core.errors import ConfigError
+
+    v = os.environ.get(COMPILE_ENV, "").strip().lower() or "auto"
+    if v not in COMPILED_MODES:
+        raise ConfigError(f"${COMPILE_ENV} must be one of {COMPILED_MODES}, got {v!r}")
+    return v
+
+
 def find_compiler(compiler: str | None = None) -> str | None:
     """The C compiler to use: ``compiler``, ``$CC``, else ``cc`` or ``gcc`` on the PATH; None if
     there is none."""
@@ -167,9 +184,13 @@ def compiled_nlpsol(
 
     if mode not in COMPILED_MODES:
         raise ValueError(f"compiled mode must be one of {COMPILED_MODES}, got {mode!r}")
+    reason = "off"
+    if mode == "auto":
+        mode = auto_mode()
+        reason = f"off (${COMPILE_ENV})"
     interpreted = ca.nlpsol(name, solver, nlp, opts)
     if mode == "off":
-        return interpreted, CompileReport(False, "off")
+        return interpreted, CompileReport(False, reason)
     cc = find_compiler(compiler)
     try:
         if cc is None:
@@ -186,7 +207,9 @@ def compiled_nlpsol(
 
 
 __all__ = [
+    "COMPILE_ENV",
     "COMPILED_MODES",
+    "auto_mode",
     "DEFAULT_FLAGS",
     "CompileError",
     "CompileReport",

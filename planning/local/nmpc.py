@@ -205,9 +205,10 @@ class NMPCParams(CostWeights):
         the interpreted functions when there is no compiler or the build fails (the reason is
         in :attr:`NMPCController.compile_reports` and each step's ``info["compiled"]``);
         ``"on"`` raises :class:`planning.local.codegen.CompileError` instead; ``"off"``
-        interprets. Compiled and interpreted solves give the same solutions (the same solver
-        on the same functions); the first build of a problem takes seconds, later ones load
-        from the cache.
+        interprets. ``$CHAINSCOUT_COMPILE`` (``off``/``on``/``auto``) says what ``"auto"``
+        means. Compiled and interpreted solves give the same solutions (the same solver on the
+        same functions); the first build of a problem takes seconds, later ones load from the
+        cache.
     compile_flags : tuple of str
         C compiler flags of the compiled functions (part of the cache key).
     cache_dir : str or None

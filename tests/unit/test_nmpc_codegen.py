@@ -16,6 +16,12 @@ LIM = KinematicLimits(model="unicycle", v_max=1.0, v_min=0.0, omega_max=1.5, a_m
 DISCS = Obstacles(centers=[[1.2, 0.2], [2.2, -0.3]], radii=[0.3, 0.3])
 
 
+@pytest.fixture(autouse=True)
+def _auto_compiles(monkeypatch):
+    """These tests are about building: "auto" means build (the suite's conftest turns it off)."""
+    monkeypatch.delenv("CHAINSCOUT_COMPILE", raising=False)
+
+
 def _mpc(tmp_path, horizon=4, **kw):
     return make_controller(
         "mpc", LIM, horizon=horizon, stuck=None, k_points=0, k_discs=2,
@@ -143,3 +149,17 @@ def test_params_validate_the_compiled_fields():
     )  # fmt: skip
     with pytest.raises(ValueError, match="compiled must be one of"):
         NMPCParams(compiled="yes")
+
+
+def test_the_environment_decides_what_auto_means(tmp_path, monkeypatch):
+    from chainscout.core.errors import ConfigError
+
+    monkeypatch.setenv("CHAINSCOUT_COMPILE", "off")
+    rep = _mpc(tmp_path).compile_reports[False]  # "auto"
+    assert not rep.compiled and "CHAINSCOUT_COMPILE" in rep.reason
+    assert _mpc(tmp_path, compiled="on").compile_reports[False].compiled  # explicit wins
+    monkeypatch.setenv("CHAINSCOUT_COMPILE", "auto")
+    assert _mpc(tmp_path).compile_reports[False].compiled
+    monkeypatch.setenv("CHAINSCOUT_COMPILE", "sometimes")
+    with pytest.raises(ConfigError, match="CHAINSCOUT_COMPILE"):
+        _mpc(tmp_path)
