@@ -485,9 +485,9 @@ class ClassicDWATuning(LocalTuning):
 
 
 @dataclass(frozen=True)
-class MPCTuning(LocalTuning):
-    """``control.mpc``: the NMPC's mission tuning; the preferred gap ``mu`` fits the 0.3-1 m
-    corridors of the 45 % maps (the controller's default 0.4 m does not).
+class CostTuning(LocalTuning):
+    """The cost shape the NMPC and the improved DWA share in missions; the preferred gap ``mu``
+    fits the 0.3-1 m corridors of the 45 % maps (the controllers' default 0.4 m does not).
 
     Attributes
     ----------
@@ -499,15 +499,36 @@ class MPCTuning(LocalTuning):
         Weight of the obstacle cost (>= 0).
     """
 
-    _where: typing.ClassVar[str] = "control.mpc"
     mu: float = 0.05
     lam: float = 0.08
     gamma: float = 0.3
 
 
 @dataclass(frozen=True)
-class DWATuning(MPCTuning):
-    """``control.dwa``: the improved DWA's mission tuning (the NMPC's fields plus its sampling).
+class MPCTuning(CostTuning):
+    """``control.mpc``: the NMPC's mission tuning (the shared cost shape plus its fallback's
+    sampling).
+
+    Attributes
+    ----------
+    fallback_predict_time : float
+        Rollout of the improved DWA the NMPC falls back on and seeds from each step, s. The
+        mission DWA's 1.5 s: the sampler runs every step, and at the NMPC's 2 s horizon with the
+        DWA's default sampling it took three quarters of a step.
+    fallback_n_v, fallback_n_omega : int
+        Its speed / yaw-rate samples (the mission DWA's).
+    """
+
+    _where: typing.ClassVar[str] = "control.mpc"
+    fallback_predict_time: float = 1.5
+    fallback_n_v: int = 7
+    fallback_n_omega: int = 15
+
+
+@dataclass(frozen=True)
+class DWATuning(CostTuning):
+    """``control.dwa``: the improved DWA's mission tuning (the shared cost shape plus its
+    sampling).
 
     Attributes
     ----------
@@ -1216,6 +1237,7 @@ def map_file_path(sc: Scenario) -> Path:
 __all__ = [
     "ChainParams",
     "ClassicDWATuning",
+    "CostTuning",
     "ControlConfig",
     "CriticSpec",
     "DWATuning",

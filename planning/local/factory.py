@@ -123,14 +123,23 @@ def _params(cls, limits, overrides: dict):
 
 
 def nmpc_fallback(params: NMPCParams) -> ImprovedDWA:
-    """The improved DWA an NMPC falls back on: the same weights, limits and horizon, no stuck
-    monitor of its own (its exact critics are what the NMPC optimises in smooth form)."""
+    """The improved DWA an NMPC falls back on: the same weights and limits, the horizon unless
+    ``params.fallback_predict_time`` says otherwise, the sampling of ``params.fallback_n_*``
+    where given, no stuck monitor of its own (its exact critics are what the NMPC optimises in
+    smooth form)."""
     weights = {f.name: getattr(params, f.name) for f in dataclasses.fields(CostWeights)}
+    sampling = {
+        k: getattr(params, f"fallback_{k}")
+        for k in ("n_v", "n_vy", "n_omega")
+        if getattr(params, f"fallback_{k}") is not None
+    }
+    t = params.fallback_predict_time
     return ImprovedDWA(
         ImprovedDWAParams(
             limits=params.limits,
             dt=params.dt,
-            predict_time=params.horizon * params.dt,
+            predict_time=params.horizon * params.dt if t is None else t,
+            **sampling,
             **weights,
             robot_radius=params.robot_radius,
             goal_tolerance=params.goal_tolerance,

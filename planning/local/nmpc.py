@@ -199,6 +199,13 @@ class NMPCParams(CostWeights):
         (see the module docstring). Also given to the fallback DWA.
     stuck : StuckParams or None
         Progress watchdog and recovery.
+    fallback_predict_time : float or None
+        Rollout of the fallback improved DWA (which also seeds the solver, see
+        ``seed_with_dwa``), s; None: the horizon, ``horizon * dt``. The sampler runs every step,
+        so its rollout and sampling set most of a step's cost.
+    fallback_n_v, fallback_n_vy, fallback_n_omega : int or None
+        The fallback DWA's speed / sideways / yaw-rate samples; None: the improved DWA's
+        defaults.
     compiled : {"auto", "on", "off"}
         Run the NLP's functions as compiled C (:mod:`planning.local.codegen`): ``"auto"``
         (default) compiles with the system C compiler into the on-disk cache and falls back to
@@ -237,6 +244,10 @@ class NMPCParams(CostWeights):
     seed_with_dwa: bool = True
     passive_safety: bool = True
     stuck: StuckParams | None = field(default_factory=StuckParams)
+    fallback_predict_time: float | None = None
+    fallback_n_v: int | None = None
+    fallback_n_vy: int | None = None
+    fallback_n_omega: int | None = None
     compiled: str = "auto"
     compile_flags: tuple = DEFAULT_FLAGS
     cache_dir: str | None = None
@@ -267,6 +278,13 @@ class NMPCParams(CostWeights):
             raise ValueError(f"NMPCParams.path_points must be an int >= 2: {self.path_points!r}")
         if self.k_points + self.k_discs < 1:
             raise ValueError("NMPCParams: k_points + k_discs must be >= 1")
+        t = self.fallback_predict_time
+        if t is not None and not (np.isfinite(t) and t >= self.dt):
+            raise ValueError(f"NMPCParams.fallback_predict_time must be None or >= dt: {t!r}")
+        for n in ("fallback_n_v", "fallback_n_vy", "fallback_n_omega"):
+            v = getattr(self, n)
+            if v is not None and (int(v) != v or v < 1):
+                raise ValueError(f"NMPCParams.{n} must be None or an int >= 1, got {v!r}")
 
 
 class NMPCController(GuardedController):

@@ -59,7 +59,31 @@ def test_defaults_are_the_tuned_values():
         "path_gain": 0.0,
         "obstacle_gain": 1.0,
     }
-    assert c.mpc.overrides(0.03) == {"lookahead": 0.8, "mu": 0.05, "lam": 0.08, "gamma": 0.3}
+    # the NMPC's fallback (and seed) samples as the mission DWA does
+    assert c.mpc.overrides(0.03) == {
+        "lookahead": 0.8,
+        "mu": 0.05,
+        "lam": 0.08,
+        "gamma": 0.3,
+        "fallback_predict_time": 1.5,
+        "fallback_n_v": 7,
+        "fallback_n_omega": 15,
+    }
+
+
+def test_the_nmpc_fallback_samples_as_its_tuning_says():
+    from chainscout.core.kinematics import KinematicLimits
+    from chainscout.planning.local import make_controller
+
+    lim = KinematicLimits(model="mecanum", v_max=0.6, v_min=-0.3, omega_max=1.5, a_max=1.0)
+    c = make_controller("mpc", lim, horizon=20, fallback_predict_time=1.5, fallback_n_v=7,
+                        fallback_n_omega=15)  # fmt: skip
+    fp = c.fallback.params
+    assert (fp.predict_time, fp.n_v, fp.n_omega, fp.n_vy) == (1.5, 7, 15, 5)
+    d = make_controller("mpc", lim, horizon=20).fallback.params  # the horizon, DWA defaults
+    assert (d.predict_time, d.n_v, d.n_omega) == (pytest.approx(2.0), 9, 21)
+    with pytest.raises(ValueError, match="fallback_n_v"):
+        make_controller("mpc", lim, fallback_n_v=0)
 
 
 def test_yaml_tuning_reaches_the_controller(tmp_path):
