@@ -156,6 +156,47 @@ def _route_state(mask, data, cells, j, cr, cc, reach, lim2):
     return is_open, bad
 
 
+@njit(cache=True)
+def _quiet_step(pidx, data, fp, new, goal, px, py, ox, oy, res, gx, gy, gr, gc, tol2, index, n,
+                lr, lc, reach):  # fmt: skip
+    """The checks of a step that keeps its path, in one compiled call (grid yaw 0).
+
+    Returns ``(j, row, col)``: the robot's cell and its index ``j`` on the path when the step
+    certainly needs no re-plan, else ``j = -1`` (the caller then takes the full path, which
+    decides exactly). ``j >= 0`` needs: the robot cell (as :func:`_cell_of` computes it) inside
+    the map and not occupied; ``goal`` equal to the remembered goal ``(gx, gy)`` (cell
+    ``(gr, gc)``) and the robot clearly farther than the goal tolerance (``tol2``, a squared
+    bound a little above it, so the exact test is left to the full path near the boundary); the
+    robot on the path at or after ``index`` and before the local goal ``(lr, lc)``; and no path
+    cell after it within the footprint ``fp`` of the ``new`` obstacle cells blocked, that is
+    outside the lift (within ``reach`` of the robot and known free). The last is what
+    :meth:`GridExplorer._needs_replan` checks against the inflated map, where every such cell
+    is inflated; answering only "not blocked" when no such cell is outside the lift, it never
+    keeps a path that the full check would cut.
+    """
+    h, w = data.shape
+    col = math.floor((px - ox) / res)
+    row = math.floor((py - oy) / res)
+    if not (0 <= row < h and 0 <= col < w) or data[row, col] >= 50:
+        return -1, 0, 0
+    if goal[0] != gx or goal[1] != gy or (row == gr and col == gc):
+        return -1, 0, 0
+    dx, dy = px - gx, py - gy
+    if dx * dx + dy * dy <= tol2:
+        return -1, 0, 0
+    j = pidx[row, col]
+    if j < index or j >= n - 1 or (row == lr and col == lc):
+        return -1, 0, 0
+    for i in range(new.shape[0]):
+        for k in range(fp.shape[0]):
+            rr, cc = new[i, 0] + fp[k, 0], new[i, 1] + fp[k, 1]
+            if 0 <= rr < h and 0 <= cc < w and pidx[rr, cc] > j:
+                v = data[rr, cc]
+                if not (max(abs(rr - row), abs(cc - col)) <= reach and 0 <= v < 50):
+                    return -1, 0, 0
+    return j, row, col
+
+
 @dataclass(frozen=True)
 class ExplorationParams:
     """Parameters shared by the exploratory A* and the frontier baseline.
@@ -462,7 +503,10 @@ class GridExplorer(abc.ABC):
         StartOccupied
             The robot stands in a cell the known map holds occupied.
         """
-        t0 = time.perf_counter()
+        return self._step(known, pose, goal, update, time.perf_counter())
+
+    def _step(self, known, pose, goal, update, t0) -> Decision:
+        """:meth:`step` from its start time ``t0`` (the full path, any case)."""
         if self._shape != known.data.shape:
             self._setup(known)
         if self._status in TERMINAL:
@@ -730,8 +774,61 @@ class ExploratoryAStar(GridExplorer):
         self._ridx: np.ndarray | None = None
         self._route_state: tuple[int, int] | None = None
         self._route_relax = -1
+        # squared goal tolerance, cells of m^2, a little above the exact test's so that
+        # _quiet_step leaves the boundary to the full path (math.hypot may round differently)
+        tol = self.params.goal_tolerance
+        self._tol2 = (tol * (1.0 + 1e-9) + 1e-12) ** 2
         self.searches = 0
         self.verified = 0
+
+    def step(self, known: OccupancyGrid, pose: Pose2D, goal=None, update=None) -> Decision:
+        """See :meth:`GridExplorer.step`.
+
+        Most steps keep their path (one re-plan in about twenty steps in E1): those with a known
+        goal and one queued map update are decided by one compiled call (:func:`_quiet_step`)
+        with the same outcome as the full path, which takes every other case and every step the
+        call cannot clear.
+        """
+        t0 = time.perf_counter()
+        cm = self._costmap
+        if (
+            update is not None
+            and type(goal) is np.ndarray
+            and self._path is not None
+            and not self._path_lifted
+            and not self._exploring
+            and self._status == MOVING
+            and self._goal is not None
+            and self._goal_key_cell == self._goal
+            and self._decisions < self.params.max_decisions
+            and self._shape == known.data.shape
+            and cm._plan is not None
+            and not isinstance(update, (list, tuple))
+            and goal.shape == (2,)
+        ):
+            ox, oy, yaw = known.origin
+            if yaw == 0.0:
+                new = as_cells(update.newly_occupied)
+                gx, gy = self._goal_key
+                gr, gc = self._goal
+                lr, lc = self._local
+                j, row, col = _quiet_step(
+                    self._pidx, known.data, self._fp, new, goal, pose.x, pose.y, ox, oy,
+                    known.resolution, gx, gy, gr, gc, self._tol2, self._index,
+                    self._path.cells.shape[0], lr, lc, cm.reach,
+                )  # fmt: skip
+                if j >= 0:
+                    # what the full path does on such a step: count it, queue the update (as
+                    # InflationCostmap.queue, whose cell array is ``new``), keep the trail
+                    self._decisions += 1
+                    cm._pending.append(update)
+                    self._trail.append((row, col))
+                    self._index = j
+                    dt = time.perf_counter() - t0
+                    return Decision(
+                        MOVING, self._local, self._local_xy, self._path, j, False, dt, ""
+                    )
+        return self._step(known, pose, goal, update, t0)
 
     @property
     def route(self) -> Path | None:
@@ -917,6 +1014,9 @@ def warm_up() -> None:
     _step_counts(one)
     _step_counts(np.zeros((4, 2), np.int64)[1:3])
     _route_state(np.zeros((3, 3), bool), np.zeros((3, 3), np.int8), one, 0, 0, 0, 0, 1.0)
+    g = np.zeros(2)
+    _quiet_step(pidx, np.zeros((3, 3), np.int8), one, one, g, 0.5, 0.5, 0.0, 0.0, 1.0, 0.0, 0.0,
+                0, 0, 0.0, 0, 1, 0, 0, 0)  # fmt: skip
 
 
 def is_terminal(status: str) -> bool:
