@@ -43,7 +43,15 @@ _UNIFORM_LO = {"blocked": 0, "free": -128}  # lowest traversable cell value per 
 _INF = math.inf
 _clock = time.perf_counter
 
-__all__ = ["UNKNOWN_POLICIES", "astar", "astar_world", "cost_to_go", "octile_distance", "warm_up"]
+__all__ = [
+    "UNKNOWN_POLICIES",
+    "astar",
+    "astar_on_passable",
+    "astar_world",
+    "cost_to_go",
+    "octile_distance",
+    "warm_up",
+]
 
 
 # ------------------------------------------------------------------------------------------------
@@ -470,13 +478,14 @@ def _trace_jumps(parent, goal, w):
 
 
 @njit(cache=True, error_model="numpy")
-def _jps_query(occ, lo, start, goal, res, ox, oy, pas, fbuf, ibuf, gen):
+def _jps_query(occ, lo, start, goal, res, ox, oy, pas, fbuf, ibuf, gen, build=True):
     """Endpoint check, passability, search, path and cell centres (grid yaw 0) in one call.
 
     ``occ`` is the 2-D grid, ``start``/``goal`` are unpadded flat indices already in bounds;
-    ``fbuf``/``ibuf`` hold the work arrays laid out as in :class:`_Workspace`. Returns
-    ``(status, expanded, length_cells, cells, points)``: status 1 found, 0 not connected, -1 start
-    or -2 goal not traversable (nothing searched).
+    ``fbuf``/``ibuf`` hold the work arrays laid out as in :class:`_Workspace`. With ``build``
+    False, ``pas`` already holds the padded passability of ``occ`` for ``lo`` (kept current by
+    its owner) and is only read. Returns ``(status, expanded, length_cells, cells, points)``:
+    status 1 found, 0 not connected, -1 start or -2 goal not traversable (nothing searched).
     """
     cols = occ.shape[1]
     sr = start // cols
@@ -498,7 +507,8 @@ def _jps_query(occ, lo, start, goal, res, ox, oy, pas, fbuf, ibuf, gen):
     seen = ibuf[n : 2 * n]
     closed = ibuf[2 * n : 3 * n]
     hn = ibuf[3 * n :]
-    _build_passable(occ, lo, pas)
+    if build:
+        _build_passable(occ, lo, pas)
     w = cols + 2
     sp = (sr + 1) * w + sc + 1
     gp = (gr + 1) * w + gc + 1
@@ -722,6 +732,9 @@ def warm_up() -> None:
     tiny = OccupancyGrid(np.zeros((2, 2), np.int8))
     astar(tiny, (0, 0), (1, 1))
     astar(tiny, (0, 0), (1, 1), method="astar")
+    pas = np.zeros(16, np.uint8)
+    _build_passable(tiny.data, -128, pas)
+    astar_on_passable(tiny, pas, (0, 0), (1, 1))
     cost_to_go(tiny, (0, 0))
 
 
@@ -827,6 +840,46 @@ def astar(
                 raise _not_connected(s, gl, cols)
             # an endpoint is not traversable: the full path below raises the matching error
     return _astar_checked(grid, start, goal, unknown, unknown_cost, cost_map, method, t0)
+
+
+def astar_on_passable(
+    grid: OccupancyGrid, pas: np.ndarray, start: tuple[int, int], goal: tuple[int, int]
+) -> Path | None:
+    """:func:`astar` with ``unknown="free"`` on ``grid`` whose padded passability ``pas`` the
+    caller keeps current (see :meth:`planning.costmap.InflationCostmap.passability`).
+
+    The same jump point search on the same passability as :func:`astar` builds, so the same
+    path; it only skips rebuilding the passability of every cell per query. Returns None when
+    an endpoint is not traversable or outside the map, or when the grid is rotated (call
+    :func:`astar` for its typed error or its general path); raises :class:`NoPathFound` as
+    :func:`astar` does when the endpoints are not connected.
+    """
+    t0 = _clock()
+    data = grid.data
+    rows, cols = data.shape
+    sr, sc = start
+    gr, gc = goal
+    ox, oy, yaw = grid.origin
+    n = (rows + 2) * (cols + 2)
+    if (
+        yaw != 0.0
+        or pas.shape[0] != n
+        or not (0 <= sr < rows and 0 <= sc < cols and 0 <= gr < rows and 0 <= gc < cols)
+        or (sr == gr and sc == gc)
+    ):
+        return None
+    s = sr * cols + sc
+    gl = gr * cols + gc
+    res = grid.resolution
+    ws = _WORKSPACES.get(n) or _workspace(n)
+    status, expanded, length, cells, points = _jps_query(
+        data, -128, s, gl, res, ox, oy, pas, ws.fbuf, ws.ibuf, ws.next_gen(), False
+    )
+    if status == 1:
+        return _make_path(cells, points, length, length * res, expanded, _clock() - t0)
+    if status == 0:
+        raise _not_connected(s, gl, cols)
+    return None
 
 
 def _not_connected(s: int, gl: int, cols: int) -> NoPathFound:

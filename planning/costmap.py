@@ -28,10 +28,11 @@ from chainscout.core.grid import FREE, OCCUPIED, OccupancyGrid
 
 
 def as_cells(a) -> np.ndarray:
-    """``(K, 2)`` int64 cell array (what the compiled kernels take)."""
-    if type(a) is np.ndarray and a.dtype == np.int64:
+    """``(K, 2)`` C-ordered int64 cell array (what the compiled kernels take; one layout, so a
+    kernel given several never meets a mix of C and Fortran order, e.g. from ``np.argwhere``)."""
+    if type(a) is np.ndarray and a.dtype == np.int64 and a.flags.c_contiguous:
         return a
-    return np.asarray(a, dtype=np.int64).reshape(-1, 2)
+    return np.ascontiguousarray(np.asarray(a, dtype=np.int64).reshape(-1, 2))
 
 
 def inflation_radius(clearance_m: float, resolution: float) -> float:
@@ -68,16 +69,34 @@ def stamp(mask: np.ndarray, cells: np.ndarray, offsets: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def _sync_cells(plan, known, infl, cells):
-    """``plan = OCCUPIED if infl else known`` at ``cells`` (the cached planning grid)."""
+def _sync_cells(plan, known, infl, cells, pas):
+    """``plan = OCCUPIED if infl else known`` at ``cells`` (the cached planning grid), and the
+    padded passability ``pas`` of those cells (``plan < 50``; row stride ``W + 2``)."""
+    w = plan.shape[1] + 2
     for i in range(cells.shape[0]):
         r, c = cells[i, 0], cells[i, 1]
-        plan[r, c] = 100 if infl[r, c] else known[r, c]
+        v = 100 if infl[r, c] else known[r, c]
+        plan[r, c] = v
+        pas[(r + 1) * w + c + 1] = 1 if v < 50 else 0
 
 
 @njit(cache=True)
-def _apply_update(occ, infl, plan, known, fp, free, unk, new, check):
-    """Apply one map update to the raw/inflated obstacle masks and the cached planning grid.
+def _passable(plan, pas):
+    """Padded passability of the planning grid for a search with unknown cells free: 1 where
+    ``plan < 50``, 0 elsewhere and on the one-cell border (the layout the search reads)."""
+    h, w0 = plan.shape
+    w = w0 + 2
+    pas[:] = 0
+    for r in range(h):
+        base = (r + 1) * w + 1
+        for c in range(w0):
+            pas[base + c] = 1 if plan[r, c] < 50 else 0
+
+
+@njit(cache=True)
+def _apply_update(occ, infl, plan, known, fp, free, unk, new, check, pas):
+    """Apply one map update to the raw/inflated obstacle masks, the cached planning grid and
+    its padded passability ``pas``.
 
     ``free``/``unk``/``new``: ``(K, 2)`` cells that turned free / unknown / occupied. With
     ``check``, a former obstacle among ``free``/``unk`` stops the kernel before any change and
@@ -89,9 +108,10 @@ def _apply_update(occ, infl, plan, known, fp, free, unk, new, check):
             for i in range(cells.shape[0]):
                 if occ[cells[i, 0], cells[i, 1]]:
                     return False
-    _sync_cells(plan, known, infl, free)
-    _sync_cells(plan, known, infl, unk)
+    _sync_cells(plan, known, infl, free, pas)
+    _sync_cells(plan, known, infl, unk, pas)
     h, w = occ.shape
+    pw = w + 2
     for i in range(new.shape[0]):
         r, c = new[i, 0], new[i, 1]
         occ[r, c] = True
@@ -101,6 +121,7 @@ def _apply_update(occ, infl, plan, known, fp, free, unk, new, check):
                 continue
             infl[rr, cc] = True
             plan[rr, cc] = 100
+            pas[(rr + 1) * pw + cc + 1] = 0
     return True
 
 
@@ -148,6 +169,8 @@ class InflationCostmap:
         self._occ: np.ndarray | None = None  # raw obstacles (occupied | extra)
         self.mask: np.ndarray | None = None
         self._plan: np.ndarray | None = None  # planning grid, None until a query rebuilds it
+        # padded passability of _plan (unknown cells free), kept with it: what the search reads
+        self._pas = np.zeros((self.shape[0] + 2) * (self.shape[1] + 2), dtype=np.uint8)
         self._pending: list = []
         self.relaxations = 0
 
@@ -175,7 +198,30 @@ class InflationCostmap:
         self._notify(None)
         self._occ = known.occupied_mask | self.extra_obstacles
         self.mask = self._dilate(self._occ)
-        self._plan = np.where(self.mask, np.int8(OCCUPIED), known.data)
+        self._set_plan(np.where(self.mask, np.int8(OCCUPIED), known.data))
+
+    def _set_plan(self, plan: np.ndarray) -> None:
+        self._plan = plan
+        _passable(plan, self._pas)
+
+    def passability(self, known: OccupancyGrid, robot_cell=None) -> np.ndarray | None:
+        """Padded passability of the planning grid for a search with unknown cells free
+        (:func:`planning.astar.astar_on_passable`), with all updates applied.
+
+        ``(H + 2) * (W + 2)`` uint8, 1 where the planning grid is below 50 (free or unknown), 0
+        elsewhere and on a one-cell border; the same array :func:`planning.astar.astar` builds
+        from :meth:`planning_view` for every query, here kept current by every change instead.
+        None when a robot inside the inflated band gets a lifted grid (search that instead).
+        Read-only and only for immediate use: the next change edits it in place.
+        """
+        if not self.built:
+            self.rebuild(known)
+        self.sync(known)
+        if self._plan is None:
+            self._set_plan(np.where(self.mask, np.int8(OCCUPIED), known.data))
+        if robot_cell is not None and self.mask[robot_cell]:
+            return None
+        return self._pas
 
     def queue(self, update) -> np.ndarray:
         """Queue one map update (``MapUpdate``) or a list of them; applied by :meth:`sync`.
@@ -234,12 +280,12 @@ class InflationCostmap:
 
     def _apply(self, known, free, unk, new) -> None:
         args = (self._occ, self.mask, self._plan, known.data, self.footprint)
-        if not _apply_update(*args, free, unk, new, True):
+        if not _apply_update(*args, free, unk, new, True, self._pas):
             for gone in (free, unk):
                 was = self._occ[gone[:, 0], gone[:, 1]]
                 if was.any():
                     self._clear_cells(gone[was], known)
-            _apply_update(*args, free, unk, new, False)
+            _apply_update(*args, free, unk, new, False, self._pas)
         if len(new):
             self._notify(new)
 
@@ -268,7 +314,10 @@ class InflationCostmap:
         box = sub[r0 - pr0 : r1 - pr0, c0 - pc0 : c1 - pc0]
         self.mask[r0:r1, c0:c1] = box
         if self._plan is not None:
-            self._plan[r0:r1, c0:c1] = np.where(box, OCCUPIED, known.data[r0:r1, c0:c1])
+            b = np.where(box, OCCUPIED, known.data[r0:r1, c0:c1])
+            self._plan[r0:r1, c0:c1] = b
+            pas = self._pas.reshape(h + 2, w + 2)
+            pas[r0 + 1 : r1 + 1, c0 + 1 : c1 + 1] = b < 50
 
     # -- queries -----------------------------------------------------------------------------------
     def inflated(self, known: OccupancyGrid) -> np.ndarray:
@@ -302,7 +351,7 @@ class InflationCostmap:
             self.rebuild(known)
         self.sync(known)
         if self._plan is None:
-            self._plan = np.where(self.mask, np.int8(OCCUPIED), known.data)
+            self._set_plan(np.where(self.mask, np.int8(OCCUPIED), known.data))
         data = self._plan.copy()
         if robot_cell is not None and self.mask[robot_cell]:
             near = np.asarray(robot_cell)[None, :] + self.footprint
@@ -334,7 +383,9 @@ def warm_up() -> None:
     occ = np.zeros((3, 3), dtype=bool)
     plan = np.zeros((3, 3), dtype=np.int8)
     one = np.zeros((1, 2), dtype=np.int64)
-    _apply_update(occ, occ.copy(), plan, plan.copy(), one, one, one, one, True)
+    pas = np.zeros(25, dtype=np.uint8)
+    _apply_update(occ, occ.copy(), plan, plan.copy(), one, one, one, one, True, pas)
+    _passable(plan, pas)
 
 
 __all__ = [

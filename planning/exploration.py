@@ -875,15 +875,13 @@ class ExploratoryAStar(GridExplorer):
         return j
 
     def _plan_known_goal(self, known, cur, goal_cell):
-        from chainscout.planning.astar import astar
 
         p = self.params
         cm = self._costmap
         j = self._route_from(known, cur, goal_cell)
         if j >= 0 and p.unknown == "free" and (cm.relaxations != self._route_relax or cm.mask[cur]):
             # some cell may have got cheaper: keep the open route only if no shorter one exists
-            grid = cm.planning_view(known, cur)
-            route = astar(grid, cur, goal_cell, unknown=p.unknown, unknown_cost=p.unknown_cost)
+            route = self._search_route(known, cur, goal_cell)
             self.searches += 1
             self.verified += 1
             kept = self._route.cells[j:]
@@ -892,14 +890,33 @@ class ExploratoryAStar(GridExplorer):
                 j = 0
             self._route_relax = cm.relaxations
         if j < 0:
-            grid = cm.planning_view(known, cur)
-            route = astar(grid, cur, goal_cell, unknown=p.unknown, unknown_cost=p.unknown_cost)
+            route = self._search_route(known, cur, goal_cell)
             self._set_route(known, route)
             self._route_goal = goal_cell
             self._route_relax = cm.relaxations
             self.searches += 1
             j = 0
         return self._route_prefix(known, cur, j)
+
+    def _search_route(self, known, cur, goal_cell) -> Path:
+        """A* route from ``cur`` to the goal on the planning grid (raises as :func:`astar`).
+
+        With unknown cells free and nothing lifted around the robot the search reads the
+        costmap's passability, kept current by its updates, instead of rebuilding it from the
+        grid: the same search on the same passability, so the same route.
+        """
+        from chainscout.planning.astar import astar, astar_on_passable
+
+        p = self.params
+        cm = self._costmap
+        if p.unknown == "free":
+            pas = cm.passability(known, cur)
+            if pas is not None:
+                route = astar_on_passable(known, pas, cur, goal_cell)
+                if route is not None:
+                    return route
+        grid = cm.planning_view(known, cur)
+        return astar(grid, cur, goal_cell, unknown=p.unknown, unknown_cost=p.unknown_cost)
 
     def _route_prefix(self, known, cur, j: int):
         """Local goal and path along the kept route from its index ``j`` (the robot's cell).

@@ -106,3 +106,33 @@ def test_planning_view_is_the_planning_grid_without_a_copy_unless_lifted():
     lifted = cm.planning_view(known, (5, 6))
     np.testing.assert_array_equal(lifted.data, cm.planning_grid(known, (5, 6)).data)
     assert lifted.data[5, 6] == FREE and not np.shares_memory(lifted.data, view.data)
+
+
+def _fresh_passability(plan: np.ndarray) -> np.ndarray:
+    pad = np.zeros((plan.shape[0] + 2, plan.shape[1] + 2), np.uint8)
+    pad[1:-1, 1:-1] = plan < 50
+    return pad.ravel()
+
+
+def test_kept_passability_matches_one_built_from_the_planning_grid():
+    # queued updates (with obstacles cleared, so boxes are re-inflated), a refresh and a rebuild
+    rng = np.random.default_rng(5)
+    maps = _random_maps(rng, n=12)
+    cm = InflationCostmap(maps[0].shape, 2.5)
+    cm.rebuild(OccupancyGrid(maps[0], 0.1))
+    cleared = 0
+    for i, (before, after) in enumerate(zip(maps[:-1], maps[1:], strict=True)):
+        known = OccupancyGrid(after, 0.1)
+        cleared += int(((before == OCCUPIED) & (after != OCCUPIED)).any())
+        if i == 5:
+            cm.refresh(known)
+        elif i == 8:
+            cm.rebuild(known)
+        else:
+            cm.queue(_update(before, after))
+        pas = cm.passability(known)
+        np.testing.assert_array_equal(pas, _fresh_passability(cm.planning_view(known).data))
+    assert cleared >= 3
+    # a robot inside the inflated band gets a lifted grid: no kept passability for it
+    inside = tuple(int(v) for v in np.argwhere(cm.mask & (maps[-1] == FREE))[0])
+    assert cm.passability(OccupancyGrid(maps[-1], 0.1), inside) is None

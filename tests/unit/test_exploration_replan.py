@@ -141,3 +141,118 @@ def test_explorer_reaches_the_goal_on_a_small_map_with_an_optimal_final_route():
         assert r["planning_time_per_100m_optimal_s"] == pytest.approx(
             100.0 * r["planning_time_s"] / r["optimal_m"]
         )
+
+
+def _twin_run(seed, radius, steps=300):
+    """The same random map changes as :func:`_run`, fed to two planners: one stepped as usual
+    (steps that keep their path take the compiled check), one through the full step only."""
+    from chainscout.planning.exploration import GridExplorer
+
+    rng = np.random.default_rng(seed)
+    n = 60
+    density = 0.18 if radius == 0 else 0.03
+    true = np.where(rng.random((n, n)) < density, OCCUPIED, FREE).astype(np.int8)
+    start, goal = (2, 2), (n - 3, n - 3)
+    for r, c in (start, goal):
+        true[r - 1 : r + 2, c - 1 : c + 2] = FREE
+    known = np.full((n, n), UNKNOWN, np.int8)
+    params = ExplorationParams(scan_range=0.6, robot_radius=radius, goal_tolerance=0.05)
+    fast, full = ExploratoryAStar(params), ExploratoryAStar(params)
+    goal_xy = np.array([(goal[1] + 0.5) * RES, (goal[0] + 0.5) * RES])
+    cur = start
+    rr, cc = np.mgrid[:n, :n]
+    quiet = 0
+    for _ in range(steps):
+        new = known.copy()
+        near = (rr - cur[0]) ** 2 + (cc - cur[1]) ** 2 <= 8**2
+        new[near] = true[near]
+        if rng.random() < 0.3:
+            r, c = rng.integers(0, n, size=2)
+            new[r, c] = OCCUPIED
+        occ = np.argwhere(new >= 50)
+        if len(occ) and rng.random() < 0.5:
+            r, c = occ[rng.integers(len(occ))]
+            new[r, c] = FREE
+        around_goal = [(goal[0] + a, goal[1] + b) for a in (-1, 0, 1) for b in (-1, 0, 1)]
+        upd = _change(known, new, protect=[cur, *around_goal])
+        grid = OccupancyGrid(known.copy(), RES)
+        a = fast.step(grid, _pose(cur), goal_xy, update=upd)
+        b = GridExplorer.step(full, grid, _pose(cur), goal_xy, update=upd)
+        assert (a.status, a.local_goal, a.index, a.replanned, a.reason) == (
+            b.status,
+            b.local_goal,
+            b.index,
+            b.replanned,
+            b.reason,
+        )
+        if a.done:
+            break
+        np.testing.assert_array_equal(a.path.cells, b.path.cells)
+        quiet += not a.replanned
+        k, _ = follow_path(a.path, a.index, 1)
+        cur = (int(a.path.cells[k, 0]), int(a.path.cells[k, 1]))
+    assert fast._trail == full._trail
+    np.testing.assert_array_equal(fast.inflated(grid), full.inflated(grid))
+    return quiet, a
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("radius", [0.0, 0.15])
+def test_compiled_quiet_step_decides_as_the_full_step(seed, radius):
+    quiet, last = _twin_run(seed, radius)
+    assert quiet >= 10  # steps that kept their path were compared, not only re-plans
+
+
+def test_quiet_step_leaves_the_goal_tolerance_boundary_to_the_full_step():
+    # robot exactly at the tolerance from the goal: the compiled check must not decide it
+    from chainscout.planning.exploration import _quiet_step
+
+    pidx = np.full((5, 5), -1, np.int32)
+    pidx[2, :] = np.arange(5)
+    data = np.zeros((5, 5), np.int8)
+    none = np.zeros((0, 2), np.int64)
+    fp = np.zeros((1, 2), np.int64)
+    goal = np.array([4.5, 2.5])
+    args = (pidx, data, fp, none, goal, 1.5, 2.5, 0.0, 0.0, 1.0, 4.5, 2.5, 2, 4)
+    tol = 3.0
+    tol2 = (tol * (1.0 + 1e-9) + 1e-12) ** 2
+    assert _quiet_step(*args, tol2, 0, 5, 2, 4, 0)[0] == -1  # distance 3.0 == tolerance
+    assert _quiet_step(*args, (2.9) ** 2, 0, 5, 2, 4, 0) == (1, 2, 1)
+    # a new obstacle whose footprint covers a path cell ahead (outside the lift) cuts the path
+    fp3 = np.array([[a, b] for a in (-1, 0, 1) for b in (-1, 0, 1)], np.int64)
+    wall = np.array([[1, 3]], np.int64)
+    args = (pidx, data, fp3, wall, goal, 1.5, 2.5, 0.0, 0.0, 1.0, 4.5, 2.5, 2, 4, 1.0)
+    assert _quiet_step(*args, 0, 5, 2, 4, 0)[0] == -1
+    # ... unless the robot's own footprint box lifts it (known free, within reach)
+    assert _quiet_step(*args, 0, 5, 2, 4, 3)[0] == 1
+
+
+def test_search_on_the_kept_passability_matches_astar_on_the_planning_grid():
+    from chainscout.planning.astar import astar_on_passable
+    from chainscout.planning.costmap import InflationCostmap
+
+    rng = np.random.default_rng(7)
+    found = 0
+    for _ in range(30):
+        data = rng.choice([FREE, OCCUPIED, UNKNOWN], size=(40, 50), p=[0.6, 0.08, 0.32])
+        grid = OccupancyGrid(data.astype(np.int8), RES)
+        cm = InflationCostmap(grid.shape, 1.5)
+        cm.rebuild(grid)
+        free = np.argwhere(cm.planning_grid(grid).data < 50)
+        s, g = (tuple(int(v) for v in free[i]) for i in rng.integers(len(free), size=2))
+        pas = cm.passability(grid, s)
+        try:
+            ref = astar(cm.planning_view(grid, s), s, g, unknown="free")
+        except NoPathFound:
+            with pytest.raises(NoPathFound):
+                astar_on_passable(grid, pas, s, g)
+            continue
+        got = astar_on_passable(grid, pas, s, g)
+        if s == g:
+            assert got is None
+            continue
+        found += 1
+        np.testing.assert_array_equal(got.cells, ref.cells)
+        np.testing.assert_array_equal(got.points, ref.points)
+        assert got.length_cells == ref.length_cells and got.expanded == ref.expanded
+    assert found >= 10
