@@ -45,6 +45,7 @@ from chainscout.core.types import Path, Pose2D
 from chainscout.core.validation import check_nonneg, check_positive
 from chainscout.planning.costmap import (
     InflationCostmap,
+    _apply_update,
     as_cells,
     footprint_offsets,
     inflation_radius,
@@ -158,12 +159,16 @@ def _route_state(mask, data, cells, j, cr, cc, reach, lim2):
 
 @njit(cache=True)
 def _quiet_step(pidx, data, fp, new, goal, px, py, ox, oy, res, gx, gy, gr, gc, tol2, index, n,
-                lr, lc, reach):  # fmt: skip
+                lr, lc, reach, apply, occ, infl, plan, pas, free, unk):  # fmt: skip
     """The checks of a step that keeps its path, in one compiled call (grid yaw 0).
 
-    Returns ``(j, row, col)``: the robot's cell and its index ``j`` on the path when the step
-    certainly needs no re-plan, else ``j = -1`` (the caller then takes the full path, which
-    decides exactly). ``j >= 0`` needs: the robot cell (as :func:`_cell_of` computes it) inside
+    Returns ``(j, row, col, applied)``: the robot's cell and its index ``j`` on the path when
+    the step certainly needs no re-plan, else ``j = -1`` (the caller then takes the full path,
+    which decides exactly, and nothing was changed). With ``apply`` (nothing else queued) and
+    ``j >= 0``, the map update (``free``/``unk``/``new`` cells) is also applied to the costmap's
+    arrays ``occ``, ``infl``, ``plan``, ``pas`` as :meth:`InflationCostmap.sync` would apply it
+    alone (``applied`` True), unless it clears an obstacle (the costmap re-inflates a box for
+    that: the caller queues the update instead). ``j >= 0`` needs: the robot cell (as :func:`_cell_of` computes it) inside
     the map and not occupied; ``goal`` equal to the remembered goal ``(gx, gy)`` (cell
     ``(gr, gc)``) and the robot clearly farther than the goal tolerance (``tol2``, a squared
     bound a little above it, so the exact test is left to the full path near the boundary); the
@@ -178,23 +183,24 @@ def _quiet_step(pidx, data, fp, new, goal, px, py, ox, oy, res, gx, gy, gr, gc, 
     col = math.floor((px - ox) / res)
     row = math.floor((py - oy) / res)
     if not (0 <= row < h and 0 <= col < w) or data[row, col] >= 50:
-        return -1, 0, 0
+        return -1, 0, 0, False
     if goal[0] != gx or goal[1] != gy or (row == gr and col == gc):
-        return -1, 0, 0
+        return -1, 0, 0, False
     dx, dy = px - gx, py - gy
     if dx * dx + dy * dy <= tol2:
-        return -1, 0, 0
+        return -1, 0, 0, False
     j = pidx[row, col]
     if j < index or j >= n - 1 or (row == lr and col == lc):
-        return -1, 0, 0
+        return -1, 0, 0, False
     for i in range(new.shape[0]):
         for k in range(fp.shape[0]):
             rr, cc = new[i, 0] + fp[k, 0], new[i, 1] + fp[k, 1]
             if 0 <= rr < h and 0 <= cc < w and pidx[rr, cc] > j:
                 v = data[rr, cc]
                 if not (max(abs(rr - row), abs(cc - col)) <= reach and 0 <= v < 50):
-                    return -1, 0, 0
-    return j, row, col
+                    return -1, 0, 0, False
+    applied = apply and _apply_update(occ, infl, plan, data, fp, free, unk, new, True, pas)
+    return j, row, col, applied
 
 
 @dataclass(frozen=True)
@@ -778,6 +784,14 @@ class ExploratoryAStar(GridExplorer):
         # _quiet_step leaves the boundary to the full path (math.hypot may round differently)
         tol = self.params.goal_tolerance
         self._tol2 = (tol * (1.0 + 1e-9) + 1e-12) ** 2
+        # the compiled step stands for the full one only while its checks and hooks are these
+        cls = type(self)
+        self._quiet_ok = (
+            cls._needs_replan is GridExplorer._needs_replan
+            and cls._extra_replan_reason is GridExplorer._extra_replan_reason
+            and cls._new_obstacles is GridExplorer._new_obstacles
+            and cls._update_inflation is GridExplorer._update_inflation
+        )
         self.searches = 0
         self.verified = 0
 
@@ -802,6 +816,7 @@ class ExploratoryAStar(GridExplorer):
             and self._goal_key_cell == self._goal
             and self._decisions < self.params.max_decisions
             and self._shape == known.data.shape
+            and self._quiet_ok
             and cm._plan is not None
             and not isinstance(update, (list, tuple))
             and goal.shape == (2,)
@@ -812,16 +827,21 @@ class ExploratoryAStar(GridExplorer):
                 gx, gy = self._goal_key
                 gr, gc = self._goal
                 lr, lc = self._local
-                j, row, col = _quiet_step(
+                pending = cm._pending
+                j, row, col, applied = _quiet_step(
                     self._pidx, known.data, self._fp, new, goal, pose.x, pose.y, ox, oy,
                     known.resolution, gx, gy, gr, gc, self._tol2, self._index,
-                    self._path.cells.shape[0], lr, lc, cm.reach,
+                    self._path.cells.shape[0], lr, lc, cm.reach, not pending, cm._occ, cm.mask,
+                    cm._plan, cm._pas, as_cells(update.newly_free),
+                    as_cells(update.newly_unknown),
                 )  # fmt: skip
                 if j >= 0:
-                    # what the full path does on such a step: count it, queue the update (as
-                    # InflationCostmap.queue, whose cell array is ``new``), keep the trail
+                    # what the full path does on such a step: count it, take in the update
+                    # (applied now, as a sync of it alone would, or queued as
+                    # InflationCostmap.queue does), keep the trail
                     self._decisions += 1
-                    cm._pending.append(update)
+                    if not applied:
+                        pending.append(update)
                     self._trail.append((row, col))
                     self._index = j
                     dt = time.perf_counter() - t0
@@ -1032,8 +1052,9 @@ def warm_up() -> None:
     _step_counts(np.zeros((4, 2), np.int64)[1:3])
     _route_state(np.zeros((3, 3), bool), np.zeros((3, 3), np.int8), one, 0, 0, 0, 0, 1.0)
     g = np.zeros(2)
-    _quiet_step(pidx, np.zeros((3, 3), np.int8), one, one, g, 0.5, 0.5, 0.0, 0.0, 1.0, 0.0, 0.0,
-                0, 0, 0.0, 0, 1, 0, 0, 0)  # fmt: skip
+    b, d = np.zeros((3, 3), bool), np.zeros((3, 3), np.int8)
+    _quiet_step(pidx, d, one, one, g, 0.5, 0.5, 0.0, 0.0, 1.0, 0.0, 0.0, 0, 0, 0.0, 0, 1, 0, 0,
+                0, True, b, b.copy(), d.copy(), np.zeros(25, np.uint8), one, one)  # fmt: skip
 
 
 def is_terminal(status: str) -> bool:

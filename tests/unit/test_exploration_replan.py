@@ -213,18 +213,56 @@ def test_quiet_step_leaves_the_goal_tolerance_boundary_to_the_full_step():
     none = np.zeros((0, 2), np.int64)
     fp = np.zeros((1, 2), np.int64)
     goal = np.array([4.5, 2.5])
-    args = (pidx, data, fp, none, goal, 1.5, 2.5, 0.0, 0.0, 1.0, 4.5, 2.5, 2, 4)
+    b = np.zeros((5, 5), bool)
+    arrays = (False, b, b.copy(), data.copy(), np.zeros(49, np.uint8), none, none)
+
+    def call(fp, new, tol2, reach):
+        head = (pidx, data, fp, new, goal, 1.5, 2.5, 0.0, 0.0, 1.0, 4.5, 2.5, 2, 4, tol2)
+        return _quiet_step(*head, 0, 5, 2, 4, reach, *arrays)
+
     tol = 3.0
-    tol2 = (tol * (1.0 + 1e-9) + 1e-12) ** 2
-    assert _quiet_step(*args, tol2, 0, 5, 2, 4, 0)[0] == -1  # distance 3.0 == tolerance
-    assert _quiet_step(*args, (2.9) ** 2, 0, 5, 2, 4, 0) == (1, 2, 1)
+    assert call(fp, none, (tol * (1.0 + 1e-9) + 1e-12) ** 2, 0)[0] == -1  # distance == tolerance
+    assert call(fp, none, 2.9**2, 0) == (1, 2, 1, False)
     # a new obstacle whose footprint covers a path cell ahead (outside the lift) cuts the path
-    fp3 = np.array([[a, b] for a in (-1, 0, 1) for b in (-1, 0, 1)], np.int64)
+    fp3 = np.array([[a, c] for a in (-1, 0, 1) for c in (-1, 0, 1)], np.int64)
     wall = np.array([[1, 3]], np.int64)
-    args = (pidx, data, fp3, wall, goal, 1.5, 2.5, 0.0, 0.0, 1.0, 4.5, 2.5, 2, 4, 1.0)
-    assert _quiet_step(*args, 0, 5, 2, 4, 0)[0] == -1
+    assert call(fp3, wall, 1.0, 0)[0] == -1
     # ... unless the robot's own footprint box lifts it (known free, within reach)
-    assert _quiet_step(*args, 0, 5, 2, 4, 3)[0] == 1
+    assert call(fp3, wall, 1.0, 3)[0] == 1
+
+
+def test_quiet_step_applies_the_update_as_the_costmap_would():
+    from chainscout.planning.costmap import InflationCostmap
+    from chainscout.planning.exploration import _quiet_step
+
+    rng = np.random.default_rng(2)
+    before = rng.choice([FREE, OCCUPIED, UNKNOWN], size=(20, 30), p=[0.6, 0.1, 0.3]).astype(np.int8)
+    before[:5, :] = FREE  # around the path row; no obstacle is cleared (that case is queued)
+    after = before.copy()
+    after[rng.random(after.shape) < 0.05] = OCCUPIED
+    unk = (before == UNKNOWN) & (rng.random(after.shape) < 0.3)
+    after[unk] = FREE
+    after[:5, :] = FREE
+    upd = _change(before.copy(), after.copy(), protect=[])
+    known = OccupancyGrid(after, RES)
+    ref, got = InflationCostmap(after.shape, 1.5), InflationCostmap(after.shape, 1.5)
+    for cm in (ref, got):
+        cm.rebuild(OccupancyGrid(before, RES))
+    ref.queue(upd)
+    ref.sync(known)
+    pidx = np.full(after.shape, -1, np.int32)
+    pidx[2, :] = np.arange(30)
+    out = _quiet_step(
+        pidx, after, got.footprint, upd.newly_occupied, np.array([29.5, 2.5]),
+        0.15, 0.25, 0.0, 0.0, RES, 29.5, 2.5, 2, 29, 0.01, 0, 30, 2, 29, 1, True, got._occ,
+        got.mask, got._plan, got._pas, upd.newly_free, upd.newly_unknown,
+    )  # fmt: skip
+    assert out == (1, 2, 1, True)
+    assert len(upd.newly_occupied) > 5 and len(upd.newly_free) > 5
+    np.testing.assert_array_equal(got.mask, ref.mask)
+    np.testing.assert_array_equal(got._plan, ref._plan)
+    np.testing.assert_array_equal(got.passability(known), ref.passability(known))
+    assert got.relaxations == ref.relaxations
 
 
 def test_search_on_the_kept_passability_matches_astar_on_the_planning_grid():
