@@ -3,7 +3,9 @@ footprint, kept current from map updates instead of re-inflating the whole grid 
 
 :class:`InflationCostmap` holds three grids of the map's shape: the raw obstacle mask (occupied
 cells plus :attr:`InflationCostmap.extra_obstacles`), the inflated mask, and the planning grid
-(the known map with inflated cells occupied). Map updates are queued (:meth:`~InflationCostmap.
+(the known map with inflated cells occupied), plus the padded passability that a search with
+unknown cells free reads (:meth:`~InflationCostmap.passability`), kept current with the planning
+grid so that no search has to rebuild it. Map updates are queued (:meth:`~InflationCostmap.
 queue`) and applied in one batch when a query needs them (:meth:`~InflationCostmap.sync`): new
 obstacles stamp their footprint, cells that stop being obstacles re-inflate only the box around
 them. :meth:`~InflationCostmap.refresh` diffs the whole map instead, for callers without updates.
