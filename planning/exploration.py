@@ -820,6 +820,7 @@ class ExploratoryAStar(GridExplorer):
             and cm._plan is not None
             and not isinstance(update, (list, tuple))
             and goal.shape == (2,)
+            and goal.dtype == np.float64  # the kernel's compiled signature (no compile mid-run)
         ):
             ox, oy, yaw = known.origin
             if yaw == 0.0:
