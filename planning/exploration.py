@@ -45,6 +45,7 @@ from chainscout.core.types import Path, Pose2D
 from chainscout.core.validation import check_nonneg, check_positive
 from chainscout.planning.costmap import (
     InflationCostmap,
+    _apply_update,
     as_cells,
     footprint_offsets,
     inflation_radius,
@@ -154,6 +155,52 @@ def _route_state(mask, data, cells, j, cr, cc, reach, lim2):
         if not is_open and bad >= 0:
             break
     return is_open, bad
+
+
+@njit(cache=True)
+def _quiet_step(pidx, data, fp, new, goal, px, py, ox, oy, res, gx, gy, gr, gc, tol2, index, n,
+                lr, lc, reach, apply, occ, infl, plan, pas, free, unk):  # fmt: skip
+    """The checks of a step that keeps its path, in one compiled call (grid yaw 0).
+
+    Returns ``(j, row, col, applied)``: the robot's cell and its index ``j`` on the path when
+    the step certainly needs no re-plan, else ``j = -1`` (the caller then takes the full path,
+    which decides exactly, and nothing was changed). With ``apply`` (nothing else queued) and
+    ``j >= 0``, the map update (``free``/``unk``/``new`` cells) is also applied to the costmap's
+    arrays ``occ``, ``infl``, ``plan``, ``pas`` as :meth:`InflationCostmap.sync` would apply it
+    alone (``applied`` True), unless it clears an obstacle (the costmap re-inflates a box for
+    that: the caller queues the update instead). ``j >= 0`` needs: the robot cell (as :func:`_cell_of` computes it) inside
+    the map and not occupied; ``goal`` equal to the remembered goal ``(gx, gy)`` (cell
+    ``(gr, gc)``) and the robot clearly farther than the goal tolerance (``tol2``, a squared
+    bound a little above it, so the exact test is left to the full path near the boundary); the
+    robot on the path at or after ``index`` and before the local goal ``(lr, lc)``; and no path
+    cell after it within the footprint ``fp`` of the ``new`` obstacle cells blocked, that is
+    outside the lift (within ``reach`` of the robot and known free). The last is what
+    :meth:`GridExplorer._needs_replan` checks against the inflated map, where every such cell
+    is inflated; answering only "not blocked" when no such cell is outside the lift, it never
+    keeps a path that the full check would cut.
+    """
+    h, w = data.shape
+    col = math.floor((px - ox) / res)
+    row = math.floor((py - oy) / res)
+    if not (0 <= row < h and 0 <= col < w) or data[row, col] >= 50:
+        return -1, 0, 0, False
+    if goal[0] != gx or goal[1] != gy or (row == gr and col == gc):
+        return -1, 0, 0, False
+    dx, dy = px - gx, py - gy
+    if dx * dx + dy * dy <= tol2:
+        return -1, 0, 0, False
+    j = pidx[row, col]
+    if j < index or j >= n - 1 or (row == lr and col == lc):
+        return -1, 0, 0, False
+    for i in range(new.shape[0]):
+        for k in range(fp.shape[0]):
+            rr, cc = new[i, 0] + fp[k, 0], new[i, 1] + fp[k, 1]
+            if 0 <= rr < h and 0 <= cc < w and pidx[rr, cc] > j:
+                v = data[rr, cc]
+                if not (max(abs(rr - row), abs(cc - col)) <= reach and 0 <= v < 50):
+                    return -1, 0, 0, False
+    applied = apply and _apply_update(occ, infl, plan, data, fp, free, unk, new, True, pas)
+    return j, row, col, applied
 
 
 @dataclass(frozen=True)
@@ -462,7 +509,10 @@ class GridExplorer(abc.ABC):
         StartOccupied
             The robot stands in a cell the known map holds occupied.
         """
-        t0 = time.perf_counter()
+        return self._step(known, pose, goal, update, time.perf_counter())
+
+    def _step(self, known, pose, goal, update, t0) -> Decision:
+        """:meth:`step` from its start time ``t0`` (the full path, any case)."""
         if self._shape != known.data.shape:
             self._setup(known)
         if self._status in TERMINAL:
@@ -730,8 +780,76 @@ class ExploratoryAStar(GridExplorer):
         self._ridx: np.ndarray | None = None
         self._route_state: tuple[int, int] | None = None
         self._route_relax = -1
+        # squared goal tolerance, cells of m^2, a little above the exact test's so that
+        # _quiet_step leaves the boundary to the full path (math.hypot may round differently)
+        tol = self.params.goal_tolerance
+        self._tol2 = (tol * (1.0 + 1e-9) + 1e-12) ** 2
+        # the compiled step stands for the full one only while its checks and hooks are these
+        cls = type(self)
+        self._quiet_ok = (
+            cls._needs_replan is GridExplorer._needs_replan
+            and cls._extra_replan_reason is GridExplorer._extra_replan_reason
+            and cls._new_obstacles is GridExplorer._new_obstacles
+            and cls._update_inflation is GridExplorer._update_inflation
+        )
         self.searches = 0
         self.verified = 0
+
+    def step(self, known: OccupancyGrid, pose: Pose2D, goal=None, update=None) -> Decision:
+        """See :meth:`GridExplorer.step`.
+
+        Most steps keep their path (one re-plan in about twenty steps in E1): those with a known
+        goal and one queued map update are decided by one compiled call (:func:`_quiet_step`)
+        with the same outcome as the full path, which takes every other case and every step the
+        call cannot clear.
+        """
+        t0 = time.perf_counter()
+        cm = self._costmap
+        if (
+            update is not None
+            and type(goal) is np.ndarray
+            and self._path is not None
+            and not self._path_lifted
+            and not self._exploring
+            and self._status == MOVING
+            and self._goal is not None
+            and self._goal_key_cell == self._goal
+            and self._decisions < self.params.max_decisions
+            and self._shape == known.data.shape
+            and self._quiet_ok
+            and cm._plan is not None
+            and not isinstance(update, (list, tuple))
+            and goal.shape == (2,)
+            and goal.dtype == np.float64  # the kernel's compiled signature (no compile mid-run)
+        ):
+            ox, oy, yaw = known.origin
+            if yaw == 0.0:
+                new = as_cells(update.newly_occupied)
+                gx, gy = self._goal_key
+                gr, gc = self._goal
+                lr, lc = self._local
+                pending = cm._pending
+                j, row, col, applied = _quiet_step(
+                    self._pidx, known.data, self._fp, new, goal, pose.x, pose.y, ox, oy,
+                    known.resolution, gx, gy, gr, gc, self._tol2, self._index,
+                    self._path.cells.shape[0], lr, lc, cm.reach, not pending, cm._occ, cm.mask,
+                    cm._plan, cm._pas, as_cells(update.newly_free),
+                    as_cells(update.newly_unknown),
+                )  # fmt: skip
+                if j >= 0:
+                    # what the full path does on such a step: count it, take in the update
+                    # (applied now, as a sync of it alone would, or queued as
+                    # InflationCostmap.queue does), keep the trail
+                    self._decisions += 1
+                    if not applied:
+                        pending.append(update)
+                    self._trail.append((row, col))
+                    self._index = j
+                    dt = time.perf_counter() - t0
+                    return Decision(
+                        MOVING, self._local, self._local_xy, self._path, j, False, dt, ""
+                    )
+        return self._step(known, pose, goal, update, t0)
 
     @property
     def route(self) -> Path | None:
@@ -778,15 +896,13 @@ class ExploratoryAStar(GridExplorer):
         return j
 
     def _plan_known_goal(self, known, cur, goal_cell):
-        from chainscout.planning.astar import astar
 
         p = self.params
         cm = self._costmap
         j = self._route_from(known, cur, goal_cell)
         if j >= 0 and p.unknown == "free" and (cm.relaxations != self._route_relax or cm.mask[cur]):
             # some cell may have got cheaper: keep the open route only if no shorter one exists
-            grid = cm.planning_view(known, cur)
-            route = astar(grid, cur, goal_cell, unknown=p.unknown, unknown_cost=p.unknown_cost)
+            route = self._search_route(known, cur, goal_cell)
             self.searches += 1
             self.verified += 1
             kept = self._route.cells[j:]
@@ -795,14 +911,33 @@ class ExploratoryAStar(GridExplorer):
                 j = 0
             self._route_relax = cm.relaxations
         if j < 0:
-            grid = cm.planning_view(known, cur)
-            route = astar(grid, cur, goal_cell, unknown=p.unknown, unknown_cost=p.unknown_cost)
+            route = self._search_route(known, cur, goal_cell)
             self._set_route(known, route)
             self._route_goal = goal_cell
             self._route_relax = cm.relaxations
             self.searches += 1
             j = 0
         return self._route_prefix(known, cur, j)
+
+    def _search_route(self, known, cur, goal_cell) -> Path:
+        """A* route from ``cur`` to the goal on the planning grid (raises as :func:`astar`).
+
+        With unknown cells free and nothing lifted around the robot the search reads the
+        costmap's passability, kept current by its updates, instead of rebuilding it from the
+        grid: the same search on the same passability, so the same route.
+        """
+        from chainscout.planning.astar import astar, astar_on_passable
+
+        p = self.params
+        cm = self._costmap
+        if p.unknown == "free":
+            pas = cm.passability(known, cur)
+            if pas is not None:
+                route = astar_on_passable(known, pas, cur, goal_cell)
+                if route is not None:
+                    return route
+        grid = cm.planning_view(known, cur)
+        return astar(grid, cur, goal_cell, unknown=p.unknown, unknown_cost=p.unknown_cost)
 
     def _route_prefix(self, known, cur, j: int):
         """Local goal and path along the kept route from its index ``j`` (the robot's cell).
@@ -917,6 +1052,10 @@ def warm_up() -> None:
     _step_counts(one)
     _step_counts(np.zeros((4, 2), np.int64)[1:3])
     _route_state(np.zeros((3, 3), bool), np.zeros((3, 3), np.int8), one, 0, 0, 0, 0, 1.0)
+    g = np.zeros(2)
+    b, d = np.zeros((3, 3), bool), np.zeros((3, 3), np.int8)
+    _quiet_step(pidx, d, one, one, g, 0.5, 0.5, 0.0, 0.0, 1.0, 0.0, 0.0, 0, 0, 0.0, 0, 1, 0, 0,
+                0, True, b, b.copy(), d.copy(), np.zeros(25, np.uint8), one, one)  # fmt: skip
 
 
 def is_terminal(status: str) -> bool:
