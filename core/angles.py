@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+_PI = float(np.pi)
+_TWO_PI = 2.0 * float(np.pi)
+
 
 def wrap_angle(a):
     """Wrap angles to [-pi, pi).
@@ -18,6 +21,10 @@ def wrap_angle(a):
     float or numpy.ndarray
         Same shape as ``a``; a Python float for scalar input.
     """
+    if isinstance(a, float):
+        # scalars (most calls; numpy's float64 is a float) skip the array round trip: Python's
+        # float ``%`` is numpy's ``mod`` (fmod, then the divisor's sign), the same float
+        return (float(a) + _PI) % _TWO_PI - _PI
     w = np.mod(np.asarray(a, dtype=float) + np.pi, 2.0 * np.pi) - np.pi
     return float(w) if np.ndim(w) == 0 else w
 

@@ -10,6 +10,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from chainscout.core.grid import OCCUPIED, OccupancyGrid
 from chainscout.core.raycast import to_grid_units
@@ -20,6 +21,46 @@ STATIC_ID = -1
 
 def _pose_row(s: State) -> np.ndarray:
     return s.pose.as_array()
+
+
+@njit(cache=True)
+def _disc_hits_occupied(occ, gx, gy, rc):
+    """A disc of centre ``(gx, gy)`` and radius ``rc`` (cell units, cell ``(r, c)`` spans
+    ``[c, c+1) x [r, r+1)``) overlaps an occupied cell of ``occ`` or leaves the grid: the
+    squared distance from the centre to the closest point of each occupied square in the disc's
+    window against ``rc**2``, the same comparisons as :func:`disc_hits_occupied_numpy`."""
+    h, w = occ.shape
+    if gx - rc < 0 or gy - rc < 0 or gx + rc > w or gy + rc > h:
+        return True
+    c0, c1 = int(math.floor(gx - rc)), int(math.floor(gx + rc)) + 1
+    r0, r1 = int(math.floor(gy - rc)), int(math.floor(gy + rc)) + 1
+    r0, c0, r1, c1 = max(r0, 0), max(c0, 0), min(r1, h), min(c1, w)
+    rr = rc * rc
+    for r in range(r0, r1):
+        for c in range(c0, c1):
+            if occ[r, c]:
+                ex = max(max(float(c) - gx, gx - float(c + 1)), 0.0)
+                ey = max(max(float(r) - gy, gy - float(r + 1)), 0.0)
+                if ex * ex + ey * ey < rr:
+                    return True
+    return False
+
+
+def disc_hits_occupied_numpy(occ, gx: float, gy: float, rc: float) -> bool:
+    """The array formulation of :func:`_disc_hits_occupied` (the reference of its test)."""
+    h, w = occ.shape
+    if gx - rc < 0 or gy - rc < 0 or gx + rc > w or gy + rc > h:
+        return True
+    c0, c1 = int(math.floor(gx - rc)), int(math.floor(gx + rc)) + 1
+    r0, r1 = int(math.floor(gy - rc)), int(math.floor(gy + rc)) + 1
+    r0, c0, r1, c1 = max(r0, 0), max(c0, 0), min(r1, h), min(c1, w)
+    rows, cols = np.nonzero(occ[r0:r1, c0:c1])
+    if rows.size == 0:
+        return False
+    # closest point of each occupied square to the centre
+    ex = np.maximum(np.maximum(cols + c0 - gx, gx - (cols + c0 + 1)), 0.0)
+    ey = np.maximum(np.maximum(rows + r0 - gy, gy - (rows + r0 + 1)), 0.0)
+    return bool((ex * ex + ey * ey < rc * rc).any())
 
 
 DISC_MODES = ("bounce", "waypoints")
@@ -267,20 +308,9 @@ class World:
         """True when a disc (m) overlaps an occupied cell or leaves the map."""
         res = self.grid.resolution
         g = to_grid_units(np.asarray(xy, dtype=float), self.grid.origin, res)
-        rc = radius / res
-        h, w = self.occupied.shape
-        if g[0] - rc < 0 or g[1] - rc < 0 or g[0] + rc > w or g[1] + rc > h:
-            return True
-        c0, c1 = int(math.floor(g[0] - rc)), int(math.floor(g[0] + rc)) + 1
-        r0, r1 = int(math.floor(g[1] - rc)), int(math.floor(g[1] + rc)) + 1
-        r0, c0, r1, c1 = max(r0, 0), max(c0, 0), min(r1, h), min(c1, w)
-        rows, cols = np.nonzero(self.occupied[r0:r1, c0:c1])
-        if rows.size == 0:
-            return False
-        # closest point of each occupied square to the centre
-        ex = np.maximum(np.maximum(cols + c0 - g[0], g[0] - (cols + c0 + 1)), 0.0)
-        ey = np.maximum(np.maximum(rows + r0 - g[1], g[1] - (rows + r0 + 1)), 0.0)
-        return bool((ex * ex + ey * ey < rc * rc).any())
+        # the window scan is compiled: the discs' bounces and every robot's contacts ask it
+        # several times a step, and the small numpy arrays of the window cost more than the test
+        return bool(_disc_hits_occupied(self.occupied, float(g[0]), float(g[1]), radius / res))
 
     def robot_hits_static(self, i: int) -> bool:
         """True when robot ``i``'s footprint overlaps the true static map (or leaves it)."""

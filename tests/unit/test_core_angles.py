@@ -54,3 +54,26 @@ def test_angle_diff_takes_the_short_way():
     assert angle_diff(1.0, 1.0) == 0.0
     d = angle_diff(np.array([0.1, 3.0]), np.array([-0.1, -3.0]))
     np.testing.assert_allclose(d, [0.2, 6.0 - 2 * math.pi])
+
+
+def test_scalar_wrap_is_bit_identical_to_the_array_formulation():
+    # the scalar fast path must return the very float numpy's mod gives, signs of zero included
+    rng = np.random.default_rng(3)
+    special = [
+        np.pi,
+        -np.pi,
+        0.0,
+        -0.0,
+        2 * np.pi,
+        -3 * np.pi,
+        1e-300,
+        -1e6,
+        np.nextafter(np.pi, 0),
+    ]
+    xs = np.concatenate([rng.normal(0.0, 20.0, 20000), special])
+    ref = np.mod(xs + np.pi, 2.0 * np.pi) - np.pi
+    fast = np.array([wrap_angle(float(x)) for x in xs])
+    fast64 = np.array([wrap_angle(np.float64(x)) for x in xs])
+    assert np.array_equal(ref.view(np.int64), fast.view(np.int64))
+    assert np.array_equal(ref.view(np.int64), fast64.view(np.int64))
+    assert type(wrap_angle(np.float64(4.0))) is float

@@ -67,3 +67,21 @@ def test_bad_discs_raise():
         DiscParams(0.1, 1.0, (1.0, 1.0), "waypoints")
     with pytest.raises(ValueError):
         World(_grid(), [], 0.2, [DiscParams(0.3, 1.0, (3.05, 2.0))])  # inside the wall
+
+
+def test_compiled_disc_check_matches_the_array_formulation():
+    # random map, centres on and off cell edges, inside and leaving the grid, several radii
+    from chainscout.simulation.world import _disc_hits_occupied, disc_hits_occupied_numpy
+
+    rng = np.random.default_rng(11)
+    occ = rng.random((30, 40)) < 0.3
+    hits = 0
+    for _ in range(4000):
+        gx, gy = rng.uniform(-2.0, 42.0), rng.uniform(-2.0, 32.0)
+        if rng.random() < 0.2:
+            gx, gy = float(round(gx)), float(round(gy))
+        rc = float(rng.choice([0.3, 0.5, 0.75, 1.0, 1.6, 2.5]))
+        ref = disc_hits_occupied_numpy(occ, gx, gy, rc)
+        assert _disc_hits_occupied(occ, gx, gy, rc) == ref
+        hits += ref
+    assert 500 < hits < 3900  # both answers are exercised
