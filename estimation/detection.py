@@ -185,23 +185,64 @@ def fit_circle_known_radius(points: np.ndarray, radius: float, iterations: int =
     JtJ = np.eye(2)
     for _ in range(iterations):
         d = p - c
-        dist = np.linalg.norm(d, axis=1)
-        dist = np.where(dist < 1e-12, 1e-12, dist)
+        # the row norms as np.linalg.norm(d, axis=1) computes them, without its dispatch
+        dist = np.sqrt(np.add.reduce(d * d, axis=1))
+        np.maximum(dist, 1e-12, out=dist)
         res = dist - radius
         J = -d / dist[:, None]
         JtJ = J.T @ J
         try:
-            step = np.linalg.solve(JtJ + 1e-12 * np.eye(2), -J.T @ res)
+            step = np.linalg.solve(JtJ + _TIKHONOV, -J.T @ res)
         except np.linalg.LinAlgError:
             break
         c = c + step
-        if np.linalg.norm(step) < 1e-10:
+        # the norm of a vector is the root of its dot product (np.linalg.norm's own formula)
+        if math.sqrt(step.dot(step)) < 1e-10:
             break
     d = p - c
-    res = np.linalg.norm(d, axis=1) - radius
-    dist = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
+    dist = np.sqrt(np.add.reduce(d * d, axis=1))
+    res = dist - radius
+    dist = np.maximum(dist, 1e-12)
     J = -d / dist[:, None]
     return c, float(np.sqrt(np.mean(res * res))), J.T @ J
+
+
+#: The tiny ridge that keeps the circle fit's normal equations solvable.
+_TIKHONOV = 1e-12 * np.eye(2)
+
+
+def candidate_clusters(pts, static, clusters, min_points: int, static_fraction: float, limit):
+    """Indices of the clusters that pass the detector's cheap tests, all clusters at once: at
+    least ``min_points`` returns, a static fraction below ``static_fraction`` and no side of the
+    bounding box longer than ``limit`` (m; a side never exceeds the cluster's extent, so walls
+    go here). The same decisions as the tests cluster by cluster
+    (:func:`candidate_clusters_loop`): counts and bounds are exact, and the fraction is the
+    same count over the same length."""
+    if not clusters:
+        return []
+    sizes = np.array([len(c) for c in clusters])
+    order = np.concatenate(clusters)
+    starts = np.concatenate([[0], np.cumsum(sizes[:-1])])
+    q = pts[order]
+    frac = np.add.reduceat(static[order].astype(float), starts) / sizes
+    side = np.maximum.reduceat(q, starts, axis=0) - np.minimum.reduceat(q, starts, axis=0)
+    ok = (sizes >= min_points) & ~(frac >= static_fraction) & ~(side.max(axis=1) > limit)
+    return [int(k) for k in np.flatnonzero(ok)]
+
+
+def candidate_clusters_loop(pts, static, clusters, min_points, static_fraction, limit):
+    """The cluster-by-cluster formulation of :func:`candidate_clusters` (its test reference)."""
+    out = []
+    for k, idx in enumerate(clusters):
+        if len(idx) < min_points:
+            continue
+        if np.mean(static[idx]) >= static_fraction:
+            continue
+        q = pts[idx]
+        if np.max(q.max(axis=0) - q.min(axis=0)) > limit:
+            continue
+        out.append(k)
+    return out
 
 
 def detect_robots(
@@ -253,16 +294,10 @@ def detect_robots(
     out = []
     R = prm.robot_radius
     sig2 = prm.scan_range_sigma**2
-    for idx in clusters:
-        if len(idx) < prm.min_points:
-            continue
-        if np.mean(static[idx]) >= prm.static_fraction:
-            continue
+    limit = 2 * R + prm.radius_margin
+    for k in candidate_clusters(pts, static, clusters, prm.min_points, prm.static_fraction, limit):
+        idx = clusters[k]
         q = pts[idx]
-        limit = 2 * R + prm.radius_margin
-        # a side of the bounding box never exceeds the cluster's extent: cheap reject of walls
-        if np.max(q.max(axis=0) - q.min(axis=0)) > limit:
-            continue
         if np.max(np.linalg.norm(q[:, None, :] - q[None, :, :], axis=2)) > limit:
             continue
         centre, rms, info = fit_circle_known_radius(q, R)

@@ -146,3 +146,83 @@ def test_detector_params_validation(field, value):
 def test_analytic_scan_noise_needs_a_generator():
     with pytest.raises(ValueError, match="Generator"):
         analytic_scan(Pose2D(0, 0, 0), [(2, 0, R)], range_sigma=0.01)
+
+
+def _fit_circle_reference(points, radius, iterations=15):
+    """The circle fit as first written (np.linalg.norm, np.where, a new ridge per iteration):
+    the compiled-away dispatch must leave every bit of the fit as it was."""
+    p = np.asarray(points, dtype=float)
+    mean = p.mean(axis=0)
+    n = np.linalg.norm(mean)
+    c = mean + (mean / n if n > 0 else np.array([1.0, 0.0])) * radius * 0.7
+    for _ in range(iterations):
+        d = p - c
+        dist = np.linalg.norm(d, axis=1)
+        dist = np.where(dist < 1e-12, 1e-12, dist)
+        res = dist - radius
+        J = -d / dist[:, None]
+        try:
+            step = np.linalg.solve(J.T @ J + 1e-12 * np.eye(2), -J.T @ res)
+        except np.linalg.LinAlgError:
+            break
+        c = c + step
+        if np.linalg.norm(step) < 1e-10:
+            break
+    d = p - c
+    res = np.linalg.norm(d, axis=1) - radius
+    dist = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
+    J = -d / dist[:, None]
+    return c, float(np.sqrt(np.mean(res * res))), J.T @ J
+
+
+def _scans(n, seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        circles = [(*rng.uniform(-3.5, 3.5, 2), R) for _ in range(rng.integers(1, 6))]
+        pose = Pose2D(*rng.uniform(-2, 2, 2), rng.uniform(-math.pi, math.pi))
+        yield analytic_scan(pose, circles, ROOM, max_range=6.0, range_sigma=0.01, rng=rng)
+
+
+def test_circle_fit_is_bit_identical_to_the_first_formulation():
+    from chainscout.estimation.detection import segment_scan
+
+    fits = 0
+    for scan in _scans(40, 21):
+        r, a = scan.ranges[scan.hits], scan.angles[scan.hits]
+        pts = np.column_stack([r * np.cos(a), r * np.sin(a)])
+        for idx in segment_scan(pts, 0.15, wrap=True):
+            if len(idx) < 2:
+                continue
+            new, ref = fit_circle_known_radius(pts[idx], R), _fit_circle_reference(pts[idx], R)
+            assert np.array_equal(new[0], ref[0]) and new[1] == ref[1]
+            assert np.array_equal(new[2], ref[2])
+            fits += 1
+    assert fits > 150
+
+
+def test_cheap_cluster_tests_at_once_match_the_loop():
+    from chainscout.estimation.detection import candidate_clusters, candidate_clusters_loop
+
+    grid = room_grid((-2.0, -1.0))
+    dist = grid.distance_to_obstacles()
+    kept = 0
+    for scan in _scans(60, 4):
+        r, a = scan.ranges[scan.hits], scan.angles[scan.hits]
+        pts = np.column_stack([r * np.cos(a), r * np.sin(a)])
+        clusters = segment_scan(pts, 0.15, wrap=True)
+        # static by the map at the scan's pose, as the detector marks it
+        c, s = math.cos(scan.pose.theta), math.sin(scan.pose.theta)
+        world = np.column_stack(
+            [
+                scan.pose.x + c * pts[:, 0] - s * pts[:, 1],
+                scan.pose.y + s * pts[:, 0] + c * pts[:, 1],
+            ]
+        )
+        rc = grid.world_to_cell(world)
+        static = dist[rc[:, 0], rc[:, 1]] <= 0.15
+        for frac in (0.5, 0.2, 1.0):
+            args = (pts, static, clusters, 3, frac, 0.45)
+            assert candidate_clusters(*args) == candidate_clusters_loop(*args)
+        kept += len(candidate_clusters(pts, static, clusters, 3, 0.5, 0.45))
+    assert candidate_clusters(np.empty((0, 2)), np.zeros(0, bool), [], 3, 0.5, 0.45) == []
+    assert kept > 60
