@@ -125,6 +125,25 @@ def _check_cov(c, n: int, what: str) -> np.ndarray:
     return c
 
 
+def _check_covs(cs: np.ndarray, what: str) -> np.ndarray:
+    """:func:`_check_cov` of each ``(3, 3)`` matrix of ``cs`` ``(K, 3, 3)``, in one stacked
+    eigenvalue call (LAPACK solves each matrix of the stack on its own, so the verdicts and the
+    symmetrised matrices are those of the calls one by one); the error names the first bad
+    matrix as ``f"{what} {k}"``."""
+    if len(cs) == 0:
+        return cs.copy()
+    finite = np.all(np.isfinite(cs), axis=(1, 2))
+    n_ok = len(cs) if finite.all() else int(np.flatnonzero(~finite)[0])
+    c = 0.5 * (cs + np.swapaxes(cs, 1, 2))
+    bad = np.any(np.linalg.eigvalsh(c[:n_ok]) < 0, axis=1)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise ChainPoseError(f"{what} {k}: covariance must be positive semi-definite")
+    if n_ok < len(cs):
+        raise ChainPoseError(f"{what} {n_ok}: covariance must be a finite (3, 3) array")
+    return c
+
+
 def _check_pose(p, what: str) -> np.ndarray:
     p = np.asarray(p, dtype=float)
     if p.shape != (3,) or not np.all(np.isfinite(p)):
@@ -158,12 +177,13 @@ def compose_chain(anchor, anchor_cov, rel_poses, rel_covs) -> ChainPoses:
     if len(R) != len(Rc) or not np.all(np.isfinite(R)):
         raise ChainPoseError("compose_chain: rel_poses and rel_covs must be finite, one per link")
     N = len(R) + 1
+    covs_in = _check_covs(Rc, "link")
     poses = np.empty((N, 3))
     joint = np.zeros((3 * N, 3 * N))
     poses[0] = x
     joint[:3, :3] = C0
     for k in range(N - 1):
-        Ck = _check_cov(Rc[k], 3, f"link {k}")
+        Ck = covs_in[k]
         Ja, Jb = compose_jacobians(poses[k], R[k])
         poses[k + 1] = _compose(poses[k], R[k])
         a, b = slice(3 * k, 3 * k + 3), slice(3 * k + 3, 3 * k + 6)

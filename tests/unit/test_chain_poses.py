@@ -163,3 +163,55 @@ def test_bad_inputs_raise():
     with pytest.raises(ChainPoseError, match="singular"):
         # robot 2 is tied to nothing
         refine_chain(ANCHOR, ANCHOR_COV, [PoseFactor(0, 1, RELS[0], RCOVS[0])], n_poses=3)
+
+
+def _compose_chain_reference(anchor, anchor_cov, rel_poses, rel_covs):
+    """compose_chain as first written: each link's covariance checked on its own in the loop."""
+    from chainscout.estimation.chain_poses import _check_cov, _compose, compose_jacobians
+
+    x, C0 = np.asarray(anchor, float), _check_cov(anchor_cov, 3, "anchor")
+    R, Rc = np.asarray(rel_poses, float), np.asarray(rel_covs, float)
+    N = len(R) + 1
+    poses, joint = np.empty((N, 3)), np.zeros((3 * N, 3 * N))
+    poses[0], joint[:3, :3] = x, C0
+    for k in range(N - 1):
+        Ck = _check_cov(Rc[k], 3, f"link {k}")
+        Ja, Jb = compose_jacobians(poses[k], R[k])
+        poses[k + 1] = _compose(poses[k], R[k])
+        a, b = slice(3 * k, 3 * k + 3), slice(3 * k + 3, 3 * k + 6)
+        cross = Ja @ joint[a, : 3 * k + 3]
+        joint[b, : 3 * k + 3] = cross
+        joint[: 3 * k + 3, b] = cross.T
+        joint[b, b] = Ja @ joint[a, a] @ Ja.T + Jb @ Ck @ Jb.T
+    return poses, joint
+
+
+def test_composition_with_the_checks_stacked_is_bit_identical():
+    rng = np.random.default_rng(8)
+    for n_links in (0, 1, 4, 7):
+        for _ in range(30):
+            rels = rng.normal(0.0, 1.5, (n_links, 3))
+            A = rng.normal(0.0, 0.05, (n_links, 3, 3))
+            # asymmetric round-off on purpose: the symmetrisation must be the same
+            covs = A @ np.swapaxes(A, 1, 2) + 1e-9 * rng.random((n_links, 3, 3))
+            out = compose_chain(ANCHOR, ANCHOR_COV, rels, covs)
+            poses, joint = _compose_chain_reference(ANCHOR, ANCHOR_COV, rels, covs)
+            assert np.array_equal(out.poses, poses) and np.array_equal(out.joint, joint)
+
+
+@pytest.mark.parametrize(
+    ("bad", "message"),
+    [
+        ({1: -np.eye(3)}, "link 1: covariance must be positive"),
+        ({2: np.full((3, 3), np.nan)}, "link 2: covariance must be a finite"),
+        # the first bad link is named, whatever is wrong with it
+        ({3: np.full((3, 3), np.inf), 1: -np.eye(3)}, "link 1: covariance must be positive"),
+        ({0: np.full((3, 3), np.nan), 2: -np.eye(3)}, "link 0: covariance must be a finite"),
+    ],
+)
+def test_the_first_bad_link_covariance_is_named(bad, message):
+    covs = RCOVS.copy()
+    for k, c in bad.items():
+        covs[k] = c
+    with pytest.raises(ChainPoseError, match=message):
+        compose_chain(ANCHOR, ANCHOR_COV, RELS, covs)
