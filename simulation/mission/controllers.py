@@ -26,7 +26,12 @@ def crop_points(points: np.ndarray, xy, radius: float, voxel: float) -> np.ndarr
     if len(near) == 0:
         return near
     key = np.floor(near / voxel).astype(np.int64)
-    _, first = np.unique(key, axis=0, return_index=True)
+    # one integer per voxel (row-major over the keys' box; injective), so the first point of
+    # each voxel comes from a 1-D unique instead of the slower unique of rows
+    lo = key.min(axis=0)
+    span = key[:, 1].max() - lo[1] + 1
+    flat = (key[:, 0] - lo[0]) * span + (key[:, 1] - lo[1])
+    _, first = np.unique(flat, return_index=True)
     return near[np.sort(first)]
 
 
@@ -49,6 +54,59 @@ def trail_virtual(trail: np.ndarray, spacing: float) -> tuple[np.ndarray, int]:
         had to be extended back beyond its first point).
     """
     t = np.asarray(trail, dtype=float)
+    n = len(t)
+    # the answer lies within ``spacing`` of the end: look at the last few segments first (the
+    # trail keeps hundreds), the whole trail only when they are shorter than the spacing
+    w = _TRAIL_WINDOW
+    while w < n - 1:
+        hit = _virtual_in(t[n - 1 - w :], spacing)
+        if hit is not None:
+            return hit[0], hit[1] + n - 1 - w
+        w *= 4
+    return trail_virtual_whole(t, spacing)
+
+
+def trail_virtual_of(points: list, end: np.ndarray, spacing: float) -> np.ndarray:
+    """``trail_virtual(np.vstack([points, end]), spacing)[0]`` without stacking all of
+    ``points`` (a list of ``(2,)`` positions, oldest first): only its last few when they
+    reach ``spacing`` back from ``end``."""
+    n = len(points) + 1
+    w = _TRAIL_WINDOW
+    while w < n - 1:
+        hit = _virtual_in(np.vstack([points[-w:], end[None, :2]]), spacing)
+        if hit is not None:
+            return hit[0]
+        w *= 4
+    return trail_virtual_whole(np.vstack([points, end[None, :2]]), spacing)[0]
+
+
+#: Segments of a trail looked at first (4 times more on each retry).
+_TRAIL_WINDOW = 16
+
+
+def _virtual_in(t: np.ndarray, spacing: float):
+    """:func:`trail_virtual_whole` of the last segments ``t`` of a longer trail when they are
+    longer than ``spacing`` (then the earlier ones change nothing: the arc lengths from the end
+    are the same running sums from the end, and the place lies among these), else None."""
+    seg = np.hypot(*np.diff(t, axis=0).T)
+    back = np.concatenate([[0.0], np.cumsum(seg[::-1])])[::-1]
+    if back[0] <= spacing:
+        return None
+    return _virtual_at(t, seg, back, spacing)
+
+
+def _virtual_at(t, seg, back, spacing):
+    k = int(np.searchsorted(-back, -spacing, side="left")) - 1  # back[k] >= spacing > back[k+1]
+    k = min(max(k, 0), len(t) - 2)
+    f = (back[k] - spacing) / max(seg[k], 1e-12)
+    p = t[k] + f * (t[k + 1] - t[k])
+    d = t[k + 1] - t[k]
+    return np.array([p[0], p[1], math.atan2(d[1], d[0])]), k
+
+
+def trail_virtual_whole(t: np.ndarray, spacing: float) -> tuple[np.ndarray, int]:
+    """:func:`trail_virtual` from the arc lengths of the whole trail (its reference)."""
+    t = np.asarray(t, dtype=float)
     if len(t) == 1:
         return np.array([t[0, 0], t[0, 1], 0.0]), 0
     seg = np.hypot(*np.diff(t, axis=0).T)
@@ -59,12 +117,7 @@ def trail_virtual(trail: np.ndarray, spacing: float) -> tuple[np.ndarray, int]:
         u = d / max(np.hypot(*d), 1e-12)
         p = t[0] - u * (spacing - back[0])
         return np.array([p[0], p[1], math.atan2(u[1], u[0])]), -1
-    k = int(np.searchsorted(-back, -spacing, side="left")) - 1  # back[k] >= spacing > back[k+1]
-    k = min(max(k, 0), len(t) - 2)
-    f = (back[k] - spacing) / max(seg[k], 1e-12)
-    p = t[k] + f * (t[k + 1] - t[k])
-    d = t[k + 1] - t[k]
-    return np.array([p[0], p[1], math.atan2(d[1], d[0])]), k
+    return _virtual_at(t, seg, back, spacing)
 
 
 def pursue(pose, path: np.ndarray, limits, lookahead: float) -> Command:

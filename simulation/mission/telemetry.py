@@ -15,7 +15,7 @@ import numpy as np
 from chainscout.formation.switching import MODES, blended_virtual
 from chainscout.formation.virtual import virtual_pose_of
 from chainscout.simulation.mission import estimate, faults, sensing
-from chainscout.simulation.mission.controllers import trail_virtual
+from chainscout.simulation.mission.controllers import trail_virtual_of
 
 
 def reset(m) -> None:
@@ -106,8 +106,7 @@ def record(m) -> None:
             if st.weight == 1.0:
                 v = virtual_pose_of(S[i + 1, :3], m.rigid_offsets[i])
             else:
-                tr = np.vstack([m.trails[i + 1], S[i + 1, :2][None]])
-                v, _ = trail_virtual(tr, sc.team.spacing)
+                v = trail_virtual_of(m.trails[i + 1], S[i + 1, :2], sc.team.spacing)
                 if st.weight > 0.0:
                     rigid = virtual_pose_of(S[i + 1, :3], m.rigid_offsets[i])
                     v = blended_virtual(v, rigid, st.weight)
