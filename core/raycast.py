@@ -401,7 +401,52 @@ def _segment_clearance(occ, resolution, o3, a, b, margin_m) -> float:
 
     Only cells within ``margin_m`` of the segment's bounding box are examined, so the answer is exact
     below ``margin_m`` and ``inf`` beyond it. The segment is assumed not to touch an occupied cell.
+    The window is scanned by a compiled kernel with the same operations per cell as
+    :func:`segment_clearance_numpy` (``hypot`` is the C library's in both).
     """
+    ga = np.array(_to_grid_frame(a, None, o3, resolution)[:2])
+    gb = np.array(_to_grid_frame(b, None, o3, resolution)[:2])
+    h, w = occ.shape
+    pad = margin_m / resolution + 1.0
+    c0, r0 = np.floor(np.minimum(ga, gb) - pad).astype(int)
+    c1, r1 = np.floor(np.maximum(ga, gb) + pad).astype(int) + 1
+    r0, c0 = max(r0, 0), max(c0, 0)
+    r1, c1 = min(r1, h), min(c1, w)
+    if r0 >= r1 or c0 >= c1:
+        return math.inf
+    d = gb - ga
+    dd = float(d @ d)
+    best = _window_clearance(
+        occ, int(r0), int(r1), int(c0), int(c1), ga[0], ga[1], gb[0], gb[1], d[0], d[1], dd
+    )
+    return best * resolution if best < math.inf else math.inf
+
+
+@numba.njit(cache=True)
+def _window_clearance(occ, r0, r1, c0, c1, ax, ay, bx, by, dx, dy, dd):
+    best = math.inf
+    for r in range(r0, r1):
+        for c in range(c0, c1):
+            if not occ[r, c]:
+                continue
+            x0, y0 = float(c), float(r)  # lower-left corner, cells
+            # distance from the end points to the square [x0, x0+1] x [y0, y0+1]
+            for px, py in ((ax, ay), (bx, by)):
+                ex = max(max(x0 - px, px - (x0 + 1)), 0.0)
+                ey = max(max(y0 - py, py - (y0 + 1)), 0.0)
+                best = min(best, math.hypot(ex, ey))
+            # and from the square's corners to the segment
+            for cx, cy in ((0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)):
+                px, py = x0 + cx, y0 + cy
+                t = 0.0
+                if dd > 0:
+                    t = min(max(((px - ax) * dx + (py - ay) * dy) / dd, 0.0), 1.0)
+                best = min(best, math.hypot(px - (ax + t * dx), py - (ay + t * dy)))
+    return best
+
+
+def segment_clearance_numpy(occ, resolution, o3, a, b, margin_m) -> float:
+    """The array formulation of :func:`_segment_clearance` (the reference of its test)."""
     ga = np.array(_to_grid_frame(a, None, o3, resolution)[:2])
     gb = np.array(_to_grid_frame(b, None, o3, resolution)[:2])
     h, w = occ.shape

@@ -41,3 +41,22 @@ def test_ray_circle_ranges_match_brute_force_sampling():
     np.testing.assert_array_equal(np.isfinite(r), hit)
     np.testing.assert_allclose(r[hit], s[first[hit]], atol=1.5e-3)
     assert hit.sum() > 10
+
+
+def test_compiled_segment_clearance_is_bit_identical_to_the_array_formulation():
+    from chainscout.core.raycast import _segment_clearance, segment_clearance_numpy
+
+    rng = np.random.default_rng(17)
+    occ = rng.random((60, 80)) < 0.08
+    finite = 0
+    for _ in range(3000):
+        res = float(rng.choice([0.05, 0.1, 0.2]))
+        o3 = (float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1)), float(rng.choice([0.0, 0.3])))
+        a = rng.uniform(-1.0, 9.0, 2)
+        b = a + rng.normal(0.0, 1.5, 2) if rng.random() < 0.9 else a.copy()
+        margin = float(rng.choice([0.05, 0.2, 0.6]))
+        ref = segment_clearance_numpy(occ, res, o3, a, b, margin)
+        new = _segment_clearance(occ, res, o3, a, b, margin)
+        assert new == ref or (math.isinf(new) and math.isinf(ref))
+        finite += math.isfinite(ref)
+    assert finite > 1500
