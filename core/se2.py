@@ -14,6 +14,9 @@ def compose(a, b):
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
     x = a[..., 0] + c * b[..., 0] - s * b[..., 1]
     y = a[..., 1] + s * b[..., 0] + c * b[..., 1]
+    if a.ndim == 1 and b.ndim == 1:
+        # one pose (most calls): the same numbers without np.stack's dispatch
+        return np.array([x, y, wrap_angle(a[2] + b[2])])
     return np.stack([x, y, wrap_angle(a[..., 2] + b[..., 2])], axis=-1)
 
 
@@ -33,6 +36,8 @@ def relative(a, b):
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
     dx = b[..., 0] - a[..., 0]
     dy = b[..., 1] - a[..., 1]
+    if a.ndim == 1 and b.ndim == 1:
+        return np.array([c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[2] - a[2])])
     return np.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[..., 2] - a[..., 2])], axis=-1)
 
 

@@ -81,3 +81,29 @@ def test_single_pose_shapes():
     out = compose([0.0, 0.0, 0.0], [1.0, 2.0, 3.0])
     assert out.shape == (3,)
     assert inverse([1.0, 2.0, 0.0]).tolist() == pytest.approx([-1.0, -2.0, 0.0])
+
+
+def test_single_pose_path_is_bit_identical_to_the_stacked_formulation():
+    from chainscout.core.angles import wrap_angle
+    from chainscout.core.se2 import compose, relative
+
+    rng = np.random.default_rng(9)
+    A = rng.normal(0.0, 5.0, (3000, 3))
+    B = rng.normal(0.0, 5.0, (3000, 3))
+    A[::7, 2] = np.pi  # on the wrap
+    c, s = np.cos(A[:, 2]), np.sin(A[:, 2])
+    ref_c = np.stack(
+        [
+            A[:, 0] + c * B[:, 0] - s * B[:, 1],
+            A[:, 1] + s * B[:, 0] + c * B[:, 1],
+            wrap_angle(A[:, 2] + B[:, 2]),
+        ],
+        axis=-1,
+    )
+    dx, dy = B[:, 0] - A[:, 0], B[:, 1] - A[:, 1]
+    ref_r = np.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(B[:, 2] - A[:, 2])], axis=-1)
+    one_c = np.array([compose(a, b) for a, b in zip(A, B, strict=True)])
+    one_r = np.array([relative(a, b) for a, b in zip(A, B, strict=True)])
+    assert np.array_equal(one_c, ref_c) and np.array_equal(one_r, ref_r)
+    assert np.array_equal(compose(A, B), ref_c) and np.array_equal(relative(A, B), ref_r)
+    assert compose(A[0], B[0]).shape == (3,) and compose(A[0], B[0]).dtype == np.float64
