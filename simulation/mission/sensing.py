@@ -70,8 +70,20 @@ def sense(m, force: bool = False) -> None:
 
 def refresh_known(m) -> None:
     """Take the mapper's grid as the known map, drop what was derived from the old one and
-    have the leader's planner look at it."""
-    m.known = m.mapper.grid()
+    have the leader's planner look at it. Most refreshes change no cell's class (the log-odds
+    move inside their classes): then the known map stays the same object, with its distance
+    field and remembered lines of sight, which are the same numbers."""
+    new = m.mapper.grid()
+    old = m.known
+    if (
+        old is not None
+        and old.resolution == new.resolution
+        and old.origin == new.origin
+        and np.array_equal(old.data, new.data)
+    ):
+        m._replan_check = True
+        return
+    m.known = new
     m._known_dist = None
     m._los = known_los(m)
     m._replan_check = True
