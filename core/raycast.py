@@ -402,7 +402,7 @@ def _segment_clearance(occ, resolution, o3, a, b, margin_m) -> float:
     Only cells within ``margin_m`` of the segment's bounding box are examined, so the answer is exact
     below ``margin_m`` and ``inf`` beyond it. The segment is assumed not to touch an occupied cell.
     The window is scanned by a compiled kernel with the same operations per cell as
-    :func:`segment_clearance_numpy` (``hypot`` is the C library's in both).
+    the array formulation it replaced (kept in its test; ``hypot`` is the C library's in both).
     """
     ga = np.array(_to_grid_frame(a, None, o3, resolution)[:2])
     gb = np.array(_to_grid_frame(b, None, o3, resolution)[:2])
@@ -443,37 +443,3 @@ def _window_clearance(occ, r0, r1, c0, c1, ax, ay, bx, by, dx, dy, dd):
                     t = min(max(((px - ax) * dx + (py - ay) * dy) / dd, 0.0), 1.0)
                 best = min(best, math.hypot(px - (ax + t * dx), py - (ay + t * dy)))
     return best
-
-
-def segment_clearance_numpy(occ, resolution, o3, a, b, margin_m) -> float:
-    """The array formulation of :func:`_segment_clearance` (the reference of its test)."""
-    ga = np.array(_to_grid_frame(a, None, o3, resolution)[:2])
-    gb = np.array(_to_grid_frame(b, None, o3, resolution)[:2])
-    h, w = occ.shape
-    pad = margin_m / resolution + 1.0
-    c0, r0 = np.floor(np.minimum(ga, gb) - pad).astype(int)
-    c1, r1 = np.floor(np.maximum(ga, gb) + pad).astype(int) + 1
-    r0, c0 = max(r0, 0), max(c0, 0)
-    r1, c1 = min(r1, h), min(c1, w)
-    if r0 >= r1 or c0 >= c1:
-        return math.inf
-    rows, cols = np.nonzero(occ[r0:r1, c0:c1])
-    if rows.size == 0:
-        return math.inf
-    x0, y0 = (cols + c0).astype(float), (rows + r0).astype(float)  # lower-left corners, cells
-    # distance from a point to the square [x0, x0+1] x [y0, y0+1]
-    best = np.full(rows.shape, np.inf)
-    for p in (ga, gb):
-        ex = np.maximum(np.maximum(x0 - p[0], p[0] - (x0 + 1)), 0.0)
-        ey = np.maximum(np.maximum(y0 - p[1], p[1] - (y0 + 1)), 0.0)
-        best = np.minimum(best, np.hypot(ex, ey))
-    d = gb - ga
-    dd = float(d @ d)
-    for cx, cy in ((0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)):
-        px, py = x0 + cx, y0 + cy
-        if dd > 0:
-            t = np.clip(((px - ga[0]) * d[0] + (py - ga[1]) * d[1]) / dd, 0.0, 1.0)
-        else:
-            t = np.zeros_like(px)
-        best = np.minimum(best, np.hypot(px - (ga[0] + t * d[0]), py - (ga[1] + t * d[1])))
-    return float(best.min()) * resolution

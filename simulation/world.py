@@ -28,7 +28,8 @@ def _disc_hits_occupied(occ, gx, gy, rc):
     """A disc of centre ``(gx, gy)`` and radius ``rc`` (cell units, cell ``(r, c)`` spans
     ``[c, c+1) x [r, r+1)``) overlaps an occupied cell of ``occ`` or leaves the grid: the
     squared distance from the centre to the closest point of each occupied square in the disc's
-    window against ``rc**2``, the same comparisons as :func:`disc_hits_occupied_numpy`."""
+    window against ``rc**2``, the same comparisons as the array formulation it replaced (kept
+    in its test)."""
     h, w = occ.shape
     if gx - rc < 0 or gy - rc < 0 or gx + rc > w or gy + rc > h:
         return True
@@ -44,23 +45,6 @@ def _disc_hits_occupied(occ, gx, gy, rc):
                 if ex * ex + ey * ey < rr:
                     return True
     return False
-
-
-def disc_hits_occupied_numpy(occ, gx: float, gy: float, rc: float) -> bool:
-    """The array formulation of :func:`_disc_hits_occupied` (the reference of its test)."""
-    h, w = occ.shape
-    if gx - rc < 0 or gy - rc < 0 or gx + rc > w or gy + rc > h:
-        return True
-    c0, c1 = int(math.floor(gx - rc)), int(math.floor(gx + rc)) + 1
-    r0, r1 = int(math.floor(gy - rc)), int(math.floor(gy + rc)) + 1
-    r0, c0, r1, c1 = max(r0, 0), max(c0, 0), min(r1, h), min(c1, w)
-    rows, cols = np.nonzero(occ[r0:r1, c0:c1])
-    if rows.size == 0:
-        return False
-    # closest point of each occupied square to the centre
-    ex = np.maximum(np.maximum(cols + c0 - gx, gx - (cols + c0 + 1)), 0.0)
-    ey = np.maximum(np.maximum(rows + r0 - gy, gy - (rows + r0 + 1)), 0.0)
-    return bool((ex * ex + ey * ey < rc * rc).any())
 
 
 DISC_MODES = ("bounce", "waypoints")

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from chainscout.core.raycast import ray_circle_ranges
+from chainscout.core.raycast import _to_grid_frame, ray_circle_ranges
 
 
 def test_ray_circle_ranges_known_values():
@@ -43,8 +43,42 @@ def test_ray_circle_ranges_match_brute_force_sampling():
     assert hit.sum() > 10
 
 
+def _segment_clearance_numpy(occ, resolution, o3, a, b, margin_m) -> float:
+    """The array formulation the compiled ``_segment_clearance`` replaced (its reference)."""
+    ga = np.array(_to_grid_frame(a, None, o3, resolution)[:2])
+    gb = np.array(_to_grid_frame(b, None, o3, resolution)[:2])
+    h, w = occ.shape
+    pad = margin_m / resolution + 1.0
+    c0, r0 = np.floor(np.minimum(ga, gb) - pad).astype(int)
+    c1, r1 = np.floor(np.maximum(ga, gb) + pad).astype(int) + 1
+    r0, c0 = max(r0, 0), max(c0, 0)
+    r1, c1 = min(r1, h), min(c1, w)
+    if r0 >= r1 or c0 >= c1:
+        return math.inf
+    rows, cols = np.nonzero(occ[r0:r1, c0:c1])
+    if rows.size == 0:
+        return math.inf
+    x0, y0 = (cols + c0).astype(float), (rows + r0).astype(float)  # lower-left corners, cells
+    # distance from a point to the square [x0, x0+1] x [y0, y0+1]
+    best = np.full(rows.shape, np.inf)
+    for p in (ga, gb):
+        ex = np.maximum(np.maximum(x0 - p[0], p[0] - (x0 + 1)), 0.0)
+        ey = np.maximum(np.maximum(y0 - p[1], p[1] - (y0 + 1)), 0.0)
+        best = np.minimum(best, np.hypot(ex, ey))
+    d = gb - ga
+    dd = float(d @ d)
+    for cx, cy in ((0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)):
+        px, py = x0 + cx, y0 + cy
+        if dd > 0:
+            t = np.clip(((px - ga[0]) * d[0] + (py - ga[1]) * d[1]) / dd, 0.0, 1.0)
+        else:
+            t = np.zeros_like(px)
+        best = np.minimum(best, np.hypot(px - (ga[0] + t * d[0]), py - (ga[1] + t * d[1])))
+    return float(best.min()) * resolution
+
+
 def test_compiled_segment_clearance_is_bit_identical_to_the_array_formulation():
-    from chainscout.core.raycast import _segment_clearance, segment_clearance_numpy
+    from chainscout.core.raycast import _segment_clearance
 
     rng = np.random.default_rng(17)
     occ = rng.random((60, 80)) < 0.08
@@ -55,7 +89,7 @@ def test_compiled_segment_clearance_is_bit_identical_to_the_array_formulation():
         a = rng.uniform(-1.0, 9.0, 2)
         b = a + rng.normal(0.0, 1.5, 2) if rng.random() < 0.9 else a.copy()
         margin = float(rng.choice([0.05, 0.2, 0.6]))
-        ref = segment_clearance_numpy(occ, res, o3, a, b, margin)
+        ref = _segment_clearance_numpy(occ, res, o3, a, b, margin)
         new = _segment_clearance(occ, res, o3, a, b, margin)
         assert new == ref or (math.isinf(new) and math.isinf(ref))
         finite += math.isfinite(ref)

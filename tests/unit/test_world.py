@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -69,9 +71,26 @@ def test_bad_discs_raise():
         World(_grid(), [], 0.2, [DiscParams(0.3, 1.0, (3.05, 2.0))])  # inside the wall
 
 
+def _disc_hits_occupied_numpy(occ, gx: float, gy: float, rc: float) -> bool:
+    """The array formulation the compiled ``_disc_hits_occupied`` replaced (its reference)."""
+    h, w = occ.shape
+    if gx - rc < 0 or gy - rc < 0 or gx + rc > w or gy + rc > h:
+        return True
+    c0, c1 = int(math.floor(gx - rc)), int(math.floor(gx + rc)) + 1
+    r0, r1 = int(math.floor(gy - rc)), int(math.floor(gy + rc)) + 1
+    r0, c0, r1, c1 = max(r0, 0), max(c0, 0), min(r1, h), min(c1, w)
+    rows, cols = np.nonzero(occ[r0:r1, c0:c1])
+    if rows.size == 0:
+        return False
+    # closest point of each occupied square to the centre
+    ex = np.maximum(np.maximum(cols + c0 - gx, gx - (cols + c0 + 1)), 0.0)
+    ey = np.maximum(np.maximum(rows + r0 - gy, gy - (rows + r0 + 1)), 0.0)
+    return bool((ex * ex + ey * ey < rc * rc).any())
+
+
 def test_compiled_disc_check_matches_the_array_formulation():
     # random map, centres on and off cell edges, inside and leaving the grid, several radii
-    from chainscout.simulation.world import _disc_hits_occupied, disc_hits_occupied_numpy
+    from chainscout.simulation.world import _disc_hits_occupied
 
     rng = np.random.default_rng(11)
     occ = rng.random((30, 40)) < 0.3
@@ -81,7 +100,7 @@ def test_compiled_disc_check_matches_the_array_formulation():
         if rng.random() < 0.2:
             gx, gy = float(round(gx)), float(round(gy))
         rc = float(rng.choice([0.3, 0.5, 0.75, 1.0, 1.6, 2.5]))
-        ref = disc_hits_occupied_numpy(occ, gx, gy, rc)
+        ref = _disc_hits_occupied_numpy(occ, gx, gy, rc)
         assert _disc_hits_occupied(occ, gx, gy, rc) == ref
         hits += ref
     assert 500 < hits < 3900  # both answers are exercised
