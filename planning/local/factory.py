@@ -158,9 +158,11 @@ def _improved(limits=None, critics=None, **overrides) -> ImprovedDWA:
     return ImprovedDWA(_params(ImprovedDWAParams, limits, overrides), critics=critics)
 
 
-def _nmpc(limits=None, critics=None, **overrides) -> NMPCController:
+def _nmpc(limits=None, critics=None, problem_of=None, **overrides) -> NMPCController:
     params = _params(NMPCParams, limits, overrides)
-    return NMPCController(params, critics=critics, fallback=nmpc_fallback(params))
+    return NMPCController(
+        params, critics=critics, fallback=nmpc_fallback(params), problem_of=problem_of
+    )
 
 
 def _pursuit(limits=None, critics=None, robot_radius=None, **overrides) -> PurePursuit:

@@ -305,6 +305,11 @@ class NMPCController(GuardedController):
         and stuck handling; :func:`planning.local.factory.make_controller` gives the improved
         DWA with the same weights. None: a failed step brakes (``"safe-stop"``) and a cold
         start holds the current command.
+    problem_of : NMPCController, optional
+        Share this controller's built problem (its solvers, compiled or not, and their layout)
+        instead of building another: a team of robots with the same parameters and critics
+        builds each variant once. Raises ``ValueError`` when the parameters or the critics
+        differ. Each controller keeps its own warm start, fallback and stuck monitor.
     """
 
     name = "mpc"
@@ -312,7 +317,13 @@ class NMPCController(GuardedController):
     inject_failure = False
     """Fault injection: while True every solve reports failure (the fallback answers)."""
 
-    def __init__(self, params: NMPCParams | None = None, critics=None, fallback=None):
+    def __init__(
+        self,
+        params: NMPCParams | None = None,
+        critics=None,
+        fallback=None,
+        problem_of: NMPCController | None = None,
+    ):
         import casadi as ca
 
         self.params = NMPCParams() if params is None else params
@@ -334,12 +345,45 @@ class NMPCController(GuardedController):
         # cost terms are reported in the improved DWA's exact form (comparable across the
         # controllers); a custom cost reports its own terms
         self._report_critics = self.params.critics() if critics is None else self.critics
-        self._solvers: dict[bool, object] = {}
-        self.compile_reports: dict = {}
-        """How each problem variant (key: with the path term) was built: a
-        :class:`planning.local.codegen.CompileReport`."""
-        self._build(with_path=False)  # the path variant is built on first use
+        if problem_of is not None:
+            self._share(problem_of)
+        else:
+            self._solvers: dict[bool, object] = {}
+            self.compile_reports: dict = {}
+            """How each problem variant (key: with the path term) was built: a
+            :class:`planning.local.codegen.CompileReport`."""
+            self._build(with_path=False)  # the path variant on first use or by :meth:`prepare`
         self.reset()
+
+    # the problem's layout: the same for both variants, set by _build, shared with problem_of
+    _LAYOUT = (
+        "_lbx", "_ubx", "_lbg", "_ubg", "_nz", "_N", "_m",
+        "_z_idx", "_u_idx", "_s_idx", "_n_x", "_bounds",
+    )  # fmt: skip
+
+    def _share(self, other: NMPCController) -> None:
+        if not isinstance(other, NMPCController):
+            raise ValueError(f"problem_of must be an NMPCController, got {type(other).__name__}")
+        same_critics = [(type(c), c.spec()) for c in self.critics] == [
+            (type(c), c.spec()) for c in other.critics
+        ]
+        if other.params != self.params or not same_critics:
+            raise ValueError(
+                "problem_of: that controller solves another problem "
+                "(its parameters or critics differ)"
+            )
+        # the dicts themselves are shared: a variant either controller builds serves both
+        self._solvers = other._solvers
+        self.compile_reports = other.compile_reports
+        for name in self._LAYOUT:
+            setattr(self, name, getattr(other, name))
+
+    def prepare(self) -> None:
+        """Build every problem variant now (the path variant is otherwise built on its first
+        step, which then takes the build's time: about half a second)."""
+        for with_path in (False, True):
+            if with_path not in self._solvers:
+                self._build(with_path=with_path)
 
     # -- problem -----------------------------------------------------------------------------------
     def _build(self, with_path: bool) -> None:

@@ -70,6 +70,7 @@ from chainscout.simulation.mission.constants import (
 from chainscout.simulation.mission.controllers import (
     crop_points,
     make_local_controller,
+    make_team_controllers,
     path_window,
     pursue,
     trail_virtual,
@@ -98,6 +99,7 @@ __all__ = [
     "clearance_with_border",
     "crop_points",
     "make_local_controller",
+    "make_team_controllers",
     "path_window",
     "place_convoy",
     "pursue",

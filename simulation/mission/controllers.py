@@ -165,7 +165,9 @@ def path_window(
     return np.vstack([seg[:-1:step], seg[-1:]])
 
 
-def make_local_controller(sc: Scenario, dt: float, goal_tolerance: float, name: str | None = None):
+def make_local_controller(
+    sc: Scenario, dt: float, goal_tolerance: float, name: str | None = None, like=None
+):
     """A local controller tuned for the mission's narrow passages, from the scenario.
 
     The body radius it protects is ``team.radius + team.safety_margin``; its tuning is the
@@ -183,6 +185,9 @@ def make_local_controller(sc: Scenario, dt: float, goal_tolerance: float, name: 
         the exploration planner recognises arrival.
     name : str, optional
         ``dwa``, ``dwa-classic`` or ``mpc`` (default ``control.local``).
+    like : LocalController, optional
+        A controller made by this function from the same scenario: an NMPC shares its built
+        problem (``problem_of``) instead of building its own; other controllers ignore it.
     """
     from chainscout.planning.local import make_controller
 
@@ -197,4 +202,17 @@ def make_local_controller(sc: Scenario, dt: float, goal_tolerance: float, name: 
     }
     if c.critics is not None:
         kw["critics"] = [spec.as_dict() for spec in c.critics]
+    if name == "mpc" and like is not None:
+        kw["problem_of"] = like
     return make_controller(name, sc.team.limits(), **kw)
+
+
+def make_team_controllers(sc: Scenario, n: int, dt: float, goal_tolerance: float) -> list:
+    """One local controller per robot (:func:`make_local_controller`), ready to run: NMPCs
+    share one built problem and have both its variants built before the first step."""
+    first = make_local_controller(sc, dt, goal_tolerance)
+    if hasattr(first, "prepare"):
+        first.prepare()
+    return [first] + [
+        make_local_controller(sc, dt, goal_tolerance, like=first) for _ in range(n - 1)
+    ]

@@ -12,7 +12,7 @@ from chainscout.core.errors import ConfigError, PlanningError
 from chainscout.core.grid import OccupancyGrid
 from chainscout.core.types import Pose2D, State
 from chainscout.formation.chain import ChainSupervisor
-from chainscout.simulation.mission.controllers import make_local_controller
+from chainscout.simulation.mission.controllers import make_team_controllers
 from chainscout.simulation.scenario import Scenario, TeamConfig, map_file_path
 
 
@@ -319,7 +319,7 @@ def build(m) -> None:
     m.planner = make_planner(sc, grid, m.route)
     c = sc.control
     tol = min(c.goal_tolerance, c.goal_tolerance_cells * grid.resolution)
-    m.local = [make_local_controller(sc, m.dt_control, tol) for _ in range(m.n)]
+    m.local = make_team_controllers(sc, m.n, m.dt_control, tol)
     m.followers = [make_follower(sc.control.follower, m.limits) for _ in range(m.n)]
     m.offset = FormationOffset(sc.team.spacing, math.pi)
     m.chain = ChainSupervisor(m.n, sc.chain)

@@ -67,3 +67,27 @@ def test_crop_points_keeps_the_first_point_of_each_voxel_as_before():
             assert np.array_equal(out, _crop_reference(pts, xy, 4.0, voxel))
             kept += len(out)
     assert kept > 10000
+
+
+def test_a_team_of_nmpcs_shares_one_problem_and_drives_as_with_one_each():
+    from chainscout.simulation.mission import Mission, make_local_controller
+
+    def run(own: bool):
+        m = Mission("demo", controller="mpc", seed=3, record_frames=False)
+        m.reset()
+        if own:
+            tol = m.local[0].params.goal_tolerance
+            m.local = [make_local_controller(m.scenario, m.dt_control, tol) for _ in range(m.n)]
+        else:
+            first = m.local[0]
+            assert all(c._solvers is first._solvers for c in m.local)
+            assert set(first._solvers) == {False, True}  # both variants before the first step
+        poses = []
+        for _ in range(40):
+            m.step()
+            poses.append(m.true_poses().copy())
+        return np.array(poses)
+
+    shared, own = run(False), run(True)
+    assert np.ptp(shared[:, :, :2], axis=0).max() > 0.3  # the team moved
+    np.testing.assert_array_equal(shared, own)

@@ -212,6 +212,41 @@ def test_problem_built_once_per_variant_and_runs_are_reproducible(monkeypatch):
     np.testing.assert_array_equal(_closed_loop_commands(fresh, 4, path), with_path)
 
 
+def test_controllers_share_one_built_problem_and_keep_their_own_state(monkeypatch):
+    import casadi
+
+    built = []
+    real = casadi.nlpsol
+    monkeypatch.setattr(casadi, "nlpsol", lambda *a, **k: built.append(a[0]) or real(*a, **k))
+    a = make_controller("mpc", LIM, horizon=10, stuck=None)
+    a.prepare()  # both variants, before any step
+    assert set(built) == {"nmpc", "nmpc_path"}
+    n_built = len(built)
+    b = make_controller("mpc", LIM, horizon=10, stuck=None, problem_of=a)
+    c = make_controller("mpc", LIM, horizon=10, stuck=None, problem_of=b)
+    assert len(built) == n_built  # no new build
+    assert b._solvers is a._solvers and c.compile_reports is a.compile_reports
+    path = [[0.0, 0.0], [2.0, 1.0], [4.0, 0.0]]
+    # interleaved steps of three controllers on one problem: each gets what a controller with
+    # a problem of its own gets (warm starts stay per controller)
+    alone = _closed_loop_commands(make_controller("mpc", LIM, horizon=10, stuck=None), 5, path)
+    runs = [_closed_loop_commands(x, 5, path) for x in (a, b, c)]
+    for r in runs:
+        np.testing.assert_array_equal(r, alone)
+    assert len(built) == n_built + 2  # only the `alone` controller built anything
+
+
+def test_sharing_a_problem_needs_the_same_parameters_and_critics():
+    a = make_controller("mpc", LIM, horizon=10, stuck=None)
+    with pytest.raises(ValueError, match="another problem"):
+        make_controller("mpc", LIM, horizon=12, stuck=None, problem_of=a)
+    crit = [{"name": "goal", "weight": 1.0}, {"name": "speed", "weight": 0.1}]
+    with pytest.raises(ValueError, match="another problem"):
+        make_controller("mpc", LIM, horizon=10, stuck=None, critics=crit, problem_of=a)
+    with pytest.raises(ValueError, match="must be an NMPCController"):
+        make_controller("mpc", LIM, horizon=10, stuck=None, problem_of=object())
+
+
 def test_solver_exception_is_reported_not_raised():
     c = make_controller("mpc", LIM, horizon=10, stuck=None)
 
