@@ -7,6 +7,8 @@ step over a fixed stretch of simulated time (or until the mission ends); the end
 products (coverage, fusion) and the outputs are not part of the loop. Rows:
 
 - ``realtime_factor``: simulated seconds / wall seconds of the stepping.
+- ``realtime_factor_same_stretch`` against ``dwa``: each other controller's real-time factor
+  and the improved DWA's over the same first simulated seconds (as long as the shorter run).
 - ``step_ms`` against ``ir-sim``: our mean ``Mission.step`` (world, scans every
   ``lidar.every_steps``, mapping, planning, control, EKF, chain) against ir-sim's ``env.step``
   on the same world, replaying the commands our robots took and the discs' velocities. The
@@ -172,6 +174,34 @@ def time_world_and_scans(m, cmds) -> np.ndarray:
     return out
 
 
+def same_stretch_rows(result, stepped: dict) -> list[dict]:
+    """``realtime_factor_same_stretch`` of each controller against the improved DWA's over the
+    same simulated stretch: the first steps of the DWA's mission, as many as the other ran (the
+    cases run for different spans, and a mission that has ended costs less per step)."""
+    if "dwa" not in stepped:
+        return []
+    ref, dt = stepped["dwa"]
+    rows = []
+    for controller, (walls, _) in stepped.items():
+        if controller == "dwa" or len(walls) == 0:
+            continue
+        k = min(len(walls), len(ref))
+        ours, peer = k * dt / float(walls[:k].sum()), k * dt / float(ref[:k].sum())
+        rows.append(
+            result(
+                controller,
+                "realtime_factor_same_stretch",
+                ours,
+                "x",
+                "dwa",
+                peer,
+                simulated_s=k * dt,
+                steps=k,
+            )  # fmt: skip
+        )
+    return rows
+
+
 def _peer_row(result, case, ours_s, peer_s, skipped, **extra):
     ours = 1000.0 * float(np.mean(ours_s))
     if skipped:
@@ -201,11 +231,13 @@ def run(args) -> list[dict]:
         peer_version = version("ir-sim")
     rows = []
     replay = None
+    stepped = {}
     for controller, sim_s in CASES:
         horizon = QUICK_S if args.quick else sim_s
         m = Mission(args.scenario, controller=controller, seed=args.seed, record_frames=False)
         m.reset()
         walls, cmds, disc_vel = run_mission(m, horizon)
+        stepped[controller] = (walls, m.dt)
         wall = float(walls.sum())
         rows.append(
             result(
@@ -231,6 +263,7 @@ def run(args) -> list[dict]:
         rows.append(_peer_row(result, controller, walls, peer, skipped, **extra))
         if replay is None or controller == SCALING_CONTROLLER:
             replay = (controller, cmds, peer)
+    rows += same_stretch_rows(result, stepped)
     controller, cmds, peer = replay
     m = Mission(args.scenario, controller=controller, seed=args.seed, record_frames=False)
     m.reset()

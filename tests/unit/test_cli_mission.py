@@ -117,6 +117,14 @@ def test_bench_mission_quick(capsys):
     for r in rtf:
         assert r["value"] > 0 and r["robots"] == 5
         assert r["simulated_s"] == pytest.approx(3.0)
+    same = {r["case"]: r for r in rows if r["metric"] == "realtime_factor_same_stretch"}
+    assert list(same) == ["dwa-classic", "mpc"]
+    for case, r in same.items():
+        # both runs span 3 s here: the realtime factors of the two full runs
+        rt = {x["case"]: x["value"] for x in rtf}
+        assert r["peer"] == "dwa" and r["steps"] == 30
+        assert r["value"] == pytest.approx(rt[case]) and r["peer_value"] == pytest.approx(rt["dwa"])
+        assert r["ratio"] == pytest.approx(rt[case] / rt["dwa"])
     peer = {r["case"]: r for r in rows if r["metric"] == "step_ms"}
     assert list(peer) == ["dwa", "dwa-classic", "mpc", "world+scans"]
     for case, r in peer.items():
