@@ -664,11 +664,12 @@ class ControlConfig:
     critics : tuple of CriticSpec or None
         Critics by name for the local controller, passed to it as ``critics`` only when given.
     obstacles : str
-        What the local controllers are told of moving discs: ``scan`` (their LiDAR returns, as
-        points like the walls'), ``tracked`` (each robot tracks what its own scans show that the
-        known map does not explain, :mod:`chainscout.estimation.tracking`, and its controllers
-        get the confirmed tracks as moving discs; the returns the tracks explain stay out of
-        the static points and the map) or ``truth`` (the discs' true centres and velocities,
+        What the local controllers are told of moving discs: ``tracked`` (the default: each
+        robot tracks what its own scans show that the known map does not explain,
+        :mod:`chainscout.estimation.tracking`, and its controllers get the confirmed tracks as
+        moving discs, predicted over time; the returns the tracks explain stay out of the
+        static points and the map), ``scan`` (their LiDAR returns, as points like the walls':
+        a disc is then judged standing, and passive safety does not cover it) or ``truth`` (the discs' true centres and velocities,
         the ablation of perfect tracking; their returns then also stay out of the map, as
         teammates' do).
     track_sigmas : float
@@ -730,7 +731,7 @@ class ControlConfig:
     mpc: MPCTuning = field(default_factory=MPCTuning)
     pursuit: PursuitTuning = field(default_factory=PursuitTuning)
     critics: tuple[CriticSpec, ...] | None = None
-    obstacles: str = "scan"
+    obstacles: str = "tracked"
     track_sigmas: float = 2.0
     track_return_margin: float = 0.1
     track_static_speed: float = 0.05

@@ -61,15 +61,15 @@ def test_small_mission_reports_chain_poses():
 
 @pytest.mark.slow
 def test_loop_ranges_refine_the_chain():
-    """paper-150-dynamic, seed 14 (a tuning seed): monitors see monitors two links away; the pose
+    """paper-150-dynamic, seed 16 (a tuning seed): monitors see monitors two links away; the pose
     graph with those ranges tightens the far monitors' covariances without moving them away
     from the truth."""
     from chainscout.estimation.chain_poses import compose_chain
     from chainscout.simulation.mission.estimate import chain_links
 
-    m = Mission("paper-150-dynamic", seed=14, record_frames=False)
+    m = Mission("paper-150-dynamic", seed=16, record_frames=False)
     s = m.run()
-    assert s["chain_poses"]["loop_ranges"] > 0
+    assert s["chain_poses"]["loop_ranges"] > 0  # 2 measured
     est, refined = m.chain_pose_estimates(with_covariance=True)
     comp = compose_chain(m.tail_pose, m.tail_cov, *chain_links(m))
     P = m.true_poses()

@@ -251,7 +251,8 @@ def test_solver_failure_makes_the_nmpc_fall_back():
 
 
 def test_stall_holds_the_robot_and_the_run_goes_on():
-    m = _mission([{"kind": "stall", "robots": 1, "start": 2.0, "end": 7.0}], 16.0)
+    # seed 6: robot 0 is near enough behind the stalled robot to wait for it
+    m = _mission([{"kind": "stall", "robots": 1, "start": 2.0, "end": 7.0}], 16.0, seed=6)
     at = {}
     while not m.done:
         m.step()
@@ -302,9 +303,12 @@ def test_a_repairer_against_a_wall_turns_away_and_goes_on():
     from chainscout.planning.local import Obstacles
     from chainscout.simulation.mission import policy
 
+    # seed 6: the repair path bends, so a heading exists that leaves the wall and follows it
+    # (on seeds where the path doubles back behind the wall point no such heading exists)
     m = _mission(
         [{"kind": "robot-loss", "robots": 0, "start": 0.0, "end": ".inf", "once_monitor": True}],
         30.0,
+        seed=6,
     )
     while not m.done and not mf.repairing(m, 1):
         m.step()

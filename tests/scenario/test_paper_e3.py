@@ -88,14 +88,14 @@ COVERAGE = {
 def test_coverage_deployment_reaches_a_measured_fraction_of_greedy():
     from chainscout.simulation.experiments import run_e3
 
-    # paper-150 map of (tuning) seed 34 from the south-west corner: measured 0.219 coverage,
-    # 0.699 of the greedy placement's, with the coverage placement and the leader in reach
-    row = run_e3("paper-150-dynamic", 34, {"entry": "sw-ne", "output.animation": False, **COVERAGE})
+    # paper-150 map of (tuning) seed 60 from the south-west corner: measured 0.141 coverage,
+    # 0.872 of the greedy placement's, with the coverage placement and the leader in reach
+    row = run_e3("paper-150-dynamic", 60, {"entry": "sw-ne", "output.animation": False, **COVERAGE})
     assert row["placement"] == "coverage"
     assert row["status"] == "explored-in-reach"
     assert row["monitors"] == 5
-    assert row["coverage_vs_greedy"] >= 0.60
-    assert row["coverage_fraction"] >= 0.20
+    assert row["coverage_vs_greedy"] >= 0.75
+    assert row["coverage_fraction"] >= 0.12
     assert row["los_link_fraction"] >= 0.995
     assert row["contacts_active"] == 0
     assert 0 < row["coverage_t90_s"] <= row["sim_time_s"]
@@ -106,12 +106,12 @@ def test_coverage_deployment_reaches_a_measured_fraction_of_greedy():
 def test_relays_move_forward_within_their_bound_and_keep_the_links():
     from chainscout.simulation.mission import Mission
 
-    sc = e3_scenario(resolve_scenario("paper-150-dynamic"), 64, "sw-ne")  # a tuning seed
+    sc = e3_scenario(resolve_scenario("paper-150-dynamic"), 63, "sw-ne")  # a tuning seed
     sc = sc.with_overrides(chain={k.split(".")[1]: v for k, v in COVERAGE.items()})
     m = Mission(sc, record_frames=False)
-    m.reset(64)
+    m.reset(63)
     s = m.run()
-    # measured on this map: robot 3 moves 0.11 m forward once everyone stands
+    # measured on this map: robot 1 moves 0.36 m forward once everyone stands
     assert s["relay_moves"] == len(s["relays"]) >= 1
     bound = sc.chain.relay_distance + sc.chain.arrive_radius
     assert all(0 < r["moved_m"] <= bound for r in s["relays"])

@@ -68,4 +68,4 @@ def test_tracked_mode_validated():
     with pytest.raises(ConfigError, match="control.track_sigmas"):
         resolve_scenario("demo").with_overrides(control={"track_sigmas": -1.0})
     with pytest.raises(ConfigError, match="point_memory"):
-        resolve_scenario("demo").with_overrides(control={"point_memory": True})
+        resolve_scenario("demo").with_overrides(control={"obstacles": "scan", "point_memory": True})
