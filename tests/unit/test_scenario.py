@@ -60,7 +60,10 @@ def test_values_are_converted(tmp_path):
             "dynamic: {count: 1, placement: route}\nexploration: {mode: goal-unknown}",
             "exploration.mode: a static plan",
         ),
-        ("control: {obstacles: scan, point_memory: true}", "control.point_memory: needs control.obstacles: truth"),
+        (
+            "control: {obstacles: scan, point_memory: true}",
+            "control.point_memory: needs control.obstacles: truth",
+        ),
         ("dynamic: {behaviour: polite}", "dynamic.behaviour: must be one of"),
         ("lidar: {max_range: -1}", "lidar.max_range: must be > 0"),
         ("control: {local: pid}", "control.local: must be one of"),
