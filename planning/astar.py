@@ -30,7 +30,9 @@ import math
 import time
 
 import numpy as np
-from numba import njit
+from llvmlite import ir as llvm_ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 from chainscout.core.errors import GoalOccupied, NoPathFound, OutsideMap, StartOccupied
 from chainscout.core.grid import OccupancyGrid
@@ -524,6 +526,319 @@ def _jps_query(occ, lo, start, goal, res, ox, oy, pas, fbuf, ibuf, gen, build=Tr
     return 1, expanded, n_straight + 1.4142135623730951 * n_diag, cells, pts
 
 
+# ------------------------------------------------------------------------------------------------
+# word-parallel straight scans (passability kept as bit rows and bit columns)
+# ------------------------------------------------------------------------------------------------
+# A straight jump reads one cell per step along a row or a column until a cell is blocked, is the
+# goal, or has a forced neighbour. On a map that is mostly open (the optimistic map of an explorer,
+# unknown cells free) the scans run for hundreds of cells, and a diagonal jump starts two of them
+# at every step, so the scans are nearly all of a search's time. With the padded passability also
+# held as 64-cell words, one word per row segment (``bits[R * nw + C // 64]``, bit ``C % 64``) and
+# one per column segment (``bits[(H + 2) * nw + C * nh + R // 64]``, bit ``R % 64``), a scan tests
+# 64 cells per step for the same stop rule: the first cell past the start that is blocked, is the
+# goal, or has a side cell open whose predecessor along the scan is blocked. The jump points, hence
+# the search and its path, are the same; the owner of the passability keeps the words current.
+
+_U0 = np.uint64(0)
+_U1 = np.uint64(1)
+_U63 = np.uint64(63)
+_UALL = np.uint64(0xFFFFFFFFFFFFFFFF)
+
+
+@intrinsic
+def _ctz(typingctx, x):
+    """Trailing zero bits of a non-zero uint64 (LLVM ``cttz``)."""
+    if x != types.uint64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.cttz(args[0], llvm_ir.Constant(llvm_ir.IntType(1), 1))
+
+    return types.int64(types.uint64), codegen
+
+
+@intrinsic
+def _clz(typingctx, x):
+    """Leading zero bits of a non-zero uint64 (LLVM ``ctlz``)."""
+    if x != types.uint64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.ctlz(args[0], llvm_ir.Constant(llvm_ir.IntType(1), 1))
+
+    return types.int64(types.uint64), codegen
+
+
+def pas_bits_size(rows: int, cols: int) -> int:
+    """Length of the uint64 word array holding the bit rows and bit columns of the padded
+    passability of a ``rows x cols`` grid (see :func:`_put_pas`)."""
+    nw = (cols + 2 + 63) >> 6
+    nh = (rows + 2 + 63) >> 6
+    return (rows + 2) * nw + (cols + 2) * nh
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _put_pas(pas, bits, w, h2, k, v):
+    """``pas[k] = v`` (0/1, padded flat index ``k``, row stride ``w``, ``h2`` padded rows) and
+    the same bit in the row and column words."""
+    pas[k] = v
+    nw = (w + 63) >> 6
+    nh = (h2 + 63) >> 6
+    r = k // w
+    c = k - r * w
+    i = r * nw + (c >> 6)
+    j = h2 * nw + c * nh + (r >> 6)
+    mr = _U1 << np.uint64(c & 63)
+    mc = _U1 << np.uint64(r & 63)
+    if v:
+        bits[i] |= mr
+        bits[j] |= mc
+    else:
+        bits[i] &= ~mr
+        bits[j] &= ~mc
+
+
+@njit(cache=True, error_model="numpy")
+def _bits_of(pas, bits, h2, w):
+    """All row and column words from the padded passability ``pas`` (``h2`` rows, stride ``w``)."""
+    nw = (w + 63) >> 6
+    nh = (h2 + 63) >> 6
+    bits[:] = 0
+    cb = h2 * nw
+    for r in range(h2):
+        for c in range(w):
+            if pas[r * w + c]:
+                bits[r * nw + (c >> 6)] |= _U1 << np.uint64(c & 63)
+                bits[cb + c * nh + (r >> 6)] |= _U1 << np.uint64(r & 63)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _line_fwd(bits, line, sa, sb, x0, gx):
+    """First position past ``x0`` (increasing) on the bit line starting at word ``line`` that is
+    blocked, is ``gx`` or has a forced neighbour on the side lines ``sa``/``sb``; -1 if blocked."""
+    k = (x0 + 1) >> 6
+    keep = _UALL << np.uint64((x0 + 1) & 63)
+    ca = _U0
+    cb = _U0
+    if k > 0:
+        ca = bits[sa + k - 1] >> _U63
+        cb = bits[sb + k - 1] >> _U63
+    while True:
+        lw = bits[line + k]
+        aw = bits[sa + k]
+        bw = bits[sb + k]
+        stop = ~lw | (aw & ~((aw << _U1) | ca)) | (bw & ~((bw << _U1) | cb))
+        if (gx >> 6) == k:
+            stop |= _U1 << np.uint64(gx & 63)
+        stop &= keep
+        if stop != _U0:
+            b = _ctz(stop)
+            if (lw >> np.uint64(b)) & _U1:
+                return (k << 6) + b
+            return -1
+        keep = _UALL
+        ca = aw >> _U63
+        cb = bw >> _U63
+        k += 1
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _line_bwd(bits, line, sa, sb, x0, gx, nwords):
+    """:func:`_line_fwd` towards decreasing positions (lines of ``nwords`` words)."""
+    k = (x0 - 1) >> 6
+    keep = _UALL >> np.uint64(63 - ((x0 - 1) & 63))
+    ca = _U0
+    cb = _U0
+    if k + 1 < nwords:
+        ca = bits[sa + k + 1] << _U63
+        cb = bits[sb + k + 1] << _U63
+    while True:
+        lw = bits[line + k]
+        aw = bits[sa + k]
+        bw = bits[sb + k]
+        stop = ~lw | (aw & ~((aw >> _U1) | ca)) | (bw & ~((bw >> _U1) | cb))
+        if (gx >> 6) == k:
+            stop |= _U1 << np.uint64(gx & 63)
+        stop &= keep
+        if stop != _U0:
+            b = 63 - _clz(stop)
+            if (lw >> np.uint64(b)) & _U1:
+                return (k << 6) + b
+            return -1
+        keep = _UALL
+        ca = aw << _U63
+        cb = bw << _U63
+        k -= 1
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _scan_bits(bits, i, d, goal, w, h2):
+    """:func:`_scan` from padded index ``i`` by ``d`` (+-1 along a row, +-``w`` along a column)
+    on the bit rows and columns: the same cell, or -1."""
+    r = i // w
+    c = i - r * w
+    if d == 1 or d == -1:
+        nw = (w + 63) >> 6
+        gx = goal - r * w if goal // w == r else -1
+        if d == 1:
+            x = _line_fwd(bits, r * nw, (r - 1) * nw, (r + 1) * nw, c, gx)
+        else:
+            x = _line_bwd(bits, r * nw, (r - 1) * nw, (r + 1) * nw, c, gx, nw)
+        return -1 if x < 0 else r * w + x
+    nh = (h2 + 63) >> 6
+    cb = h2 * ((w + 63) >> 6)
+    gr = goal // w
+    gx = gr if goal - gr * w == c else -1
+    if d > 0:
+        x = _line_fwd(bits, cb + c * nh, cb + (c - 1) * nh, cb + (c + 1) * nh, r, gx)
+    else:
+        x = _line_bwd(bits, cb + c * nh, cb + (c - 1) * nh, cb + (c + 1) * nh, r, gx, nh)
+    return -1 if x < 0 else x * w + c
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _scan_diag_bits(pas, bits, i, dv, dh, goal, w, h2):
+    """:func:`_scan_diag` with its straight scans on the bit rows and columns."""
+    d = dv + dh
+    while True:
+        if (pas[i + dv] & pas[i + dh] & pas[i + d]) == 0:
+            return -1
+        i += d
+        if i == goal:
+            return i
+        if _scan_bits(bits, i, dv, goal, w, h2) >= 0 or _scan_bits(bits, i, dh, goal, w, h2) >= 0:
+            return i
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _jps_bits(pas, bits, w, h2, start, goal, g, parent, seen, closed, hf, hg, hn, gen):
+    """:func:`_jps` with the straight scans on the bit rows and columns ``bits`` of ``pas``
+    (``h2`` padded rows): the same jump points in the same order, so the same search."""
+    dsq = 0.41421356237309515
+    gr = goal // w
+    gc = goal - gr * w
+    sr = start // w
+    sc = start - sr * w
+    g[start] = 0.0
+    seen[start] = gen
+    parent[start] = -1
+    ar = abs(sr - gr)
+    ac = abs(sc - gc)
+    hf[0] = max(ar, ac) + dsq * min(ar, ac)
+    hg[0] = 0.0
+    hn[0] = start
+    size = 1
+    cap = hn.shape[0]
+    expanded = 0
+    while size > 0:
+        n = hn[0]
+        gn = hg[0]
+        size = _heap_pop(hf, hg, hn, size)
+        if closed[n] == gen:
+            continue
+        closed[n] = gen
+        expanded += 1
+        if n == goal:
+            return True, expanded
+        if size + 16 > cap:
+            size = _heap_compact(hf, hg, hn, size, g, closed, gen)
+        r = n // w
+        c = n - r * w
+        p = parent[n]
+        if p < 0:  # the start: all eight directions
+            for dv in (-w, 0, w):
+                for dh in (-1, 0, 1):
+                    if dv != 0 and dh != 0:
+                        m = _scan_diag_bits(pas, bits, n, dv, dh, goal, w, h2)
+                    elif dv != 0:
+                        m = _scan_bits(bits, n, dv, goal, w, h2)
+                    elif dh != 0:
+                        m = _scan_bits(bits, n, dh, goal, w, h2)
+                    else:
+                        continue
+                    size = _relax_jump(
+                        m, n, r, c, gn, w, gr, gc, g, parent, seen, closed, hf, hg, hn, size, gen
+                    )
+            continue
+        pr = p // w
+        pc = p - pr * w
+        dv = ((r > pr) - (r < pr)) * w
+        dh = (c > pc) - (c < pc)
+        if dv != 0 and dh != 0:  # diagonal arrival: natural neighbours only
+            m = _scan_bits(bits, n, dv, goal, w, h2)
+            size = _relax_jump(
+                m, n, r, c, gn, w, gr, gc, g, parent, seen, closed, hf, hg, hn, size, gen
+            )
+            m = _scan_bits(bits, n, dh, goal, w, h2)
+            size = _relax_jump(
+                m, n, r, c, gn, w, gr, gc, g, parent, seen, closed, hf, hg, hn, size, gen
+            )
+            m = _scan_diag_bits(pas, bits, n, dv, dh, goal, w, h2)
+            size = _relax_jump(
+                m, n, r, c, gn, w, gr, gc, g, parent, seen, closed, hf, hg, hn, size, gen
+            )
+        else:  # straight arrival: keep going, plus each forced side and the diagonal past it
+            d = dv + dh
+            s = 1 if dv != 0 else w
+            m = _scan_bits(bits, n, d, goal, w, h2)
+            size = _relax_jump(
+                m, n, r, c, gn, w, gr, gc, g, parent, seen, closed, hf, hg, hn, size, gen
+            )
+            for side in (-s, s):
+                if pas[n + side] > pas[n + side - d]:
+                    if dv != 0:
+                        m = _scan_bits(bits, n, side, goal, w, h2)
+                        m2 = _scan_diag_bits(pas, bits, n, dv, side, goal, w, h2)
+                    else:
+                        m = _scan_bits(bits, n, side, goal, w, h2)
+                        m2 = _scan_diag_bits(pas, bits, n, side, dh, goal, w, h2)
+                    size = _relax_jump(
+                        m, n, r, c, gn, w, gr, gc, g, parent, seen, closed, hf, hg, hn, size, gen
+                    )
+                    size = _relax_jump(
+                        m2, n, r, c, gn, w, gr, gc, g, parent, seen, closed, hf, hg, hn, size, gen
+                    )
+    return False, expanded
+
+
+@njit(cache=True, error_model="numpy")
+def _jps_query_bits(occ, start, goal, res, ox, oy, pas, bits, fbuf, ibuf, gen):
+    """:func:`_jps_query` with unknown cells free on the kept passability ``pas`` and its bit
+    rows and columns ``bits`` (both current, only read): the same status, path and cells."""
+    cols = occ.shape[1]
+    sr = start // cols
+    sc = start - sr * cols
+    gr = goal // cols
+    gc = goal - gr * cols
+    if occ[sr, sc] >= 50:
+        return -1, 0, 0.0, np.empty((0, 2), np.int64), np.empty((0, 2), np.float64)
+    if occ[gr, gc] >= 50:
+        return -2, 0, 0.0, np.empty((0, 2), np.int64), np.empty((0, 2), np.float64)
+    n = pas.shape[0]
+    cap = 2 * n + 8
+    g = fbuf[:n]
+    hf = fbuf[n : n + cap]
+    hg = fbuf[n + cap :]
+    parent = ibuf[:n]
+    seen = ibuf[n : 2 * n]
+    closed = ibuf[2 * n : 3 * n]
+    hn = ibuf[3 * n :]
+    w = cols + 2
+    h2 = occ.shape[0] + 2
+    sp = (sr + 1) * w + sc + 1
+    gp = (gr + 1) * w + gc + 1
+    found, expanded = _jps_bits(pas, bits, w, h2, sp, gp, g, parent, seen, closed, hf, hg, hn, gen)
+    if not found:
+        return 0, expanded, 0.0, np.empty((0, 2), np.int64), np.empty((0, 2), np.float64)
+    cells, n_straight, n_diag = _trace_jumps(parent, gp, w)
+    k = cells.shape[0]
+    pts = np.empty((k, 2), np.float64)
+    for i in range(k):
+        pts[i, 0] = (cells[i, 1] + 0.5) * res + ox
+        pts[i, 1] = (cells[i, 0] + 0.5) * res + oy
+    return 1, expanded, n_straight + 1.4142135623730951 * n_diag, cells, pts
+
+
 @njit(cache=True)
 def _trace(parent, goal, cols):
     """Cells ``(K, 2)`` start-first by walking parents from ``goal``; plus #straight, #diagonal."""
@@ -735,6 +1050,10 @@ def warm_up() -> None:
     pas = np.zeros(16, np.uint8)
     _build_passable(tiny.data, -128, pas)
     astar_on_passable(tiny, pas, (0, 0), (1, 1))
+    bits = np.zeros(pas_bits_size(2, 2), np.uint64)
+    _bits_of(pas, bits, 4, 4)
+    astar_on_passable(tiny, pas, (0, 0), (1, 1), bits)
+    _put_pas(pas, bits, 4, 4, 5, 1)
     cost_to_go(tiny, (0, 0))
 
 
@@ -843,13 +1162,20 @@ def astar(
 
 
 def astar_on_passable(
-    grid: OccupancyGrid, pas: np.ndarray, start: tuple[int, int], goal: tuple[int, int]
+    grid: OccupancyGrid,
+    pas: np.ndarray,
+    start: tuple[int, int],
+    goal: tuple[int, int],
+    bits: np.ndarray | None = None,
 ) -> Path | None:
     """:func:`astar` with ``unknown="free"`` on ``grid`` whose padded passability ``pas`` the
     caller keeps current (see :meth:`planning.costmap.InflationCostmap.passability`).
 
     The same jump point search on the same passability as :func:`astar` builds, so the same
-    path; it only skips rebuilding the passability of every cell per query. Returns None when
+    path; it only skips rebuilding the passability of every cell per query. With ``bits``, the
+    passability's bit rows and columns kept current with it (:func:`pas_bits_size` words, as
+    :meth:`planning.costmap.InflationCostmap.passability_bits`), its straight scans test 64
+    cells per step (the same jump points, so the same search and path). Returns None when
     an endpoint is not traversable or outside the map, or when the grid is rotated (call
     :func:`astar` for its typed error or its general path); raises :class:`NoPathFound` as
     :func:`astar` does when the endpoints are not connected.
@@ -872,9 +1198,14 @@ def astar_on_passable(
     gl = gr * cols + gc
     res = grid.resolution
     ws = _WORKSPACES.get(n) or _workspace(n)
-    status, expanded, length, cells, points = _jps_query(
-        data, -128, s, gl, res, ox, oy, pas, ws.fbuf, ws.ibuf, ws.next_gen(), False
-    )
+    if bits is not None and bits.shape[0] == pas_bits_size(rows, cols):
+        status, expanded, length, cells, points = _jps_query_bits(
+            data, s, gl, res, ox, oy, pas, bits, ws.fbuf, ws.ibuf, ws.next_gen()
+        )
+    else:
+        status, expanded, length, cells, points = _jps_query(
+            data, -128, s, gl, res, ox, oy, pas, ws.fbuf, ws.ibuf, ws.next_gen(), False
+        )
     if status == 1:
         return _make_path(cells, points, length, length * res, expanded, _clock() - t0)
     if status == 0:

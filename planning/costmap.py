@@ -27,6 +27,7 @@ from numba import njit
 from scipy import ndimage
 
 from chainscout.core.grid import FREE, OCCUPIED, OccupancyGrid
+from chainscout.planning.astar import _bits_of, _put_pas, pas_bits_size
 
 
 def as_cells(a) -> np.ndarray:
@@ -71,21 +72,24 @@ def stamp(mask: np.ndarray, cells: np.ndarray, offsets: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def _sync_cells(plan, known, infl, cells, pas):
+def _sync_cells(plan, known, infl, cells, pas, bits):
     """``plan = OCCUPIED if infl else known`` at ``cells`` (the cached planning grid), and the
-    padded passability ``pas`` of those cells (``plan < 50``; row stride ``W + 2``)."""
+    padded passability ``pas`` of those cells (``plan < 50``; row stride ``W + 2``) with its
+    bit rows and columns ``bits``."""
+    h2 = plan.shape[0] + 2
     w = plan.shape[1] + 2
     for i in range(cells.shape[0]):
         r, c = cells[i, 0], cells[i, 1]
         v = 100 if infl[r, c] else known[r, c]
         plan[r, c] = v
-        pas[(r + 1) * w + c + 1] = 1 if v < 50 else 0
+        _put_pas(pas, bits, w, h2, (r + 1) * w + c + 1, 1 if v < 50 else 0)
 
 
 @njit(cache=True)
-def _passable(plan, pas):
+def _passable(plan, pas, bits):
     """Padded passability of the planning grid for a search with unknown cells free: 1 where
-    ``plan < 50``, 0 elsewhere and on the one-cell border (the layout the search reads)."""
+    ``plan < 50``, 0 elsewhere and on the one-cell border (the layout the search reads), and
+    its bit rows and columns ``bits`` (:func:`planning.astar.pas_bits_size` words)."""
     h, w0 = plan.shape
     w = w0 + 2
     pas[:] = 0
@@ -93,12 +97,23 @@ def _passable(plan, pas):
         base = (r + 1) * w + 1
         for c in range(w0):
             pas[base + c] = 1 if plan[r, c] < 50 else 0
+    _bits_of(pas, bits, h + 2, w)
 
 
 @njit(cache=True)
-def _apply_update(occ, infl, plan, known, fp, free, unk, new, check, pas):
+def _passable_box(plan, pas, bits, r0, r1, c0, c1):
+    """:func:`_passable` for the cells ``[r0, r1) x [c0, c1)`` only."""
+    h2 = plan.shape[0] + 2
+    w = plan.shape[1] + 2
+    for r in range(r0, r1):
+        for c in range(c0, c1):
+            _put_pas(pas, bits, w, h2, (r + 1) * w + c + 1, 1 if plan[r, c] < 50 else 0)
+
+
+@njit(cache=True)
+def _apply_update(occ, infl, plan, known, fp, free, unk, new, check, pas, bits):
     """Apply one map update to the raw/inflated obstacle masks, the cached planning grid and
-    its padded passability ``pas``.
+    its padded passability ``pas`` (with its bit rows and columns ``bits``).
 
     ``free``/``unk``/``new``: ``(K, 2)`` cells that turned free / unknown / occupied. With
     ``check``, a former obstacle among ``free``/``unk`` stops the kernel before any change and
@@ -110,8 +125,8 @@ def _apply_update(occ, infl, plan, known, fp, free, unk, new, check, pas):
             for i in range(cells.shape[0]):
                 if occ[cells[i, 0], cells[i, 1]]:
                     return False
-    _sync_cells(plan, known, infl, free, pas)
-    _sync_cells(plan, known, infl, unk, pas)
+    _sync_cells(plan, known, infl, free, pas, bits)
+    _sync_cells(plan, known, infl, unk, pas, bits)
     h, w = occ.shape
     pw = w + 2
     for i in range(new.shape[0]):
@@ -123,7 +138,7 @@ def _apply_update(occ, infl, plan, known, fp, free, unk, new, check, pas):
                 continue
             infl[rr, cc] = True
             plan[rr, cc] = 100
-            pas[(rr + 1) * pw + cc + 1] = 0
+            _put_pas(pas, bits, pw, h + 2, (rr + 1) * pw + cc + 1, 0)
     return True
 
 
@@ -173,6 +188,8 @@ class InflationCostmap:
         self._plan: np.ndarray | None = None  # planning grid, None until a query rebuilds it
         # padded passability of _plan (unknown cells free), kept with it: what the search reads
         self._pas = np.zeros((self.shape[0] + 2) * (self.shape[1] + 2), dtype=np.uint8)
+        # its bit rows and columns, kept with it: the search's straight scans read these
+        self._bits = np.zeros(pas_bits_size(*self.shape), dtype=np.uint64)
         self._pending: list = []
         self.relaxations = 0
 
@@ -204,7 +221,7 @@ class InflationCostmap:
 
     def _set_plan(self, plan: np.ndarray) -> None:
         self._plan = plan
-        _passable(plan, self._pas)
+        _passable(plan, self._pas, self._bits)
 
     def passability(self, known: OccupancyGrid, robot_cell=None) -> np.ndarray | None:
         """Padded passability of the planning grid for a search with unknown cells free
@@ -224,6 +241,13 @@ class InflationCostmap:
         if robot_cell is not None and self.mask[robot_cell]:
             return None
         return self._pas
+
+    @property
+    def passability_bits(self) -> np.ndarray:
+        """Bit rows and columns of the padded passability (:func:`planning.astar.pas_bits_size`
+        uint64 words), current whenever :meth:`passability` is: the form of it the search's
+        straight scans read (:func:`planning.astar.astar_on_passable`). Read-only."""
+        return self._bits
 
     def queue(self, update) -> np.ndarray:
         """Queue one map update (``MapUpdate``) or a list of them; applied by :meth:`sync`.
@@ -282,12 +306,12 @@ class InflationCostmap:
 
     def _apply(self, known, free, unk, new) -> None:
         args = (self._occ, self.mask, self._plan, known.data, self.footprint)
-        if not _apply_update(*args, free, unk, new, True, self._pas):
+        if not _apply_update(*args, free, unk, new, True, self._pas, self._bits):
             for gone in (free, unk):
                 was = self._occ[gone[:, 0], gone[:, 1]]
                 if was.any():
                     self._clear_cells(gone[was], known)
-            _apply_update(*args, free, unk, new, False, self._pas)
+            _apply_update(*args, free, unk, new, False, self._pas, self._bits)
         if len(new):
             self._notify(new)
 
@@ -318,8 +342,7 @@ class InflationCostmap:
         if self._plan is not None:
             b = np.where(box, OCCUPIED, known.data[r0:r1, c0:c1])
             self._plan[r0:r1, c0:c1] = b
-            pas = self._pas.reshape(h + 2, w + 2)
-            pas[r0 + 1 : r1 + 1, c0 + 1 : c1 + 1] = b < 50
+            _passable_box(self._plan, self._pas, self._bits, int(r0), int(r1), int(c0), int(c1))
 
     # -- queries -----------------------------------------------------------------------------------
     def inflated(self, known: OccupancyGrid) -> np.ndarray:
@@ -386,8 +409,10 @@ def warm_up() -> None:
     plan = np.zeros((3, 3), dtype=np.int8)
     one = np.zeros((1, 2), dtype=np.int64)
     pas = np.zeros(25, dtype=np.uint8)
-    _apply_update(occ, occ.copy(), plan, plan.copy(), one, one, one, one, True, pas)
-    _passable(plan, pas)
+    bits = np.zeros(pas_bits_size(3, 3), dtype=np.uint64)
+    _apply_update(occ, occ.copy(), plan, plan.copy(), one, one, one, one, True, pas, bits)
+    _passable(plan, pas, bits)
+    _passable_box(plan, pas, bits, 0, 1, 0, 1)
 
 
 __all__ = [

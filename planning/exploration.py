@@ -159,15 +159,15 @@ def _route_state(mask, data, cells, j, cr, cc, reach, lim2):
 
 @njit(cache=True)
 def _quiet_step(pidx, data, fp, new, goal, px, py, ox, oy, res, gx, gy, gr, gc, tol2, index, n,
-                lr, lc, reach, apply, occ, infl, plan, pas, free, unk):  # fmt: skip
+                lr, lc, reach, apply, occ, infl, plan, pas, bits, free, unk):  # fmt: skip
     """The checks of a step that keeps its path, in one compiled call (grid yaw 0).
 
     Returns ``(j, row, col, applied)``: the robot's cell and its index ``j`` on the path when
     the step certainly needs no re-plan, else ``j = -1`` (the caller then takes the full path,
     which decides exactly, and nothing was changed). With ``apply`` (nothing else queued) and
     ``j >= 0``, the map update (``free``/``unk``/``new`` cells) is also applied to the costmap's
-    arrays ``occ``, ``infl``, ``plan``, ``pas`` as :meth:`InflationCostmap.sync` would apply it
-    alone (``applied`` True), unless it clears an obstacle (the costmap re-inflates a box for
+    arrays ``occ``, ``infl``, ``plan``, ``pas``, ``bits`` as :meth:`InflationCostmap.sync` would
+    apply it alone (``applied`` True), unless it clears an obstacle (the costmap re-inflates a box for
     that: the caller queues the update instead). ``j >= 0`` needs: the robot cell (as :func:`_cell_of` computes it) inside
     the map and not occupied; ``goal`` equal to the remembered goal ``(gx, gy)`` (cell
     ``(gr, gc)``) and the robot clearly farther than the goal tolerance (``tol2``, a squared
@@ -199,7 +199,7 @@ def _quiet_step(pidx, data, fp, new, goal, px, py, ox, oy, res, gx, gy, gr, gc, 
                 v = data[rr, cc]
                 if not (max(abs(rr - row), abs(cc - col)) <= reach and 0 <= v < 50):
                     return -1, 0, 0, False
-    applied = apply and _apply_update(occ, infl, plan, data, fp, free, unk, new, True, pas)
+    applied = apply and _apply_update(occ, infl, plan, data, fp, free, unk, new, True, pas, bits)
     return j, row, col, applied
 
 
@@ -833,7 +833,7 @@ class ExploratoryAStar(GridExplorer):
                     self._pidx, known.data, self._fp, new, goal, pose.x, pose.y, ox, oy,
                     known.resolution, gx, gy, gr, gc, self._tol2, self._index,
                     self._path.cells.shape[0], lr, lc, cm.reach, not pending, cm._occ, cm.mask,
-                    cm._plan, cm._pas, as_cells(update.newly_free),
+                    cm._plan, cm._pas, cm._bits, as_cells(update.newly_free),
                     as_cells(update.newly_unknown),
                 )  # fmt: skip
                 if j >= 0:
@@ -933,7 +933,7 @@ class ExploratoryAStar(GridExplorer):
         if p.unknown == "free":
             pas = cm.passability(known, cur)
             if pas is not None:
-                route = astar_on_passable(known, pas, cur, goal_cell)
+                route = astar_on_passable(known, pas, cur, goal_cell, cm.passability_bits)
                 if route is not None:
                     return route
         grid = cm.planning_view(known, cur)
@@ -1055,7 +1055,8 @@ def warm_up() -> None:
     g = np.zeros(2)
     b, d = np.zeros((3, 3), bool), np.zeros((3, 3), np.int8)
     _quiet_step(pidx, d, one, one, g, 0.5, 0.5, 0.0, 0.0, 1.0, 0.0, 0.0, 0, 0, 0.0, 0, 1, 0, 0,
-                0, True, b, b.copy(), d.copy(), np.zeros(25, np.uint8), one, one)  # fmt: skip
+                0, True, b, b.copy(), d.copy(), np.zeros(25, np.uint8), np.zeros(10, np.uint64),
+                one, one)  # fmt: skip
 
 
 def is_terminal(status: str) -> bool:

@@ -12,7 +12,7 @@ from chainscout.core.errors import NoPathFound
 from chainscout.core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from chainscout.core.types import Pose2D
 from chainscout.estimation.mapping import MapUpdate
-from chainscout.planning.astar import astar
+from chainscout.planning.astar import astar, pas_bits_size
 from chainscout.planning.exploration import (
     ExplorationParams,
     ExploratoryAStar,
@@ -214,7 +214,8 @@ def test_quiet_step_leaves_the_goal_tolerance_boundary_to_the_full_step():
     fp = np.zeros((1, 2), np.int64)
     goal = np.array([4.5, 2.5])
     b = np.zeros((5, 5), bool)
-    arrays = (False, b, b.copy(), data.copy(), np.zeros(49, np.uint8), none, none)
+    bits = np.zeros(pas_bits_size(5, 5), np.uint64)
+    arrays = (False, b, b.copy(), data.copy(), np.zeros(49, np.uint8), bits, none, none)
 
     def call(fp, new, tol2, reach):
         head = (pidx, data, fp, new, goal, 1.5, 2.5, 0.0, 0.0, 1.0, 4.5, 2.5, 2, 4, tol2)
@@ -255,13 +256,14 @@ def test_quiet_step_applies_the_update_as_the_costmap_would():
     out = _quiet_step(
         pidx, after, got.footprint, upd.newly_occupied, np.array([29.5, 2.5]),
         0.15, 0.25, 0.0, 0.0, RES, 29.5, 2.5, 2, 29, 0.01, 0, 30, 2, 29, 1, True, got._occ,
-        got.mask, got._plan, got._pas, upd.newly_free, upd.newly_unknown,
+        got.mask, got._plan, got._pas, got._bits, upd.newly_free, upd.newly_unknown,
     )  # fmt: skip
     assert out == (1, 2, 1, True)
     assert len(upd.newly_occupied) > 5 and len(upd.newly_free) > 5
     np.testing.assert_array_equal(got.mask, ref.mask)
     np.testing.assert_array_equal(got._plan, ref._plan)
     np.testing.assert_array_equal(got.passability(known), ref.passability(known))
+    np.testing.assert_array_equal(got.passability_bits, ref.passability_bits)
     assert got.relaxations == ref.relaxations
 
 
@@ -284,13 +286,18 @@ def test_search_on_the_kept_passability_matches_astar_on_the_planning_grid():
         except NoPathFound:
             with pytest.raises(NoPathFound):
                 astar_on_passable(grid, pas, s, g)
+            with pytest.raises(NoPathFound):
+                astar_on_passable(grid, pas, s, g, cm.passability_bits)
             continue
         got = astar_on_passable(grid, pas, s, g)
+        # the same search with its straight scans on the kept bit rows and columns
+        words = astar_on_passable(grid, pas, s, g, cm.passability_bits)
         if s == g:
-            assert got is None
+            assert got is None and words is None
             continue
         found += 1
-        np.testing.assert_array_equal(got.cells, ref.cells)
-        np.testing.assert_array_equal(got.points, ref.points)
-        assert got.length_cells == ref.length_cells and got.expanded == ref.expanded
+        for p in (got, words):
+            np.testing.assert_array_equal(p.cells, ref.cells)
+            np.testing.assert_array_equal(p.points, ref.points)
+            assert p.length_cells == ref.length_cells and p.expanded == ref.expanded
     assert found >= 10
