@@ -606,10 +606,20 @@ def _bits_of(pas, bits, h2, w):
     bits[:] = 0
     cb = h2 * nw
     for r in range(h2):
+        base = r * w
+        rw = r * nw
+        col = cb + (r >> 6)
+        mc = np.uint64(r & 63)
+        acc = _U0
         for c in range(w):
-            if pas[r * w + c]:
-                bits[r * nw + (c >> 6)] |= _U1 << np.uint64(c & 63)
-                bits[cb + c * nh + (r >> 6)] |= _U1 << np.uint64(r & 63)
+            v = np.uint64(pas[base + c])
+            acc |= v << np.uint64(c & 63)
+            bits[col + c * nh] |= v << mc
+            if (c & 63) == 63:
+                bits[rw + (c >> 6)] = acc
+                acc = _U0
+        if (w & 63) != 0:
+            bits[rw + (w >> 6)] = acc
 
 
 @njit(cache=True, inline="always", error_model="numpy")

@@ -29,11 +29,13 @@ from scipy import ndimage
 from chainscout.core.grid import FREE, OCCUPIED, OccupancyGrid
 from chainscout.planning.astar import _bits_of, _put_pas, pas_bits_size
 
+_I64 = np.dtype(np.int64)
+
 
 def as_cells(a) -> np.ndarray:
     """``(K, 2)`` C-ordered int64 cell array (what the compiled kernels take; one layout, so a
     kernel given several never meets a mix of C and Fortran order, e.g. from ``np.argwhere``)."""
-    if type(a) is np.ndarray and a.dtype == np.int64 and a.flags.c_contiguous:
+    if type(a) is np.ndarray and a.dtype is _I64 and a.flags.c_contiguous:
         return a
     return np.ascontiguousarray(np.asarray(a, dtype=np.int64).reshape(-1, 2))
 
@@ -82,7 +84,10 @@ def _sync_cells(plan, known, infl, cells, pas, bits):
         r, c = cells[i, 0], cells[i, 1]
         v = 100 if infl[r, c] else known[r, c]
         plan[r, c] = v
-        _put_pas(pas, bits, w, h2, (r + 1) * w + c + 1, 1 if v < 50 else 0)
+        k = (r + 1) * w + c + 1
+        p = 1 if v < 50 else 0
+        if pas[k] != p:  # most changes (unknown turning free) keep the cell passable
+            _put_pas(pas, bits, w, h2, k, p)
 
 
 @njit(cache=True)

@@ -60,6 +60,7 @@ TIMEOUT = "timeout"
 STATUSES = (MOVING, REACHED, EXPLORED, UNREACHABLE, TIMEOUT)
 TERMINAL = frozenset({REACHED, EXPLORED, UNREACHABLE, TIMEOUT})
 SQRT2 = math.sqrt(2.0)
+_F64 = np.dtype(np.float64)
 _NO_CELLS = np.zeros((0, 2), dtype=np.int64)
 
 
@@ -158,9 +159,13 @@ def _route_state(mask, data, cells, j, cr, cc, reach, lim2):
 
 
 @njit(cache=True)
-def _quiet_step(pidx, data, fp, new, goal, px, py, ox, oy, res, gx, gy, gr, gc, tol2, index, n,
-                lr, lc, reach, apply, occ, infl, plan, pas, bits, free, unk):  # fmt: skip
+def _quiet_step(pidx, data, fp, new, goal, px, py, ox, oy, res, qf, qi, index, apply, occ, infl,
+                plan, pas, bits, free, unk):  # fmt: skip
     """The checks of a step that keeps its path, in one compiled call (grid yaw 0).
+
+    ``qf`` is ``(gx, gy, tol2)`` and ``qi`` is ``(gr, gc, n, lr, lc, reach)``: what stays the
+    same while the path and the goal do (see :meth:`ExploratoryAStar._quiet_state`), packed so
+    that the call takes fewer arguments.
 
     Returns ``(j, row, col, applied)``: the robot's cell and its index ``j`` on the path when
     the step certainly needs no re-plan, else ``j = -1`` (the caller then takes the full path,
@@ -179,6 +184,8 @@ def _quiet_step(pidx, data, fp, new, goal, px, py, ox, oy, res, gx, gy, gr, gc, 
     is inflated; answering only "not blocked" when no such cell is outside the lift, it never
     keeps a path that the full check would cut.
     """
+    gx, gy, tol2 = qf[0], qf[1], qf[2]
+    gr, gc, n, lr, lc, reach = qi[0], qi[1], qi[2], qi[3], qi[4], qi[5]
     h, w = data.shape
     col = math.floor((px - ox) / res)
     row = math.floor((py - oy) / res)
@@ -794,6 +801,7 @@ class ExploratoryAStar(GridExplorer):
         )
         self.searches = 0
         self.verified = 0
+        self._quiet: tuple | None = None
 
     def step(self, known: OccupancyGrid, pose: Pose2D, goal=None, update=None) -> Decision:
         """See :meth:`GridExplorer.step`.
@@ -820,21 +828,25 @@ class ExploratoryAStar(GridExplorer):
             and cm._plan is not None
             and not isinstance(update, (list, tuple))
             and goal.shape == (2,)
-            and goal.dtype == np.float64  # the kernel's compiled signature (no compile mid-run)
+            and goal.dtype is _F64  # the kernel's compiled signature (no compile mid-run)
         ):
             ox, oy, yaw = known.origin
             if yaw == 0.0:
-                new = as_cells(update.newly_occupied)
-                gx, gy = self._goal_key
-                gr, gc = self._goal
-                lr, lc = self._local
+                q = self._quiet
+                if (
+                    q is None
+                    or q[0] is not self._path
+                    or q[1] is not self._goal_key
+                    or q[2] is not self._goal
+                    or q[3] is not self._local
+                ):
+                    q = self._quiet_state()
                 pending = cm._pending
                 j, row, col, applied = _quiet_step(
-                    self._pidx, known.data, self._fp, new, goal, pose.x, pose.y, ox, oy,
-                    known.resolution, gx, gy, gr, gc, self._tol2, self._index,
-                    self._path.cells.shape[0], lr, lc, cm.reach, not pending, cm._occ, cm.mask,
-                    cm._plan, cm._pas, cm._bits, as_cells(update.newly_free),
-                    as_cells(update.newly_unknown),
+                    self._pidx, known.data, self._fp, as_cells(update.newly_occupied), goal,
+                    pose.x, pose.y, ox, oy, known.resolution, q[4], q[5], self._index,
+                    not pending, cm._occ, cm.mask, cm._plan, cm._pas, cm._bits,
+                    as_cells(update.newly_free), as_cells(update.newly_unknown),
                 )  # fmt: skip
                 if j >= 0:
                     # what the full path does on such a step: count it, take in the update
@@ -850,6 +862,18 @@ class ExploratoryAStar(GridExplorer):
                         MOVING, self._local, self._local_xy, self._path, j, False, dt, ""
                     )
         return self._step(known, pose, goal, update, t0)
+
+    def _quiet_state(self) -> tuple:
+        """The arguments of :func:`_quiet_step` that stay the same while the path, the goal and
+        the local goal do (``qf``, ``qi``), keyed by those objects."""
+        gx, gy = self._goal_key
+        gr, gc = self._goal
+        lr, lc = self._local
+        qf = np.array([gx, gy, self._tol2], dtype=np.float64)
+        qi = np.array([gr, gc, len(self._path.cells), lr, lc, self._costmap.reach], dtype=np.int64)
+        q = (self._path, self._goal_key, self._goal, self._local, qf, qi)
+        self._quiet = q
+        return q
 
     @property
     def route(self) -> Path | None:
@@ -1054,9 +1078,9 @@ def warm_up() -> None:
     _route_state(np.zeros((3, 3), bool), np.zeros((3, 3), np.int8), one, 0, 0, 0, 0, 1.0)
     g = np.zeros(2)
     b, d = np.zeros((3, 3), bool), np.zeros((3, 3), np.int8)
-    _quiet_step(pidx, d, one, one, g, 0.5, 0.5, 0.0, 0.0, 1.0, 0.0, 0.0, 0, 0, 0.0, 0, 1, 0, 0,
-                0, True, b, b.copy(), d.copy(), np.zeros(25, np.uint8), np.zeros(10, np.uint64),
-                one, one)  # fmt: skip
+    qf, qi = np.zeros(3), np.array([0, 0, 1, 0, 0, 0], np.int64)
+    _quiet_step(pidx, d, one, one, g, 0.5, 0.5, 0.0, 0.0, 1.0, qf, qi, 0, True, b, b.copy(),
+                d.copy(), np.zeros(25, np.uint8), np.zeros(10, np.uint64), one, one)  # fmt: skip
 
 
 def is_terminal(status: str) -> bool:

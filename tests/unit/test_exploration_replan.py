@@ -218,8 +218,9 @@ def test_quiet_step_leaves_the_goal_tolerance_boundary_to_the_full_step():
     arrays = (False, b, b.copy(), data.copy(), np.zeros(49, np.uint8), bits, none, none)
 
     def call(fp, new, tol2, reach):
-        head = (pidx, data, fp, new, goal, 1.5, 2.5, 0.0, 0.0, 1.0, 4.5, 2.5, 2, 4, tol2)
-        return _quiet_step(*head, 0, 5, 2, 4, reach, *arrays)
+        qf = np.array([4.5, 2.5, tol2])
+        qi = np.array([2, 4, 5, 2, 4, reach], np.int64)
+        return _quiet_step(pidx, data, fp, new, goal, 1.5, 2.5, 0.0, 0.0, 1.0, qf, qi, 0, *arrays)
 
     tol = 3.0
     assert call(fp, none, (tol * (1.0 + 1e-9) + 1e-12) ** 2, 0)[0] == -1  # distance == tolerance
@@ -253,9 +254,10 @@ def test_quiet_step_applies_the_update_as_the_costmap_would():
     ref.sync(known)
     pidx = np.full(after.shape, -1, np.int32)
     pidx[2, :] = np.arange(30)
+    qf, qi = np.array([29.5, 2.5, 0.01]), np.array([2, 29, 30, 2, 29, 1], np.int64)
     out = _quiet_step(
         pidx, after, got.footprint, upd.newly_occupied, np.array([29.5, 2.5]),
-        0.15, 0.25, 0.0, 0.0, RES, 29.5, 2.5, 2, 29, 0.01, 0, 30, 2, 29, 1, True, got._occ,
+        0.15, 0.25, 0.0, 0.0, RES, qf, qi, 0, True, got._occ,
         got.mask, got._plan, got._pas, got._bits, upd.newly_free, upd.newly_unknown,
     )  # fmt: skip
     assert out == (1, 2, 1, True)
