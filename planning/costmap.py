@@ -126,9 +126,12 @@ def _apply_update(occ, infl, plan, known, fp, free, unk, new, check, pas, bits):
     pass instead of a dozen small numpy calls per update.
     """
     if check:
+        # an obstacle cell is always inflated (the footprint holds its own cell): test the
+        # inflated mask first, which the sync below reads anyway, and the raw one only there
         for cells in (free, unk):
             for i in range(cells.shape[0]):
-                if occ[cells[i, 0], cells[i, 1]]:
+                r, c = cells[i, 0], cells[i, 1]
+                if infl[r, c] and occ[r, c]:
                     return False
     _sync_cells(plan, known, infl, free, pas, bits)
     _sync_cells(plan, known, infl, unk, pas, bits)

@@ -104,6 +104,15 @@ def _reindex(idx, old, new, mask):
     return hit
 
 
+@njit(cache=True)
+def _move_index(idx, old, new):
+    """:func:`_reindex` without the mask test (for an index whose caller needs no answer)."""
+    for i in range(old.shape[0]):
+        idx[old[i, 0], old[i, 1]] = -1
+    for i in range(new.shape[0]):
+        idx[new[i, 0], new[i, 1]] = i
+
+
 @njit(cache=True, inline="always")
 def _cell_blocked(mask, data, r, c, cr, cc, reach):
     """``InflationCostmap.blocked`` for one cell: inflated, unless it lies in the robot's own
@@ -156,6 +165,24 @@ def _route_state(mask, data, cells, j, cr, cc, reach, lim2):
         if not is_open and bad >= 0:
             break
     return is_open, bad
+
+
+@njit(cache=True)
+def _route_bad(mask, data, cells, j, cr, cc, reach, lim2):
+    """The ``bad`` of :func:`_route_state` alone: it stops at that cell instead of also
+    checking the rest of the route for cuts (what only the ``open`` answer needs)."""
+    for i in range(j, cells.shape[0]):
+        r, c = cells[i, 0], cells[i, 1]
+        v = data[r, c]
+        dr, dc = r - cr, c - cc
+        if (
+            _cell_blocked(mask, data, r, c, cr, cc, reach)
+            or v < 0
+            or v >= 50
+            or dr * dr + dc * dc > lim2
+        ):
+            return i - j
+    return -1
 
 
 @njit(cache=True)
@@ -887,7 +914,7 @@ class ExploratoryAStar(GridExplorer):
         elif self._route is not None:
             old = as_cells(self._route.cells)
         self._route = route
-        _reindex(self._ridx, old, as_cells(route.cells), self._costmap.mask)
+        _move_index(self._ridx, old, as_cells(route.cells))
         self._route_state = None
 
     def _scan_route(self, known, cur, j: int) -> tuple[bool, int]:
@@ -974,7 +1001,15 @@ class ExploratoryAStar(GridExplorer):
 
         route = self._route
         st = self._route_state
-        bad = st[1] if st is not None and st[0] == j else self._scan_route(known, cur, j)[1]
+        if st is not None and st[0] == j:
+            bad = st[1]
+        else:
+            cm = self._costmap
+            cm.sync(known)
+            lim = self.params.scan_range / known.resolution
+            bad = _route_bad(
+                cm.mask, known.data, route.cells, j, cur[0], cur[1], cm.reach, lim * lim
+            )
         self._route_state = None
         cells = route.cells[j:]
         k = max(bad - 1, 0) if bad >= 0 else len(cells) - 1
@@ -1076,6 +1111,8 @@ def warm_up() -> None:
     _step_counts(one)
     _step_counts(np.zeros((4, 2), np.int64)[1:3])
     _route_state(np.zeros((3, 3), bool), np.zeros((3, 3), np.int8), one, 0, 0, 0, 0, 1.0)
+    _route_bad(np.zeros((3, 3), bool), np.zeros((3, 3), np.int8), one, 0, 0, 0, 0, 1.0)
+    _move_index(pidx, one, one)
     g = np.zeros(2)
     b, d = np.zeros((3, 3), bool), np.zeros((3, 3), np.int8)
     qf, qi = np.zeros(3), np.array([0, 0, 1, 0, 0, 0], np.int64)
