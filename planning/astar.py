@@ -682,42 +682,77 @@ def _line_bwd(bits, line, sa, sb, x0, gx, nwords):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _scan_row(bits, r, c, dh, gr, gc, nw):
+    """Straight scan along padded row ``r`` from column ``c`` by ``dh`` (+-1) on the bit rows:
+    the column it stops at, or -1 (goal at padded ``(gr, gc)``)."""
+    gx = gc if gr == r else -1
+    if dh > 0:
+        return _line_fwd(bits, r * nw, (r - 1) * nw, (r + 1) * nw, c, gx)
+    return _line_bwd(bits, r * nw, (r - 1) * nw, (r + 1) * nw, c, gx, nw)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _scan_col(bits, r, c, sv, gr, gc, nh, cb):
+    """:func:`_scan_row` along padded column ``c`` by ``sv`` (+-1 rows) on the bit columns
+    (from word ``cb`` on): the row it stops at, or -1."""
+    gx = gr if gc == c else -1
+    if sv > 0:
+        return _line_fwd(bits, cb + c * nh, cb + (c - 1) * nh, cb + (c + 1) * nh, r, gx)
+    return _line_bwd(bits, cb + c * nh, cb + (c - 1) * nh, cb + (c + 1) * nh, r, gx, nh)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _scan_bits(bits, i, d, goal, w, h2):
     """:func:`_scan` from padded index ``i`` by ``d`` (+-1 along a row, +-``w`` along a column)
     on the bit rows and columns: the same cell, or -1."""
     r = i // w
     c = i - r * w
+    gr = goal // w
+    gc = goal - gr * w
+    nw = (w + 63) >> 6
     if d == 1 or d == -1:
-        nw = (w + 63) >> 6
-        gx = goal - r * w if goal // w == r else -1
-        if d == 1:
-            x = _line_fwd(bits, r * nw, (r - 1) * nw, (r + 1) * nw, c, gx)
-        else:
-            x = _line_bwd(bits, r * nw, (r - 1) * nw, (r + 1) * nw, c, gx, nw)
+        x = _scan_row(bits, r, c, d, gr, gc, nw)
         return -1 if x < 0 else r * w + x
     nh = (h2 + 63) >> 6
-    cb = h2 * ((w + 63) >> 6)
-    gr = goal // w
-    gx = gr if goal - gr * w == c else -1
-    if d > 0:
-        x = _line_fwd(bits, cb + c * nh, cb + (c - 1) * nh, cb + (c + 1) * nh, r, gx)
-    else:
-        x = _line_bwd(bits, cb + c * nh, cb + (c - 1) * nh, cb + (c + 1) * nh, r, gx, nh)
+    x = _scan_col(bits, r, c, 1 if d > 0 else -1, gr, gc, nh, h2 * nw)
     return -1 if x < 0 else x * w + c
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _row_bit(bits, nw, r, c):
+    """Passability (0/1) of padded cell ``(r, c)`` from the bit rows."""
+    return (bits[r * nw + (c >> 6)] >> np.uint64(c & 63)) & _U1
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _scan_diag_bits(pas, bits, i, dv, dh, goal, w, h2):
-    """:func:`_scan_diag` with its straight scans on the bit rows and columns."""
-    d = dv + dh
+    """:func:`_scan_diag` on the bit rows and columns only: the corner and target cells of each
+    step are read from the row words the straight scans read next, instead of from ``pas``
+    (a diagonal walks a new row of it at every step). The same cell, or -1."""
+    nw = (w + 63) >> 6
+    nh = (h2 + 63) >> 6
+    cb = h2 * nw
+    r = i // w
+    c = i - r * w
+    gr = goal // w
+    gc = goal - gr * w
+    sv = 1 if dv > 0 else -1
     while True:
-        if (pas[i + dv] & pas[i + dh] & pas[i + d]) == 0:
+        rn = r + sv
+        cn = c + dh
+        if (
+            _row_bit(bits, nw, rn, c) & _row_bit(bits, nw, r, cn) & _row_bit(bits, nw, rn, cn)
+        ) == _U0:
             return -1
-        i += d
-        if i == goal:
-            return i
-        if _scan_bits(bits, i, dv, goal, w, h2) >= 0 or _scan_bits(bits, i, dh, goal, w, h2) >= 0:
-            return i
+        r = rn
+        c = cn
+        if r == gr and c == gc:
+            return r * w + c
+        if (
+            _scan_col(bits, r, c, sv, gr, gc, nh, cb) >= 0
+            or _scan_row(bits, r, c, dh, gr, gc, nw) >= 0
+        ):
+            return r * w + c
 
 
 @njit(cache=True, inline="always", error_model="numpy")
