@@ -77,17 +77,23 @@ def stamp(mask: np.ndarray, cells: np.ndarray, offsets: np.ndarray) -> None:
 def _sync_cells(plan, known, infl, cells, pas, bits):
     """``plan = OCCUPIED if infl else known`` at ``cells`` (the cached planning grid), and the
     padded passability ``pas`` of those cells (``plan < 50``; row stride ``W + 2``) with its
-    bit rows and columns ``bits``."""
+    bit rows and columns ``bits``.
+
+    ``cells`` are cells of a map update that turned free or unknown and are no obstacle cells
+    (the caller clears those first), so only a cell that reads blocked now can change ``pas``.
+    """
     h2 = plan.shape[0] + 2
     w = plan.shape[1] + 2
     for i in range(cells.shape[0]):
         r, c = cells[i, 0], cells[i, 1]
         v = 100 if infl[r, c] else known[r, c]
         plan[r, c] = v
-        k = (r + 1) * w + c + 1
-        p = 1 if v < 50 else 0
-        if pas[k] != p:  # most changes (unknown turning free) keep the cell passable
-            _put_pas(pas, bits, w, h2, k, p)
+        if v >= 50:
+            k = (r + 1) * w + c + 1
+            if pas[k] != 0:
+                _put_pas(pas, bits, w, h2, k, 0)
+        # else the cell was passable and stays so: not inflated, it was no obstacle either (the
+        # caller has re-inflated any it clears), so it was free or unknown, as it is now
 
 
 @njit(cache=True)
