@@ -839,41 +839,27 @@ class ExploratoryAStar(GridExplorer):
         call cannot clear.
         """
         t0 = time.perf_counter()
-        cm = self._costmap
+        q = self._quiet
+        if q is None or q[0] is not self._path:
+            q = self._quiet_state()
         if (
-            update is not None
+            q is not None
+            and update is not None
             and type(goal) is np.ndarray
-            and self._path is not None
-            and not self._path_lifted
-            and not self._exploring
-            and self._status == MOVING
-            and self._goal is not None
-            and self._goal_key_cell == self._goal
             and self._decisions < self.params.max_decisions
             and self._shape == known.data.shape
-            and self._quiet_ok
-            and cm._plan is not None
             and not isinstance(update, (list, tuple))
             and goal.shape == (2,)
             and goal.dtype is _F64  # the kernel's compiled signature (no compile mid-run)
         ):
             ox, oy, yaw = known.origin
             if yaw == 0.0:
-                q = self._quiet
-                if (
-                    q is None
-                    or q[0] is not self._path
-                    or q[1] is not self._goal_key
-                    or q[2] is not self._goal
-                    or q[3] is not self._local
-                ):
-                    q = self._quiet_state()
-                pending = cm._pending
+                pending = q[1]
                 j, row, col, applied = _quiet_step(
-                    self._pidx, known.data, self._fp, as_cells(update.newly_occupied), goal,
-                    pose.x, pose.y, ox, oy, known.resolution, q[4], q[5], self._index,
-                    not pending, cm._occ, cm.mask, cm._plan, cm._pas, cm._bits,
-                    as_cells(update.newly_free), as_cells(update.newly_unknown),
+                    q[2], known.data, q[3], as_cells(update.newly_occupied), goal, pose.x,
+                    pose.y, ox, oy, known.resolution, q[4], q[5], self._index, not pending,
+                    q[6], q[7], q[8], q[9], q[10], as_cells(update.newly_free),
+                    as_cells(update.newly_unknown),
                 )  # fmt: skip
                 if j >= 0:
                     # what the full path does on such a step: count it, take in the update
@@ -890,15 +876,43 @@ class ExploratoryAStar(GridExplorer):
                     )
         return self._step(known, pose, goal, update, t0)
 
-    def _quiet_state(self) -> tuple:
-        """The arguments of :func:`_quiet_step` that stay the same while the path, the goal and
-        the local goal do (``qf``, ``qi``), keyed by those objects."""
+    def _step(self, known, pose, goal, update, t0) -> Decision:
+        self._quiet = None  # the full step may change anything the compiled one relies on
+        return super()._step(known, pose, goal, update, t0)
+
+    def _quiet_state(self) -> tuple | None:
+        """What :func:`_quiet_step` takes that stays the same until the next full step, or None
+        when the planner is not in a state it can decide (no path, a lifted path, exploring,
+        finished, a goal that is not the planned one, overridden checks, a costmap without
+        its planning grid).
+
+        Kept until the next full step (:meth:`_step` drops it) or until the path object
+        changes (:meth:`restrict`, :meth:`abandon_local_goal`): nothing else changes the
+        state it was built from. ``(path, pending, pidx, fp, qf, qi, occ, infl, plan, pas,
+        bits)`` with ``qf = (gx, gy, tol2)`` and ``qi = (gr, gc, n, lr, lc, reach)``.
+        """
+        self._quiet = None
+        path = self._path
+        cm = self._costmap
+        if (
+            path is None
+            or self._path_lifted
+            or self._exploring
+            or self._status != MOVING
+            or self._goal is None
+            or self._goal_key_cell != self._goal
+            or not self._quiet_ok
+            or cm is None
+            or cm._plan is None
+        ):
+            return None
         gx, gy = self._goal_key
         gr, gc = self._goal
         lr, lc = self._local
         qf = np.array([gx, gy, self._tol2], dtype=np.float64)
-        qi = np.array([gr, gc, len(self._path.cells), lr, lc, self._costmap.reach], dtype=np.int64)
-        q = (self._path, self._goal_key, self._goal, self._local, qf, qi)
+        qi = np.array([gr, gc, len(path.cells), lr, lc, cm.reach], dtype=np.int64)
+        q = (path, cm._pending, self._pidx, self._fp, qf, qi, cm._occ, cm.mask, cm._plan)
+        q = (*q, cm._pas, cm._bits)
         self._quiet = q
         return q
 
