@@ -55,12 +55,20 @@ def inflation_radius(clearance_m: float, resolution: float) -> float:
     return clearance_m + 0.5 * resolution
 
 
+_FOOTPRINTS: dict[float, np.ndarray] = {}
+
+
 def footprint_offsets(radius_cells: float) -> np.ndarray:
     """``(K, 2)`` cell offsets whose centres lie within ``radius_cells`` of the origin cell centre."""
-    r = int(math.floor(radius_cells + 1e-9))
-    dr, dc = np.mgrid[-r : r + 1, -r : r + 1]
-    keep = dr * dr + dc * dc <= radius_cells * radius_cells + 1e-9
-    return np.column_stack([dr[keep], dc[keep]])
+    fp = _FOOTPRINTS.get(radius_cells)
+    if fp is None:
+        r = int(math.floor(radius_cells + 1e-9))
+        dr, dc = np.mgrid[-r : r + 1, -r : r + 1]
+        keep = dr * dr + dc * dc <= radius_cells * radius_cells + 1e-9
+        fp = np.column_stack([dr[keep], dc[keep]])
+        if len(_FOOTPRINTS) < 64:  # every planner of a run asks for the same few radii
+            _FOOTPRINTS[radius_cells] = fp
+    return fp.copy()
 
 
 def stamp(mask: np.ndarray, cells: np.ndarray, offsets: np.ndarray) -> None:
@@ -108,6 +116,33 @@ def _passable(plan, pas, bits):
         base = (r + 1) * w + 1
         for c in range(w0):
             pas[base + c] = 1 if plan[r, c] < 50 else 0
+    _bits_of(pas, bits, h + 2, w)
+
+
+@njit(cache=True)
+def _obstacles(data, extra, occ):
+    """The raw obstacle mask ``occ``: cells of ``data`` that read occupied (>= 50) or are set in
+    ``extra`` (``known.occupied_mask | extra`` in one pass)."""
+    h, w = data.shape
+    for r in range(h):
+        for c in range(w):
+            occ[r, c] = data[r, c] >= 50 or extra[r, c]
+
+
+@njit(cache=True)
+def _plan_of(mask, data, plan, pas, bits):
+    """The planning grid ``plan`` (``OCCUPIED`` where ``mask``, else ``data``), its padded
+    passability ``pas`` and the bit words ``bits`` in one pass (``np.where`` and
+    :func:`_passable` together)."""
+    h, w0 = data.shape
+    w = w0 + 2
+    pas[:] = 0
+    for r in range(h):
+        base = (r + 1) * w + 1
+        for c in range(w0):
+            v = 100 if mask[r, c] else data[r, c]
+            plan[r, c] = v
+            pas[base + c] = 1 if v < 50 else 0
     _bits_of(pas, bits, h + 2, w)
 
 
@@ -229,9 +264,13 @@ class InflationCostmap:
         self._pending.clear()
         self.relaxations += 1
         self._notify(None)
-        self._occ = known.occupied_mask | self.extra_obstacles
-        self.mask = self._dilate(self._occ)
-        self._set_plan(np.where(self.mask, np.int8(OCCUPIED), known.data))
+        occ = np.empty(known.data.shape, dtype=bool)
+        _obstacles(known.data, self.extra_obstacles, occ)
+        self._occ = occ
+        self.mask = self._dilate(occ)
+        plan = np.empty(known.data.shape, dtype=np.int8)
+        _plan_of(self.mask, known.data, plan, self._pas, self._bits)
+        self._plan = plan
 
     def _set_plan(self, plan: np.ndarray) -> None:
         self._plan = plan
@@ -427,6 +466,8 @@ def warm_up() -> None:
     _apply_update(occ, occ.copy(), plan, plan.copy(), one, one, one, one, True, pas, bits)
     _passable(plan, pas, bits)
     _passable_box(plan, pas, bits, 0, 1, 0, 1)
+    _obstacles(plan, occ, occ.copy())
+    _plan_of(occ, plan, plan.copy(), pas, bits)
 
 
 __all__ = [
