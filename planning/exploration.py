@@ -43,6 +43,7 @@ from chainscout.core.errors import GoalOccupied, NoPathFound, OutsideMap, StartO
 from chainscout.core.grid import OccupancyGrid
 from chainscout.core.types import Path, Pose2D
 from chainscout.core.validation import check_nonneg, check_positive
+from chainscout.planning.astar import _make_path, astar, astar_on_passable, cost_to_go
 from chainscout.planning.costmap import (
     InflationCostmap,
     _apply_update,
@@ -991,8 +992,6 @@ class ExploratoryAStar(GridExplorer):
         costmap's passability, kept current by its updates, instead of rebuilding it from the
         grid: the same search on the same passability, so the same route.
         """
-        from chainscout.planning.astar import astar, astar_on_passable
-
         p = self.params
         cm = self._costmap
         if p.unknown == "free":
@@ -1011,8 +1010,6 @@ class ExploratoryAStar(GridExplorer):
         first cell that is not (:func:`_route_state`, reused from the open check when it ran on
         this route from ``j``).
         """
-        from chainscout.planning.astar import _make_path
-
         route = self._route
         st = self._route_state
         if st is not None and st[0] == j:
@@ -1043,8 +1040,6 @@ class ExploratoryAStar(GridExplorer):
         return (int(cells[k, 0]), int(cells[k, 1])), prefix
 
     def _select(self, known, cur):
-        from chainscout.planning.astar import astar, cost_to_go
-
         p = self.params
         grid = self.planning_grid(known, cur)
         rad_cells = p.scan_range / known.resolution
