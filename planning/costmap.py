@@ -58,6 +58,43 @@ def inflation_radius(clearance_m: float, resolution: float) -> float:
 _FOOTPRINTS: dict[float, np.ndarray] = {}
 
 
+def _align(n: int) -> int:
+    return (n + 63) & ~63
+
+
+def _buffer_size(h: int, w: int) -> int:
+    """Bytes of :class:`InflationCostmap`'s buffer for an ``h x w`` map (see :func:`_grid_views`)."""
+    n = _align(h * w)
+    return 3 * n + _align((h + 2) * (w + 2)) + 8 * pas_bits_size(h, w)
+
+
+@njit(cache=True)
+def _grid_views(buf, h, w):
+    """The costmap's grids as views into its uint8 buffer ``buf``: raw obstacles (bool), inflated
+    mask (bool), planning grid (int8), each ``(h, w)``; padded passability (uint8) and its bit
+    words (uint64), each 64-byte aligned in that order."""
+    n = (h * w + 63) & ~63
+    m = ((h + 2) * (w + 2) + 63) & ~63
+    nb = (((w + 2 + 63) >> 6) * (h + 2) + ((h + 2 + 63) >> 6) * (w + 2)) * 8
+    occ = buf[0 : h * w].view(np.bool_).reshape((h, w))
+    mask = buf[n : n + h * w].view(np.bool_).reshape((h, w))
+    plan = buf[2 * n : 2 * n + h * w].view(np.int8).reshape((h, w))
+    pas = buf[3 * n : 3 * n + (h + 2) * (w + 2)]
+    bits = buf[3 * n + m : 3 * n + m + nb].view(np.uint64)
+    return occ, mask, plan, pas, bits
+
+
+def _numpy_views(buf, h, w):
+    """:func:`_grid_views` in numpy (the same layout)."""
+    n, m = _align(h * w), _align((h + 2) * (w + 2))
+    occ = buf[: h * w].view(np.bool_).reshape(h, w)
+    mask = buf[n : n + h * w].view(np.bool_).reshape(h, w)
+    plan = buf[2 * n : 2 * n + h * w].view(np.int8).reshape(h, w)
+    pas = buf[3 * n : 3 * n + (h + 2) * (w + 2)]
+    bits = buf[3 * n + m :].view(np.uint64)
+    return occ, mask, plan, pas, bits
+
+
 def footprint_offsets(radius_cells: float) -> np.ndarray:
     """``(K, 2)`` cell offsets whose centres lie within ``radius_cells`` of the origin cell centre."""
     fp = _FOOTPRINTS.get(radius_cells)
@@ -232,13 +269,18 @@ class InflationCostmap:
         self.reach = int(np.abs(self.footprint).max())
         self.extra_obstacles = np.zeros(self.shape, dtype=bool)
         self._on_new = on_new_obstacles
+        # one buffer holds every grid below (views into it, see _grid_views), so that a compiled
+        # step takes it as one argument instead of five
+        self._buf = np.zeros(_buffer_size(*self.shape), dtype=np.uint8)
+        occ, mask, plan, pas, bits = _numpy_views(self._buf, *self.shape)
+        self._grids = (occ, mask, plan)
         self._occ: np.ndarray | None = None  # raw obstacles (occupied | extra)
         self.mask: np.ndarray | None = None
         self._plan: np.ndarray | None = None  # planning grid, None until a query rebuilds it
         # padded passability of _plan (unknown cells free), kept with it: what the search reads
-        self._pas = np.zeros((self.shape[0] + 2) * (self.shape[1] + 2), dtype=np.uint8)
+        self._pas = pas
         # its bit rows and columns, kept with it: the search's straight scans read these
-        self._bits = np.zeros(pas_bits_size(*self.shape), dtype=np.uint64)
+        self._bits = bits
         self._pending: list = []
         self.relaxations = 0
 
@@ -264,17 +306,22 @@ class InflationCostmap:
         self._pending.clear()
         self.relaxations += 1
         self._notify(None)
-        occ = np.empty(known.data.shape, dtype=bool)
+        occ, mask, plan = self._grids
         _obstacles(known.data, self.extra_obstacles, occ)
         self._occ = occ
-        self.mask = self._dilate(occ)
-        plan = np.empty(known.data.shape, dtype=np.int8)
-        _plan_of(self.mask, known.data, plan, self._pas, self._bits)
+        if len(self.footprint) == 1:
+            mask[...] = occ
+        else:
+            mask[...] = self._dilate(occ)
+        self.mask = mask
+        _plan_of(mask, known.data, plan, self._pas, self._bits)
         self._plan = plan
 
     def _set_plan(self, plan: np.ndarray) -> None:
-        self._plan = plan
-        _passable(plan, self._pas, self._bits)
+        view = self._grids[2]
+        view[...] = plan
+        self._plan = view
+        _passable(view, self._pas, self._bits)
 
     def passability(self, known: OccupancyGrid, robot_cell=None) -> np.ndarray | None:
         """Padded passability of the planning grid for a search with unknown cells free
@@ -468,6 +515,7 @@ def warm_up() -> None:
     _passable_box(plan, pas, bits, 0, 1, 0, 1)
     _obstacles(plan, occ, occ.copy())
     _plan_of(occ, plan, plan.copy(), pas, bits)
+    _grid_views(np.zeros(_buffer_size(3, 3), np.uint8), 3, 3)
 
 
 __all__ = [

@@ -47,6 +47,7 @@ from chainscout.planning.astar import _make_path, astar, astar_on_passable, cost
 from chainscout.planning.costmap import (
     InflationCostmap,
     _apply_update,
+    _grid_views,
     as_cells,
     footprint_offsets,
     inflation_radius,
@@ -187,8 +188,8 @@ def _route_bad(mask, data, cells, j, cr, cc, reach, lim2):
 
 
 @njit(cache=True)
-def _quiet_step(pidx, data, fp, new, goal, px, py, ox, oy, res, qf, qi, index, apply, occ, infl,
-                plan, pas, bits, free, unk):  # fmt: skip
+def _quiet_step(pidx, data, fp, new, goal, px, py, ox, oy, res, qf, qi, index, apply, buf, free,
+                unk):  # fmt: skip
     """The checks of a step that keeps its path, in one compiled call (grid yaw 0).
 
     ``qf`` is ``(gx, gy, tol2)`` and ``qi`` is ``(gr, gc, n, lr, lc, reach)``: what stays the
@@ -199,8 +200,8 @@ def _quiet_step(pidx, data, fp, new, goal, px, py, ox, oy, res, qf, qi, index, a
     the step certainly needs no re-plan, else ``j = -1`` (the caller then takes the full path,
     which decides exactly, and nothing was changed). With ``apply`` (nothing else queued) and
     ``j >= 0``, the map update (``free``/``unk``/``new`` cells) is also applied to the costmap's
-    arrays ``occ``, ``infl``, ``plan``, ``pas``, ``bits`` as :meth:`InflationCostmap.sync` would
-    apply it alone (``applied`` True), unless it clears an obstacle (the costmap re-inflates a box for
+    grids (``occ``, ``infl``, ``plan``, ``pas``, ``bits``, views into its buffer ``buf``) as
+    :meth:`InflationCostmap.sync` would apply it alone (``applied`` True), unless it clears an obstacle (the costmap re-inflates a box for
     that: the caller queues the update instead). ``j >= 0`` needs: the robot cell (as :func:`_cell_of` computes it) inside
     the map and not occupied; ``goal`` equal to the remembered goal ``(gx, gy)`` (cell
     ``(gr, gc)``) and the robot clearly farther than the goal tolerance (``tol2``, a squared
@@ -234,7 +235,10 @@ def _quiet_step(pidx, data, fp, new, goal, px, py, ox, oy, res, qf, qi, index, a
                 v = data[rr, cc]
                 if not (max(abs(rr - row), abs(cc - col)) <= reach and 0 <= v < 50):
                     return -1, 0, 0, False
-    applied = apply and _apply_update(occ, infl, plan, data, fp, free, unk, new, True, pas, bits)
+    if not apply:
+        return j, row, col, False
+    occ, infl, plan, pas, bits = _grid_views(buf, h, w)
+    applied = _apply_update(occ, infl, plan, data, fp, free, unk, new, True, pas, bits)
     return j, row, col, applied
 
 
@@ -859,8 +863,7 @@ class ExploratoryAStar(GridExplorer):
                 j, row, col, applied = _quiet_step(
                     q[2], known.data, q[3], as_cells(update.newly_occupied), goal, pose.x,
                     pose.y, ox, oy, known.resolution, q[4], q[5], self._index, not pending,
-                    q[6], q[7], q[8], q[9], q[10], as_cells(update.newly_free),
-                    as_cells(update.newly_unknown),
+                    q[6], as_cells(update.newly_free), as_cells(update.newly_unknown),
                 )  # fmt: skip
                 if j >= 0:
                     # what the full path does on such a step: count it, take in the update
@@ -889,8 +892,9 @@ class ExploratoryAStar(GridExplorer):
 
         Kept until the next full step (:meth:`_step` drops it) or until the path object
         changes (:meth:`restrict`, :meth:`abandon_local_goal`): nothing else changes the
-        state it was built from. ``(path, pending, pidx, fp, qf, qi, occ, infl, plan, pas,
-        bits)`` with ``qf = (gx, gy, tol2)`` and ``qi = (gr, gc, n, lr, lc, reach)``.
+        state it was built from. ``(path, pending, pidx, fp, qf, qi, buf)`` with
+        ``qf = (gx, gy, tol2)``, ``qi = (gr, gc, n, lr, lc, reach)`` and ``buf`` the costmap's
+        buffer of grids.
         """
         self._quiet = None
         path = self._path
@@ -912,8 +916,7 @@ class ExploratoryAStar(GridExplorer):
         lr, lc = self._local
         qf = np.array([gx, gy, self._tol2], dtype=np.float64)
         qi = np.array([gr, gc, len(path.cells), lr, lc, cm.reach], dtype=np.int64)
-        q = (path, cm._pending, self._pidx, self._fp, qf, qi, cm._occ, cm.mask, cm._plan)
-        q = (*q, cm._pas, cm._bits)
+        q = (path, cm._pending, self._pidx, self._fp, qf, qi, cm._buf)
         self._quiet = q
         return q
 
@@ -1123,10 +1126,12 @@ def warm_up() -> None:
     _route_bad(np.zeros((3, 3), bool), np.zeros((3, 3), np.int8), one, 0, 0, 0, 0, 1.0)
     _move_index(pidx, one, one)
     g = np.zeros(2)
-    b, d = np.zeros((3, 3), bool), np.zeros((3, 3), np.int8)
+    d = np.zeros((3, 3), np.int8)
     qf, qi = np.zeros(3), np.array([0, 0, 1, 0, 0, 0], np.int64)
-    _quiet_step(pidx, d, one, one, g, 0.5, 0.5, 0.0, 0.0, 1.0, qf, qi, 0, True, b, b.copy(),
-                d.copy(), np.zeros(25, np.uint8), np.zeros(10, np.uint64), one, one)  # fmt: skip
+    cm = InflationCostmap((3, 3), 0.0)
+    cm.rebuild(OccupancyGrid(d))
+    _quiet_step(pidx, d, one, one, g, 0.5, 0.5, 0.0, 0.0, 1.0, qf, qi, 0, True, cm._buf, one,
+                one)  # fmt: skip
 
 
 def is_terminal(status: str) -> bool:

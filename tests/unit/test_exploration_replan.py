@@ -12,7 +12,7 @@ from chainscout.core.errors import NoPathFound
 from chainscout.core.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from chainscout.core.types import Pose2D
 from chainscout.estimation.mapping import MapUpdate
-from chainscout.planning.astar import astar, pas_bits_size
+from chainscout.planning.astar import astar
 from chainscout.planning.exploration import (
     ExplorationParams,
     ExploratoryAStar,
@@ -213,9 +213,11 @@ def test_quiet_step_leaves_the_goal_tolerance_boundary_to_the_full_step():
     none = np.zeros((0, 2), np.int64)
     fp = np.zeros((1, 2), np.int64)
     goal = np.array([4.5, 2.5])
-    b = np.zeros((5, 5), bool)
-    bits = np.zeros(pas_bits_size(5, 5), np.uint64)
-    arrays = (False, b, b.copy(), data.copy(), np.zeros(49, np.uint8), bits, none, none)
+    from chainscout.planning.costmap import InflationCostmap
+
+    cm = InflationCostmap((5, 5), 0.0)
+    cm.rebuild(OccupancyGrid(data.copy(), 1.0))
+    arrays = (False, cm._buf, none, none)
 
     def call(fp, new, tol2, reach):
         qf = np.array([4.5, 2.5, tol2])
@@ -257,8 +259,7 @@ def test_quiet_step_applies_the_update_as_the_costmap_would():
     qf, qi = np.array([29.5, 2.5, 0.01]), np.array([2, 29, 30, 2, 29, 1], np.int64)
     out = _quiet_step(
         pidx, after, got.footprint, upd.newly_occupied, np.array([29.5, 2.5]),
-        0.15, 0.25, 0.0, 0.0, RES, qf, qi, 0, True, got._occ,
-        got.mask, got._plan, got._pas, got._bits, upd.newly_free, upd.newly_unknown,
+        0.15, 0.25, 0.0, 0.0, RES, qf, qi, 0, True, got._buf, upd.newly_free, upd.newly_unknown,
     )  # fmt: skip
     assert out == (1, 2, 1, True)
     assert len(upd.newly_occupied) > 5 and len(upd.newly_free) > 5
