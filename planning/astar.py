@@ -20,7 +20,9 @@ The search reuses preallocated work arrays between calls (stamped with a generat
 nothing is cleared per query); the compiled kernel holds the GIL, so calls never overlap. Nothing
 derived from a grid is kept between calls: passability is rebuilt by the compiled call (well under
 a microsecond on small maps, cheaper than checking the cells for changes), so grids edited in place
-are always searched as they are now.
+are always searched as they are now. :func:`astar_on_passable` searches a passability its owner
+keeps current instead (the exploration costmap), and with its bit rows and columns also kept, its
+straight scans test 64 cells per step: the same jump points, so the same paths.
 """
 
 from __future__ import annotations
