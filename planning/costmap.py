@@ -27,12 +27,15 @@ from numba import njit
 from scipy import ndimage
 
 from chainscout.core.grid import FREE, OCCUPIED, OccupancyGrid
+from chainscout.planning.astar import _bits_of, _put_pas, pas_bits_size
+
+_I64 = np.dtype(np.int64)
 
 
 def as_cells(a) -> np.ndarray:
     """``(K, 2)`` C-ordered int64 cell array (what the compiled kernels take; one layout, so a
     kernel given several never meets a mix of C and Fortran order, e.g. from ``np.argwhere``)."""
-    if type(a) is np.ndarray and a.dtype == np.int64 and a.flags.c_contiguous:
+    if type(a) is np.ndarray and a.dtype is _I64 and a.flags.c_contiguous:
         return a
     return np.ascontiguousarray(np.asarray(a, dtype=np.int64).reshape(-1, 2))
 
@@ -52,12 +55,57 @@ def inflation_radius(clearance_m: float, resolution: float) -> float:
     return clearance_m + 0.5 * resolution
 
 
+_FOOTPRINTS: dict[float, np.ndarray] = {}
+
+
+def _align(n: int) -> int:
+    return (n + 63) & ~63
+
+
+def _buffer_size(h: int, w: int) -> int:
+    """Bytes of :class:`InflationCostmap`'s buffer for an ``h x w`` map (see :func:`_grid_views`)."""
+    n = _align(h * w)
+    return 3 * n + _align((h + 2) * (w + 2)) + 8 * pas_bits_size(h, w)
+
+
+@njit(cache=True)
+def _grid_views(buf, h, w):
+    """The costmap's grids as views into its uint8 buffer ``buf``: raw obstacles (bool), inflated
+    mask (bool), planning grid (int8), each ``(h, w)``; padded passability (uint8) and its bit
+    words (uint64), each 64-byte aligned in that order."""
+    n = (h * w + 63) & ~63
+    m = ((h + 2) * (w + 2) + 63) & ~63
+    nb = (((w + 2 + 63) >> 6) * (h + 2) + ((h + 2 + 63) >> 6) * (w + 2)) * 8
+    occ = buf[0 : h * w].view(np.bool_).reshape((h, w))
+    mask = buf[n : n + h * w].view(np.bool_).reshape((h, w))
+    plan = buf[2 * n : 2 * n + h * w].view(np.int8).reshape((h, w))
+    pas = buf[3 * n : 3 * n + (h + 2) * (w + 2)]
+    bits = buf[3 * n + m : 3 * n + m + nb].view(np.uint64)
+    return occ, mask, plan, pas, bits
+
+
+def _numpy_views(buf, h, w):
+    """:func:`_grid_views` in numpy (the same layout)."""
+    n, m = _align(h * w), _align((h + 2) * (w + 2))
+    occ = buf[: h * w].view(np.bool_).reshape(h, w)
+    mask = buf[n : n + h * w].view(np.bool_).reshape(h, w)
+    plan = buf[2 * n : 2 * n + h * w].view(np.int8).reshape(h, w)
+    pas = buf[3 * n : 3 * n + (h + 2) * (w + 2)]
+    bits = buf[3 * n + m :].view(np.uint64)
+    return occ, mask, plan, pas, bits
+
+
 def footprint_offsets(radius_cells: float) -> np.ndarray:
     """``(K, 2)`` cell offsets whose centres lie within ``radius_cells`` of the origin cell centre."""
-    r = int(math.floor(radius_cells + 1e-9))
-    dr, dc = np.mgrid[-r : r + 1, -r : r + 1]
-    keep = dr * dr + dc * dc <= radius_cells * radius_cells + 1e-9
-    return np.column_stack([dr[keep], dc[keep]])
+    fp = _FOOTPRINTS.get(radius_cells)
+    if fp is None:
+        r = int(math.floor(radius_cells + 1e-9))
+        dr, dc = np.mgrid[-r : r + 1, -r : r + 1]
+        keep = dr * dr + dc * dc <= radius_cells * radius_cells + 1e-9
+        fp = np.column_stack([dr[keep], dc[keep]])
+        if len(_FOOTPRINTS) < 64:  # every planner of a run asks for the same few radii
+            _FOOTPRINTS[radius_cells] = fp
+    return fp.copy()
 
 
 def stamp(mask: np.ndarray, cells: np.ndarray, offsets: np.ndarray) -> None:
@@ -71,21 +119,33 @@ def stamp(mask: np.ndarray, cells: np.ndarray, offsets: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def _sync_cells(plan, known, infl, cells, pas):
+def _sync_cells(plan, known, infl, cells, pas, bits):
     """``plan = OCCUPIED if infl else known`` at ``cells`` (the cached planning grid), and the
-    padded passability ``pas`` of those cells (``plan < 50``; row stride ``W + 2``)."""
+    padded passability ``pas`` of those cells (``plan < 50``; row stride ``W + 2``) with its
+    bit rows and columns ``bits``.
+
+    ``cells`` are cells of a map update that turned free or unknown and are no obstacle cells
+    (the caller clears those first), so only a cell that reads blocked now can change ``pas``.
+    """
+    h2 = plan.shape[0] + 2
     w = plan.shape[1] + 2
     for i in range(cells.shape[0]):
         r, c = cells[i, 0], cells[i, 1]
         v = 100 if infl[r, c] else known[r, c]
         plan[r, c] = v
-        pas[(r + 1) * w + c + 1] = 1 if v < 50 else 0
+        if v >= 50:
+            k = (r + 1) * w + c + 1
+            if pas[k] != 0:
+                _put_pas(pas, bits, w, h2, k, 0)
+        # else the cell was passable and stays so: not inflated, it was no obstacle either (the
+        # caller has re-inflated any it clears), so it was free or unknown, as it is now
 
 
 @njit(cache=True)
-def _passable(plan, pas):
+def _passable(plan, pas, bits):
     """Padded passability of the planning grid for a search with unknown cells free: 1 where
-    ``plan < 50``, 0 elsewhere and on the one-cell border (the layout the search reads)."""
+    ``plan < 50``, 0 elsewhere and on the one-cell border (the layout the search reads), and
+    its bit rows and columns ``bits`` (:func:`planning.astar.pas_bits_size` words)."""
     h, w0 = plan.shape
     w = w0 + 2
     pas[:] = 0
@@ -93,12 +153,50 @@ def _passable(plan, pas):
         base = (r + 1) * w + 1
         for c in range(w0):
             pas[base + c] = 1 if plan[r, c] < 50 else 0
+    _bits_of(pas, bits, h + 2, w)
 
 
 @njit(cache=True)
-def _apply_update(occ, infl, plan, known, fp, free, unk, new, check, pas):
+def _obstacles(data, extra, occ):
+    """The raw obstacle mask ``occ``: cells of ``data`` that read occupied (>= 50) or are set in
+    ``extra`` (``known.occupied_mask | extra`` in one pass)."""
+    h, w = data.shape
+    for r in range(h):
+        for c in range(w):
+            occ[r, c] = data[r, c] >= 50 or extra[r, c]
+
+
+@njit(cache=True)
+def _plan_of(mask, data, plan, pas, bits):
+    """The planning grid ``plan`` (``OCCUPIED`` where ``mask``, else ``data``), its padded
+    passability ``pas`` and the bit words ``bits`` in one pass (``np.where`` and
+    :func:`_passable` together)."""
+    h, w0 = data.shape
+    w = w0 + 2
+    pas[:] = 0
+    for r in range(h):
+        base = (r + 1) * w + 1
+        for c in range(w0):
+            v = 100 if mask[r, c] else data[r, c]
+            plan[r, c] = v
+            pas[base + c] = 1 if v < 50 else 0
+    _bits_of(pas, bits, h + 2, w)
+
+
+@njit(cache=True)
+def _passable_box(plan, pas, bits, r0, r1, c0, c1):
+    """:func:`_passable` for the cells ``[r0, r1) x [c0, c1)`` only."""
+    h2 = plan.shape[0] + 2
+    w = plan.shape[1] + 2
+    for r in range(r0, r1):
+        for c in range(c0, c1):
+            _put_pas(pas, bits, w, h2, (r + 1) * w + c + 1, 1 if plan[r, c] < 50 else 0)
+
+
+@njit(cache=True)
+def _apply_update(occ, infl, plan, known, fp, free, unk, new, check, pas, bits):
     """Apply one map update to the raw/inflated obstacle masks, the cached planning grid and
-    its padded passability ``pas``.
+    its padded passability ``pas`` (with its bit rows and columns ``bits``).
 
     ``free``/``unk``/``new``: ``(K, 2)`` cells that turned free / unknown / occupied. With
     ``check``, a former obstacle among ``free``/``unk`` stops the kernel before any change and
@@ -106,12 +204,15 @@ def _apply_update(occ, infl, plan, known, fp, free, unk, new, check, pas):
     pass instead of a dozen small numpy calls per update.
     """
     if check:
+        # an obstacle cell is always inflated (the footprint holds its own cell): test the
+        # inflated mask first, which the sync below reads anyway, and the raw one only there
         for cells in (free, unk):
             for i in range(cells.shape[0]):
-                if occ[cells[i, 0], cells[i, 1]]:
+                r, c = cells[i, 0], cells[i, 1]
+                if infl[r, c] and occ[r, c]:
                     return False
-    _sync_cells(plan, known, infl, free, pas)
-    _sync_cells(plan, known, infl, unk, pas)
+    _sync_cells(plan, known, infl, free, pas, bits)
+    _sync_cells(plan, known, infl, unk, pas, bits)
     h, w = occ.shape
     pw = w + 2
     for i in range(new.shape[0]):
@@ -123,7 +224,7 @@ def _apply_update(occ, infl, plan, known, fp, free, unk, new, check, pas):
                 continue
             infl[rr, cc] = True
             plan[rr, cc] = 100
-            pas[(rr + 1) * pw + cc + 1] = 0
+            _put_pas(pas, bits, pw, h + 2, (rr + 1) * pw + cc + 1, 0)
     return True
 
 
@@ -168,11 +269,18 @@ class InflationCostmap:
         self.reach = int(np.abs(self.footprint).max())
         self.extra_obstacles = np.zeros(self.shape, dtype=bool)
         self._on_new = on_new_obstacles
+        # one buffer holds every grid below (views into it, see _grid_views), so that a compiled
+        # step takes it as one argument instead of five
+        self._buf = np.zeros(_buffer_size(*self.shape), dtype=np.uint8)
+        occ, mask, plan, pas, bits = _numpy_views(self._buf, *self.shape)
+        self._grids = (occ, mask, plan)
         self._occ: np.ndarray | None = None  # raw obstacles (occupied | extra)
         self.mask: np.ndarray | None = None
         self._plan: np.ndarray | None = None  # planning grid, None until a query rebuilds it
         # padded passability of _plan (unknown cells free), kept with it: what the search reads
-        self._pas = np.zeros((self.shape[0] + 2) * (self.shape[1] + 2), dtype=np.uint8)
+        self._pas = pas
+        # its bit rows and columns, kept with it: the search's straight scans read these
+        self._bits = bits
         self._pending: list = []
         self.relaxations = 0
 
@@ -198,13 +306,22 @@ class InflationCostmap:
         self._pending.clear()
         self.relaxations += 1
         self._notify(None)
-        self._occ = known.occupied_mask | self.extra_obstacles
-        self.mask = self._dilate(self._occ)
-        self._set_plan(np.where(self.mask, np.int8(OCCUPIED), known.data))
+        occ, mask, plan = self._grids
+        _obstacles(known.data, self.extra_obstacles, occ)
+        self._occ = occ
+        if len(self.footprint) == 1:
+            mask[...] = occ
+        else:
+            mask[...] = self._dilate(occ)
+        self.mask = mask
+        _plan_of(mask, known.data, plan, self._pas, self._bits)
+        self._plan = plan
 
     def _set_plan(self, plan: np.ndarray) -> None:
-        self._plan = plan
-        _passable(plan, self._pas)
+        view = self._grids[2]
+        view[...] = plan
+        self._plan = view
+        _passable(view, self._pas, self._bits)
 
     def passability(self, known: OccupancyGrid, robot_cell=None) -> np.ndarray | None:
         """Padded passability of the planning grid for a search with unknown cells free
@@ -224,6 +341,13 @@ class InflationCostmap:
         if robot_cell is not None and self.mask[robot_cell]:
             return None
         return self._pas
+
+    @property
+    def passability_bits(self) -> np.ndarray:
+        """Bit rows and columns of the padded passability (:func:`planning.astar.pas_bits_size`
+        uint64 words), current whenever :meth:`passability` is: the form of it the search's
+        straight scans read (:func:`planning.astar.astar_on_passable`). Read-only."""
+        return self._bits
 
     def queue(self, update) -> np.ndarray:
         """Queue one map update (``MapUpdate``) or a list of them; applied by :meth:`sync`.
@@ -282,12 +406,12 @@ class InflationCostmap:
 
     def _apply(self, known, free, unk, new) -> None:
         args = (self._occ, self.mask, self._plan, known.data, self.footprint)
-        if not _apply_update(*args, free, unk, new, True, self._pas):
+        if not _apply_update(*args, free, unk, new, True, self._pas, self._bits):
             for gone in (free, unk):
                 was = self._occ[gone[:, 0], gone[:, 1]]
                 if was.any():
                     self._clear_cells(gone[was], known)
-            _apply_update(*args, free, unk, new, False, self._pas)
+            _apply_update(*args, free, unk, new, False, self._pas, self._bits)
         if len(new):
             self._notify(new)
 
@@ -318,8 +442,7 @@ class InflationCostmap:
         if self._plan is not None:
             b = np.where(box, OCCUPIED, known.data[r0:r1, c0:c1])
             self._plan[r0:r1, c0:c1] = b
-            pas = self._pas.reshape(h + 2, w + 2)
-            pas[r0 + 1 : r1 + 1, c0 + 1 : c1 + 1] = b < 50
+            _passable_box(self._plan, self._pas, self._bits, int(r0), int(r1), int(c0), int(c1))
 
     # -- queries -----------------------------------------------------------------------------------
     def inflated(self, known: OccupancyGrid) -> np.ndarray:
@@ -386,8 +509,13 @@ def warm_up() -> None:
     plan = np.zeros((3, 3), dtype=np.int8)
     one = np.zeros((1, 2), dtype=np.int64)
     pas = np.zeros(25, dtype=np.uint8)
-    _apply_update(occ, occ.copy(), plan, plan.copy(), one, one, one, one, True, pas)
-    _passable(plan, pas)
+    bits = np.zeros(pas_bits_size(3, 3), dtype=np.uint64)
+    _apply_update(occ, occ.copy(), plan, plan.copy(), one, one, one, one, True, pas, bits)
+    _passable(plan, pas, bits)
+    _passable_box(plan, pas, bits, 0, 1, 0, 1)
+    _obstacles(plan, occ, occ.copy())
+    _plan_of(occ, plan, plan.copy(), pas, bits)
+    _grid_views(np.zeros(_buffer_size(3, 3), np.uint8), 3, 3)
 
 
 __all__ = [

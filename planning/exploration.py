@@ -43,9 +43,11 @@ from chainscout.core.errors import GoalOccupied, NoPathFound, OutsideMap, StartO
 from chainscout.core.grid import OccupancyGrid
 from chainscout.core.types import Path, Pose2D
 from chainscout.core.validation import check_nonneg, check_positive
+from chainscout.planning.astar import _make_path, astar, astar_on_passable, cost_to_go
 from chainscout.planning.costmap import (
     InflationCostmap,
     _apply_update,
+    _grid_views,
     as_cells,
     footprint_offsets,
     inflation_radius,
@@ -60,6 +62,7 @@ TIMEOUT = "timeout"
 STATUSES = (MOVING, REACHED, EXPLORED, UNREACHABLE, TIMEOUT)
 TERMINAL = frozenset({REACHED, EXPLORED, UNREACHABLE, TIMEOUT})
 SQRT2 = math.sqrt(2.0)
+_F64 = np.dtype(np.float64)
 _NO_CELLS = np.zeros((0, 2), dtype=np.int64)
 
 
@@ -101,6 +104,15 @@ def _reindex(idx, old, new, mask):
         idx[r, c] = i
         hit |= mask[r, c]
     return hit
+
+
+@njit(cache=True)
+def _move_index(idx, old, new):
+    """:func:`_reindex` without the mask test (for an index whose caller needs no answer)."""
+    for i in range(old.shape[0]):
+        idx[old[i, 0], old[i, 1]] = -1
+    for i in range(new.shape[0]):
+        idx[new[i, 0], new[i, 1]] = i
 
 
 @njit(cache=True, inline="always")
@@ -158,16 +170,38 @@ def _route_state(mask, data, cells, j, cr, cc, reach, lim2):
 
 
 @njit(cache=True)
-def _quiet_step(pidx, data, fp, new, goal, px, py, ox, oy, res, gx, gy, gr, gc, tol2, index, n,
-                lr, lc, reach, apply, occ, infl, plan, pas, free, unk):  # fmt: skip
+def _route_bad(mask, data, cells, j, cr, cc, reach, lim2):
+    """The ``bad`` of :func:`_route_state` alone: it stops at that cell instead of also
+    checking the rest of the route for cuts (what only the ``open`` answer needs)."""
+    for i in range(j, cells.shape[0]):
+        r, c = cells[i, 0], cells[i, 1]
+        v = data[r, c]
+        dr, dc = r - cr, c - cc
+        if (
+            _cell_blocked(mask, data, r, c, cr, cc, reach)
+            or v < 0
+            or v >= 50
+            or dr * dr + dc * dc > lim2
+        ):
+            return i - j
+    return -1
+
+
+@njit(cache=True)
+def _quiet_step(pidx, data, fp, new, goal, px, py, ox, oy, res, qf, qi, index, apply, buf, free,
+                unk):  # fmt: skip
     """The checks of a step that keeps its path, in one compiled call (grid yaw 0).
+
+    ``qf`` is ``(gx, gy, tol2)`` and ``qi`` is ``(gr, gc, n, lr, lc, reach)``: what stays the
+    same while the path and the goal do (see :meth:`ExploratoryAStar._quiet_state`), packed so
+    that the call takes fewer arguments.
 
     Returns ``(j, row, col, applied)``: the robot's cell and its index ``j`` on the path when
     the step certainly needs no re-plan, else ``j = -1`` (the caller then takes the full path,
     which decides exactly, and nothing was changed). With ``apply`` (nothing else queued) and
     ``j >= 0``, the map update (``free``/``unk``/``new`` cells) is also applied to the costmap's
-    arrays ``occ``, ``infl``, ``plan``, ``pas`` as :meth:`InflationCostmap.sync` would apply it
-    alone (``applied`` True), unless it clears an obstacle (the costmap re-inflates a box for
+    grids (``occ``, ``infl``, ``plan``, ``pas``, ``bits``, views into its buffer ``buf``) as
+    :meth:`InflationCostmap.sync` would apply it alone (``applied`` True), unless it clears an obstacle (the costmap re-inflates a box for
     that: the caller queues the update instead). ``j >= 0`` needs: the robot cell (as :func:`_cell_of` computes it) inside
     the map and not occupied; ``goal`` equal to the remembered goal ``(gx, gy)`` (cell
     ``(gr, gc)``) and the robot clearly farther than the goal tolerance (``tol2``, a squared
@@ -179,6 +213,8 @@ def _quiet_step(pidx, data, fp, new, goal, px, py, ox, oy, res, gx, gy, gr, gc, 
     is inflated; answering only "not blocked" when no such cell is outside the lift, it never
     keeps a path that the full check would cut.
     """
+    gx, gy, tol2 = qf[0], qf[1], qf[2]
+    gr, gc, n, lr, lc, reach = qi[0], qi[1], qi[2], qi[3], qi[4], qi[5]
     h, w = data.shape
     col = math.floor((px - ox) / res)
     row = math.floor((py - oy) / res)
@@ -199,7 +235,10 @@ def _quiet_step(pidx, data, fp, new, goal, px, py, ox, oy, res, gx, gy, gr, gc, 
                 v = data[rr, cc]
                 if not (max(abs(rr - row), abs(cc - col)) <= reach and 0 <= v < 50):
                     return -1, 0, 0, False
-    applied = apply and _apply_update(occ, infl, plan, data, fp, free, unk, new, True, pas)
+    if not apply:
+        return j, row, col, False
+    occ, infl, plan, pas, bits = _grid_views(buf, h, w)
+    applied = _apply_update(occ, infl, plan, data, fp, free, unk, new, True, pas, bits)
     return j, row, col, applied
 
 
@@ -794,6 +833,7 @@ class ExploratoryAStar(GridExplorer):
         )
         self.searches = 0
         self.verified = 0
+        self._quiet: tuple | None = None
 
     def step(self, known: OccupancyGrid, pose: Pose2D, goal=None, update=None) -> Decision:
         """See :meth:`GridExplorer.step`.
@@ -804,37 +844,26 @@ class ExploratoryAStar(GridExplorer):
         call cannot clear.
         """
         t0 = time.perf_counter()
-        cm = self._costmap
+        q = self._quiet
+        if q is None or q[0] is not self._path:
+            q = self._quiet_state()
         if (
-            update is not None
+            q is not None
+            and update is not None
             and type(goal) is np.ndarray
-            and self._path is not None
-            and not self._path_lifted
-            and not self._exploring
-            and self._status == MOVING
-            and self._goal is not None
-            and self._goal_key_cell == self._goal
             and self._decisions < self.params.max_decisions
             and self._shape == known.data.shape
-            and self._quiet_ok
-            and cm._plan is not None
             and not isinstance(update, (list, tuple))
             and goal.shape == (2,)
-            and goal.dtype == np.float64  # the kernel's compiled signature (no compile mid-run)
+            and goal.dtype is _F64  # the kernel's compiled signature (no compile mid-run)
         ):
             ox, oy, yaw = known.origin
             if yaw == 0.0:
-                new = as_cells(update.newly_occupied)
-                gx, gy = self._goal_key
-                gr, gc = self._goal
-                lr, lc = self._local
-                pending = cm._pending
+                pending = q[1]
                 j, row, col, applied = _quiet_step(
-                    self._pidx, known.data, self._fp, new, goal, pose.x, pose.y, ox, oy,
-                    known.resolution, gx, gy, gr, gc, self._tol2, self._index,
-                    self._path.cells.shape[0], lr, lc, cm.reach, not pending, cm._occ, cm.mask,
-                    cm._plan, cm._pas, as_cells(update.newly_free),
-                    as_cells(update.newly_unknown),
+                    q[2], known.data, q[3], as_cells(update.newly_occupied), goal, pose.x,
+                    pose.y, ox, oy, known.resolution, q[4], q[5], self._index, not pending,
+                    q[6], as_cells(update.newly_free), as_cells(update.newly_unknown),
                 )  # fmt: skip
                 if j >= 0:
                     # what the full path does on such a step: count it, take in the update
@@ -851,6 +880,46 @@ class ExploratoryAStar(GridExplorer):
                     )
         return self._step(known, pose, goal, update, t0)
 
+    def _step(self, known, pose, goal, update, t0) -> Decision:
+        self._quiet = None  # the full step may change anything the compiled one relies on
+        return super()._step(known, pose, goal, update, t0)
+
+    def _quiet_state(self) -> tuple | None:
+        """What :func:`_quiet_step` takes that stays the same until the next full step, or None
+        when the planner is not in a state it can decide (no path, a lifted path, exploring,
+        finished, a goal that is not the planned one, overridden checks, a costmap without
+        its planning grid).
+
+        Kept until the next full step (:meth:`_step` drops it) or until the path object
+        changes (:meth:`restrict`, :meth:`abandon_local_goal`): nothing else changes the
+        state it was built from. ``(path, pending, pidx, fp, qf, qi, buf)`` with
+        ``qf = (gx, gy, tol2)``, ``qi = (gr, gc, n, lr, lc, reach)`` and ``buf`` the costmap's
+        buffer of grids.
+        """
+        self._quiet = None
+        path = self._path
+        cm = self._costmap
+        if (
+            path is None
+            or self._path_lifted
+            or self._exploring
+            or self._status != MOVING
+            or self._goal is None
+            or self._goal_key_cell != self._goal
+            or not self._quiet_ok
+            or cm is None
+            or cm._plan is None
+        ):
+            return None
+        gx, gy = self._goal_key
+        gr, gc = self._goal
+        lr, lc = self._local
+        qf = np.array([gx, gy, self._tol2], dtype=np.float64)
+        qi = np.array([gr, gc, len(path.cells), lr, lc, cm.reach], dtype=np.int64)
+        q = (path, cm._pending, self._pidx, self._fp, qf, qi, cm._buf)
+        self._quiet = q
+        return q
+
     @property
     def route(self) -> Path | None:
         """The kept route to the known goal (start = where it was planned), or None."""
@@ -863,7 +932,7 @@ class ExploratoryAStar(GridExplorer):
         elif self._route is not None:
             old = as_cells(self._route.cells)
         self._route = route
-        _reindex(self._ridx, old, as_cells(route.cells), self._costmap.mask)
+        _move_index(self._ridx, old, as_cells(route.cells))
         self._route_state = None
 
     def _scan_route(self, known, cur, j: int) -> tuple[bool, int]:
@@ -926,14 +995,12 @@ class ExploratoryAStar(GridExplorer):
         costmap's passability, kept current by its updates, instead of rebuilding it from the
         grid: the same search on the same passability, so the same route.
         """
-        from chainscout.planning.astar import astar, astar_on_passable
-
         p = self.params
         cm = self._costmap
         if p.unknown == "free":
             pas = cm.passability(known, cur)
             if pas is not None:
-                route = astar_on_passable(known, pas, cur, goal_cell)
+                route = astar_on_passable(known, pas, cur, goal_cell, cm.passability_bits)
                 if route is not None:
                     return route
         grid = cm.planning_view(known, cur)
@@ -946,11 +1013,17 @@ class ExploratoryAStar(GridExplorer):
         first cell that is not (:func:`_route_state`, reused from the open check when it ran on
         this route from ``j``).
         """
-        from chainscout.planning.astar import _make_path
-
         route = self._route
         st = self._route_state
-        bad = st[1] if st is not None and st[0] == j else self._scan_route(known, cur, j)[1]
+        if st is not None and st[0] == j:
+            bad = st[1]
+        else:
+            cm = self._costmap
+            cm.sync(known)
+            lim = self.params.scan_range / known.resolution
+            bad = _route_bad(
+                cm.mask, known.data, route.cells, j, cur[0], cur[1], cm.reach, lim * lim
+            )
         self._route_state = None
         cells = route.cells[j:]
         k = max(bad - 1, 0) if bad >= 0 else len(cells) - 1
@@ -970,8 +1043,6 @@ class ExploratoryAStar(GridExplorer):
         return (int(cells[k, 0]), int(cells[k, 1])), prefix
 
     def _select(self, known, cur):
-        from chainscout.planning.astar import astar, cost_to_go
-
         p = self.params
         grid = self.planning_grid(known, cur)
         rad_cells = p.scan_range / known.resolution
@@ -1052,10 +1123,15 @@ def warm_up() -> None:
     _step_counts(one)
     _step_counts(np.zeros((4, 2), np.int64)[1:3])
     _route_state(np.zeros((3, 3), bool), np.zeros((3, 3), np.int8), one, 0, 0, 0, 0, 1.0)
+    _route_bad(np.zeros((3, 3), bool), np.zeros((3, 3), np.int8), one, 0, 0, 0, 0, 1.0)
+    _move_index(pidx, one, one)
     g = np.zeros(2)
-    b, d = np.zeros((3, 3), bool), np.zeros((3, 3), np.int8)
-    _quiet_step(pidx, d, one, one, g, 0.5, 0.5, 0.0, 0.0, 1.0, 0.0, 0.0, 0, 0, 0.0, 0, 1, 0, 0,
-                0, True, b, b.copy(), d.copy(), np.zeros(25, np.uint8), one, one)  # fmt: skip
+    d = np.zeros((3, 3), np.int8)
+    qf, qi = np.zeros(3), np.array([0, 0, 1, 0, 0, 0], np.int64)
+    cm = InflationCostmap((3, 3), 0.0)
+    cm.rebuild(OccupancyGrid(d))
+    _quiet_step(pidx, d, one, one, g, 0.5, 0.5, 0.0, 0.0, 1.0, qf, qi, 0, True, cm._buf, one,
+                one)  # fmt: skip
 
 
 def is_terminal(status: str) -> bool:

@@ -213,12 +213,16 @@ def test_quiet_step_leaves_the_goal_tolerance_boundary_to_the_full_step():
     none = np.zeros((0, 2), np.int64)
     fp = np.zeros((1, 2), np.int64)
     goal = np.array([4.5, 2.5])
-    b = np.zeros((5, 5), bool)
-    arrays = (False, b, b.copy(), data.copy(), np.zeros(49, np.uint8), none, none)
+    from chainscout.planning.costmap import InflationCostmap
+
+    cm = InflationCostmap((5, 5), 0.0)
+    cm.rebuild(OccupancyGrid(data.copy(), 1.0))
+    arrays = (False, cm._buf, none, none)
 
     def call(fp, new, tol2, reach):
-        head = (pidx, data, fp, new, goal, 1.5, 2.5, 0.0, 0.0, 1.0, 4.5, 2.5, 2, 4, tol2)
-        return _quiet_step(*head, 0, 5, 2, 4, reach, *arrays)
+        qf = np.array([4.5, 2.5, tol2])
+        qi = np.array([2, 4, 5, 2, 4, reach], np.int64)
+        return _quiet_step(pidx, data, fp, new, goal, 1.5, 2.5, 0.0, 0.0, 1.0, qf, qi, 0, *arrays)
 
     tol = 3.0
     assert call(fp, none, (tol * (1.0 + 1e-9) + 1e-12) ** 2, 0)[0] == -1  # distance == tolerance
@@ -252,16 +256,17 @@ def test_quiet_step_applies_the_update_as_the_costmap_would():
     ref.sync(known)
     pidx = np.full(after.shape, -1, np.int32)
     pidx[2, :] = np.arange(30)
+    qf, qi = np.array([29.5, 2.5, 0.01]), np.array([2, 29, 30, 2, 29, 1], np.int64)
     out = _quiet_step(
         pidx, after, got.footprint, upd.newly_occupied, np.array([29.5, 2.5]),
-        0.15, 0.25, 0.0, 0.0, RES, 29.5, 2.5, 2, 29, 0.01, 0, 30, 2, 29, 1, True, got._occ,
-        got.mask, got._plan, got._pas, upd.newly_free, upd.newly_unknown,
+        0.15, 0.25, 0.0, 0.0, RES, qf, qi, 0, True, got._buf, upd.newly_free, upd.newly_unknown,
     )  # fmt: skip
     assert out == (1, 2, 1, True)
     assert len(upd.newly_occupied) > 5 and len(upd.newly_free) > 5
     np.testing.assert_array_equal(got.mask, ref.mask)
     np.testing.assert_array_equal(got._plan, ref._plan)
     np.testing.assert_array_equal(got.passability(known), ref.passability(known))
+    np.testing.assert_array_equal(got.passability_bits, ref.passability_bits)
     assert got.relaxations == ref.relaxations
 
 
@@ -284,13 +289,18 @@ def test_search_on_the_kept_passability_matches_astar_on_the_planning_grid():
         except NoPathFound:
             with pytest.raises(NoPathFound):
                 astar_on_passable(grid, pas, s, g)
+            with pytest.raises(NoPathFound):
+                astar_on_passable(grid, pas, s, g, cm.passability_bits)
             continue
         got = astar_on_passable(grid, pas, s, g)
+        # the same search with its straight scans on the kept bit rows and columns
+        words = astar_on_passable(grid, pas, s, g, cm.passability_bits)
         if s == g:
-            assert got is None
+            assert got is None and words is None
             continue
         found += 1
-        np.testing.assert_array_equal(got.cells, ref.cells)
-        np.testing.assert_array_equal(got.points, ref.points)
-        assert got.length_cells == ref.length_cells and got.expanded == ref.expanded
+        for p in (got, words):
+            np.testing.assert_array_equal(p.cells, ref.cells)
+            np.testing.assert_array_equal(p.points, ref.points)
+            assert p.length_cells == ref.length_cells and p.expanded == ref.expanded
     assert found >= 10
