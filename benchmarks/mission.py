@@ -8,7 +8,8 @@ products (coverage, fusion) and the outputs are not part of the loop. Rows:
 
 - ``realtime_factor``: simulated seconds / wall seconds of the stepping.
 - ``realtime_factor_same_stretch`` against ``dwa``: each other controller's real-time factor
-  and the improved DWA's over the same first simulated seconds (as long as the shorter run).
+  and the improved DWA's over the same first simulated seconds (as long as the shorter run),
+  medians of ``--repeats`` alternating runs, with each pair's ratio in ``pair_ratios``.
 - ``step_ms`` against ``ir-sim``: our mean ``Mission.step`` (world, scans every
   ``lidar.every_steps``, mapping, planning, control, EKF, chain) against ir-sim's ``env.step``
   on the same world, replaying the commands our robots took and the discs' velocities. The
@@ -61,6 +62,12 @@ def add_arguments(parser) -> None:
     )
     parser.add_argument(
         "--no-peer", action="store_true", help="skip the ir-sim rows (as when it is not installed)"
+    )
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=5,
+        help="alternating runs of each controller and the DWA for the same-stretch rows",
     )
 
 
@@ -174,30 +181,45 @@ def time_world_and_scans(m, cmds) -> np.ndarray:
     return out
 
 
-def same_stretch_rows(result, stepped: dict) -> list[dict]:
+def same_stretch_rows(result, args, stepped: dict) -> list[dict]:
     """``realtime_factor_same_stretch`` of each controller against the improved DWA's over the
     same simulated stretch: the first steps of the DWA's mission, as many as the other ran (the
-    cases run for different spans, and a mission that has ended costs less per step)."""
+    cases run for different spans, and a mission that has ended costs less per step). With
+    ``--repeats R`` both missions run R times in alternation (the first pair is the main rows'
+    runs); value and peer value are the medians of the real-time factors, ``pair_ratios`` the
+    ratio of each pair (timing on a shared machine drifts between runs)."""
+    from chainscout.simulation.mission import Mission
+
     if "dwa" not in stepped:
         return []
     ref, dt = stepped["dwa"]
+    repeats = 1 if args.quick else max(1, int(args.repeats))
     rows = []
     for controller, (walls, _) in stepped.items():
         if controller == "dwa" or len(walls) == 0:
             continue
         k = min(len(walls), len(ref))
-        ours, peer = k * dt / float(walls[:k].sum()), k * dt / float(ref[:k].sum())
+        ours = [k * dt / float(walls[:k].sum())]
+        peer = [k * dt / float(ref[:k].sum())]
+        for _ in range(repeats - 1):
+            for name, out in (("dwa", peer), (controller, ours)):
+                m = Mission(args.scenario, controller=name, seed=args.seed, record_frames=False)
+                m.reset()
+                w, _, _ = run_mission(m, k * dt)
+                out.append(len(w) * dt / float(w.sum()))
         rows.append(
             result(
                 controller,
                 "realtime_factor_same_stretch",
-                ours,
+                float(np.median(ours)),
                 "x",
                 "dwa",
-                peer,
+                float(np.median(peer)),
                 simulated_s=k * dt,
                 steps=k,
-            )  # fmt: skip
+                repeats=repeats,
+                pair_ratios=[a / b for a, b in zip(ours, peer, strict=True)],
+            )
         )
     return rows
 
@@ -263,7 +285,7 @@ def run(args) -> list[dict]:
         rows.append(_peer_row(result, controller, walls, peer, skipped, **extra))
         if replay is None or controller == SCALING_CONTROLLER:
             replay = (controller, cmds, peer)
-    rows += same_stretch_rows(result, stepped)
+    rows += same_stretch_rows(result, args, stepped)
     controller, cmds, peer = replay
     m = Mission(args.scenario, controller=controller, seed=args.seed, record_frames=False)
     m.reset()

@@ -122,7 +122,8 @@ def test_bench_mission_quick(capsys):
     for case, r in same.items():
         # both runs span 3 s here: the realtime factors of the two full runs
         rt = {x["case"]: x["value"] for x in rtf}
-        assert r["peer"] == "dwa" and r["steps"] == 30
+        assert r["peer"] == "dwa" and r["steps"] == 30 and r["repeats"] == 1
+        assert r["pair_ratios"] == [pytest.approx(r["ratio"])]
         assert r["value"] == pytest.approx(rt[case]) and r["peer_value"] == pytest.approx(rt["dwa"])
         assert r["ratio"] == pytest.approx(rt[case] / rt["dwa"])
     peer = {r["case"]: r for r in rows if r["metric"] == "step_ms"}
