@@ -761,6 +761,8 @@ def _scan_diag_bits(pas, bits, i, dv, dh, goal, w, h2):
 def _jps_bits(pas, bits, w, h2, start, goal, g, parent, seen, closed, hf, hg, hn, gen):
     """:func:`_jps` with the straight scans on the bit rows and columns ``bits`` of ``pas``
     (``h2`` padded rows): the same jump points in the same order, so the same search."""
+    # A copy of _jps's loop with the other scans, on purpose: one body choosing its scans by a
+    # test on ``bits`` made the plain queries of `bench astar` 6-15 % slower.
     dsq = 0.41421356237309515
     gr = goal // w
     gc = goal - gr * w
