@@ -93,6 +93,10 @@ class SmootherParams:
         Convergence when the relative decrease of the cost is below this, dimensionless.
     step_tolerance : float
         Rounds stop when no pose moves more than this between rounds, m or rad.
+    min_separation : float
+        Trial steps that put the robots closer than this at a detection are rejected, m: two
+        robot bodies cannot overlap, and as the range goes to zero the bearing's Jacobian grows as
+        ``1 / range``, so a solution there has an information matrix that does not factorise.
     variance_floor : float
         Added to the diagonal of each odometry covariance so that still robots (no noise in the
         model) keep an invertible factor, m^2 / rad^2.
@@ -108,6 +112,7 @@ class SmootherParams:
     tolerance: float = 1e-6
     step_tolerance: float = 1e-4
     variance_floor: float = 1e-12
+    min_separation: float = 0.1
     solver: str = "banded"
 
     def __post_init__(self):
@@ -119,7 +124,7 @@ class SmootherParams:
             )
         check_positive(
             self,
-            *("loss_scale", "tolerance", "step_tolerance", "variance_floor"),
+            *("loss_scale", "tolerance", "step_tolerance", "variance_floor", "min_separation"),
             error=ConfigError,
         )
         for name in ("max_iterations", "max_rounds"):
@@ -280,6 +285,8 @@ class _Problem:
             raise ValueError("smooth: prior covariance must be positive definite") from None
         self.M = motion_noise_batch(self.U, params)
         self.groups = self._group(measurements)
+        ranged = [self.groups[k][0] for k in (OBSERVER, TARGET) if k in self.groups]
+        self.range_steps = np.unique(np.concatenate(ranged)) if ranged else np.zeros(0, int)
         self.heading_extra = self._heading_drift()
 
     def _group(self, measurements):
@@ -376,6 +383,13 @@ class _Problem:
             out[kind] = (steps, e, H, d2)
         return out
 
+    def too_close(self, X) -> bool:
+        """Whether ``X`` puts the robots closer than ``min_separation`` at any detection."""
+        if self.range_steps.size == 0:
+            return False
+        p = X[self.range_steps, :2]
+        return bool(np.any(np.einsum("ni,ni->n", p, p) < self.options.min_separation**2))
+
     def robust(self, d2):
         """Loss ``rho(d2)`` and weight ``rho'(d2)`` of squared Mahalanobis distances."""
         c = self.options.loss_scale
@@ -395,10 +409,9 @@ class _Problem:
         total = float(e0 @ self.P0_inv @ e0)
         e, _ = self._odo_error(X)
         total += float(np.einsum("ni,nij,nj->", e, self.Omega, e))
-        try:
-            errors = self._meas_errors(X)
-        except SolverFailed:  # a trial step through zero range: reject it
+        if self.too_close(X):  # a trial step into the robots' bodies: reject it
             return math.inf
+        errors = self._meas_errors(X)
         for _, _, _, d2 in errors.values():
             total += float(np.sum(self.robust(d2)[0]))
         return 0.5 * total

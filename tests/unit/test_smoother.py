@@ -269,6 +269,36 @@ def test_batch_on_a_dataset6_slice_beats_dead_reckoning():
     assert r.batch_nees_mean < 6.0  # the batch uses the EKF's whole noise model
 
 
+def test_the_batch_keeps_the_robots_apart_at_detections_on_dataset6_pair_4_2():
+    """On 4 -> 2 a misread range (3.8 m with the robots 1 m apart, 167 s in) pulls the
+    estimate into the robots' bodies, where the bearing's Jacobian grows as 1 / range."""
+    from chainscout.estimation.datasets.mrclam import load_mrclam, run_pair
+
+    ds = load_mrclam(data_path("mrclam", "MRCLAM_Dataset6"))
+
+    def batch(min_separation):
+        opts = SmootherParams(min_separation=min_separation)
+        r, tr = run_pair(
+            ds, 4, 2, duration=300.0, lean=True, smoother_options=opts, return_traces=True
+        )
+        steps = np.searchsorted(
+            tr["time"],
+            np.concatenate(
+                [ds.robots[4].detections_of(2)[:, 0], ds.robots[2].detections_of(4)[:, 0]]
+            ),
+        )
+        steps = steps[steps < len(tr["time"])]
+        return r, float(np.min(np.hypot(*tr["batch"][steps, :2].T)))
+
+    r, closest = batch(0.1)
+    # measured: closest 0.100 m (on the bound), batch mean NEES 7.9, position RMSE 0.88 m
+    # (EKF 0.83); unguarded: 7e-9 m, mean NEES 7.5e12
+    assert r.batch_error is None and closest >= 0.1
+    assert r.batch_nees_mean < 20.0 and r.batch_position_rmse_m < 1.5 * r.ekf_position_rmse_m
+    r, closest = batch(1e-9)  # without the guard: the robots coincide at a detection
+    assert closest < 1e-4 and r.batch_nees_mean > 1e6
+
+
 def test_a_failed_batch_is_reported_on_the_pair_and_the_ekf_figures_stand(monkeypatch):
     from chainscout.core.errors import SolverFailed
     from chainscout.estimation import smoother
