@@ -55,7 +55,7 @@ from chainscout.planning.local.base import (
     control_steps,
     controls_of,
 )
-from chainscout.planning.local.critics import FAR, obstacle_matrix, sym_gaps
+from chainscout.planning.local.critics import FAR, OBSTACLE_COLUMNS, obstacle_matrix, sym_gaps
 from chainscout.planning.local.nmpc import SOLVERS, nlpsol_options
 
 
@@ -162,7 +162,7 @@ def build_solver(limits: KinematicLimits, params: FollowerNMPCParams, dt: float)
     u_prev = opti.parameter(m)
     ref_vel = opti.parameter(3)  # v_r, vy_r, omega_r
     ref_poses = opti.parameter(3, n + 1)
-    obs = opti.parameter(k_obs, 5)
+    obs = opti.parameter(k_obs, OBSTACLE_COLUMNS)
     p_term = opti.parameter(3, 3)
 
     lo, hi = control_bounds(limits)
@@ -384,7 +384,7 @@ class NMPCFollower(FollowerBase):
         predicted reference positions ``ref_poses`` (``(3, N+1)``, steps of ``h`` s), so that an
         obstacle ahead is seen before it is the nearest one."""
         if obs.is_empty:  # padding rows only, far away (what obstacle_matrix would give)
-            rows = np.zeros((self.params.k_points + self.params.k_discs, 5))
+            rows = np.zeros((self.params.k_points + self.params.k_discs, OBSTACLE_COLUMNS))
             rows[:, :2] = follower.pose.xy + FAR
             return rows
 

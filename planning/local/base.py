@@ -84,12 +84,17 @@ class Obstacles:
         ``(K, 2)`` world-frame velocities of the discs, m/s; predicted at constant velocity.
     radii : numpy.ndarray
         ``(K,)`` disc radii, m (>= 0).
+    growth : numpy.ndarray
+        ``(K,)`` growth of each disc's radius with the prediction time, m/s (>= 0), on top of
+        the controller's own (``disc_growth``): how uncertain that disc's velocity is (a track
+        confirmed a moment ago, one that has just bounced). Zeros when not given.
     """
 
     points: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
     centers: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
     velocities: np.ndarray | None = None
     radii: np.ndarray | None = None
+    growth: np.ndarray | None = None
 
     def __post_init__(self):
         pts = _as_xy("Obstacles.points", self.points)
@@ -104,10 +109,16 @@ class Obstacles:
             raise ValueError(f"Obstacles.radii must have shape ({k},), got {r.shape}")
         if not np.all(np.isfinite(r)) or np.any(r < 0):
             raise ValueError("Obstacles.radii must be finite and >= 0")
+        g = np.zeros(k) if self.growth is None else np.asarray(self.growth, dtype=float).ravel()
+        if g.shape != (k,):
+            raise ValueError(f"Obstacles.growth must have shape ({k},), got {g.shape}")
+        if not np.all(np.isfinite(g)) or np.any(g < 0):
+            raise ValueError("Obstacles.growth must be finite and >= 0")
         object.__setattr__(self, "points", pts)
         object.__setattr__(self, "centers", c)
         object.__setattr__(self, "velocities", vel)
         object.__setattr__(self, "radii", r)
+        object.__setattr__(self, "growth", g)
 
     @classmethod
     def empty(cls) -> Obstacles:
@@ -143,7 +154,8 @@ class Obstacles:
         return self.centers[None] + t * self.velocities[None]
 
     def disc_radii_at(self, times, sigma0: float = 0.0, growth: float = 0.0) -> np.ndarray:
-        """Disc radii grown by the prediction uncertainty: ``radius + sigma0 + growth * t``.
+        """Disc radii grown by the prediction uncertainty: ``radius + sigma0 + (growth + g) * t``
+        with ``g`` each disc's own :attr:`growth`.
 
         Parameters
         ----------
@@ -160,7 +172,7 @@ class Obstacles:
             ``(T, K)`` radii, m.
         """
         t = np.asarray(times, dtype=float).reshape(-1, 1)
-        return self.radii[None] + (float(sigma0) + float(growth) * t)
+        return self.radii[None] + (float(sigma0) + (float(growth) + self.growth[None]) * t)
 
     def nearest_along(
         self, xy, times, k_points: int, k_discs: int, sigma0: float = 0.0, growth: float = 0.0
@@ -200,6 +212,7 @@ class Obstacles:
             centers=self.centers[idx],
             velocities=self.velocities[idx],
             radii=self.radii[idx],
+            growth=self.growth[idx],
         )
 
 

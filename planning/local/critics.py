@@ -175,15 +175,19 @@ def clearance(
     return best - robot_radius
 
 
+OBSTACLE_COLUMNS = 6  # [cx, cy, vx, vy, r, g] per row of obstacle_matrix
+
+
 def obstacle_matrix(obstacles: Obstacles, k_points: int, k_discs: int, origin) -> np.ndarray:
-    """Pack obstacles as the ``(k_points + k_discs, 5)`` rows ``[cx, cy, vx, vy, r]`` the CasADi
-    forms use: points first (static, radius 0), then discs, padded with far dummies.
+    """Pack obstacles as the ``(k_points + k_discs, 6)`` rows ``[cx, cy, vx, vy, r, g]`` the
+    CasADi forms use (``g`` the disc's own radius growth, m/s, :attr:`Obstacles.growth`): points
+    first (static, radius 0, no growth), then discs, padded with far dummies.
 
     ``obstacles`` should already hold only the chosen nearest points/discs (see
     :meth:`Obstacles.nearest`); extra rows are cut.
     """
     o = np.asarray(origin, dtype=float)[:2]
-    rows = np.zeros((k_points + k_discs, 5))
+    rows = np.zeros((k_points + k_discs, OBSTACLE_COLUMNS))
     rows[:, :2] = o + FAR
     p = obstacles.points[:k_points]
     rows[: p.shape[0], :2] = p
@@ -191,13 +195,16 @@ def obstacle_matrix(obstacles: Obstacles, k_points: int, k_discs: int, origin) -
     rows[k_points : k_points + nd, :2] = obstacles.centers[:nd]
     rows[k_points : k_points + nd, 2:4] = obstacles.velocities[:nd]
     rows[k_points : k_points + nd, 4] = obstacles.radii[:nd]
+    rows[k_points : k_points + nd, 5] = obstacles.growth[:nd]
     return rows
 
 
 def obstacles_from_matrix(rows: np.ndarray) -> Obstacles:
     """Inverse of :func:`obstacle_matrix` (every row as a disc), for checks and tests."""
     rows = np.asarray(rows, dtype=float)
-    return Obstacles(centers=rows[:, :2], velocities=rows[:, 2:4], radii=rows[:, 4])
+    return Obstacles(
+        centers=rows[:, :2], velocities=rows[:, 2:4], radii=rows[:, 4], growth=rows[:, 5]
+    )
 
 
 def _softmin_np(x: np.ndarray, beta: float, axis: int) -> np.ndarray:
@@ -323,7 +330,7 @@ class SymContext:
     goal : casadi.SX or casadi.MX
         ``(2, 1)`` goal.
     obstacles : casadi.SX or casadi.MX
-        ``(K, 5)`` rows ``[cx, cy, vx, vy, r]`` (see :func:`obstacle_matrix`).
+        ``(K, 6)`` rows ``[cx, cy, vx, vy, r, g]`` (see :func:`obstacle_matrix`).
     dt : float
         Step, s.
     limits : KinematicLimits
@@ -389,9 +396,10 @@ def sym_gaps(
     sigma0: float = 0.0,
     growth: float = 0.0,
 ):
-    """CasADi ``(K, 1)`` gaps of position ``(x, y)`` to obstacle rows ``[cx, cy, vx, vy, r]``
-    predicted at ``time_s`` (the same formula as :func:`clearance`); rows after the first
-    ``n_static`` are grown by ``sigma0 + growth * time_s`` (m)."""
+    """CasADi ``(K, 1)`` gaps of position ``(x, y)`` to obstacle rows ``[cx, cy, vx, vy, r, g]``
+    predicted at ``time_s`` (the same formula as :func:`clearance`); each row's radius grows by
+    ``g * time_s``, and rows after the first ``n_static`` also by ``sigma0 + growth * time_s``
+    (m)."""
     import casadi as ca
 
     o = obstacles
@@ -399,7 +407,7 @@ def sym_gaps(
     cx = o[:, 0] + time_s * o[:, 2]
     cy = o[:, 1] + time_s * o[:, 3]
     d = ca.sqrt((ca.repmat(x, k, 1) - cx) ** 2 + (ca.repmat(y, k, 1) - cy) ** 2 + _EPS2)
-    g = d - o[:, 4] - robot_radius
+    g = d - (o[:, 4] + time_s * o[:, 5]) - robot_radius
     if sigma0 or growth:
         g = g - ca.DM(disc_inflation(k, n_static, time_s, sigma0, growth))
     return g
@@ -706,7 +714,7 @@ class GaussianClearanceCritic(Critic):
         c = rows[None, :, :2] + t[:, None, None] * rows[None, :, 2:4]
         xy = ctx.poses[..., :2]
         d = np.sqrt(np.sum((xy[:, :, None, :] - c[None]) ** 2, axis=-1) + _EPS2)
-        g = d - rows[:, 4] - ctx.robot_radius
+        g = d - (rows[:, 4] + t[:, None] * rows[:, 5]) - ctx.robot_radius
         n_pts = ctx.obstacles.n_points
         infl = [
             disc_inflation(rows.shape[0], n_pts, ti, ctx.disc_sigma0, ctx.disc_growth) for ti in t
@@ -1120,6 +1128,7 @@ __all__ = [
     "critic_from_spec",
     "critic_names",
     "disc_inflation",
+    "OBSTACLE_COLUMNS",
     "obstacle_matrix",
     "obstacles_from_matrix",
     "path_distance_sq",

@@ -340,7 +340,9 @@ class _DynamicWindowController(GuardedController, ABC):
             else:
                 p_floor = s0 - 1e-9
         if o.n_discs:
-            discs = Obstacles(centers=o.centers, velocities=o.velocities, radii=o.radii)
+            discs = Obstacles(
+                centers=o.centers, velocities=o.velocities, radii=o.radii, growth=o.growth
+            )
             d0 = float(clearance(start, discs, 0.0, r, "scan", ctx.disc_sigma0)[0, 0])
             d_floor = 0.0 if d0 > 0.0 else d0 - FLOOR_SLACK
         return p_floor, d_floor, True
@@ -365,7 +367,9 @@ class _DynamicWindowController(GuardedController, ABC):
             pts = Obstacles(points=o.points)
             ok &= np.all(clearance(ctx.poses, pts, self.dt, r, m) > p_floor, axis=1)
         if o.n_discs:
-            discs = Obstacles(centers=o.centers, velocities=o.velocities, radii=o.radii)
+            discs = Obstacles(
+                centers=o.centers, velocities=o.velocities, radii=o.radii, growth=o.growth
+            )
             g = clearance(ctx.poses, discs, self.dt, r, m, ctx.disc_sigma0, ctx.disc_growth)
             ok &= np.all(g > d_floor, axis=1)
         return ok, True

@@ -79,6 +79,7 @@ from chainscout.planning.local.base import (
 )
 from chainscout.planning.local.codegen import COMPILED_MODES, DEFAULT_FLAGS, compiled_nlpsol
 from chainscout.planning.local.critics import (
+    OBSTACLE_COLUMNS,
     CostWeights,
     CriticContext,
     PathDistanceCritic,
@@ -400,7 +401,7 @@ class NMPCController(GuardedController):
 
         z_init = ca.SX.sym("z_init", nz)
         goal = ca.SX.sym("goal", 2)
-        obs = ca.SX.sym("obs", K, 5)
+        obs = ca.SX.sym("obs", K, OBSTACLE_COLUMNS)
         path = ca.SX.sym("path", P, 2)
         params = ca.vertcat(z_init, goal, ca.vec(obs), ca.vec(path))
 

@@ -51,7 +51,12 @@ class AcadosNLP:
         from chainscout.planning.local.acados_support import load_acados
         from chainscout.planning.local.base import control_bounds, control_steps
         from chainscout.planning.local.codegen import cache_dir
-        from chainscout.planning.local.critics import PathDistanceCritic, SymContext, sym_gaps
+        from chainscout.planning.local.critics import (
+            OBSTACLE_COLUMNS,
+            PathDistanceCritic,
+            SymContext,
+            sym_gaps,
+        )
 
         at = load_acados()
         p, lim = ctrl.params, ctrl.limits
@@ -65,7 +70,7 @@ class AcadosNLP:
         Z = [ca.SX.sym(f"z{k}", nz) for k in range(N + 1)]
         W = [ca.SX.sym(f"u{k}", m) for k in range(N)]
         goal = ca.SX.sym("goal", 2)
-        obs = ca.SX.sym("obs", K, 5)
+        obs = ca.SX.sym("obs", K, OBSTACLE_COLUMNS)
         path = ca.SX.sym("path", P, 2)
         sym = SymContext(
             poses=ca.horzcat(*[Z[k][:3] for k in range(1, N + 1)]).T,

@@ -87,7 +87,7 @@ def _braking_scan(
                 for j in range(discs.shape[0]):
                     dx = x - (discs[j, 0] + t * discs[j, 2])
                     dy = y - (discs[j, 1] + t * discs[j, 3])
-                    r = discs[j, 4] + sigma0 + growth * t
+                    r = discs[j, 4] + sigma0 + (growth + discs[j, 5]) * t
                     g_now = min(g_now, np.sqrt(dx * dx + dy * dy + _EPS2) - r - radius)
                 if g_now <= disc_floor:
                     if g_prev > disc_floor and g_prev < np.inf:
@@ -162,7 +162,8 @@ def braking_check(
     robot_radius : float
         Robot disc radius, m.
     sigma0, growth : float
-        Disc uncertainty: radius grows to ``radius + sigma0 + growth * t`` (m, m/s).
+        Disc uncertainty: radius grows to ``radius + sigma0 + (growth + g) * t`` (m, m/s), ``g``
+        each disc's own :attr:`Obstacles.growth`.
     point_floor, disc_floor : float
         Gap at or below which a point / disc counts as touched, m (0 normally; negative for a
         robot that is already inside its margin).
@@ -185,10 +186,11 @@ def braking_check(
         reach = s * 2.0 * dt + s * s / (2.0 * limits.a_max)
         near = np.hypot(*(pts - p[:2]).T) <= reach + robot_radius + max(point_floor, 0.0) + 1e-6
         pts = pts[near]
-    discs = np.zeros((obstacles.n_discs, 5))
+    discs = np.zeros((obstacles.n_discs, 6))
     discs[:, :2] = obstacles.centers
     discs[:, 2:4] = obstacles.velocities
     discs[:, 4] = obstacles.radii
+    discs[:, 5] = obstacles.growth
     ok = np.empty(n, dtype=np.bool_)
     ttc = np.empty(n)
     t_rest = np.empty(n)

@@ -24,6 +24,7 @@ from chainscout.planning.local import (
     SymContext,
 )
 from chainscout.planning.local.critics import (
+    OBSTACLE_COLUMNS,
     clearance,
     obstacle_matrix,
     point_clearance_sq,
@@ -213,6 +214,7 @@ def _random_case(rng, lim, T=12, n=6):
         centers=rng.uniform(-1.5, 2.5, (2, 2)),
         velocities=rng.uniform(-0.5, 0.5, (2, 2)),
         radii=[0.2, 0.1],
+        growth=[0.0, 0.3],  # one disc with a velocity it is unsure of
     )
     path = np.array([[0.0, 0.0], [1.0, 0.5], [2.0, -0.5], [3.0, 0.0]])
     ctx = CriticContext(
@@ -265,7 +267,7 @@ def test_numpy_and_casadi_agree(critic, lim):
     U = ca.SX.sym("U", T, m)
     Up = ca.SX.sym("Up", T, m)
     G = ca.SX.sym("G", 2)
-    O = ca.SX.sym("O", K, 5)
+    O = ca.SX.sym("O", K, OBSTACLE_COLUMNS)
     W = ca.SX.sym("W", ctx.path.shape[0], 2)
     sym = SymContext(P, U, Up, G, O, ctx.dt, lim, ctx.robot_radius, W, ctx.obstacles.n_points)
     f = ca.Function("f", [P, U, Up, G, O, W], [critic.casadi(sym)])

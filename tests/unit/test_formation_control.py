@@ -298,7 +298,7 @@ def test_nmpc_obstacle_rows_include_what_lies_ahead_on_the_reference():
     ref = ctrl.reference(leader, Command(0.5, 0.0), OFF, np.zeros(3), 1)
     ref_poses = ctrl._ref_poses(leader, Command(0.5, 0.0), OFF, ref, 0.25)
     rows = ctrl._obs_matrix(obs, follower, ref_poses, 0.25)
-    assert rows.shape == (9, 5)
+    assert rows.shape == (9, 6)
     assert np.any(np.all(np.isclose(rows[:6, :2], ahead), axis=1))
     # judged from the follower's position alone, the six wall points would crowd it out
     alone = ctrl._obs_matrix(obs, follower)

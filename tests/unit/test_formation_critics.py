@@ -34,7 +34,7 @@ def test_numpy_and_casadi_forms_agree():
     P, U = ca.SX.sym("P", t, 3), ca.SX.sym("U", t, 2)
     sym = SymContext(
         poses=P, controls=U, prev_controls=U, goal=ca.DM.zeros(2, 1),
-        obstacles=ca.DM.zeros(1, 5), dt=0.1, limits=LIM,
+        obstacles=ca.DM.zeros(1, 6), dt=0.1, limits=LIM,
     )  # fmt: skip
     f = ca.Function("f", [P, U], [critic.casadi(sym)])
     for i in range(n):

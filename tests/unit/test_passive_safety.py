@@ -17,7 +17,7 @@ from chainscout.planning.local import (
     SymContext,
     make_controller,
 )
-from chainscout.planning.local.critics import obstacle_matrix
+from chainscout.planning.local.critics import clearance, obstacle_matrix
 from chainscout.planning.local.passive import braking_check
 
 LIMITS = {
@@ -58,7 +58,7 @@ def _casadi_value(critic, ctx):
     T, m = ctx.controls.shape[1:]
     K = ctx.obstacles.n_points + ctx.obstacles.n_discs
     P, U, Up = ca.SX.sym("P", T, 3), ca.SX.sym("U", T, m), ca.SX.sym("Up", T, m)
-    G, O = ca.SX.sym("G", 2), ca.SX.sym("O", K, 5)
+    G, O = ca.SX.sym("G", 2), ca.SX.sym("O", K, 6)
     sym = SymContext(P, U, Up, G, O, ctx.dt, ctx.limits, ctx.robot_radius, None,
                      ctx.obstacles.n_points)  # fmt: skip
     f = ca.Function("f", [P, U, Up, G, O], [critic.casadi(sym)])
@@ -113,6 +113,26 @@ def test_braking_check_rejects_a_brake_that_meets_a_predicted_disc_and_keeps_a_s
     chk = braking_check(np.zeros(3), [[0.0, 0.4, 0.0], [0.0, -0.4, 0.0]], LIMITS["mecanum"],
                         0.1, side, R, 0.02, 0.05)  # fmt: skip
     assert chk.ok.tolist() == [False, True]
+
+
+def test_a_disc_unsure_of_its_velocity_grows_and_the_brake_towards_it_is_rejected():
+    # a disc 1 m ahead said to move away at 0.2 m/s: braking from 0.8 m/s (at rest after
+    # 0.8 s) stays clear of where it is predicted; with 0.6 m/s of radius growth (a velocity
+    # known to 0.3 m/s, two standard deviations) its predicted disc meets the robot at 0.57 s
+    lim = LIMITS["unicycle"]
+    sure = Obstacles(centers=[[1.0, 0.0]], velocities=[[0.2, 0.0]], radii=[0.2])
+    unsure = Obstacles(centers=[[1.0, 0.0]], velocities=[[0.2, 0.0]], radii=[0.2], growth=[0.6])
+    args = (np.zeros(3), [[0.8, 0.0]], lim, 0.1)
+    assert braking_check(*args, sure, R, 0.02, 0.05, watch_s=2.0).ok.tolist() == [True]
+    chk = braking_check(*args, unsure, R, 0.02, 0.05, watch_s=2.0)
+    assert chk.ok.tolist() == [False] and chk.time_to_contact[0] < chk.rest_time[0]
+    # the clearance the critics use grows the same way: 0.06 m thinner each 0.1 s step
+    poses = np.array([[[0.0, 0.0, 0.0]] * 10])
+    g_sure = clearance(poses, sure, 0.1, R, "broadcast")
+    g_unsure = clearance(poses, unsure, 0.1, R, "broadcast")
+    np.testing.assert_allclose(g_sure - g_unsure, 0.6 * 0.1 * np.arange(1, 11)[None], atol=1e-12)
+    with pytest.raises(ValueError, match="growth"):
+        Obstacles(centers=[[1.0, 0.0]], radii=[0.2], growth=[-0.1])
 
 
 # -- closed loops --------------------------------------------------------------------------------
