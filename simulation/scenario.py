@@ -676,6 +676,12 @@ class ControlConfig:
         With ``tracked``, a track's disc is ``dynamic.radius`` plus this many standard
         deviations of its position (the square root of the largest eigenvalue of its position
         covariance): an uncertain track is given a wider berth.
+    track_velocity_sigmas : float
+        With ``tracked``, a track's disc also grows with the prediction time by this many
+        standard deviations of its velocity (the square root of the largest eigenvalue of its
+        velocity covariance, m/s), on top of the controllers' own ``disc_growth``: a track
+        confirmed a moment ago, whose velocity rests on a few scans, is not trusted to move
+        away. 0 turns it off.
     track_return_margin : float
         With ``tracked``, returns within a confirmed track's disc radius plus this of its
         centre are the track's, m (range noise and the centroid offset of a partly seen disc).
@@ -733,6 +739,7 @@ class ControlConfig:
     critics: tuple[CriticSpec, ...] | None = None
     obstacles: str = "tracked"
     track_sigmas: float = 2.0
+    track_velocity_sigmas: float = 0.0
     track_return_margin: float = 0.1
     track_static_speed: float = 0.05
     point_memory: bool = False
@@ -787,6 +794,7 @@ class ControlConfig:
                 raise ConfigError(f"control.critics: {e}") from None
         _choice("control.obstacles", self.obstacles, OBSTACLE_SOURCES)
         _pos("control.track_sigmas", self.track_sigmas, zero_ok=True)
+        _pos("control.track_velocity_sigmas", self.track_velocity_sigmas, zero_ok=True)
         _pos("control.track_return_margin", self.track_return_margin, zero_ok=True)
         _pos("control.track_static_speed", self.track_static_speed, zero_ok=True)
         _need(

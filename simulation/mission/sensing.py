@@ -213,17 +213,29 @@ def map_explained(m, i: int, points) -> np.ndarray:
     return ~unexplained_points(points, m.known, d, m._known_dist)
 
 
-def own_track_discs(m, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def track_growth(m, tracks) -> np.ndarray:
+    """How fast each track's disc grows with the prediction time, m/s:
+    ``control.track_velocity_sigmas`` standard deviations of its velocity (the square root of
+    the largest eigenvalue of its velocity covariance)."""
+    k = m.scenario.control.track_velocity_sigmas
+    if k == 0.0 or not tracks:
+        return np.zeros(len(tracks))
+    sd = [np.sqrt(max(np.linalg.eigvalsh(np.asarray(t.kf.P)[2:4, 2:4]).max(), 0.0)) for t in tracks]
+    return k * np.array(sd, dtype=float)
+
+
+def own_track_discs(m, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Robot ``i``'s confirmed tracks as moving discs: centres ``(K, 2)`` (m, the tracker's
     estimate carried forward at its velocity to the current time), velocities ``(K, 2)``
-    (m/s) and radii ``(K,)`` (m, :func:`track_radii`)."""
+    (m/s), radii ``(K,)`` (m, :func:`track_radii`) and radius growth ``(K,)`` (m/s,
+    :func:`track_growth`)."""
     tracks = [t for t in m.own_trackers[i].tracks if t.confirmed]
     if not tracks:
-        return np.empty((0, 2)), np.empty((0, 2)), np.empty(0)
+        return np.empty((0, 2)), np.empty((0, 2)), np.empty(0), np.empty(0)
     age = m.t - m._own_track_time[i]
     vel = np.array([t.velocity for t in tracks])
     centres = np.array([t.position for t in tracks]) + age * vel
-    return centres, vel, track_radii(m, tracks)
+    return centres, vel, track_radii(m, tracks), track_growth(m, tracks)
 
 
 def mappable(m, s: LidarScan, i: int) -> LidarScan:

@@ -12,13 +12,17 @@ from chainscout.simulation.mission import Mission, policy
 from chainscout.simulation.scenario import resolve_scenario
 
 
-def _watching(point_memory: bool = False) -> Mission:
+def _watching(point_memory: bool = False, velocity_sigmas: float = 0.0) -> Mission:
     """A lone robot standing in the demo map, a disc walking towards it from 1.5 m ahead."""
     sc = resolve_scenario("demo").with_overrides(
         team={"n_robots": 1},
         chain={"deploy": False},
         dynamic={"count": 1, "behaviour": "indifferent", "speed": 0.2},
-        control={"obstacles": "tracked", "point_memory": point_memory},
+        control={
+            "obstacles": "tracked",
+            "point_memory": point_memory,
+            "track_velocity_sigmas": velocity_sigmas,
+        },
         sim={"max_time": 10.0},
     )
     m = Mission(sc, record_frames=False)
@@ -60,11 +64,34 @@ def test_controller_gets_the_tracks_not_the_truth(point_memory):
     assert s["own_tracking_error_rms_m"] is not None and s["own_tracking_error_rms_m"] < 0.3
 
 
+def test_a_tracks_velocity_uncertainty_grows_its_disc_over_time():
+    m = _watching(velocity_sigmas=2.0)
+    for _ in range(12):
+        m.step([Command.stop()])
+    tracks = [t for t in m.own_trackers[0].tracks if t.confirmed]
+    obs = policy.obstacles(m, 0)
+    assert obs.n_discs == len(tracks) >= 1
+    sd_v = [math.sqrt(np.linalg.eigvalsh(np.asarray(t.kf.P)[2:4, 2:4]).max()) for t in tracks]
+    np.testing.assert_allclose(obs.growth, 2.0 * np.array(sd_v))
+    # tracks confirmed from a few scans know their velocities poorly (measured: 1.0 and 0.5 m/s
+    # of growth, two standard deviations)
+    assert np.all(obs.growth > 0.1)
+    radii_1s = obs.disc_radii_at([1.0], 0.0, 0.0)[0]
+    np.testing.assert_allclose(radii_1s - obs.radii, obs.growth)
+    # off (the default): no growth of the tracks' own
+    m0 = _watching()
+    for _ in range(12):
+        m0.step([Command.stop()])
+    assert np.all(policy.obstacles(m0, 0).growth == 0.0)
+
+
 def test_tracked_mode_validated():
     from chainscout.core.errors import ConfigError
 
     with pytest.raises(ConfigError, match="control.obstacles"):
         resolve_scenario("demo").with_overrides(control={"obstacles": "psychic"})
+    with pytest.raises(ConfigError, match="control.track_velocity_sigmas"):
+        resolve_scenario("demo").with_overrides(control={"track_velocity_sigmas": -1.0})
     with pytest.raises(ConfigError, match="control.track_sigmas"):
         resolve_scenario("demo").with_overrides(control={"track_sigmas": -1.0})
     with pytest.raises(ConfigError, match="point_memory"):
