@@ -63,6 +63,7 @@ from chainscout.planning.local.base import (
     path_window,
 )
 from chainscout.planning.local.critics import (
+    _EPS2,
     CostWeights,
     CriticContext,
     HeadingCritic,
@@ -298,6 +299,15 @@ def dynamic_window(u: np.ndarray, limits: KinematicLimits, dt: float) -> np.ndar
 FLOOR_SLACK = 0.005  # m a trajectory may dip below the gap floor (point-sampled walls scallop)
 
 
+def _disc_gaps(xy, obstacles: Obstacles, times, robot_radius, sigma0, growth) -> np.ndarray:
+    """``(N, T, K)`` gap of each position ``xy`` ``(N, T, 2)`` to each disc at ``times``
+    ``(T,)`` s ahead, m (:func:`~planning.local.critics.clearance` before its minimum over
+    the discs)."""
+    c = obstacles.disc_centers_at(times)  # (T, K, 2)
+    d = np.sqrt(np.sum((xy[:, :, None, :] - c[None]) ** 2, axis=-1) + _EPS2)
+    return d - obstacles.disc_radii_at(times, sigma0, growth)[None] - robot_radius
+
+
 class _DynamicWindowController(GuardedController, ABC):
     """Sampling machinery shared by :class:`ClassicDWA` and :class:`ImprovedDWA`."""
 
@@ -322,14 +332,15 @@ class _DynamicWindowController(GuardedController, ABC):
     def _admissible(self, ctx: CriticContext) -> np.ndarray:
         return self._clear(ctx)[0]
 
-    def _floors(self, ctx: CriticContext) -> tuple[float, float, bool]:
-        """Gap floors ``(points, discs)`` (m) the motions must keep above, and whether the robot
-        is inside its margin (see :meth:`_clear`)."""
-        if ctx.start_gap > 0.0:
-            return 0.0, 0.0, False
+    def _floors(self, ctx: CriticContext) -> tuple[float, np.ndarray, bool]:
+        """Gap floors (m) the motions must keep above: one for the points, ``(K,)`` one per
+        disc; and whether the robot is inside its margin (see :meth:`_clear`)."""
         o, r = ctx.obstacles, self.params.robot_radius
+        d_floor = np.zeros(o.n_discs)
+        if ctx.start_gap > 0.0:
+            return 0.0, d_floor, False
         start = ctx.start[None, None, :]
-        p_floor = d_floor = 0.0
+        p_floor = 0.0
         if o.n_points:
             s0 = float(clearance(start, Obstacles(points=o.points), 0.0, r, "scan")[0, 0])
             limit = -self.params.max_intrusion
@@ -340,11 +351,11 @@ class _DynamicWindowController(GuardedController, ABC):
             else:
                 p_floor = s0 - 1e-9
         if o.n_discs:
-            discs = Obstacles(
-                centers=o.centers, velocities=o.velocities, radii=o.radii, growth=o.growth
-            )
-            d0 = float(clearance(start, discs, 0.0, r, "scan", ctx.disc_sigma0)[0, 0])
-            d_floor = 0.0 if d0 > 0.0 else d0 - FLOOR_SLACK
+            # each disc its own floor: inside one disc's margin (a wide, uncertain track over
+            # the robot) the robot may not close in on any other
+            d0 = _disc_gaps(ctx.start[None, None, :2], o, np.zeros(1), r, ctx.disc_sigma0, 0.0)
+            d0 = d0[0, 0]
+            d_floor = np.where(d0 > 0.0, 0.0, d0 - FLOOR_SLACK)
         return p_floor, d_floor, True
 
     def _clear(self, ctx: CriticContext) -> tuple[np.ndarray, bool]:
@@ -355,8 +366,10 @@ class _DynamicWindowController(GuardedController, ABC):
         and brake for ever; there static points and discs are judged apart. The static gaps may
         drop :data:`FLOOR_SLACK` below the current one but never below ``-max_intrusion``
         (deeper than that, only motions that take it no deeper); noisy scans would otherwise
-        walk the robot into a wall a few millimetres at a time. The disc gaps may not drop below
-        the current disc gap less the slack. Other obstacles keep the floor 0.
+        walk the robot into a wall a few millimetres at a time. A disc whose margin the robot
+        is inside may not have its gap drop below the current one less the slack; every other
+        disc keeps the floor 0 (one floor for all let a robot under a wide, uncertain track
+        drive into the next disc).
         """
         p_floor, d_floor, inside = self._floors(ctx)
         if not inside:
@@ -367,11 +380,9 @@ class _DynamicWindowController(GuardedController, ABC):
             pts = Obstacles(points=o.points)
             ok &= np.all(clearance(ctx.poses, pts, self.dt, r, m) > p_floor, axis=1)
         if o.n_discs:
-            discs = Obstacles(
-                centers=o.centers, velocities=o.velocities, radii=o.radii, growth=o.growth
-            )
-            g = clearance(ctx.poses, discs, self.dt, r, m, ctx.disc_sigma0, ctx.disc_growth)
-            ok &= np.all(g > d_floor, axis=1)
+            t = (np.arange(ctx.poses.shape[1]) + 1.0) * self.dt
+            g = _disc_gaps(ctx.poses[..., :2], o, t, r, ctx.disc_sigma0, ctx.disc_growth)
+            ok &= np.all(g > d_floor, axis=(1, 2))
         return ok, True
 
     def _postprocess(self, u_best, u_now, status):

@@ -30,8 +30,8 @@ _MAX_STEPS = 100_000  # guard of the compiled loop (a brake from any finite spee
 
 @njit(cache=True)
 def _braking_scan(
-    pose, u, step, mecanum, dt, pts, radius, pt_floor, discs, sigma0, growth, disc_floor,
-    watch_s, ok, ttc, t_rest, hit,
+    pose, u, step, mecanum, dt, pts, radius, pt_floor, discs, sigma0, growth, watch_s, ok, ttc,
+    t_rest, hit,
 ):  # fmt: skip  # pragma: no cover - compiled
     m = u.shape[1]
     for i in range(u.shape[0]):
@@ -44,14 +44,15 @@ def _braking_scan(
         static = False
         rest = False
         tr = 0.0
-        # gap of the nearest disc at the previous check: the contact time is interpolated
-        # within the step (contacts of profiles a few cm apart would otherwise tie at dt)
+        # how far the nearest disc was above its floor at the previous check: the contact
+        # time is interpolated within the step (contacts of profiles a few cm apart would
+        # otherwise tie at dt)
         g_prev = np.inf
         for j in range(discs.shape[0]):
             dx = x - discs[j, 0]
             dy = y - discs[j, 1]
             g = np.sqrt(dx * dx + dy * dy + _EPS2) - discs[j, 4] - sigma0 - radius
-            g_prev = min(g_prev, g)
+            g_prev = min(g_prev, g - discs[j, 6])
         for _ in range(_MAX_STEPS):
             if not rest:
                 moving = False
@@ -88,10 +89,11 @@ def _braking_scan(
                     dx = x - (discs[j, 0] + t * discs[j, 2])
                     dy = y - (discs[j, 1] + t * discs[j, 3])
                     r = discs[j, 4] + sigma0 + (growth + discs[j, 5]) * t
-                    g_now = min(g_now, np.sqrt(dx * dx + dy * dy + _EPS2) - r - radius)
-                if g_now <= disc_floor:
-                    if g_prev > disc_floor and g_prev < np.inf:
-                        first = t - dt * (disc_floor - g_now) / (g_prev - g_now)
+                    g = np.sqrt(dx * dx + dy * dy + _EPS2) - r - radius
+                    g_now = min(g_now, g - discs[j, 6])
+                if g_now <= 0.0:
+                    if g_prev > 0.0 and g_prev < np.inf:
+                        first = t - dt * (0.0 - g_now) / (g_prev - g_now)
                     else:
                         first = t - dt
                 g_prev = g_now
@@ -141,7 +143,7 @@ def braking_check(
     sigma0: float = 0.0,
     growth: float = 0.0,
     point_floor: float = 0.0,
-    disc_floor: float = 0.0,
+    disc_floor=0.0,
     watch_s: float = 0.0,
 ) -> BrakingCheck:
     """Passive-safety test of constant-command samples (see the module docstring).
@@ -164,9 +166,12 @@ def braking_check(
     sigma0, growth : float
         Disc uncertainty: radius grows to ``radius + sigma0 + (growth + g) * t`` (m, m/s), ``g``
         each disc's own :attr:`Obstacles.growth`.
-    point_floor, disc_floor : float
-        Gap at or below which a point / disc counts as touched, m (0 normally; negative for a
-        robot that is already inside its margin).
+    point_floor : float
+        Gap at or below which a point counts as touched, m (0 normally; negative for a robot
+        that is already inside its margin).
+    disc_floor : float or array_like
+        The same for the discs, m: one for all or ``(K,)``, one per disc (a robot inside one
+        disc's margin keeps every other disc's floor at 0).
     watch_s : float
         How long the robot at rest is watched for the first disc contact, s.
 
@@ -186,11 +191,15 @@ def braking_check(
         reach = s * 2.0 * dt + s * s / (2.0 * limits.a_max)
         near = np.hypot(*(pts - p[:2]).T) <= reach + robot_radius + max(point_floor, 0.0) + 1e-6
         pts = pts[near]
-    discs = np.zeros((obstacles.n_discs, 6))
+    discs = np.zeros((obstacles.n_discs, 7))
     discs[:, :2] = obstacles.centers
     discs[:, 2:4] = obstacles.velocities
     discs[:, 4] = obstacles.radii
     discs[:, 5] = obstacles.growth
+    floor = np.asarray(disc_floor, dtype=float)
+    if floor.ndim > 1 or floor.size not in (1, obstacles.n_discs) or not np.all(np.isfinite(floor)):
+        raise ValueError(f"disc_floor must be finite, one or one per disc, got shape {floor.shape}")
+    discs[:, 6] = floor
     ok = np.empty(n, dtype=np.bool_)
     ttc = np.empty(n)
     t_rest = np.empty(n)
@@ -198,7 +207,7 @@ def braking_check(
     _braking_scan(
         p, u, step, limits.n_controls == 3, float(dt), np.ascontiguousarray(pts, dtype=float),
         float(robot_radius), float(point_floor), discs, float(sigma0), float(growth),
-        float(disc_floor), float(watch_s), ok, ttc, t_rest, hit,
+        float(watch_s), ok, ttc, t_rest, hit,
     )  # fmt: skip
     return BrakingCheck(ok=ok, time_to_contact=ttc, rest_time=t_rest, static_hit=hit)
 

@@ -135,6 +135,30 @@ def test_a_disc_unsure_of_its_velocity_grows_and_the_brake_towards_it_is_rejecte
         Obstacles(centers=[[1.0, 0.0]], radii=[0.2], growth=[-0.1])
 
 
+@pytest.mark.parametrize("model", ["unicycle", "mecanum"])
+def test_inside_one_discs_margin_the_robot_still_keeps_clear_of_the_others(model):
+    # a wide, uncertain track lies over the robot (its margin reached, the robot inside it);
+    # a second disc stands 0.55 m ahead, on the way to the goal. Each disc keeps its own floor:
+    # the robot may move within the first but never closes in on the second
+    wide = Obstacles(
+        centers=[[-0.3, 0.0], [0.55, 0.0]], velocities=[[0.0, 0.0], [0.0, 0.0]], radii=[1.0, 0.15]
+    )
+    ctrl = make_controller("dwa", LIMITS[model], robot_radius=R, stuck=None)
+    pose, u = np.zeros(3), np.zeros(3)
+    gaps = []
+    for _ in range(30):
+        st = State(Pose2D.from_array(pose), v=u[0], omega=u[2], vy=u[1])
+        res = ctrl.command(st, Reference(goal=(3.0, 0.0)), wide)
+        u = res.command.as_array()
+        pose = step(pose, u, ctrl.dt, model)
+        gaps.append(np.hypot(*(pose[:2] - [0.55, 0.0])) - 0.15 - R)
+    gaps = np.array(gaps)
+    # the disc ahead is 0.2 m clear at the start; the robot ends beside or before it, not on it
+    assert np.all(gaps > 0.0), gaps.min()
+    # and it did not just stand: it moved within the wide track's margin
+    assert np.hypot(*pose[:2]) > 0.05
+
+
 # -- closed loops --------------------------------------------------------------------------------
 
 XS = np.arange(-1.0, 4.0, 0.05)
