@@ -168,11 +168,16 @@ def clearance(
         best = np.sqrt(point_clearance_sq(xy, obstacles.points, method) + _EPS2)
     if obstacles.n_discs:
         t = (np.arange(poses.shape[1]) + 1.0) * dt
-        c = obstacles.disc_centers_at(t)  # (T, K, 2)
-        d = np.sqrt(np.sum((xy[:, :, None, :] - c[None]) ** 2, axis=-1) + _EPS2)
-        r = obstacles.disc_radii_at(t, sigma0, growth)  # (T, K)
-        best = np.minimum(best, np.min(d - r[None], axis=-1))
+        best = np.minimum(best, np.min(disc_gaps(xy, obstacles, t, 0.0, sigma0, growth), axis=-1))
     return best - robot_radius
+
+
+def disc_gaps(xy, obstacles: Obstacles, times, robot_radius: float, sigma0=0.0, growth=0.0):
+    """``(N, T, K)`` gap from the robot disc at each position ``xy`` ``(N, T, 2)`` to each disc
+    predicted ``times`` ``(T,)`` s ahead, m (what :func:`clearance` takes the minimum of)."""
+    c = obstacles.disc_centers_at(times)  # (T, K, 2)
+    d = np.sqrt(np.sum((xy[:, :, None, :] - c[None]) ** 2, axis=-1) + _EPS2)
+    return d - obstacles.disc_radii_at(times, sigma0, growth)[None] - robot_radius
 
 
 OBSTACLE_COLUMNS = 6  # [cx, cy, vx, vy, r, g] per row of obstacle_matrix
@@ -1127,6 +1132,7 @@ __all__ = [
     "critic_fields",
     "critic_from_spec",
     "critic_names",
+    "disc_gaps",
     "disc_inflation",
     "OBSTACLE_COLUMNS",
     "obstacle_matrix",

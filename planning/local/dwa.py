@@ -63,7 +63,6 @@ from chainscout.planning.local.base import (
     path_window,
 )
 from chainscout.planning.local.critics import (
-    _EPS2,
     CostWeights,
     CriticContext,
     HeadingCritic,
@@ -71,6 +70,7 @@ from chainscout.planning.local.critics import (
     PathDistanceCritic,
     SpeedCritic,
     clearance,
+    disc_gaps,
     total_cost,
 )
 from chainscout.planning.local.passive import braking_check
@@ -299,15 +299,6 @@ def dynamic_window(u: np.ndarray, limits: KinematicLimits, dt: float) -> np.ndar
 FLOOR_SLACK = 0.005  # m a trajectory may dip below the gap floor (point-sampled walls scallop)
 
 
-def _disc_gaps(xy, obstacles: Obstacles, times, robot_radius, sigma0, growth) -> np.ndarray:
-    """``(N, T, K)`` gap of each position ``xy`` ``(N, T, 2)`` to each disc at ``times``
-    ``(T,)`` s ahead, m (:func:`~planning.local.critics.clearance` before its minimum over
-    the discs)."""
-    c = obstacles.disc_centers_at(times)  # (T, K, 2)
-    d = np.sqrt(np.sum((xy[:, :, None, :] - c[None]) ** 2, axis=-1) + _EPS2)
-    return d - obstacles.disc_radii_at(times, sigma0, growth)[None] - robot_radius
-
-
 class _DynamicWindowController(GuardedController, ABC):
     """Sampling machinery shared by :class:`ClassicDWA` and :class:`ImprovedDWA`."""
 
@@ -353,13 +344,14 @@ class _DynamicWindowController(GuardedController, ABC):
         if o.n_discs:
             # each disc its own floor: inside one disc's margin (a wide, uncertain track over
             # the robot) the robot may not close in on any other
-            d0 = _disc_gaps(ctx.start[None, None, :2], o, np.zeros(1), r, ctx.disc_sigma0, 0.0)
+            d0 = disc_gaps(ctx.start[None, None, :2], o, np.zeros(1), r, ctx.disc_sigma0, 0.0)
             d0 = d0[0, 0]
             d_floor = np.where(d0 > 0.0, 0.0, d0 - FLOOR_SLACK)
         return p_floor, d_floor, True
 
-    def _clear(self, ctx: CriticContext) -> tuple[np.ndarray, bool]:
-        """Samples whose trajectories keep clear, and whether the robot is inside its margin.
+    def _clear(self, ctx: CriticContext, floors=None) -> tuple[np.ndarray, bool]:
+        """Samples whose trajectories keep clear, and whether the robot is inside its margin
+        (``floors``: :meth:`_floors` of ``ctx`` when the caller has them already).
 
         Normally every gap must stay positive. A robot already inside its protected radius
         (range noise, a wall seen late, a disc that came at it) would have no admissible motion
@@ -371,7 +363,7 @@ class _DynamicWindowController(GuardedController, ABC):
         disc keeps the floor 0 (one floor for all let a robot under a wide, uncertain track
         drive into the next disc).
         """
-        p_floor, d_floor, inside = self._floors(ctx)
+        p_floor, d_floor, inside = self._floors(ctx) if floors is None else floors
         if not inside:
             return np.all(ctx.gaps > 0.0, axis=1), False
         o, r, m = ctx.obstacles, self.params.robot_radius, self.params.clearance_method
@@ -381,7 +373,7 @@ class _DynamicWindowController(GuardedController, ABC):
             ok &= np.all(clearance(ctx.poses, pts, self.dt, r, m) > p_floor, axis=1)
         if o.n_discs:
             t = (np.arange(ctx.poses.shape[1]) + 1.0) * self.dt
-            g = _disc_gaps(ctx.poses[..., :2], o, t, r, ctx.disc_sigma0, ctx.disc_growth)
+            g = disc_gaps(ctx.poses[..., :2], o, t, r, ctx.disc_sigma0, ctx.disc_growth)
             ok &= np.all(g > d_floor, axis=(1, 2))
         return ok, True
 
@@ -566,10 +558,11 @@ class ImprovedDWA(_DynamicWindowController):
         return self.params.disc_sigma0, self.params.disc_growth
 
     def _admissible(self, ctx):
-        ok, inside = self._clear(ctx)
+        floors = self._floors(ctx)
+        ok, inside = self._clear(ctx, floors)
         self._check = None
         if self.params.passive_safety:
-            p_floor, d_floor, _ = self._floors(ctx)
+            p_floor, d_floor, _ = floors
             self._check = braking_check(
                 ctx.start,
                 ctx.controls[:, 0, :],

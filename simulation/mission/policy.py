@@ -204,7 +204,7 @@ def obstacles(m, i: int):
     # body velocities into the world (vy is 0 for a unicycle)
     vel = np.column_stack([v * np.cos(th) - vy * np.sin(th), v * np.sin(th) + vy * np.cos(th)])
     radii = np.full(len(others), sc.team.radius)
-    growth = np.zeros(len(radii))
+    growth = None  # teammates and true discs: no uncertainty of their own
     if sc.control.obstacles == "truth" and m.world.disc_states:
         centres = np.vstack([centres, [st.xy for st in m.world.disc_states]])
         vel = np.vstack([vel, [st.velocity for st in m.world.disc_states]])
@@ -215,8 +215,7 @@ def obstacles(m, i: int):
         c, u, r, g = own_track_discs(m, i)
         centres, vel = np.vstack([centres, c]), np.vstack([vel, u])
         radii = np.concatenate([radii, r])
-        growth = np.concatenate([growth, g])
-    growth = np.concatenate([growth, np.zeros(len(radii) - len(growth))])
+        growth = np.concatenate([np.zeros(len(others)), g])
     return Obstacles(
         points=obstacle_points(m, i), centers=centres, velocities=vel, radii=radii, growth=growth
     )

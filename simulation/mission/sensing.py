@@ -152,8 +152,14 @@ def track_radii(m, tracks) -> np.ndarray:
     ``control.track_sigmas`` standard deviations of its position (the square root of the largest
     eigenvalue of its position covariance)."""
     sc = m.scenario
-    sd = [np.sqrt(max(np.linalg.eigvalsh(np.asarray(t.kf.P)[:2, :2]).max(), 0.0)) for t in tracks]
-    return sc.dynamic.radius + sc.control.track_sigmas * np.array(sd, dtype=float)
+    return sc.dynamic.radius + sc.control.track_sigmas * _largest_sd(tracks, slice(0, 2))
+
+
+def _largest_sd(tracks, block: slice) -> np.ndarray:
+    """``(K,)`` square root of the largest eigenvalue of each track's covariance ``block``
+    (position ``0:2``, m; velocity ``2:4``, m/s)."""
+    P = [np.asarray(t.kf.P)[block, block] for t in tracks]
+    return np.array([np.sqrt(max(np.linalg.eigvalsh(b).max(), 0.0)) for b in P], dtype=float)
 
 
 def track_own(m, i: int) -> tuple[LidarScan, LidarScan]:
@@ -220,8 +226,7 @@ def track_growth(m, tracks) -> np.ndarray:
     k = m.scenario.control.track_velocity_sigmas
     if k == 0.0 or not tracks:
         return np.zeros(len(tracks))
-    sd = [np.sqrt(max(np.linalg.eigvalsh(np.asarray(t.kf.P)[2:4, 2:4]).max(), 0.0)) for t in tracks]
-    return k * np.array(sd, dtype=float)
+    return k * _largest_sd(tracks, slice(2, 4))
 
 
 def own_track_discs(m, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
