@@ -373,6 +373,24 @@ class Decision:
         return self.status in TERMINAL
 
 
+def _decision_of(status, local_goal, local_goal_xy, path, index, replanned, planning_time, reason):
+    """A :class:`Decision` built by filling its instance dict: the object the generated
+    constructor makes (its fields, nothing else), in a quarter of the time, which counts on the
+    tens of thousands of steps that keep their path."""
+    d = object.__new__(Decision)
+    d.__dict__.update(
+        status=status,
+        local_goal=local_goal,
+        local_goal_xy=local_goal_xy,
+        path=path,
+        index=index,
+        replanned=replanned,
+        planning_time=planning_time,
+        reason=reason,
+    )
+    return d
+
+
 def make_path(grid: OccupancyGrid, cells: np.ndarray, expanded: int = 0, t: float = 0.0) -> Path:
     """A :class:`Path` over consecutive 8-neighbour ``cells`` of ``grid`` (octile length)."""
     cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
@@ -740,7 +758,7 @@ class GridExplorer(abc.ABC):
     def _decision(self, status, replanned, t0, reason="") -> Decision:
         xy = None if self._path is None else self._local_xy
         dt = time.perf_counter() - t0
-        return Decision(status, self._local, xy, self._path, self._index, replanned, dt, reason)
+        return _decision_of(status, self._local, xy, self._path, self._index, replanned, dt, reason)
 
     # -- selection ------------------------------------------------------------------------------
     @abc.abstractmethod
@@ -875,7 +893,7 @@ class ExploratoryAStar(GridExplorer):
                     self._trail.append((row, col))
                     self._index = j
                     dt = time.perf_counter() - t0
-                    return Decision(
+                    return _decision_of(
                         MOVING, self._local, self._local_xy, self._path, j, False, dt, ""
                     )
         return self._step(known, pose, goal, update, t0)

@@ -332,3 +332,19 @@ def test_restrict_none_lifts_the_filters():
     pl2.restrict(lambda cells: np.zeros(len(cells), bool))
     pl2.restrict(None, None)
     assert pl2.step(g, _pose((50, 50)), None).status == MOVING
+
+
+def test_fast_decision_is_the_constructed_one():
+    import dataclasses
+
+    from chainscout.planning.exploration import Decision, _decision_of
+
+    args = ("moving", (3, 4), np.array([0.35, 0.45]), None, 7, True, 1.5e-5, "local goal reached")
+    a, b = Decision(*args), _decision_of(*args)
+    assert type(b) is Decision
+    assert vars(a).keys() == vars(b).keys() == {f.name for f in dataclasses.fields(Decision)}
+    for f in dataclasses.fields(Decision):
+        assert getattr(a, f.name) is getattr(b, f.name)
+    assert not b.done and Decision(*(("reached",) + args[1:])).done
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        b.index = 0
