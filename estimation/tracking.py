@@ -4,7 +4,11 @@
    ``static_distance`` from every occupied cell of the known map) are clustered (single linkage
    within ``cluster_radius``); each cluster gives one detection at its centroid, pushed away from
    the sensor by ``2 r / pi`` when the targets' radius ``r`` is known (the centroid of the half
-   circle a sensor sees of a disc lies that far in front of its centre).
+   circle a sensor sees of a disc lies that far in front of its centre). With ``split_rms`` a
+   cluster that no single disc of radius ``r`` explains (its fitted circle's rms residual above
+   ``split_rms``, or the cluster wider than ``max_extent``) but two do, split between consecutive
+   returns (in bearing from the sensor) at one of its widest gaps, gives two detections at the
+   fitted centres: two discs close together are two targets, not one between them.
 2. Fusion across monitors: detections of different monitors closer than ``merge_distance`` are one
    target and are averaged.
 3. Tracking: one constant-velocity Kalman filter (filterpy) per target, state
@@ -21,10 +25,12 @@ map, static monitors, discs on straight lines).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from scipy.optimize import linear_sum_assignment
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
@@ -71,6 +77,11 @@ class TrackerParams:
         Clusters wider than this (twice the largest distance of a point from their centroid) are
         not detections: a stretch of wall the map does not hold yet, not a target. 0 accepts
         every size.
+    split_rms : float  # m
+        Largest rms residual of a fitted disc (radius ``target_radius``) that counts as a fit;
+        > 0 (with ``target_radius`` > 0) lets a cluster that one disc does not explain split
+        into two that do (see the module notes). About 1.5 range-noise standard deviations.
+        0 never splits.
     """
 
     static_distance: float = 0.25
@@ -87,6 +98,7 @@ class TrackerParams:
     max_misses: int = 5
     max_unobserved_s: float = 5.0
     max_extent: float = 0.0
+    split_rms: float = 0.0
 
     def __post_init__(self):
         check_positive(
@@ -95,7 +107,7 @@ class TrackerParams:
             *("meas_sigma", "init_speed_sigma", "gate_chi2", "max_unobserved_s"),
             error=ConfigError,
         )
-        check_nonneg(self, "target_radius", "max_extent", error=ConfigError)
+        check_nonneg(self, "target_radius", "max_extent", "split_rms", error=ConfigError)
         check_count(
             self, "min_cluster_points", "confirm_m", "confirm_n", "max_misses", error=ConfigError
         )
@@ -151,18 +163,130 @@ def detect(
     p = np.asarray(points_world, dtype=float).reshape(-1, 2)
     p = p[np.all(np.isfinite(p), axis=1)]
     dyn = p[unexplained_points(p, known, params.static_distance, distance)]
+    sensor = np.asarray(sensor_xy, dtype=float).reshape(2)
+    r = params.target_radius
+    split = params.split_rms > 0 and r > 0
     out = []
     for g in cluster_points(dyn, params.cluster_radius, params.min_cluster_points):
-        c = dyn[g].mean(axis=0)
-        if params.max_extent > 0 and 2 * np.max(np.hypot(*(dyn[g] - c).T)) > params.max_extent:
+        q = dyn[g]
+        c = q.mean(axis=0)
+        wide = params.max_extent > 0 and 2 * np.max(np.hypot(*(q - c).T)) > params.max_extent
+        # a split needs three returns a side (fewer leave no residual to judge a fit by)
+        if split and len(q) >= 6 and (wide or fit_disc(q, sensor, r)[1] > params.split_rms):
+            pair = split_discs(q, sensor, r, params.split_rms)
+            if pair is not None:
+                out.extend(pair)
+                continue
+        if wide:
             continue
-        if params.target_radius > 0:
-            u = c - np.asarray(sensor_xy, dtype=float)
+        if r > 0:
+            u = c - sensor
             nu = np.hypot(*u)
             if nu > 0:
-                c = c + (2.0 * params.target_radius / np.pi) * u / nu
+                c = c + (2.0 * r / np.pi) * u / nu
         out.append(c)
     return np.array(out).reshape(-1, 2)
+
+
+def fit_disc(points, sensor_xy, radius: float, iters: int = 10) -> tuple[np.ndarray, float]:
+    """Centre (m) of the circle of known ``radius`` (m) that best fits ``points`` ``(M, 2)`` seen
+    from ``sensor_xy``, and the rms of the residuals ``|p - c| - radius`` (m).
+
+    Gauss-Newton from the centroid pushed away from the sensor by ``2 radius / pi`` (the
+    half-circle centroid offset), so the fit starts on the far side of the returns, where a disc
+    seen from outside has its centre. A centre that ends nearer the sensor than the returns'
+    centroid (a concave fit: a wall corner, not a disc) gets an infinite rms.
+    """
+    p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+    s = np.asarray(sensor_xy, dtype=float).reshape(2)
+    cx, cy, rms = _fit_disc(p, float(s[0]), float(s[1]), float(radius), int(iters))
+    return np.array([cx, cy]), rms
+
+
+@njit(cache=True)
+def _fit_disc(p, sx, sy, radius, iters):
+    """:func:`fit_disc` compiled: ``(cx, cy, rms)`` (a few microseconds instead of a hundred and
+    fifty in numpy, for every cluster of every scan)."""
+    n = p.shape[0]
+    mx = 0.0
+    my = 0.0
+    for i in range(n):
+        mx += p[i, 0]
+        my += p[i, 1]
+    mx /= n
+    my /= n
+    ux, uy = mx - sx, my - sy
+    nu = math.hypot(ux, uy)
+    cx, cy = mx, my
+    if nu > 0:
+        cx += 2.0 * radius / math.pi * ux / nu
+        cy += 2.0 * radius / math.pi * uy / nu
+    for _ in range(iters):
+        # normal equations of the residuals |p - c| - radius, Jacobian -(p - c) / |p - c|
+        a11 = a12 = a22 = b1 = b2 = 0.0
+        for i in range(n):
+            dx, dy = p[i, 0] - cx, p[i, 1] - cy
+            d = max(math.hypot(dx, dy), 1e-9)
+            jx, jy = -dx / d, -dy / d
+            res = d - radius
+            a11 += jx * jx
+            a12 += jx * jy
+            a22 += jy * jy
+            b1 -= jx * res
+            b2 -= jy * res
+        det = a11 * a22 - a12 * a12
+        if abs(det) < 1e-12:
+            break
+        ex = (a22 * b1 - a12 * b2) / det
+        ey = (a11 * b2 - a12 * b1) / det
+        cx += ex
+        cy += ey
+        if math.hypot(ex, ey) < 1e-6:
+            break
+    ss = 0.0
+    for i in range(n):
+        e = math.hypot(p[i, 0] - cx, p[i, 1] - cy) - radius
+        ss += e * e
+    rms = math.sqrt(ss / n)
+    if math.hypot(cx - sx, cy - sy) <= nu:
+        rms = math.inf
+    return cx, cy, rms
+
+
+def split_discs(
+    points, sensor_xy, radius: float, max_rms: float, min_points: int = 3, gaps: int = 3
+):
+    """Two disc centres ``[c1, c2]`` (m) explaining ``points`` ``(M, 2)``, or None.
+
+    The returns are ordered by bearing from the sensor; the cluster is cut at each of its
+    ``gaps`` widest steps between consecutive returns (where one disc's returns end and the
+    next's begin), each side with at least ``min_points`` returns (three: a disc fit with two
+    has no residual to judge). The cut whose worse side fits best is kept if both sides fit
+    within ``max_rms`` and the two centres are at least ``1.5 radius`` apart (two discs of
+    that radius do not overlap by more than that).
+    """
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    s = np.asarray(sensor_xy, dtype=float).reshape(2)
+    n = len(p)
+    if n < 2 * min_points:
+        return None
+    m = p.mean(axis=0) - s
+    ang = np.arctan2(p[:, 1] - s[1], p[:, 0] - s[0]) - math.atan2(m[1], m[0])
+    ang = (ang + math.pi) % (2 * math.pi) - math.pi
+    q = p[np.argsort(ang, kind="stable")]
+    step = np.hypot(*np.diff(q, axis=0).T)
+    cuts = [
+        k + 1 for k in np.argsort(-step, kind="stable") if min_points <= k + 1 <= n - min_points
+    ]
+    best = None
+    for k in cuts[:gaps]:
+        c1, e1 = fit_disc(q[:k], s, radius)
+        c2, e2 = fit_disc(q[k:], s, radius)
+        worst = max(e1, e2)
+        if worst <= max_rms and float(np.hypot(*(c1 - c2))) >= 1.5 * radius:
+            if best is None or worst < best[0]:
+                best = (worst, [c1, c2])
+    return None if best is None else best[1]
 
 
 def fuse_detections(per_monitor: Sequence[np.ndarray], merge_distance: float) -> np.ndarray:

@@ -12,6 +12,7 @@ from chainscout.estimation.tracking import (
     TrackerParams,
     cluster_points,
     detect,
+    fit_disc,
     fuse_detections,
     unexplained_points,
 )
@@ -120,3 +121,75 @@ def test_bad_detections_and_dt():
     tr = MultiTargetTracker()
     assert tr.step(np.array([[np.nan, 1.0]])) == []
     assert tr.tracks == []
+
+
+# -- discs close together: split clusters ------------------------------------------------------
+_SENSOR = np.array([2.0, 3.0])
+_DIRS = np.column_stack(
+    [np.cos(np.linspace(-np.pi, np.pi, 180, endpoint=False)),
+     np.sin(np.linspace(-np.pi, np.pi, 180, endpoint=False))]
+)  # fmt: skip
+
+
+def _disc_scan(centres, seed, noise=0.01):
+    """Returns of a 180-beam LiDAR at ``_SENSOR`` off discs of radius 0.2 m (range noise, m)."""
+    from chainscout.core.raycast import ray_circle_ranges
+
+    r, _ = ray_circle_ranges(_SENSOR, _DIRS, np.array(centres), np.full(len(centres), 0.2), 5.0)
+    ok = np.isfinite(r)
+    rr = r[ok] + np.random.default_rng(seed).normal(0.0, noise, ok.sum())
+    return _SENSOR + rr[:, None] * _DIRS[ok]
+
+
+_OWN = dict(target_radius=0.2, max_extent=0.7)
+
+
+@pytest.mark.parametrize(
+    "centres",
+    [
+        [[4.0, 2.8], [4.0, 3.2]],  # touching, side by side
+        [[3.5, 2.75], [3.5, 3.25]],  # 0.1 m apart: one cluster wider than a disc
+        [[4.0, 2.85], [4.3, 3.15]],  # one behind the other
+    ],
+)
+def test_two_discs_close_together_are_two_detections(centres):
+    hits = 0
+    for seed in range(20):
+        pts = _disc_scan(centres, seed)
+        d = detect(pts, _SENSOR, _box(), TrackerParams(**_OWN, split_rms=0.015))
+        err = [float(np.min(np.hypot(*(d - c).T))) for c in np.array(centres)] if len(d) else []
+        hits += len(d) == 2 and max(err) < 0.04
+        # without the split they are one detection between the discs, or none
+        old = detect(pts, _SENSOR, _box(), TrackerParams(**_OWN))
+        assert len(old) <= 1
+    assert hits >= 19
+
+
+def test_one_disc_stays_one_detection_and_walls_none():
+    g = _box()
+    p = TrackerParams(**_OWN, split_rms=0.015)
+    for seed in range(20):
+        assert len(detect(_disc_scan([[4.0, 3.0]], seed), _SENSOR, g, p)) == 1
+    rng = np.random.default_rng(0)
+    # a 1 m stretch of wall the map does not hold yet, across the view at x = 4 m
+    y = _SENSOR[1] + 2.0 * np.tan(np.arctan2(np.linspace(-0.5, 0.5, 12), 2.0))
+    wall = np.column_stack([np.full(12, 4.0) + rng.normal(0, 0.01, 12), y])
+    assert len(detect(wall, _SENSOR, g, p)) == 0
+
+
+def test_fit_disc_recovers_the_centre_and_judges_shape():
+    c = np.array([4.0, 3.1])
+    ang = np.pi + np.linspace(-1.2, 1.2, 9)  # the arc facing the sensor
+    arc = c + 0.2 * np.column_stack([np.cos(ang), np.sin(ang)])
+    fc, rms = fit_disc(arc, _SENSOR, 0.2)
+    assert np.allclose(fc, c, atol=1e-6) and rms < 1e-6
+    line = np.column_stack([np.full(9, 4.0), np.linspace(2.8, 3.2, 9)])
+    assert fit_disc(line, _SENSOR, 0.2)[1] > 0.02
+    # returns curved away from the sensor (a concave wall) are no disc seen from outside
+    inner = c + 0.2 * np.column_stack([np.cos(ang - np.pi), np.sin(ang - np.pi)]) - [0.4, 0.0]
+    assert fit_disc(inner, _SENSOR, 0.2)[1] > 0.02
+
+
+def test_split_rms_validated():
+    with pytest.raises(ConfigError, match="split_rms"):
+        TrackerParams(split_rms=-0.01)
