@@ -4,11 +4,13 @@
    ``static_distance`` from every occupied cell of the known map) are clustered (single linkage
    within ``cluster_radius``); each cluster gives one detection at its centroid, pushed away from
    the sensor by ``2 r / pi`` when the targets' radius ``r`` is known (the centroid of the half
-   circle a sensor sees of a disc lies that far in front of its centre). With ``split_rms`` a
-   cluster that no single disc of radius ``r`` explains (its fitted circle's rms residual above
-   ``split_rms``, or the cluster wider than ``max_extent``) but two do, split between consecutive
-   returns (in bearing from the sensor) at one of its widest gaps, gives two detections at the
-   fitted centres: two discs close together are two targets, not one between them.
+   circle a sensor sees of a disc lies that far in front of its centre). With ``disc_fit_rms``
+   the clusters are judged by their shape instead: a circle of radius ``r`` is fitted to the
+   returns (:func:`fit_disc`); one that fits within ``disc_fit_rms`` gives its fitted centre; one
+   that no single disc fits (or wider than ``max_extent``) but two do, split between consecutive
+   returns in bearing at one of its widest gaps (:func:`split_discs`), gives two: two discs
+   close together are two targets, not one between them; three or more returns that neither
+   fits are no target (a stretch of wall or a corner the map does not hold yet).
 2. Fusion across monitors: detections of different monitors closer than ``merge_distance`` are one
    target and are averaged.
 3. Tracking: one constant-velocity Kalman filter (filterpy) per target, state
@@ -77,11 +79,11 @@ class TrackerParams:
         Clusters wider than this (twice the largest distance of a point from their centroid) are
         not detections: a stretch of wall the map does not hold yet, not a target. 0 accepts
         every size.
-    split_rms : float  # m
+    disc_fit_rms : float  # m
         Largest rms residual of a fitted disc (radius ``target_radius``) that counts as a fit;
-        > 0 (with ``target_radius`` > 0) lets a cluster that one disc does not explain split
-        into two that do (see the module notes). About 1.5 range-noise standard deviations.
-        0 never splits.
+        > 0 (with ``target_radius`` > 0) judges clusters by their shape (see the module notes).
+        About 1.5 range-noise standard deviations. 0: every cluster of an admissible size is
+        one detection at its corrected centroid.
     """
 
     static_distance: float = 0.25
@@ -98,7 +100,7 @@ class TrackerParams:
     max_misses: int = 5
     max_unobserved_s: float = 5.0
     max_extent: float = 0.0
-    split_rms: float = 0.0
+    disc_fit_rms: float = 0.0
 
     def __post_init__(self):
         check_positive(
@@ -107,7 +109,7 @@ class TrackerParams:
             *("meas_sigma", "init_speed_sigma", "gate_chi2", "max_unobserved_s"),
             error=ConfigError,
         )
-        check_nonneg(self, "target_radius", "max_extent", "split_rms", error=ConfigError)
+        check_nonneg(self, "target_radius", "max_extent", "disc_fit_rms", error=ConfigError)
         check_count(
             self, "min_cluster_points", "confirm_m", "confirm_n", "max_misses", error=ConfigError
         )
@@ -165,18 +167,23 @@ def detect(
     dyn = p[unexplained_points(p, known, params.static_distance, distance)]
     sensor = np.asarray(sensor_xy, dtype=float).reshape(2)
     r = params.target_radius
-    split = params.split_rms > 0 and r > 0
+    tol = params.disc_fit_rms
+    shaped = tol > 0 and r > 0
     out = []
     for g in cluster_points(dyn, params.cluster_radius, params.min_cluster_points):
         q = dyn[g]
         c = q.mean(axis=0)
         wide = params.max_extent > 0 and 2 * np.max(np.hypot(*(q - c).T)) > params.max_extent
-        # a split needs three returns a side (fewer leave no residual to judge a fit by)
-        if split and len(q) >= 6 and (wide or fit_disc(q, sensor, r)[1] > params.split_rms):
-            pair = split_discs(q, sensor, r, params.split_rms)
+        # a fit needs three returns (fewer leave no residual to judge it by), a split three a side
+        if shaped and len(q) >= 3:
+            fc = None if wide else disc_of(q, sensor, r, tol)
+            if fc is not None:
+                out.append(fc)
+                continue
+            pair = split_discs(q, sensor, r, tol) if len(q) >= 6 else None
             if pair is not None:
                 out.extend(pair)
-                continue
+            continue
         if wide:
             continue
         if r > 0:
@@ -199,14 +206,29 @@ def fit_disc(points, sensor_xy, radius: float, iters: int = 10) -> tuple[np.ndar
     """
     p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
     s = np.asarray(sensor_xy, dtype=float).reshape(2)
-    cx, cy, rms = _fit_disc(p, float(s[0]), float(s[1]), float(radius), int(iters))
+    cx, cy, rms, _ = _fit_disc(p, float(s[0]), float(s[1]), float(radius), int(iters))
     return np.array([cx, cy]), rms
+
+
+def disc_of(points, sensor_xy, radius: float, max_rms: float) -> np.ndarray | None:
+    """The fitted centre (m) when ``points`` are a disc's returns, else None.
+
+    They are when a circle of ``radius`` fits them within ``max_rms`` (m) and better than a
+    straight line does: a short stretch of wall is also close to an arc of a circle, but closer
+    to a line, while the returns off a disc seen whole span its diameter and bulge towards the
+    sensor by its radius.
+    """
+    p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+    s = np.asarray(sensor_xy, dtype=float).reshape(2)
+    cx, cy, rms, line = _fit_disc(p, float(s[0]), float(s[1]), float(radius), 10)
+    return np.array([cx, cy]) if rms <= max_rms and rms < line else None
 
 
 @njit(cache=True)
 def _fit_disc(p, sx, sy, radius, iters):
-    """:func:`fit_disc` compiled: ``(cx, cy, rms)`` (a few microseconds instead of a hundred and
-    fifty in numpy, for every cluster of every scan)."""
+    """:func:`fit_disc` compiled: ``(cx, cy, rms, line_rms)`` with the rms distance of the
+    returns from their best straight line (a few microseconds instead of a hundred and fifty in
+    numpy, for every cluster of every scan)."""
     n = p.shape[0]
     mx = 0.0
     my = 0.0
@@ -250,7 +272,19 @@ def _fit_disc(p, sx, sy, radius, iters):
     rms = math.sqrt(ss / n)
     if math.hypot(cx - sx, cy - sy) <= nu:
         rms = math.inf
-    return cx, cy, rms
+    # rms distance of the returns from their best straight line: the smaller eigenvalue of
+    # their covariance
+    sxx = sxy = syy = 0.0
+    for i in range(n):
+        dx, dy = p[i, 0] - mx, p[i, 1] - my
+        sxx += dx * dx
+        sxy += dx * dy
+        syy += dy * dy
+    sxx /= n
+    sxy /= n
+    syy /= n
+    lam = 0.5 * (sxx + syy) - math.sqrt(0.25 * (sxx - syy) ** 2 + sxy * sxy)
+    return cx, cy, rms, math.sqrt(max(lam, 0.0))
 
 
 def split_discs(
@@ -280,12 +314,13 @@ def split_discs(
     ]
     best = None
     for k in cuts[:gaps]:
-        c1, e1 = fit_disc(q[:k], s, radius)
-        c2, e2 = fit_disc(q[k:], s, radius)
-        worst = max(e1, e2)
-        if worst <= max_rms and float(np.hypot(*(c1 - c2))) >= 1.5 * radius:
-            if best is None or worst < best[0]:
-                best = (worst, [c1, c2])
+        c1 = disc_of(q[:k], s, radius, max_rms)
+        c2 = None if c1 is None else disc_of(q[k:], s, radius, max_rms)
+        if c2 is None or float(np.hypot(*(c1 - c2))) < 1.5 * radius:
+            continue
+        worst = max(fit_disc(q[:k], s, radius)[1], fit_disc(q[k:], s, radius)[1])
+        if best is None or worst < best[0]:
+            best = (worst, [c1, c2])
     return None if best is None else best[1]
 
 

@@ -337,12 +337,12 @@ def build(m) -> None:
         # each robot's own: what it sees of the discs, nothing it is told
         # a robot on the move sees walls before the map holds them: only disc-sized clusters
         # (the disc's diameter plus a cluster radius of slack) are detections
-        # and a cluster one disc does not explain but two do is two discs (a fit within 1.5
-        # range-noise standard deviations, 5 mm at least)
+        # and judged by shape: a disc fitted within 1.5 range-noise standard deviations (5 mm at
+        # least), two when one does not fit but two do, none when neither fits (a wall)
         own = TrackerParams(
             target_radius=sc.dynamic.radius,
             max_extent=2 * sc.dynamic.radius + TrackerParams.cluster_radius,
-            split_rms=max(1.5 * sc.lidar.noise_std, 0.005),
+            disc_fit_rms=max(1.5 * sc.lidar.noise_std, 0.005),
         )
         m.own_trackers = [
             MultiTargetTracker(own, dt=m.dt * sc.lidar.every_steps) for _ in range(m.n)

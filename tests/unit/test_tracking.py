@@ -156,7 +156,7 @@ def test_two_discs_close_together_are_two_detections(centres):
     hits = 0
     for seed in range(20):
         pts = _disc_scan(centres, seed)
-        d = detect(pts, _SENSOR, _box(), TrackerParams(**_OWN, split_rms=0.015))
+        d = detect(pts, _SENSOR, _box(), TrackerParams(**_OWN, disc_fit_rms=0.015))
         err = [float(np.min(np.hypot(*(d - c).T))) for c in np.array(centres)] if len(d) else []
         hits += len(d) == 2 and max(err) < 0.04
         # without the split they are one detection between the discs, or none
@@ -165,16 +165,36 @@ def test_two_discs_close_together_are_two_detections(centres):
     assert hits >= 19
 
 
-def test_one_disc_stays_one_detection_and_walls_none():
+def test_one_disc_is_one_detection_at_its_fitted_centre():
     g = _box()
-    p = TrackerParams(**_OWN, split_rms=0.015)
+    shaped = TrackerParams(**_OWN, disc_fit_rms=0.015)
+    err, err_push = [], []
     for seed in range(20):
-        assert len(detect(_disc_scan([[4.0, 3.0]], seed), _SENSOR, g, p)) == 1
-    rng = np.random.default_rng(0)
-    # a 1 m stretch of wall the map does not hold yet, across the view at x = 4 m
-    y = _SENSOR[1] + 2.0 * np.tan(np.arctan2(np.linspace(-0.5, 0.5, 12), 2.0))
-    wall = np.column_stack([np.full(12, 4.0) + rng.normal(0, 0.01, 12), y])
-    assert len(detect(wall, _SENSOR, g, p)) == 0
+        pts = _disc_scan([[4.0, 3.1]], seed)
+        d = detect(pts, _SENSOR, g, shaped)
+        assert len(d) == 1
+        err.append(np.hypot(*(d[0] - [4.0, 3.1])))
+        err_push.append(np.hypot(*(detect(pts, _SENSOR, g, TrackerParams(**_OWN))[0] - [4.0, 3.1])))
+    # the half-circle offset assumes the whole facing half is seen; the fit does not
+    assert np.median(err) < 0.015 < 0.03 < np.median(err_push)
+
+
+@pytest.mark.parametrize("length", [0.5, 1.0])
+def test_walls_and_corners_the_map_lacks_are_no_detection(length):
+    g = _box()
+    shaped = TrackerParams(**_OWN, disc_fit_rms=0.015)
+    rng = np.random.default_rng(int(10 * length))
+    # a stretch of wall across the view at x = 4 m, one return every 2 degrees
+    ang = np.arange(-np.arctan2(length / 2, 2.0), np.arctan2(length / 2, 2.0), np.radians(2))
+    wall = np.column_stack([np.full(len(ang), 4.0), _SENSOR[1] + 2.0 * np.tan(ang)])
+    wall[:, 0] += rng.normal(0, 0.01, len(ang))
+    assert len(detect(wall, _SENSOR, g, shaped)) == 0
+    # the same wall turning a corner towards the sensor
+    leg = np.column_stack([np.linspace(3.95, 3.7, 5), np.full(5, wall[-1, 1])])
+    assert len(detect(np.vstack([wall, leg]), _SENSOR, g, shaped)) == 0
+    # without the shape test a short stretch is taken for a target
+    if length < 0.7:
+        assert len(detect(wall, _SENSOR, g, TrackerParams(**_OWN))) == 1
 
 
 def test_fit_disc_recovers_the_centre_and_judges_shape():
@@ -190,6 +210,6 @@ def test_fit_disc_recovers_the_centre_and_judges_shape():
     assert fit_disc(inner, _SENSOR, 0.2)[1] > 0.02
 
 
-def test_split_rms_validated():
-    with pytest.raises(ConfigError, match="split_rms"):
-        TrackerParams(split_rms=-0.01)
+def test_disc_fit_rms_validated():
+    with pytest.raises(ConfigError, match="disc_fit_rms"):
+        TrackerParams(disc_fit_rms=-0.01)
