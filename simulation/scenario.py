@@ -682,6 +682,13 @@ class ControlConfig:
         velocity covariance, m/s), on top of the controllers' own ``disc_growth``: a track
         confirmed a moment ago, whose velocity rests on a few scans, is not trusted to move
         away. 0 turns it off.
+    track_bounce_time : float
+        With ``tracked``, a track whose disc would reach a wall of the known map within this
+        time (s) at its velocity is also given to the controllers as its mirror image in that
+        wall (the disc after a bounce, moving away from the wall as the walls reflect it):
+        the tracker's constant-velocity estimate lags a bounce by a scan or two, and a disc
+        that bounces back towards the robot must not be taken for one moving away. 0 turns it
+        off.
     track_return_margin : float
         With ``tracked``, returns within a confirmed track's disc radius plus this of its
         centre are the track's, m (range noise and the centroid offset of a partly seen disc).
@@ -740,6 +747,7 @@ class ControlConfig:
     obstacles: str = "tracked"
     track_sigmas: float = 2.0
     track_velocity_sigmas: float = 0.0
+    track_bounce_time: float = 2.0
     track_return_margin: float = 0.1
     track_static_speed: float = 0.05
     point_memory: bool = False
@@ -795,6 +803,7 @@ class ControlConfig:
         _choice("control.obstacles", self.obstacles, OBSTACLE_SOURCES)
         _pos("control.track_sigmas", self.track_sigmas, zero_ok=True)
         _pos("control.track_velocity_sigmas", self.track_velocity_sigmas, zero_ok=True)
+        _pos("control.track_bounce_time", self.track_bounce_time, zero_ok=True)
         _pos("control.track_return_margin", self.track_return_margin, zero_ok=True)
         _pos("control.track_static_speed", self.track_static_speed, zero_ok=True)
         _need(

@@ -233,14 +233,80 @@ def own_track_discs(m, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     """Robot ``i``'s confirmed tracks as moving discs: centres ``(K, 2)`` (m, the tracker's
     estimate carried forward at its velocity to the current time), velocities ``(K, 2)``
     (m/s), radii ``(K,)`` (m, :func:`track_radii`) and radius growth ``(K,)`` (m/s,
-    :func:`track_growth`)."""
+    :func:`track_growth`), followed by the mirror images of the tracks about to bounce off a
+    wall (:func:`bounce_images`)."""
     tracks = [t for t in m.own_trackers[i].tracks if t.confirmed]
     if not tracks:
         return np.empty((0, 2)), np.empty((0, 2)), np.empty(0), np.empty(0)
     age = m.t - m._own_track_time[i]
     vel = np.array([t.velocity for t in tracks])
     centres = np.array([t.position for t in tracks]) + age * vel
-    return centres, vel, track_radii(m, tracks), track_growth(m, tracks)
+    radii, growth = track_radii(m, tracks), track_growth(m, tracks)
+    k, c2, v2 = bounce_images(m, centres, vel)
+    if len(k):
+        centres, vel = np.vstack([centres, c2]), np.vstack([vel, v2])
+        radii, growth = np.concatenate([radii, radii[k]]), np.concatenate([growth, growth[k]])
+    return centres, vel, radii, growth
+
+
+def bounce_images(m, centres, vel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mirror images of the discs at ``centres`` ``(K, 2)`` (m) moving at ``vel`` (m/s) that
+    reach a wall of the known map within ``control.track_bounce_time``: ``(index, centres,
+    velocities)`` of the images.
+
+    A disc (radius ``dynamic.radius``) meets the wall where its centre comes within its radius
+    of an occupied cell's surface (the known map's distance transform, sampled along its path
+    every half cell). There the walls reflect it: the velocity's component along the wall
+    normal (the distance transform's gradient) flips. The image moves at the reflected
+    velocity through the bounce point at the time of the bounce, so from then on it is where
+    the disc is after the bounce; before it, it stays behind the wall, where no robot is.
+    """
+    T = m.scenario.control.track_bounce_time
+    none = np.empty(0, dtype=int), np.empty((0, 2)), np.empty((0, 2))
+    speed = np.hypot(vel[:, 0], vel[:, 1])
+    if T <= 0 or not np.any(speed > 0):
+        return none
+    g = m.known
+    if m._known_dist is None:
+        m._known_dist = g.distance_to_obstacles()
+    dist = m._known_dist
+    res = g.resolution
+    reach = m.scenario.dynamic.radius + 0.5 * res  # cell centre to cell surface
+    n = max(int(np.ceil(float(speed.max()) * T / (0.5 * res))), 1)
+    t = np.linspace(0.0, T, n + 1)
+    path = centres[:, None, :] + t[None, :, None] * vel[:, None, :]  # (K, n + 1, 2)
+    cells = g.world_to_cell(path.reshape(-1, 2))
+    inside = g.in_bounds(cells)
+    rc = np.clip(cells, 0, [g.rows - 1, g.cols - 1])
+    d = np.where(inside, dist[rc[:, 0], rc[:, 1]], 0.0).reshape(len(centres), n + 1)
+    hit = (d <= reach) & (speed[:, None] > 0)
+    idx = np.flatnonzero(hit.any(axis=1))
+    if not len(idx):
+        return none
+    j = hit[idx].argmax(axis=1)
+    th = t[j]
+    hp = centres[idx] + th[:, None] * vel[idx]  # where the bounce happens
+    # the wall normal: the distance transform's central differences at the bounce cell
+    # (columns along the grid's x, rows along its y), turned into the world by the grid's yaw
+    hc = g.world_to_cell(hp)
+    r, c = hc[:, 0], hc[:, 1]
+    h, w = dist.shape
+
+    def at(rr, cc):
+        ok = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+        v = dist[np.clip(rr, 0, h - 1), np.clip(cc, 0, w - 1)]
+        return np.where(ok & np.isfinite(v), v, 0.0)
+
+    gx, gy = at(r, c + 1) - at(r, c - 1), at(r + 1, c) - at(r - 1, c)
+    yaw = g.origin[2]
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    nrm = np.column_stack([cy * gx - sy * gy, sy * gx + cy * gy])
+    nn = np.hypot(nrm[:, 0], nrm[:, 1])
+    v = vel[idx]
+    vn = np.sum(v * nrm, axis=1) / np.where(nn > 0, nn * nn, 1.0)
+    # no normal to be had (a cell between walls): the disc comes straight back
+    refl = np.where((nn > 0)[:, None], v - 2.0 * vn[:, None] * nrm, -v)
+    return idx, hp - th[:, None] * refl, refl
 
 
 def mappable(m, s: LidarScan, i: int) -> LidarScan:

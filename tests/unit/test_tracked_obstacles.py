@@ -43,8 +43,8 @@ def test_controller_gets_the_tracks_not_the_truth(point_memory):
     tracks = [t for t in m.own_trackers[0].tracks if t.confirmed]
     obs = policy.obstacles(m, 0)
     # no teammates: the discs are the confirmed tracks, in order (a stub of wall seen before
-    # the map held it may be one too, standing)
-    assert obs.n_discs == len(tracks) >= 1
+    # the map held it may be one too, standing), then the images of those about to bounce
+    assert obs.n_discs >= len(tracks) >= 1
     st = m.world.disc_states[0]
     k = int(np.argmin([np.hypot(*(t.position - st.xy)) for t in tracks]))
     tr = tracks[k]
@@ -70,19 +70,60 @@ def test_a_tracks_velocity_uncertainty_grows_its_disc_over_time():
         m.step([Command.stop()])
     tracks = [t for t in m.own_trackers[0].tracks if t.confirmed]
     obs = policy.obstacles(m, 0)
-    assert obs.n_discs == len(tracks) >= 1
+    assert obs.n_discs >= len(tracks) >= 1
     sd_v = [math.sqrt(np.linalg.eigvalsh(np.asarray(t.kf.P)[2:4, 2:4]).max()) for t in tracks]
-    np.testing.assert_allclose(obs.growth, 2.0 * np.array(sd_v))
+    np.testing.assert_allclose(obs.growth[: len(tracks)], 2.0 * np.array(sd_v))
     # tracks confirmed from a few scans know their velocities poorly (measured: 1.0 and 0.5 m/s
     # of growth, two standard deviations)
     assert np.all(obs.growth > 0.1)
     radii_1s = obs.disc_radii_at([1.0], 0.0, 0.0)[0]
     np.testing.assert_allclose(radii_1s - obs.radii, obs.growth)
+    assert len(obs.growth) == len(obs.radii) == obs.n_discs
     # off (the default): no growth of the tracks' own
     m0 = _watching()
     for _ in range(12):
         m0.step([Command.stop()])
     assert np.all(policy.obstacles(m0, 0).growth == 0.0)
+
+
+def _walled(bounce_time: float = 2.0):
+    """What :func:`sensing.bounce_images` reads: a 6 x 3 m known map (0.1 m cells) with a wall
+    from x = 3 m on, discs of radius 0.2 m."""
+    from types import SimpleNamespace
+
+    from chainscout.core.grid import OccupancyGrid
+
+    occ = np.zeros((30, 60), dtype=bool)
+    occ[:, 30:] = True
+    sc = SimpleNamespace(
+        control=SimpleNamespace(track_bounce_time=bounce_time), dynamic=SimpleNamespace(radius=0.2)
+    )
+    return SimpleNamespace(
+        scenario=sc, known=OccupancyGrid.from_occupied(occ, 0.1), _known_dist=None
+    )
+
+
+def test_a_disc_about_to_bounce_off_a_wall_gets_its_mirror_image():
+    from chainscout.simulation.mission.sensing import bounce_images
+
+    m = _walled()
+    centres = np.array([[2.0, 1.0], [2.0, 2.0], [1.0, 1.5], [2.5, 0.5]])
+    vel = np.array([[0.5, 0.2], [-0.3, 0.0], [0.5, 0.0], [0.0, 0.3]])
+    idx, c2, v2 = bounce_images(m, centres, vel)
+    # the first reaches the wall's surface (x = 3 m) with its edge after about 1.6 s; the
+    # second moves away from it, the third is 3.6 s from it, the fourth runs along it
+    assert idx.tolist() == [0]
+    np.testing.assert_allclose(v2[0], [-0.5, 0.2], atol=1e-9)
+    t_hit = (3.0 - 0.2 - 2.0) / 0.5
+    for t in (t_hit + 0.1, t_hit + 1.0):
+        # after the bounce the image is where the reflected disc is (to the sampling step)
+        true = np.array([3.0 - 0.2 - 0.5 * (t - t_hit), 1.0 + 0.2 * t])
+        assert np.hypot(*(c2[0] + t * v2[0] - true)) < 0.06
+    # before it, the image is behind the wall
+    assert (c2[0] + 0.5 * t_hit * v2[0])[0] > 3.0
+    # a longer look ahead also mirrors the third; 0 mirrors none
+    assert bounce_images(_walled(4.0), centres, vel)[0].tolist() == [0, 2]
+    assert len(bounce_images(_walled(0.0), centres, vel)[0]) == 0
 
 
 def test_tracked_mode_validated():
@@ -92,6 +133,8 @@ def test_tracked_mode_validated():
         resolve_scenario("demo").with_overrides(control={"obstacles": "psychic"})
     with pytest.raises(ConfigError, match="control.track_velocity_sigmas"):
         resolve_scenario("demo").with_overrides(control={"track_velocity_sigmas": -1.0})
+    with pytest.raises(ConfigError, match="control.track_bounce_time"):
+        resolve_scenario("demo").with_overrides(control={"track_bounce_time": -1.0})
     with pytest.raises(ConfigError, match="control.track_sigmas"):
         resolve_scenario("demo").with_overrides(control={"track_sigmas": -1.0})
     with pytest.raises(ConfigError, match="point_memory"):
