@@ -9,6 +9,16 @@ import numpy as np
 from chainscout.core.angles import wrap_angle
 
 
+def filled(cls, **fields):
+    """An instance of the plain dataclass ``cls`` with ``fields`` put straight into its instance
+    dict: what the generated constructor makes (frozen or not), without its guarded attribute
+    writes, for classes with no ``__post_init__`` and no slots that hot paths build by the
+    thousand. The caller passes every field."""
+    obj = object.__new__(cls)
+    obj.__dict__.update(fields)
+    return obj
+
+
 def _finite(name: str, *values: float) -> None:
     for v in values:
         if not np.isfinite(v):

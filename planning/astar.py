@@ -38,7 +38,7 @@ from numba.extending import intrinsic
 
 from chainscout.core.errors import GoalOccupied, NoPathFound, OutsideMap, StartOccupied
 from chainscout.core.grid import OccupancyGrid
-from chainscout.core.types import Path
+from chainscout.core.types import Path, filled
 
 SQRT2 = math.sqrt(2.0)
 UNKNOWN_POLICIES = ("blocked", "free", "penalised")
@@ -980,8 +980,8 @@ _DIRECT_PATH = (
 def _make_path(cells, points, length_cells, length_m, expanded, time_s) -> Path:
     if not _DIRECT_PATH:
         return Path(cells, points, length_cells, length_m, expanded, time_s)
-    p = object.__new__(Path)
-    p.__dict__.update(
+    return filled(
+        Path,
         cells=cells,
         points=points,
         length_cells=length_cells,
@@ -989,7 +989,6 @@ def _make_path(cells, points, length_cells, length_m, expanded, time_s) -> Path:
         expanded=expanded,
         time_s=time_s,
     )
-    return p
 
 
 _EMPTY_COST = np.zeros(1, np.float64)

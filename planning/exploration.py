@@ -41,7 +41,7 @@ from scipy import ndimage
 
 from chainscout.core.errors import GoalOccupied, NoPathFound, OutsideMap, StartOccupied
 from chainscout.core.grid import OccupancyGrid
-from chainscout.core.types import Path, Pose2D
+from chainscout.core.types import Path, Pose2D, filled
 from chainscout.core.validation import check_nonneg, check_positive
 from chainscout.planning.astar import _make_path, astar, astar_on_passable, cost_to_go
 from chainscout.planning.costmap import (
@@ -374,11 +374,11 @@ class Decision:
 
 
 def _decision_of(status, local_goal, local_goal_xy, path, index, replanned, planning_time, reason):
-    """A :class:`Decision` built by filling its instance dict: the object the generated
-    constructor makes (its fields, nothing else), in a quarter of the time, which counts on the
-    tens of thousands of steps that keep their path."""
-    d = object.__new__(Decision)
-    d.__dict__.update(
+    """A :class:`Decision` built by filling its instance dict (:func:`core.types.filled`): the
+    object the generated constructor makes in half the time, which counts on the tens of
+    thousands of steps that keep their path."""
+    return filled(
+        Decision,
         status=status,
         local_goal=local_goal,
         local_goal_xy=local_goal_xy,
@@ -388,7 +388,6 @@ def _decision_of(status, local_goal, local_goal_xy, path, index, replanned, plan
         planning_time=planning_time,
         reason=reason,
     )
-    return d
 
 
 def make_path(grid: OccupancyGrid, cells: np.ndarray, expanded: int = 0, t: float = 0.0) -> Path:
