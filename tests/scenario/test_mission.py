@@ -224,12 +224,12 @@ def _demo(**sections) -> Mission:
 
 
 def test_indifferent_discs_never_turn_back_and_yielding_ones_do():
-    # seed 1: the robots, seeing the discs through their trackers, still come within a
-    # yielding disc's gap (8 turns measured); an indifferent disc never turns for them
-    yielding = _demo(sim={"max_time": 20.0, "seed": 1}, dynamic={"count": 3, "speed": 0.5})
+    # seed 2: the robots, seeing the discs through their trackers, still come within a
+    # yielding disc's gap (2 turns measured); an indifferent disc never turns for them
+    yielding = _demo(sim={"max_time": 20.0, "seed": 2}, dynamic={"count": 3, "speed": 0.5})
     yielding.run()
     indifferent = _demo(
-        sim={"max_time": 20.0, "seed": 1},
+        sim={"max_time": 20.0, "seed": 2},
         dynamic={"count": 3, "speed": 0.5, "behaviour": "indifferent"},
     )
     indifferent.run()

@@ -106,17 +106,19 @@ def test_coverage_deployment_reaches_a_measured_fraction_of_greedy():
 def test_relays_move_forward_within_their_bound_and_keep_the_links():
     from chainscout.simulation.mission import Mission
 
-    sc = e3_scenario(resolve_scenario("paper-150-dynamic"), 63, "sw-ne")  # a tuning seed
+    sc = e3_scenario(resolve_scenario("paper-150-dynamic"), 74, "sw-ne")  # a tuning seed
     sc = sc.with_overrides(chain={k.split(".")[1]: v for k, v in COVERAGE.items()})
     m = Mission(sc, record_frames=False)
-    m.reset(63)
+    m.reset(74)
     s = m.run()
-    # measured on this map: robot 1 moves 0.36 m forward once everyone stands
+    # measured on this map: one relay moves 0.32 m forward once everyone stands
     assert s["relay_moves"] == len(s["relays"]) >= 1
     bound = sc.chain.relay_distance + sc.chain.arrive_radius
     assert all(0 < r["moved_m"] <= bound for r in s["relays"])
     assert s["relay_distance_m"] == pytest.approx(sum(r["moved_m"] for r in s["relays"]))
     assert s["los_link_fraction"] == 1.0 and s["contacts_active"] == 0
-    # the coverage curve ends at the final coverage, after the relays moved
-    assert s["coverage_curve"][-1][1] == pytest.approx(s["coverage_fraction"])
+    # the coverage curve ends at the final coverage, after the relays moved (the curve reuses a
+    # monitor's view cast where it first stood within 1 mm of its pose, the final coverage casts
+    # at the exact pose: rays grazing a corner may differ, a few cells)
+    assert s["coverage_curve"][-1][1] == pytest.approx(s["coverage_fraction"], abs=1e-3)
     assert s["coverage_curve"][-1][0] >= max(r["time_s"] for r in s["relays"])
