@@ -204,10 +204,8 @@ def fit_disc(points, sensor_xy, radius: float, iters: int = 10) -> tuple[np.ndar
     seen from outside has its centre. A centre that ends nearer the sensor than the returns'
     centroid (a concave fit: a wall corner, not a disc) gets an infinite rms.
     """
-    p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
-    s = np.asarray(sensor_xy, dtype=float).reshape(2)
-    cx, cy, rms, _ = _fit_disc(p, float(s[0]), float(s[1]), float(radius), int(iters))
-    return np.array([cx, cy]), rms
+    c, rms, _ = _fit(points, sensor_xy, radius, iters)
+    return c, rms
 
 
 def disc_of(points, sensor_xy, radius: float, max_rms: float) -> np.ndarray | None:
@@ -218,10 +216,17 @@ def disc_of(points, sensor_xy, radius: float, max_rms: float) -> np.ndarray | No
     to a line, while the returns off a disc seen whole span its diameter and bulge towards the
     sensor by its radius.
     """
+    c, rms, line = _fit(points, sensor_xy, radius)
+    return c if rms <= max_rms and rms < line else None
+
+
+def _fit(points, sensor_xy, radius: float, iters: int = 10) -> tuple[np.ndarray, float, float]:
+    """:func:`fit_disc`'s centre and rms, and the rms distance of the returns from their best
+    straight line (m)."""
     p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
     s = np.asarray(sensor_xy, dtype=float).reshape(2)
-    cx, cy, rms, line = _fit_disc(p, float(s[0]), float(s[1]), float(radius), 10)
-    return np.array([cx, cy]) if rms <= max_rms and rms < line else None
+    cx, cy, rms, line = _fit_disc(p, float(s[0]), float(s[1]), float(radius), int(iters))
+    return np.array([cx, cy]), rms, line
 
 
 @njit(cache=True)
@@ -314,13 +319,15 @@ def split_discs(
     ]
     best = None
     for k in cuts[:gaps]:
-        c1 = disc_of(q[:k], s, radius, max_rms)
-        c2 = None if c1 is None else disc_of(q[k:], s, radius, max_rms)
-        if c2 is None or float(np.hypot(*(c1 - c2))) < 1.5 * radius:
+        sides = [_fit(q[:k], s, radius), _fit(q[k:], s, radius)]
+        # both sides a disc by disc_of's rule, and the two apart
+        if not all(rms <= max_rms and rms < line for _, rms, line in sides):
             continue
-        worst = max(fit_disc(q[:k], s, radius)[1], fit_disc(q[k:], s, radius)[1])
-        if best is None or worst < best[0]:
-            best = (worst, [c1, c2])
+        (c1, e1, _), (c2, e2, _) = sides
+        if float(np.hypot(*(c1 - c2))) < 1.5 * radius:
+            continue
+        if best is None or max(e1, e2) < best[0]:
+            best = (max(e1, e2), [c1, c2])
     return None if best is None else best[1]
 
 

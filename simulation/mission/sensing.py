@@ -276,9 +276,7 @@ def bounce_images(m, centres, vel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     t = np.linspace(0.0, T, n + 1)
     path = centres[:, None, :] + t[None, :, None] * vel[:, None, :]  # (K, n + 1, 2)
     cells = g.world_to_cell(path.reshape(-1, 2))
-    inside = g.in_bounds(cells)
-    rc = np.clip(cells, 0, [g.rows - 1, g.cols - 1])
-    d = np.where(inside, dist[rc[:, 0], rc[:, 1]], 0.0).reshape(len(centres), n + 1)
+    d = _sampled(dist, cells[:, 0], cells[:, 1]).reshape(len(centres), n + 1)
     hit = (d <= reach) & (speed[:, None] > 0)
     idx = np.flatnonzero(hit.any(axis=1))
     if not len(idx):
@@ -287,17 +285,12 @@ def bounce_images(m, centres, vel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     th = t[j]
     hp = centres[idx] + th[:, None] * vel[idx]  # where the bounce happens
     # the wall normal: the distance transform's central differences at the bounce cell
-    # (columns along the grid's x, rows along its y), turned into the world by the grid's yaw
+    # (columns along the grid's x, rows along its y), turned into the world by the grid's yaw;
+    # finite everywhere, since there is a wall to bounce off
     hc = g.world_to_cell(hp)
     r, c = hc[:, 0], hc[:, 1]
-    h, w = dist.shape
-
-    def at(rr, cc):
-        ok = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
-        v = dist[np.clip(rr, 0, h - 1), np.clip(cc, 0, w - 1)]
-        return np.where(ok & np.isfinite(v), v, 0.0)
-
-    gx, gy = at(r, c + 1) - at(r, c - 1), at(r + 1, c) - at(r - 1, c)
+    gx = _sampled(dist, r, c + 1) - _sampled(dist, r, c - 1)
+    gy = _sampled(dist, r + 1, c) - _sampled(dist, r - 1, c)
     yaw = g.origin[2]
     cy, sy = np.cos(yaw), np.sin(yaw)
     nrm = np.column_stack([cy * gx - sy * gy, sy * gx + cy * gy])
@@ -307,6 +300,13 @@ def bounce_images(m, centres, vel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     # no normal to be had (a cell between walls): the disc comes straight back
     refl = np.where((nn > 0)[:, None], v - 2.0 * vn[:, None] * nrm, -v)
     return idx, hp - th[:, None] * refl, refl
+
+
+def _sampled(a: np.ndarray, r: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """``a`` at the cells ``(r, c)``, 0 outside the grid (off the map counts as a wall)."""
+    h, w = a.shape
+    v = a[np.clip(r, 0, h - 1), np.clip(c, 0, w - 1)]
+    return np.where((r >= 0) & (r < h) & (c >= 0) & (c < w), v, 0.0)
 
 
 def mappable(m, s: LidarScan, i: int) -> LidarScan:
