@@ -478,6 +478,7 @@ class GridExplorer(abc.ABC):
         self._goal_key = None
         self._goal_key_cell = None
         self.extensions = 0
+        self._keep_out: np.ndarray | None = None
 
     # -- map preparation --------------------------------------------------------------------------
     def _setup(self, known: OccupancyGrid) -> None:
@@ -493,6 +494,10 @@ class GridExplorer(abc.ABC):
         self._fp_failed = footprint_offsets(self.params.failed_radius / res)
         self._visited = np.zeros(known.shape, dtype=bool)
         self._failed = np.zeros(known.shape, dtype=bool)
+        # unknown cells blocked after stalls (the costmap's extra obstacles are these plus the
+        # keep-out zone)
+        self._stalled = np.zeros(known.shape, dtype=bool)
+        self._keep_out = None
         self._retired = np.zeros(known.shape, dtype=bool)
         # path index of each cell (-1 off the path): map changes are checked against the path by
         # lookup instead of rescanning the path every step
@@ -748,7 +753,73 @@ class GridExplorer(abc.ABC):
         r, c = cur
         r0, r1 = max(r - 1, 0), min(r + 2, known.rows)
         c0, c1 = max(c - 1, 0), min(c + 2, known.cols)
+        self._stalled[r0:r1, c0:c1] |= known.unknown_mask[r0:r1, c0:c1]
         self._costmap.extra_obstacles[r0:r1, c0:c1] |= known.unknown_mask[r0:r1, c0:c1]
+
+    # -- keep-out zones ---------------------------------------------------------------------------
+    @property
+    def keep_out(self) -> np.ndarray | None:
+        """The cells held blocked on top of the known map (:meth:`set_keep_out`), or None."""
+        return self._keep_out
+
+    def route_avoiding(self, known: OccupancyGrid, pose: Pose2D, goal, keep_out) -> Path | None:
+        """The route to ``goal`` that a search finds with the cells of ``keep_out`` blocked too.
+
+        Parameters
+        ----------
+        known : OccupancyGrid
+            The known map.
+        pose : Pose2D
+            Robot pose, m, rad.
+        goal : array_like
+            Goal ``(x, y)``, m.
+        keep_out : numpy.ndarray
+            Bool mask (map shape) of cells to block, inflated by the robot radius like any
+            obstacle.
+
+        Returns
+        -------
+        Path or None
+            The route (on the map's unknown-cell policy), or None when there is none or the
+            robot itself stands in the inflated zone. The planner's state is not changed.
+        """
+        cm = self._ready_costmap(known)
+        cur = _cell_of(known, float(pose.x), float(pose.y))
+        goal_cell = _cell_of(known, float(goal[0]), float(goal[1]))
+        if cur is None or goal_cell is None:
+            return None
+        block = np.zeros(known.shape, dtype=bool)
+        ks = np.argwhere(np.asarray(keep_out, dtype=bool))
+        if len(ks):
+            stamp(block, ks, self._fp)
+        if block[cur] or block[goal_cell]:
+            return None
+        grid = cm.planning_grid(known, cur)
+        data = grid.data.copy()
+        data[block] = 100
+        p = self.params
+        try:
+            return astar(
+                known.with_data(data),
+                cur,
+                goal_cell,
+                unknown=p.unknown,
+                unknown_cost=p.unknown_cost,
+            )
+        except (GoalOccupied, NoPathFound, StartOccupied):
+            return None
+
+    def set_keep_out(self, known: OccupancyGrid, keep_out) -> None:
+        """Hold the cells of ``keep_out`` (bool mask, map shape) blocked on top of the known map,
+        e.g. where a moving obstacle blocks a passage; ``None`` lifts them. The inflation is
+        rebuilt and the path dropped, so the next :meth:`step` plans under the new zone."""
+        cm = self._ready_costmap(known)
+        self._keep_out = None if keep_out is None else np.asarray(keep_out, dtype=bool).copy()
+        np.copyto(cm.extra_obstacles, self._stalled)
+        if self._keep_out is not None:
+            cm.extra_obstacles |= self._keep_out
+        cm.rebuild(known)
+        self._path = None
 
     def _finish(self, status, t0, reason) -> Decision:
         self._status = status

@@ -2,9 +2,9 @@
 
 A scenario file has one top-level mapping whose sections match the dataclasses below
 (``map``, ``team``, ``lidar``, ``mapping``, ``dynamic``, ``exploration``, ``control``, ``follow``,
-``chain``, ``sim``, ``output``, ``faults``) plus ``name`` and ``description``; ``control`` nests one tuning
-section per local controller (``dwa``, ``dwa_classic``, ``mpc``) and an optional ``critics`` list.
-Every section is optional and falls back to its defaults. Unknown keys, wrong types and
+``evasion``, ``detour``, ``chain``, ``sim``, ``output``, ``faults``) plus ``name`` and
+``description``; ``control`` nests one tuning section per local controller (``dwa``,
+``dwa_classic``, ``mpc``) and an optional ``critics`` list. Every section is optional and falls back to its defaults. Unknown keys, wrong types and
 out-of-range values raise :class:`ConfigError` naming the field and the file, e.g.
 ``demo.yaml: team.n_robots: must be >= 2, got 1``.
 
@@ -896,6 +896,58 @@ class EvasionConfig:
 
 
 @dataclass(frozen=True)
+class DetourConfig:
+    """A detour around a moving obstacle that blocks the leader's route (the paper's change of
+    channel, section 3.1.2): when the leader's remaining route to a known goal has not shortened
+    by ``min_progress`` for ``block_time`` while a tracked disc stands on the route ahead, the
+    cells around the disc are held blocked for the planner, which then routes around them
+    (:mod:`chainscout.simulation.mission.detour`). A detour is only taken when such a route
+    exists and is at most ``max_extra`` longer than the blocked one; otherwise the leader keeps
+    waiting and asks again after another ``block_time``.
+
+    Off by default: on E2's maps the discs that block a route for good mostly sit in dead ends
+    or where the way round is long, and detours cost more goals than they won (docs/results.md).
+
+    Attributes
+    ----------
+    enabled : bool
+        Take detours at all (default False).
+    block_time : float
+        How long the route may not shorten before the leader counts as blocked, s.
+    min_progress : float
+        Shortening of the remaining route that counts as progress, m.
+    look_ahead : float
+        A disc blocks when it lies within its band of the next ``look_ahead`` m of the route, m.
+    margin : float
+        The zone held blocked is the disc's tracked radius plus this (the planner inflates it
+        by the robot radius like any obstacle), m.
+    max_extra : float
+        Longest detour accepted, m more than the remaining route.
+    max_radius : float
+        Widest tracked disc (its radius as the controllers see it) that may stand for a
+        blocker, m: a wider one is too uncertain to place a zone on.
+    hold_time : float
+        Shortest time the zone is held, s; it is held at least as long as the detour takes at
+        half the top speed.
+    """
+
+    enabled: bool = False
+    block_time: float = 30.0
+    min_progress: float = 1.0
+    look_ahead: float = 3.0
+    margin: float = 0.25
+    max_extra: float = 15.0
+    max_radius: float = 0.5
+    hold_time: float = 60.0
+
+    def __post_init__(self):
+        names = ("block_time", "min_progress", "look_ahead", "max_extra", "max_radius", "hold_time")
+        for n in names:
+            _pos(f"detour.{n}", getattr(self, n))
+        _pos("detour.margin", self.margin, zero_ok=True)
+
+
+@dataclass(frozen=True)
 class SimConfig:
     """Time and seeding.
 
@@ -1011,6 +1063,7 @@ class Scenario:
     control: ControlConfig = field(default_factory=ControlConfig)
     follow: FollowConfig = field(default_factory=FollowConfig)
     evasion: EvasionConfig = field(default_factory=EvasionConfig)
+    detour: DetourConfig = field(default_factory=DetourConfig)
     chain: ChainParams = field(default_factory=ChainParams)
     sim: SimConfig = field(default_factory=SimConfig)
     output: OutputConfig = field(default_factory=OutputConfig)
@@ -1261,6 +1314,7 @@ __all__ = [
     "DWATuning",
     "DynamicConfig",
     "EvasionConfig",
+    "DetourConfig",
     "ExplorationConfig",
     "FollowConfig",
     "LocalTuning",

@@ -38,7 +38,7 @@ E2_METHODS: dict[str, tuple[str, str]] = {
 # conformance suite): without them it compares a controller that cannot reach the goal.
 E2_METHOD_SETTINGS: dict[str, dict[str, Any]] = {
     # the static plan followed blind to the discs, as the paper's baseline: no evasion either
-    "astar-only": {"evasion.enabled": False},
+    "astar-only": {"evasion.enabled": False, "detour.enabled": False},
     "classic-dwa-tuned": {
         "control.dwa_classic.path_gain": 0.5,
         # PythonRobotics' gain 1.0 suits a 1 m robot among sparse points; at 0.15 m it keeps
@@ -197,6 +197,8 @@ def run_e2(scenario: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any
         "solve_time_p99_ms": float(np.percentile(st, 99)) if st.size else math.nan,
         "planning_time_s": float(s["planning_time_s"]),
         "planner_errors": len(m.planner_errors),
+        "evasions": len(s["evasions"]),
+        "detours": len(s["detours"]),
         "controller_statuses": json.dumps(s["local_controller_status"], sort_keys=True),
         "n_discs": len(m.world.discs),
         "smoothness_curve": [round(float(c), 6) for c in curve],

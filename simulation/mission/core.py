@@ -11,6 +11,7 @@ import numpy as np
 from chainscout.core.errors import ChainscoutError, ConfigError
 from chainscout.core.types import Command
 from chainscout.simulation.mission import (
+    detour,
     estimate,
     evade,
     faults,
@@ -100,6 +101,7 @@ class Mission:
         self.status = STATUS_RUNNING
         policy.reset(self)
         evade.reset(self)
+        detour.reset(self)
         physics.reset(self)
         sensing.reset(self)
         estimate.reset(self)

@@ -30,7 +30,7 @@ from chainscout.formation.switching import (
     next_state,
 )
 from chainscout.formation.virtual import staggered_offsets, virtual_pose_of
-from chainscout.simulation.mission import estimate, evade, faults, sensing
+from chainscout.simulation.mission import detour, estimate, evade, faults, sensing
 from chainscout.simulation.mission.constants import (
     STATUS_EXPLORED,
     STATUS_EXPLORED_IN_REACH,
@@ -128,6 +128,7 @@ def decide_leader(m) -> None:
         if m.t < m._recover_at:
             return  # holding before the map is cleared
         recover(m)
+    detour.update(m)
     if not (m._replan_check or m.decision is None):
         return
     m._replan_check = False
@@ -154,6 +155,10 @@ def decide_leader(m) -> None:
         if m.known.is_free(gc):
             status = STATUS_REACHED
     gave_up = status == STATUS_UNREACHABLE or (status == STATUS_EXPLORED and goal is not None)
+    if gave_up and m._keep_out is not None:
+        # the zone around a blocking disc closed the last way: wait behind the disc instead
+        detour.lift(m, "no way around")
+        return
     if gave_up and m.world.discs and len(m.planner_recoveries) < sc.exploration.recoveries:
         # among moving obstacles the known map can hold one that stood still: hold, then forget
         # the occupied cells around the leader and plan afresh (Nav2's clear-costmap recovery)

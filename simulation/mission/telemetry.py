@@ -370,6 +370,8 @@ def summary(m) -> dict:
         "planner_recoveries": list(m.planner_recoveries),
         "disc_yields": m.disc_yields,
         "evasions": list(m.evasions),
+        "detours": list(m.detours),
+        "detours_refused": m.detours_refused,
         "stalls": m.stalls,
         "planning_time_s": m.planning_time,
         "control_time_s": m.control_time,
