@@ -11,7 +11,8 @@ around that disc become a keep-out zone for the planner
 and is at most ``detour.max_extra`` longer
 (:meth:`~chainscout.planning.exploration.GridExplorer.route_avoiding`). The zone is held for
 ``detour.hold_time``, or as long as the detour takes at half the top speed if that is longer,
-then lifted; it is lifted at once when the planner finds no way to the goal with it.
+then lifted; it is lifted at once when the planner finds no way to the goal with it (the
+leader then waits behind the disc again).
 
 Functions over a :class:`~chainscout.simulation.mission.Mission` ``m``; the state they keep on it
 is set by :func:`reset`.
@@ -121,11 +122,17 @@ def zone_mask(known, centre, radius: float) -> np.ndarray:
     return mask
 
 
-def lift(m, reason: str) -> None:
-    """Drop the keep-out zone (the planner plans afresh without it)."""
+def lift(m, reason: str, gave_up: bool = False) -> None:
+    """Drop the keep-out zone (the planner plans afresh without it). ``gave_up``: the planner
+    ended ``unreachable`` under the zone, so its state (the failed local goals and blocked
+    cells of that search as well) is reset, as after a recovery."""
     if m._keep_out is None:
         return
-    m.planner.set_keep_out(m.known, None)
+    if gave_up:
+        m.planner.reset()
+        m.decision = None
+    else:
+        m.planner.set_keep_out(m.known, None)
     if m.detours:
         m.detours[-1]["lifted_s"] = round(m.t, 3)
         m.detours[-1]["lifted"] = reason

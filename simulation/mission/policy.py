@@ -157,7 +157,7 @@ def decide_leader(m) -> None:
     gave_up = status == STATUS_UNREACHABLE or (status == STATUS_EXPLORED and goal is not None)
     if gave_up and m._keep_out is not None:
         # the zone around a blocking disc closed the last way: wait behind the disc instead
-        detour.lift(m, "no way around")
+        detour.lift(m, "no way around", gave_up=True)
         return
     if gave_up and m.world.discs and len(m.planner_recoveries) < sc.exploration.recoveries:
         # among moving obstacles the known map can hold one that stood still: hold, then forget

@@ -27,7 +27,22 @@ def loop_map(tmp_path_factory):
     return path
 
 
-def _mission(map_path, detour: bool) -> Mission:
+@pytest.fixture(scope="module")
+def dead_end_map(tmp_path_factory):
+    """The loop with the lower corridor walled off at x 5.0-5.2 m: the way round is a dead end,
+    which the robot cannot know before it sees the wall."""
+    occ = np.ones((70, 170), dtype=bool)
+    occ[40:56, 2:168] = False
+    occ[6:26, 2:168] = False
+    occ[6:56, 2:22] = False
+    occ[6:56, 148:168] = False
+    occ[6:26, 100:104] = True
+    path = tmp_path_factory.mktemp("dead_end") / "dead_end.yaml"
+    save_ros_map(OccupancyGrid.from_occupied(occ, RES, (0.0, 0.0, 0.0)), path)
+    return path
+
+
+def _mission(map_path, detour: bool, max_time: float = 90.0) -> Mission:
     sc = scenario_from_dict(
         {
             "map": {"kind": "file", "file": str(map_path), "start": [1.8, 2.4], "goal": [6.8, 2.4]},
@@ -38,7 +53,7 @@ def _mission(map_path, detour: bool) -> Mission:
             "control": {"local": "dwa", "every_steps": 1, "obstacles": "tracked"},
             "dynamic": {"count": 1, "speed": 0.3, "behaviour": "indifferent", "placement": "route"},
             "detour": {"enabled": detour, "block_time": 10.0},
-            "sim": {"max_time": 90.0, "seed": 3},
+            "sim": {"max_time": max_time, "seed": 3},
         }
     )
     m = Mission(sc, record_frames=False)
@@ -71,3 +86,18 @@ def test_without_detours_the_robot_waits_behind_the_disc(loop_map):
     assert s["detours"] == []
     x = np.array([p[0][0] for p in m.states])
     assert x.max() < 4.25  # never got past the disc
+
+
+def test_a_detour_into_a_dead_end_is_given_up(dead_end_map):
+    m = _mission(dead_end_map, detour=True, max_time=120.0)
+    s = m.run()
+    assert len(s["detours"]) >= 1
+    first = s["detours"][0]
+    # the zone closed the last way once the wall was seen: lifted, and the leader did not give
+    # the goal up, it went back behind the disc
+    assert first["lifted"] == "no way around"
+    assert s["status"] != "unreachable"
+    xy = np.array([p[0][:2] for p in m.states])
+    assert xy[:, 1].min() < 1.0  # it did go round into the lower corridor
+    assert xy[-1, 1] > 1.8  # and is back in the upper one
+    assert m.collisions["dynamic"] == 0 and m.collisions["static"] == 0
