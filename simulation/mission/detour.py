@@ -21,41 +21,42 @@ is set by :func:`reset`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
+from chainscout.planning.costmap import footprint_offsets, stamp
+
 CHECK_EVERY = 0.5  # s between progress checks: the route's remaining length changes slowly
 SEEN_WITHIN = 1.0  # s since a track's last detection for it to stand for a blocker
-
-
-@dataclass(frozen=True, eq=False)
-class KeepOut:
-    """One keep-out zone held for the planner: when it started and until when (s), the disc
-    centre (m) and the zone's radius (m)."""
-
-    start: float
-    until: float
-    centre: np.ndarray
-    radius: float
 
 
 def reset(m) -> None:
     """No zone, no detour yet; progress counted from the start."""
     m.detours = []
     m.detours_refused = 0
-    m._keep_out = None
+    m._keep_out_until = None  # s; the zone itself is the planner's (its ``keep_out``)
     m._progress = (math.inf, 0.0)
     m._detour_check = 0.0
     m._route_cum = (None, None)
 
 
+def active(m) -> bool:
+    """True while the planner holds a keep-out zone."""
+    return getattr(m.planner, "keep_out", None) is not None
+
+
+def _nearest(route_points: np.ndarray, xy) -> tuple[int, float]:
+    """Index of the route vertex nearest to ``xy`` and its distance (m)."""
+    d = np.hypot(route_points[:, 0] - xy[0], route_points[:, 1] - xy[1])
+    j = int(np.argmin(d))
+    return j, float(d[j])
+
+
 def remaining_length(route_points: np.ndarray, cum: np.ndarray, xy: np.ndarray) -> float:
     """Length (m) of a route from its vertex nearest to ``xy`` to its end, plus the distance to
     that vertex; ``cum`` holds the route's cumulative lengths."""
-    d = np.hypot(route_points[:, 0] - xy[0], route_points[:, 1] - xy[1])
-    j = int(np.argmin(d))
-    return float(cum[-1] - cum[j] + d[j])
+    j, d = _nearest(route_points, xy)
+    return float(cum[-1] - cum[j] + d)
 
 
 def _cumulative(m, route) -> np.ndarray:
@@ -88,13 +89,13 @@ def known_discs(m, i: int) -> tuple[np.ndarray, np.ndarray]:
     return np.empty((0, 2)), np.empty(0)
 
 
-def blocking_disc(route_points, cum, xy, centres, radii, robot_radius, look_ahead):
+def blocking_disc(route_points, cum, xy, centres, radii, robot_radius, look_ahead, start=None):
     """Index of the disc nearest along the route among those within their band (disc radius +
-    robot radius) of the route's next ``look_ahead`` m from the vertex nearest ``xy``, or None."""
+    robot radius) of the route's next ``look_ahead`` m from the vertex nearest ``xy`` (or from
+    the vertex ``start``, when the caller has it), or None."""
     if len(centres) == 0:
         return None
-    d = np.hypot(route_points[:, 0] - xy[0], route_points[:, 1] - xy[1])
-    j = int(np.argmin(d))
+    j = _nearest(route_points, xy)[0] if start is None else int(start)
     ahead = route_points[j:][cum[j:] - cum[j] <= look_ahead]
     pts = np.vstack([xy, ahead])
     gap = np.hypot(pts[None, :, 0] - centres[:, None, 0], pts[None, :, 1] - centres[:, None, 1])
@@ -106,19 +107,11 @@ def blocking_disc(route_points, cum, xy, centres, radii, robot_radius, look_ahea
 
 
 def zone_mask(known, centre, radius: float) -> np.ndarray:
-    """Cells of ``known`` whose centres lie within ``radius`` (m) of ``centre`` (m)."""
-    rows, cols = known.shape
-    c = known.world_to_cell(np.asarray(centre, dtype=float))
-    k = int(math.ceil(radius / known.resolution)) + 1
-    r0, r1 = max(int(c[0]) - k, 0), min(int(c[0]) + k + 1, rows)
-    c0, c1 = max(int(c[1]) - k, 0), min(int(c[1]) + k + 1, cols)
+    """Cells of ``known`` whose centres lie within ``radius`` (m) of the centre of the cell
+    holding ``centre`` (m), cut at the map's edge."""
     mask = np.zeros(known.shape, dtype=bool)
-    if r0 >= r1 or c0 >= c1:
-        return mask
-    rr, cc = np.mgrid[r0:r1, c0:c1]
-    xy = known.cell_to_world(np.stack([rr.ravel(), cc.ravel()], axis=1))
-    inside = np.hypot(xy[:, 0] - centre[0], xy[:, 1] - centre[1]) <= radius
-    mask[rr.ravel()[inside], cc.ravel()[inside]] = True
+    cell = known.world_to_cell(np.asarray(centre, dtype=float)).reshape(1, 2)
+    stamp(mask, cell, footprint_offsets(radius / known.resolution))
     return mask
 
 
@@ -126,7 +119,8 @@ def lift(m, reason: str, gave_up: bool = False) -> None:
     """Drop the keep-out zone (the planner plans afresh without it). ``gave_up``: the planner
     ended ``unreachable`` under the zone, so its state (the failed local goals and blocked
     cells of that search as well) is reset, as after a recovery."""
-    if m._keep_out is None:
+    if not active(m):
+        m._keep_out_until = None  # a recovery's planner reset dropped the zone already
         return
     if gave_up:
         m.planner.reset()
@@ -136,7 +130,7 @@ def lift(m, reason: str, gave_up: bool = False) -> None:
     if m.detours:
         m.detours[-1]["lifted_s"] = round(m.t, 3)
         m.detours[-1]["lifted"] = reason
-    m._keep_out = None
+    m._keep_out_until = None
     m._progress = (math.inf, m.t)
     m._replan_check = True
 
@@ -153,7 +147,7 @@ def update(m) -> None:
         or not hasattr(planner, "route_avoiding")
     ):
         return
-    if m._keep_out is not None and m.t >= m._keep_out.until:
+    if m._keep_out_until is not None and m.t >= m._keep_out_until:
         lift(m, "held its time")
     if m.t < m._detour_check:
         return
@@ -162,20 +156,22 @@ def update(m) -> None:
     if route is None or len(route.points) < 2:
         return
     lead = m.n - 1
-    xy = m.world.pose(lead).xy
+    pose = m.world.pose(lead)
+    xy = pose.xy
     cum = _cumulative(m, route)
-    remaining = remaining_length(route.points, cum, xy)
+    j, d = _nearest(route.points, xy)
+    remaining = float(cum[-1] - cum[j] + d)
     best, since = m._progress
     if remaining < best - cfg.min_progress or best == math.inf:
         m._progress = (remaining, m.t)
         return
-    if m.t - since < cfg.block_time or m._keep_out is not None:
+    if m.t - since < cfg.block_time or active(m):
         return
     if m.evading[lead] is not None:
         return  # a disc coming head-on is waited out in a pocket, not detoured
     centres, radii = known_discs(m, lead)
     r_robot = m.scenario.team.radius
-    k = blocking_disc(route.points, cum, xy, centres, radii, r_robot, cfg.look_ahead)
+    k = blocking_disc(route.points, cum, xy, centres, radii, r_robot, cfg.look_ahead, start=j)
     if k is None or radii[k] > cfg.max_radius:
         return
     # the zone may not reach the robot: it must be able to leave it
@@ -186,14 +182,13 @@ def update(m) -> None:
         m.detours_refused += 1
         return
     mask = zone_mask(m.known, centres[k], radius)
-    pose = m.world.pose(lead)
     alt = planner.route_avoiding(m.known, pose, m.goal_xy, mask)
     if alt is None or alt.length_m > remaining + cfg.max_extra:
         m.detours_refused += 1
         return
     planner.set_keep_out(m.known, mask)
     hold = max(cfg.hold_time, alt.length_m / (0.5 * m.scenario.team.v_max))
-    m._keep_out = KeepOut(m.t, m.t + hold, centres[k].copy(), radius)
+    m._keep_out_until = m.t + hold
     m.detours.append(
         {
             "time_s": round(m.t, 3),

@@ -155,7 +155,7 @@ def decide_leader(m) -> None:
         if m.known.is_free(gc):
             status = STATUS_REACHED
     gave_up = status == STATUS_UNREACHABLE or (status == STATUS_EXPLORED and goal is not None)
-    if gave_up and m._keep_out is not None:
+    if gave_up and detour.active(m):
         # the zone around a blocking disc closed the last way: wait behind the disc instead
         detour.lift(m, "no way around", gave_up=True)
         return
